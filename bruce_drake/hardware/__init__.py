@@ -1,0 +1,1 @@
+"""The hardware side: BRUCE-CAN codec and driver, LCM messages, robot block."""

@@ -1,0 +1,1 @@
+"""BRUCE robot model: parameters, the model builder, the transmission."""

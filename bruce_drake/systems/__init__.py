@@ -1,0 +1,1 @@
+"""LeafSystems of the control stack and of the simulated robot."""
