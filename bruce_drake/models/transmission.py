@@ -1,0 +1,251 @@
+"""Motor <-> joint maps of BRUCE (pure numpy).
+
+Vectors
+-------
+* ``q`` (10,): joint angles [rad] in the stack joint order (right leg then left
+  leg, each [hip_yaw, hip_roll, hip_pitch, knee, ankle]) and the URDF sign
+  convention of :mod:`bruce_drake.models.joints`.
+* ``p`` (10,): motor angles [rad] on the output side of the 9:1 gear, motor
+  nodes 1..10 = right [hip1 (yaw), hip2, hip3, knee motor, ankle motor], then
+  left the same.
+
+Every function takes a 1-D array of length 10 or a batch of shape (N, 10).
+
+Maps (bruce_facts.md section 3)::
+
+    right: p1 = pi/2 - yaw   p2 = pitch - roll   p3 = -pitch - roll
+           p4 = -knee        p5 = knee + ankle
+    left:  p1 = pi/2 - yaw   p2 = pitch - roll   p3 = -pitch - roll
+           p4 = knee         p5 = -knee - ankle
+
+so ``p = M q + offset`` and ``pdot = M qdot``. Power balance
+``tau_m . pdot = tau_j . qdot`` gives ``tau_j = M^T tau_m`` and
+``tau_m = M^-T tau_j``. Motor torque limits are therefore a polytope in joint
+torque: the hip differential pair shares load (|tau_roll| + |tau_pitch| <=
+2 tau_max, a pure pitch torque reaches 21 Nm), and the knee motor carries the
+difference of knee and ankle torque (|tau_ankle| <= tau_max and
+|tau_knee - tau_ankle| <= tau_max). The left knee/ankle rows of the map have
+the opposite sign to the right leg's, so the left knee and ankle motor torques
+flip sign, but the joint-space constraint is the same on both legs.
+
+Knee-dependent ankle range (paper Table III)
+--------------------------------------------
+The paper tabulates the ankle range against the knee angle in its own
+convention: knee positive in flexion, ankle zero with the foot perpendicular
+to the tibia, positive "as the foot flexes". The URDF knee is negative in
+flexion, so ``q_knee = -knee_paper``. For the ankle sign, look at the
+mechanism: the ankle motor sits in the thigh and drives the foot through two
+1:1 parallelograms, so the motor sets the foot angle relative to the thigh,
+``p5 = q_knee + q_ankle`` (right leg). A range limit of the linkage is a limit
+on ``p5``; the table's upper bound indeed behaves like ``const - knee_paper``
+(ankle_max + knee = 72, 80, 88, 87, 88 deg for knee 0..120 deg), i.e. a bound
+on ``knee_paper + ankle_paper``. That is a bound on ``p5`` only if
+``q_ankle = -ankle_paper`` (then ``p5 = -(knee_paper + ankle_paper)``); with
+the opposite sign it would be a bound on ``ankle - knee``, which no part of
+the linkage measures. Hence ``q_ankle = -ankle_paper`` (the paper's "foot
+flexes" is plantar flexion; positive URDF ankle lifts the toes). A second
+check: a flat foot under a deep crouch needs a large positive URDF ankle
+(standing pose: knee -0.72, ankle +0.25 rad), which this reading allows
+(up to 58 deg) and the opposite reading forbids at knee flexion >= 90 deg.
+
+So in the URDF convention ``ankle_min = -ankle_max_paper`` and
+``ankle_max = -ankle_min_paper`` at ``q_knee = -knee_paper``.
+"""
+
+import numpy as np
+
+MOTOR_TORQUE_PEAK_NM = 10.5  # Koala BEAR stall torque, 1.5 s (paper Table II)
+MOTOR_TORQUE_CONTINUOUS_NM = 3.5  # Koala BEAR stall torque, 15 s
+GEAR_RATIO = 9
+
+NUM_MOTORS = 10
+_LEG = 5
+
+
+def _leg_matrix(knee_ankle_sign: float) -> np.ndarray:
+    """5x5 per-leg map, rows p1..p5, columns [yaw, roll, pitch, knee, ankle]."""
+    s = knee_ankle_sign
+    return np.array(
+        [
+            [-1.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, -1.0, 1.0, 0.0, 0.0],
+            [0.0, -1.0, -1.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, -s, 0.0],
+            [0.0, 0.0, 0.0, s, s],
+        ]
+    )
+
+
+def _block_diag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros((2 * _LEG, 2 * _LEG))
+    out[:_LEG, :_LEG] = a
+    out[_LEG:, _LEG:] = b
+    return out
+
+
+# The inverses are written out (entries 0, +-1, +-1/2) so round trips are exact.
+def _leg_matrix_inv(knee_ankle_sign: float) -> np.ndarray:
+    s = knee_ankle_sign
+    return np.array(
+        [
+            [-1.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, -0.5, -0.5, 0.0, 0.0],
+            [0.0, 0.5, -0.5, 0.0, 0.0],
+            [0.0, 0.0, 0.0, -s, 0.0],
+            [0.0, 0.0, 0.0, s, s],
+        ]
+    )
+
+
+_M = _block_diag(_leg_matrix(1.0), _leg_matrix(-1.0))
+_M_INV = _block_diag(_leg_matrix_inv(1.0), _leg_matrix_inv(-1.0))
+# Nominal motor offsets [rad]: only the hip yaw motor is offset by pi/2.
+_NOMINAL_OFFSET = np.zeros(NUM_MOTORS)
+_NOMINAL_OFFSET[[0, _LEG]] = np.pi / 2
+
+
+def _check_vector(x, name: str) -> np.ndarray:
+    """Validate a (10,) or (N, 10) finite array; return it as float ndarray."""
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim not in (1, 2) or arr.shape[-1] != NUM_MOTORS:
+        raise ValueError(f"{name} must have shape (10,) or (N, 10); got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite; got {arr}")
+    return arr
+
+
+def _check_limit(limit_nm) -> np.ndarray:
+    """A positive finite scalar or per-motor (10,) limit, as a (10,) array."""
+    lim = np.asarray(limit_nm, dtype=float)
+    if lim.ndim == 0:
+        lim = np.full(NUM_MOTORS, float(lim))
+    if lim.shape != (NUM_MOTORS,):
+        raise ValueError(f"limit_nm must be a scalar or shape (10,); got shape {lim.shape}")
+    if not np.all(np.isfinite(lim)) or np.any(lim <= 0):
+        raise ValueError(f"limit_nm must be finite and positive; got {lim}")
+    return lim
+
+
+class Transmission:
+    """Linear motor <-> joint map ``p = M q + offset`` for both legs.
+
+    Args:
+        homing_offsets: (10,) motor-space offsets [rad] added to the nominal
+            offsets (pi/2 on each hip yaw motor); zeros by default.
+
+    Attributes:
+        M: (10, 10) joint-to-motor matrix.
+        M_inv_T: (10, 10) ``M^-T``, maps joint torque to motor torque.
+        offset: (10,) total motor offset [rad].
+    """
+
+    def __init__(self, homing_offsets=None):
+        if homing_offsets is None:
+            homing_offsets = np.zeros(NUM_MOTORS)
+        homing = _check_vector(homing_offsets, "homing_offsets")
+        if homing.ndim != 1:
+            raise ValueError(f"homing_offsets must have shape (10,); got shape {homing.shape}")
+        self.M = _M.copy()
+        self._M_inv = _M_INV.copy()
+        self.M_inv_T = self._M_inv.T.copy()
+        self.offset = _NOMINAL_OFFSET + homing
+
+    # Arrays are row vectors in a batch, so x @ A.T applies A to each row.
+    def joint_to_motor_position(self, q) -> np.ndarray:
+        """Motor angles p [rad] from joint angles q [rad]."""
+        return _check_vector(q, "q") @ self.M.T + self.offset
+
+    def motor_to_joint_position(self, p) -> np.ndarray:
+        """Joint angles q [rad] from motor angles p [rad]."""
+        return (_check_vector(p, "p") - self.offset) @ self._M_inv.T
+
+    def joint_to_motor_velocity(self, qd) -> np.ndarray:
+        """Motor velocities [rad/s] from joint velocities [rad/s]."""
+        return _check_vector(qd, "qd") @ self.M.T
+
+    def motor_to_joint_velocity(self, pd) -> np.ndarray:
+        """Joint velocities [rad/s] from motor velocities [rad/s]."""
+        return _check_vector(pd, "pd") @ self._M_inv.T
+
+    def joint_to_motor_torque(self, tau_joint) -> np.ndarray:
+        """Motor torques [Nm] (output side) realizing joint torques [Nm]: M^-T tau."""
+        return _check_vector(tau_joint, "tau_joint") @ self.M_inv_T.T
+
+    def motor_to_joint_torque(self, tau_motor) -> np.ndarray:
+        """Joint torques [Nm] produced by motor torques [Nm]: M^T tau_m."""
+        return _check_vector(tau_motor, "tau_motor") @ self.M
+
+    def torque_constraint(self, limit_nm=MOTOR_TORQUE_PEAK_NM):
+        """Joint-torque form of ``|tau_motor| <= limit_nm``.
+
+        Returns ``(A, lb, ub)`` with ``A = M^-T`` (10, 10), ``lb = -limit``,
+        ``ub = +limit`` (10,), so ``lb <= A @ tau_joint <= ub`` is exactly the
+        motor torque limit; ready for a QP's linear constraint. ``limit_nm`` is
+        a scalar or a per-motor (10,) array.
+        """
+        lim = _check_limit(limit_nm)
+        return self.M_inv_T.copy(), -lim, lim.copy()
+
+    def saturate_joint_torque(self, tau_joint, limit_nm=MOTOR_TORQUE_PEAK_NM) -> np.ndarray:
+        """Clip each motor torque to ``limit_nm`` and map back to joint torque.
+
+        Feasible inputs are returned unchanged (bit for bit). Clipping is per
+        motor, so the direction of an infeasible joint-torque vector can change.
+        """
+        tau = _check_vector(tau_joint, "tau_joint")
+        lim = _check_limit(limit_nm)
+        tau_m = tau @ self.M_inv_T.T
+        clipped = np.clip(tau_m, -lim, lim)
+        out = clipped @ self.M
+        feasible = np.all(np.abs(tau_m) <= lim, axis=-1, keepdims=True)
+        return np.where(feasible, tau, out)
+
+    def max_joint_torque(self, limit_nm=MOTOR_TORQUE_PEAK_NM) -> np.ndarray:
+        """Per-joint torque bound [Nm] (10,) when all other joints carry zero torque."""
+        lim = _check_limit(limit_nm)
+        A = np.abs(self.M_inv_T)
+        with np.errstate(divide="ignore"):
+            ratio = np.where(A > 0, lim[:, None] / A, np.inf)
+        return ratio.min(axis=0)
+
+
+# Paper Table III, paper convention [deg].
+_TABLE3_KNEE_PAPER_DEG = np.array([-30.0, 0.0, 30.0, 60.0, 90.0, 120.0])
+_TABLE3_ANKLE_MIN_PAPER_DEG = np.array([-25.0, -60.0, -58.0, -58.0, -58.0, -58.0])
+_TABLE3_ANKLE_MAX_PAPER_DEG = np.array([77.0, 72.0, 50.0, 28.0, -3.0, -32.0])
+
+# Converted to the URDF convention (see module docstring), knee ascending.
+_KNEE_URDF = np.deg2rad(-_TABLE3_KNEE_PAPER_DEG[::-1])
+_ANKLE_MIN_URDF = np.deg2rad(-_TABLE3_ANKLE_MAX_PAPER_DEG[::-1])
+_ANKLE_MAX_URDF = np.deg2rad(-_TABLE3_ANKLE_MIN_PAPER_DEG[::-1])
+
+
+def _check_finite(x, name: str) -> np.ndarray:
+    arr = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite; got {arr}")
+    return arr
+
+
+def ankle_range(q_knee):
+    """Ankle range ``(ankle_min, ankle_max)`` [rad], URDF convention, at ``q_knee`` [rad].
+
+    Linear interpolation of paper Table III (knee -120..+30 deg in URDF
+    convention), clamped to the end values outside the table. Same for both
+    legs (the knee and ankle joint conventions are not mirrored). Scalars in,
+    floats out; arrays in, arrays out.
+    """
+    qk = _check_finite(q_knee, "q_knee")
+    lo = np.interp(qk, _KNEE_URDF, _ANKLE_MIN_URDF)
+    hi = np.interp(qk, _KNEE_URDF, _ANKLE_MAX_URDF)
+    if qk.ndim == 0:
+        return float(lo), float(hi)
+    return lo, hi
+
+
+def ankle_within_range(q_knee, q_ankle, tol_rad: float = 0.0):
+    """True where ``ankle_min - tol <= q_ankle <= ankle_max + tol`` (URDF, rad)."""
+    qa = _check_finite(q_ankle, "q_ankle")
+    lo, hi = ankle_range(q_knee)
+    ok = (qa >= np.asarray(lo) - tol_rad) & (qa <= np.asarray(hi) + tol_rad)
+    return bool(ok) if np.ndim(ok) == 0 else ok
