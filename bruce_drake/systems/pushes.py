@@ -1,0 +1,67 @@
+"""External pushes on the robot, for push-recovery and disturbance scenarios."""
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import LeafSystem
+
+
+@dataclass
+class Push:
+    """A force held constant over [time, time + duration) on a body.
+
+    Give either ``force`` [N] or ``impulse`` [N s] (the force is then
+    impulse / duration), in world axes, applied at ``point`` [m] in the
+    body frame.
+    """
+
+    time: float = 1.0
+    duration: float = 0.05
+    force: Optional[list[float]] = None
+    impulse: Optional[list[float]] = None
+    point: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    body: str = "base"
+
+    def force_vector(self) -> np.ndarray:
+        if (self.force is None) == (self.impulse is None):
+            raise ValueError("give exactly one of 'force' and 'impulse'")
+        if not self.duration > 0:
+            raise ValueError("'duration' must be > 0")
+        f = np.asarray(self.force if self.force is not None else np.asarray(self.impulse) / self.duration, float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            raise ValueError("'force'/'impulse' must be 3 finite numbers")
+        return f
+
+
+class PushSchedule(LeafSystem):
+    """The pushes active at the current time, as externally applied forces.
+
+    @system{ PushSchedule, @output_port{applied_spatial_force} }
+    """
+
+    def __init__(self, plant, pushes: list[Push]):
+        super().__init__()
+        self._items = []
+        for push in pushes:
+            body = plant.GetBodyByName(push.body)
+            self._items.append((push.time, push.time + push.duration, body.index(),
+                                np.asarray(push.point, float), push.force_vector()))
+        self.DeclareAbstractOutputPort(
+            "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self._calc
+        )
+
+    def _calc(self, context, output):
+        t = context.get_time()
+        forces = []
+        for t0, t1, body_index, p_BoBq_B, f in self._items:
+            if t0 <= t < t1:
+                x = ExternallyAppliedSpatialForce()
+                x.body_index = body_index
+                x.p_BoBq_B = p_BoBq_B
+                x.F_Bq_W = SpatialForce(np.zeros(3), f)
+                forces.append(x)
+        output.set_value(forces)

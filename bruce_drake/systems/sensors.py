@@ -1,0 +1,184 @@
+"""Simulated electronics of BRUCE: IMU noise and bias, foot switches, encoders.
+
+The ideal accelerometer and gyro readings come from Drake's
+``Accelerometer`` and ``Gyroscope`` systems; the systems here add what the
+sense board and the encoders do to them: sampling, white noise, constant
+bias, quantization, and the foot-switch threshold with debounce.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from bruce_drake import ports
+from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
+
+
+@dataclass
+class ImuConfig:
+    """IMU sampling and error model (white noise std per sample; constant bias)."""
+
+    rate_hz: float = 1000.0
+    accel_noise_std: float = 0.0  # m/s^2
+    gyro_noise_std: float = 0.0  # rad/s
+    accel_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # m/s^2
+    gyro_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # rad/s
+    seed: int = 0
+
+
+@dataclass
+class ContactSwitchConfig:
+    """Foot switch: closed above a normal force, after ``debounce_samples``
+    consecutive samples agree."""
+
+    threshold_n: float = 2.0
+    debounce_samples: int = 2
+    rate_hz: float = 1000.0
+
+
+@dataclass
+class EncoderConfig:
+    """Joint encoder quantization (0 = ideal) and velocity noise."""
+
+    resolution_rad: float = 0.0
+    velocity_noise_std: float = 0.0  # rad/s
+    seed: int = 1
+
+
+class ImuSampler(LeafSystem):
+    """Samples ideal accelerometer and gyro signals, adding noise and bias.
+
+    @system{ ImuSampler,
+        @input_port{specific_force} @input_port{angular_rate},
+        @output_port{imu} }
+
+    The output is held between samples (a zero-order hold in discrete state),
+    [specific force (3) m/s^2, angular rate (3) rad/s] in the IMU frame.
+    Noise is drawn from a generator seeded by ``config.seed``, so runs repeat.
+    """
+
+    def __init__(self, config: ImuConfig):
+        super().__init__()
+        if config.rate_hz <= 0:
+            raise ValueError("imu.rate_hz must be > 0")
+        self._config = config
+        self._bias = np.concatenate([config.accel_bias, config.gyro_bias]).astype(float)
+        self._std = np.repeat([config.accel_noise_std, config.gyro_noise_std], 3).astype(float)
+        self._rng = np.random.default_rng(config.seed)
+        self._accel = self.DeclareVectorInputPort("specific_force", 3)
+        self._gyro = self.DeclareVectorInputPort("angular_rate", 3)
+        state = self.DeclareDiscreteState(6)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._sample)
+        self.DeclareStateOutputPort(ports.IMU, state)
+
+    def _sample(self, context, discrete_state):
+        ideal = np.concatenate([self._accel.Eval(context), self._gyro.Eval(context)])
+        noise = self._std * self._rng.standard_normal(6) if np.any(self._std) else 0.0
+        discrete_state.set_value(ideal + self._bias + noise)
+
+
+class ContactForceReader(LeafSystem):
+    """Ground-truth force on each contact point, from the plant's contact results.
+
+    @system{ ContactForceReader,
+        @input_port{contact_results},
+        @output_port{true_contact_forces} }
+
+    Output (12): for each contact point in contact order, the force the
+    ground applies to the foot, in world (N).
+    """
+
+    def __init__(self, contact_geometry_ids: list):
+        super().__init__()
+        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
+        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclareVectorOutputPort(ports.TRUE_CONTACT_FORCES, 3 * NUM_CONTACTS, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        results: ContactResults = self._results.Eval(context)
+        f = np.zeros((NUM_CONTACTS, 3))
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            pair = info.point_pair()
+            # contact_force() is the force on body B, expressed in world.
+            for gid, sign in ((pair.id_A, -1.0), (pair.id_B, 1.0)):
+                i = self._geometry_index.get(gid)
+                if i is not None:
+                    f[i] += sign * info.contact_force()
+        output.SetFromVector(f.ravel())
+
+
+class ContactSwitches(LeafSystem):
+    """Foot switches: closed when the normal force exceeds a threshold, debounced.
+
+    @system{ ContactSwitches,
+        @input_port{true_contact_forces},
+        @output_port{contacts} }
+
+    A switch changes state only after ``debounce_samples`` consecutive samples
+    disagree with its current state. Output: 1.0 closed, 0.0 open, in contact
+    order (right toe, right heel, left toe, left heel).
+    """
+
+    def __init__(self, config: ContactSwitchConfig):
+        super().__init__()
+        if config.debounce_samples < 1:
+            raise ValueError("contact_switch.debounce_samples must be >= 1")
+        if config.rate_hz <= 0:
+            raise ValueError("contact_switch.rate_hz must be > 0")
+        self._config = config
+        self._forces = self.DeclareVectorInputPort(ports.TRUE_CONTACT_FORCES, 3 * NUM_CONTACTS)
+        # State: [switch state (4), count of disagreeing samples (4)].
+        self._state = self.DeclareDiscreteState(2 * NUM_CONTACTS)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._sample)
+        self.DeclareVectorOutputPort(ports.CONTACTS, NUM_CONTACTS, self._output,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def _sample(self, context, discrete_state):
+        x = context.get_discrete_state_vector().get_value()
+        closed, count = x[:NUM_CONTACTS].copy(), x[NUM_CONTACTS:].copy()
+        normal = self._forces.Eval(context).reshape(NUM_CONTACTS, 3)[:, 2]
+        raw = (normal > self._config.threshold_n).astype(float)
+        disagree = raw != closed
+        count = np.where(disagree, count + 1, 0.0)
+        flip = count >= self._config.debounce_samples
+        closed = np.where(flip, raw, closed)
+        count = np.where(flip, 0.0, count)
+        discrete_state.set_value(np.concatenate([closed, count]))
+
+    def _output(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state_vector().get_value()[:NUM_CONTACTS])
+
+
+class JointEncoders(LeafSystem):
+    """Joint positions and velocities as the encoders report them.
+
+    @system{ JointEncoders,
+        @input_port{true_joint_state},
+        @output_port{joint_state} }
+
+    Positions are rounded to ``resolution_rad`` (0 = ideal); velocities get
+    white noise of ``velocity_noise_std``. Direct feedthrough (the encoders
+    are read every plant step).
+    """
+
+    def __init__(self, config: EncoderConfig):
+        super().__init__()
+        if config.resolution_rad < 0:
+            raise ValueError("encoder.resolution_rad must be >= 0")
+        self._config = config
+        self._rng = np.random.default_rng(config.seed)
+        self._in = self.DeclareVectorInputPort("true_joint_state", 2 * NUM_JOINTS)
+        self.DeclareVectorOutputPort(ports.JOINT_STATE, 2 * NUM_JOINTS, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        x = self._in.Eval(context).copy()
+        r = self._config.resolution_rad
+        if r > 0:
+            x[:NUM_JOINTS] = np.round(x[:NUM_JOINTS] / r) * r
+        if self._config.velocity_noise_std > 0:
+            x[NUM_JOINTS:] += self._config.velocity_noise_std * self._rng.standard_normal(NUM_JOINTS)
+        output.SetFromVector(x)

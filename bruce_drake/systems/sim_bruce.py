@@ -1,0 +1,174 @@
+"""SimBruce: the simulated robot block.
+
+A Diagram holding the MultibodyPlant of BRUCE on flat ground, the actuator
+model (BEAR force mode behind the transmission, motor torque limits), and
+models of the electronics (IMU, foot switches, encoders). It exports the
+robot-block port contract of :mod:`bruce_drake.ports` plus ground truth.
+
+@system{ SimBruce,
+    @input_port{command},
+    @output_port{joint_state} @output_port{imu} @output_port{contacts}
+    @output_port{applied_torque} @output_port{true_state} @output_port{true_com}
+    @output_port{true_contact_forces} }
+"""
+
+import copy
+
+import numpy as np
+from pydrake.geometry import Box, HalfSpace
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.sensors import Accelerometer, Gyroscope
+
+from bruce_drake import ports
+from bruce_drake.config import ModelConfig, Sim
+from bruce_drake.models.builder import add_bruce
+from bruce_drake.models.description import BruceModel
+from bruce_drake.models.joints import CONTACT_NAMES, IMU_FRAME, NUM_JOINTS
+from bruce_drake.models.params import RobotParams, load_params
+from bruce_drake.models.transmission import Transmission
+from bruce_drake.systems.actuator import BruceActuators
+from bruce_drake.systems.pushes import Push, PushSchedule
+from bruce_drake.systems.sensors import ContactForceReader, ContactSwitches, ImuSampler, JointEncoders
+
+GRAVITY = 9.81
+
+
+def resolve_params(model: ModelConfig) -> RobotParams:
+    """The parameter set a ModelConfig names, with its perturbations applied."""
+    params = copy.deepcopy(load_params(model.params))
+    if model.body_mass_scale != 1.0:
+        s = model.body_mass_scale
+        params.body.mass *= s
+        params.body.inertia = [s * i for i in params.body.inertia]
+    return params
+
+
+class ComReader(LeafSystem):
+    """CoM position and velocity in world from the plant state.
+
+    @system{ ComReader, @input_port{state}, @output_port{true_com} }
+    """
+
+    def __init__(self, plant, instance):
+        super().__init__()
+        self._plant, self._instance = plant, instance
+        self._ctx = plant.CreateDefaultContext()
+        n = plant.num_positions() + plant.num_velocities()
+        self._state = self.DeclareVectorInputPort("state", n)
+        self.DeclareVectorOutputPort(ports.TRUE_COM, 6, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        self._plant.SetPositionsAndVelocities(self._ctx, self._state.Eval(context))
+        p = self._plant.CalcCenterOfMassPositionInWorld(self._ctx, [self._instance])
+        v = self._plant.CalcCenterOfMassTranslationalVelocityInWorld(self._ctx, [self._instance])
+        output.SetFromVector(np.concatenate([p, v]))
+
+
+class SimBruce(Diagram):
+    """The simulated robot block (see the module docstring for its ports).
+
+    Attributes: ``plant``, ``scene_graph``, ``model`` (a BruceModel over this
+    plant, for initial conditions and evaluation), ``actuators``.
+    """
+
+    def __init__(self, config: Sim, pushes: list[Push] | None = None):
+        super().__init__()
+        builder = DiagramBuilder()
+        self.config = config
+        self.params = resolve_params(config.model)
+        plant_config = MultibodyPlantConfig(
+            time_step=config.time_step,
+            contact_model="point",
+            discrete_contact_approximation=config.discrete_contact_approximation,
+            penetration_allowance=config.penetration_allowance,
+            stiction_tolerance=config.stiction_tolerance,
+        )
+        plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+        plant.set_name("plant")
+        self.plant, self.scene_graph = plant, scene_graph
+        instance = add_bruce(plant, self.params, config.friction)
+        ground = CoulombFriction(config.friction, config.friction)
+        plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(), "ground", ground)
+        plant.RegisterVisualGeometry(plant.world_body(), RigidTransform([0, 0, -0.005]), Box(3.0, 3.0, 0.01),
+                                     "ground_visual", [0.55, 0.6, 0.55, 1.0])
+        plant.Finalize()
+        self.model = BruceModel(self.params, plant, instance)
+        m = self.model
+        nx = plant.num_positions() + plant.num_velocities()
+
+        # Joint state (q, v of the 10 joints) selected from the plant state.
+        select = np.zeros((2 * NUM_JOINTS, nx))
+        select[np.arange(NUM_JOINTS), m.joint_q_index] = 1.0
+        select[NUM_JOINTS + np.arange(NUM_JOINTS), plant.num_positions() + m.joint_v_index] = 1.0
+        joints = builder.AddNamedSystem("joint_selector", MatrixGain(select))
+        builder.Connect(plant.get_state_output_port(), joints.get_input_port())
+
+        transmission = Transmission()
+        self.actuators = builder.AddNamedSystem(
+            "actuators", BruceActuators(transmission, torque_limit=config.motor_torque_limit))
+        builder.Connect(joints.get_output_port(), self.actuators.joint_state_port)
+        to_u = builder.AddNamedSystem("joint_to_actuation", MatrixGain(m.joint_to_actuation))
+        builder.Connect(self.actuators.get_output_port(), to_u.get_input_port())
+        builder.Connect(to_u.get_output_port(), plant.get_actuation_input_port())
+        builder.ExportInput(self.actuators.command_port, ports.COMMAND)
+
+        encoders = builder.AddNamedSystem("encoders", JointEncoders(config.encoder))
+        builder.Connect(joints.get_output_port(), encoders.get_input_port())
+        builder.ExportOutput(encoders.get_output_port(), ports.JOINT_STATE)
+
+        # IMU: Drake's ideal sensors on the base, then sampling, noise, bias.
+        X_BS = m.imu_frame.GetFixedPoseInBodyFrame()
+        accel = builder.AddNamedSystem("accelerometer", Accelerometer(m.base_body, X_BS, [0, 0, -GRAVITY]))
+        gyro = builder.AddNamedSystem("gyroscope", Gyroscope(m.base_body, X_BS))
+        for sensor in (accel, gyro):
+            builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+            builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
+        builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
+        imu = builder.AddNamedSystem("imu", ImuSampler(config.imu))
+        builder.Connect(accel.get_measurement_output_port(), imu.GetInputPort("specific_force"))
+        builder.Connect(gyro.get_measurement_output_port(), imu.GetInputPort("angular_rate"))
+        builder.ExportOutput(imu.get_output_port(), ports.IMU)
+
+        # Foot switches from the contact forces on the toe and heel spheres.
+        inspector = scene_graph.model_inspector()
+        ids = []
+        for name in CONTACT_NAMES:
+            body = plant.GetBodyByName(m.contacts[CONTACT_NAMES.index(name)].body_name, instance)
+            matches = [g for g in plant.GetCollisionGeometriesForBody(body) if inspector.GetName(g).endswith(name)]
+            if len(matches) != 1:
+                raise RuntimeError(f"collision geometry for contact '{name}' not found")
+            ids.append(matches[0])
+        forces = builder.AddNamedSystem("contact_forces", ContactForceReader(ids))
+        builder.Connect(plant.get_contact_results_output_port(), forces.get_input_port())
+        switches = builder.AddNamedSystem("contact_switches", ContactSwitches(config.contact_switch))
+        builder.Connect(forces.get_output_port(), switches.get_input_port())
+        builder.ExportOutput(switches.get_output_port(), ports.CONTACTS)
+        builder.ExportOutput(self.actuators.get_output_port(), ports.APPLIED_TORQUE)
+
+        com = builder.AddNamedSystem("com", ComReader(plant, instance))
+        builder.Connect(plant.get_state_output_port(), com.get_input_port())
+        builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
+        builder.ExportOutput(com.get_output_port(), ports.TRUE_COM)
+        builder.ExportOutput(forces.get_output_port(), ports.TRUE_CONTACT_FORCES)
+
+        if pushes:
+            push = builder.AddNamedSystem("pushes", PushSchedule(plant, pushes))
+            builder.Connect(push.get_output_port(), plant.get_applied_spatial_force_input_port())
+
+        builder.BuildInto(self)
+        self.set_name("sim_bruce")
+
+    def set_standing_state(self, context, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0)):
+        """Puts the robot (``context``: this block's context) in the nominal
+        standing posture, lifted by
+        ``drop_height`` (its soles that high above the ground)."""
+        m = self.model
+        q = m.q_nominal.copy()
+        q[m.base_q_start + 4 : m.base_q_start + 7] += np.asarray(base_offset, float) + [0, 0, drop_height]
+        v = m.make_v(np.zeros(3), np.asarray(base_velocity, float), np.zeros(NUM_JOINTS))
+        plant_context = self.GetMutableSubsystemContext(self.plant, context)
+        self.plant.SetPositions(plant_context, q)
+        self.plant.SetVelocities(plant_context, v)
