@@ -1,0 +1,15 @@
+"""LCM messages between the controllers and the BRUCE robot block.
+
+The ``.lcm`` files here are the source; ``bruce_lcm/`` is lcm-gen's Python
+output, committed (regenerate with ``regenerate.sh``). Channel names and the
+driver live elsewhere; this package only defines the messages:
+
+* ``lcmt_bruce_command`` — joint-space command (mode, q_des, v_des, tau_ff,
+  kp, kd per joint; utime [us], seq).
+* ``lcmt_bruce_status`` — joint-space state, per-joint fault and reply age,
+  driver state and counters, IMU and foot contacts.
+"""
+
+from .bruce_lcm import lcmt_bruce_command, lcmt_bruce_status
+
+__all__ = ["lcmt_bruce_command", "lcmt_bruce_status"]
