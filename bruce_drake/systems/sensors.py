@@ -68,6 +68,7 @@ class ImuSampler(LeafSystem):
         self._bias = np.concatenate([config.accel_bias, config.gyro_bias]).astype(float)
         self._std = np.repeat([config.accel_noise_std, config.gyro_noise_std], 3).astype(float)
         self._rng = np.random.default_rng(config.seed)
+        self._noise_block = np.zeros((0, 6))
         self._accel = self.DeclareVectorInputPort("specific_force", 3)
         self._gyro = self.DeclareVectorInputPort("angular_rate", 3)
         state = self.DeclareDiscreteState(6)
@@ -76,8 +77,15 @@ class ImuSampler(LeafSystem):
 
     def _sample(self, context, discrete_state):
         ideal = np.concatenate([self._accel.Eval(context), self._gyro.Eval(context)])
-        noise = self._std * self._rng.standard_normal(6) if np.any(self._std) else 0.0
-        discrete_state.set_value(ideal + self._bias + noise)
+        discrete_state.set_value(ideal + self._bias + self._next_noise())
+
+    def _next_noise(self):
+        if not self._std.any():
+            return 0.0
+        if not len(self._noise_block):  # drawn in blocks: one call per sample is slow
+            self._noise_block = self._std * self._rng.standard_normal((1000, 6))
+        sample, self._noise_block = self._noise_block[0], self._noise_block[1:]
+        return sample
 
 
 class ContactForceReader(LeafSystem):
@@ -98,24 +106,33 @@ class ContactForceReader(LeafSystem):
         self.DeclareVectorOutputPort(ports.TRUE_CONTACT_FORCES, 3 * NUM_CONTACTS, self._calc)
 
     def _calc(self, context, output: BasicVector):
-        results: ContactResults = self._results.Eval(context)
-        f = np.zeros((NUM_CONTACTS, 3))
-        for k in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(k)
-            pair = info.point_pair()
-            # contact_force() is the force on body B, expressed in world.
-            for gid, sign in ((pair.id_A, -1.0), (pair.id_B, 1.0)):
-                i = self._geometry_index.get(gid)
-                if i is not None:
-                    f[i] += sign * info.contact_force()
-        output.SetFromVector(f.ravel())
+        output.SetFromVector(contact_point_forces(self._results.Eval(context), self._geometry_index).ravel())
+
+
+def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.ndarray:
+    """Force (4 x 3, world) from the ground on each contact point, from the
+    plant's point-pair contact results; ``geometry_index`` maps a collision
+    geometry id to its contact index."""
+    f = np.zeros((NUM_CONTACTS, 3))
+    for k in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(k)
+        pair = info.point_pair()
+        # contact_force() is the force on body B, expressed in world.
+        i = geometry_index.get(pair.id_B)
+        if i is not None:
+            f[i] += info.contact_force()
+        else:
+            i = geometry_index.get(pair.id_A)
+            if i is not None:
+                f[i] -= info.contact_force()
+    return f
 
 
 class ContactSwitches(LeafSystem):
     """Foot switches: closed when the normal force exceeds a threshold, debounced.
 
     @system{ ContactSwitches,
-        @input_port{true_contact_forces},
+        @input_port{contact_results},
         @output_port{contacts} }
 
     A switch changes state only after ``debounce_samples`` consecutive samples
@@ -123,14 +140,15 @@ class ContactSwitches(LeafSystem):
     order (right toe, right heel, left toe, left heel).
     """
 
-    def __init__(self, config: ContactSwitchConfig):
+    def __init__(self, config: ContactSwitchConfig, contact_geometry_ids: list):
         super().__init__()
+        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
         if config.debounce_samples < 1:
             raise ValueError("contact_switch.debounce_samples must be >= 1")
         if config.rate_hz <= 0:
             raise ValueError("contact_switch.rate_hz must be > 0")
         self._config = config
-        self._forces = self.DeclareVectorInputPort(ports.TRUE_CONTACT_FORCES, 3 * NUM_CONTACTS)
+        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         # State: [switch state (4), count of disagreeing samples (4)].
         self._state = self.DeclareDiscreteState(2 * NUM_CONTACTS)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._sample)
@@ -140,14 +158,17 @@ class ContactSwitches(LeafSystem):
     def _sample(self, context, discrete_state):
         x = context.get_discrete_state_vector().get_value()
         closed, count = x[:NUM_CONTACTS].copy(), x[NUM_CONTACTS:].copy()
-        normal = self._forces.Eval(context).reshape(NUM_CONTACTS, 3)[:, 2]
-        raw = (normal > self._config.threshold_n).astype(float)
+        raw = (self.normal_forces(context) > self._config.threshold_n).astype(float)
         disagree = raw != closed
         count = np.where(disagree, count + 1, 0.0)
         flip = count >= self._config.debounce_samples
         closed = np.where(flip, raw, closed)
         count = np.where(flip, 0.0, count)
         discrete_state.set_value(np.concatenate([closed, count]))
+
+    def normal_forces(self, context) -> np.ndarray:
+        """Normal force [N] on each contact point (the ground is flat, z up)."""
+        return contact_point_forces(self._results.Eval(context), self._geometry_index)[:, 2]
 
     def _output(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state_vector().get_value()[:NUM_CONTACTS])

@@ -115,9 +115,12 @@ class SimBruce(Diagram):
         builder.Connect(to_u.get_output_port(), plant.get_actuation_input_port())
         builder.ExportInput(self.actuators.command_port, ports.COMMAND)
 
-        encoders = builder.AddNamedSystem("encoders", JointEncoders(config.encoder))
-        builder.Connect(joints.get_output_port(), encoders.get_input_port())
-        builder.ExportOutput(encoders.get_output_port(), ports.JOINT_STATE)
+        if config.encoder.resolution_rad > 0 or config.encoder.velocity_noise_std > 0:
+            encoders = builder.AddNamedSystem("encoders", JointEncoders(config.encoder))
+            builder.Connect(joints.get_output_port(), encoders.get_input_port())
+            builder.ExportOutput(encoders.get_output_port(), ports.JOINT_STATE)
+        else:  # ideal encoders: no system in the loop
+            builder.ExportOutput(joints.get_output_port(), ports.JOINT_STATE)
 
         # IMU: Drake's ideal sensors on the base, then sampling, noise, bias.
         X_BS = m.imu_frame.GetFixedPoseInBodyFrame()
@@ -143,8 +146,8 @@ class SimBruce(Diagram):
             ids.append(matches[0])
         forces = builder.AddNamedSystem("contact_forces", ContactForceReader(ids))
         builder.Connect(plant.get_contact_results_output_port(), forces.get_input_port())
-        switches = builder.AddNamedSystem("contact_switches", ContactSwitches(config.contact_switch))
-        builder.Connect(forces.get_output_port(), switches.get_input_port())
+        switches = builder.AddNamedSystem("contact_switches", ContactSwitches(config.contact_switch, ids))
+        builder.Connect(plant.get_contact_results_output_port(), switches.get_input_port())
         builder.ExportOutput(switches.get_output_port(), ports.CONTACTS)
         builder.ExportOutput(self.actuators.get_output_port(), ports.APPLIED_TORQUE)
 
