@@ -80,7 +80,6 @@ class Damping:
     """Passive: every motor in damping (kd, motor-side N m s/rad); the robot
     sinks to the ground. The safe state, and the first step of bring-up."""
 
-    rate_hz: float = 500.0
     kd: float = 0.5
 
 
@@ -137,7 +136,8 @@ class Scenario:
                 if len(vec) != 3:
                     raise ConfigError(f"{key}: expected 3 values, got {len(vec)}")
         positive["controller_model.body_mass_scale"] = self.controller_model.body_mass_scale
-        positive["controller.rate_hz"] = self.controller.rate_hz
+        if hasattr(self.controller, "rate_hz"):
+            positive["controller.rate_hz"] = self.controller.rate_hz
         positive["outputs.recording_fps"] = self.outputs.recording_fps
         positive["outputs.log_period"] = self.outputs.log_period
         for key, value in positive.items():

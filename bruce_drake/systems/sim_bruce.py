@@ -9,7 +9,9 @@ robot-block port contract of :mod:`bruce_drake.ports` plus ground truth.
     @input_port{command},
     @output_port{joint_state} @output_port{imu} @output_port{contacts}
     @output_port{applied_torque} @output_port{true_state} @output_port{true_com}
-    @output_port{true_contact_forces} }
+    @output_port{true_contact_forces} @output_port{query_object} }
+
+query_object is for viewers only; it is not part of the robot-block contract.
 """
 
 import copy
@@ -156,6 +158,8 @@ class SimBruce(Diagram):
         builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
         builder.ExportOutput(com.get_output_port(), ports.TRUE_COM)
         builder.ExportOutput(forces.get_output_port(), ports.TRUE_CONTACT_FORCES)
+        # For viewers only (not part of the robot-block contract).
+        builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
 
         if pushes:
             push = builder.AddNamedSystem("pushes", PushSchedule(plant, pushes))

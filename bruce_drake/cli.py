@@ -1,0 +1,67 @@
+"""Command line: ``bruce-drake run``, ``bruce-drake show-config``."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from bruce_drake.config import ConfigError, dump_scenario, load_scenario
+
+
+def _load(args):
+    overrides = list(args.set or [])
+    if getattr(args, "duration", None) is not None:
+        overrides.append(f"duration={args.duration}")
+    return load_scenario(args.scenario, overrides)
+
+
+def cmd_run(args) -> int:
+    scenario = _load(args)
+    out = Path(args.out) if args.out else Path("runs") / Path(args.scenario).stem
+    print(f"bruce-drake: running '{scenario.name}' for {scenario.duration:.2f} s -> {out}/", flush=True)
+    from bruce_drake.run import run_scenario
+
+    summary = run_scenario(scenario, out, progress=not args.quiet)
+    keys = ("duration_s", "realtime_factor", "fell", "com_max_deviation_m")
+    print(json.dumps({k: summary[k] for k in keys if k in summary}, indent=2))
+    if (out / "recording.html").exists():
+        print(f"recording: {(out / 'recording.html').resolve()}  (open it in a browser; works offline)")
+    print(f"summary:   {(out / 'summary.json').resolve()}")
+    return 1 if summary.get("fell") else 0
+
+
+def cmd_show_config(args) -> int:
+    sys.stdout.write(dump_scenario(_load(args)))
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="bruce-drake", description="BRUCE biped simulation and control on Drake")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def scenario_args(p):
+        p.add_argument("scenario", help="scenario YAML file")
+        p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                       help="override one key, e.g. --set robot.friction=0.6 (repeatable)")
+        p.add_argument("--duration", type=float, help="override the scenario duration [s]")
+
+    run = sub.add_parser("run", help="simulate a scenario and write its run directory")
+    scenario_args(run)
+    run.add_argument("--out", help="run directory (default runs/<scenario name>)")
+    run.add_argument("--quiet", action="store_true", help="no progress indication")
+    run.set_defaults(func=cmd_run)
+
+    show = sub.add_parser("show-config", help="print the resolved scenario")
+    scenario_args(show)
+    show.set_defaults(func=cmd_show_config)
+
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as e:
+        print(f"bruce-drake: configuration error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

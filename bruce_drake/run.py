@@ -1,0 +1,197 @@
+"""Runs a scenario and leaves a run directory a person can look at.
+
+``DIR/recording.html``  the Meshcat recording, self-contained (opens offline)
+``DIR/log.npz``         time series: for each logged port ``<name>`` and ``t_<name>``
+``DIR/summary.json``    the figures that decide whether the run did its job
+``DIR/*.png``           plots: CoM deviation, joint torques, contact forces
+``DIR/scenario.yaml``   the resolved scenario
+"""
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from bruce_drake import ports
+from bruce_drake.config import Scenario, dump_scenario
+from bruce_drake.station import Station, build_station
+
+FALL_TILT_DEG = 45.0
+FALL_HEIGHT_FRACTION = 0.5  # of the nominal base height
+
+
+def _tilt_deg(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Angle between the base z axis and world z, per sample (degrees)."""
+    w, x, y, z = quat_wxyz.T
+    zz = 1.0 - 2.0 * (x * x + y * y)  # R[2, 2]
+    return np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
+
+
+def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
+    """Summary figures from the loggers of a finished simulation."""
+    ctx = station.diagram_context
+    logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
+    m = station.robot.model
+    summary = {
+        "scenario": station.scenario.name,
+        "controller": getattr(station.controller, "name", type(station.controller).__name__),
+        "duration_s": sim_time_s,
+        "wall_time_s": wall_time_s,
+        "realtime_factor": sim_time_s / wall_time_s if wall_time_s > 0 else float("inf"),
+    }
+    state = logs[ports.TRUE_STATE].data().T
+    quat = state[:, m.base_q_start : m.base_q_start + 4]
+    base_z = state[:, m.base_q_start + 6]
+    tilt = _tilt_deg(quat)
+    z_min = FALL_HEIGHT_FRACTION * m.params.standing_base_height
+    summary["max_tilt_deg"] = float(tilt.max())
+    summary["min_base_height_m"] = float(base_z.min())
+    summary["fell"] = bool(tilt.max() > FALL_TILT_DEG or base_z.min() < z_min)
+    com = logs[ports.TRUE_COM].data().T
+    dev = com[:, :3] - com[0, :3]
+    summary["com_max_deviation_m"] = float(np.linalg.norm(dev, axis=1).max())
+    summary["com_max_horizontal_deviation_m"] = float(np.linalg.norm(dev[:, :2], axis=1).max())
+    summary["com_final_m"] = [float(x) for x in com[-1, :3]]
+    tau = logs[ports.APPLIED_TORQUE].data().T
+    summary["max_abs_joint_torque_nm"] = float(np.abs(tau).max())
+    if "diagnostics" in logs and hasattr(station.controller, "summarize_diagnostics"):
+        summary.update(station.controller.summarize_diagnostics(logs["diagnostics"].data().T))
+    for key, value in list(summary.items()):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise RuntimeError(f"summary figure '{key}' is not finite ({value})")
+    return summary
+
+
+def save_log(station: Station, path: Path) -> None:
+    ctx = station.diagram_context
+    arrays = {}
+    for name, logger in station.loggers.items():
+        log = logger.FindLog(ctx)
+        arrays[name] = log.data().T
+        arrays[f"t_{name}"] = log.sample_times()
+    np.savez_compressed(path, **arrays)
+
+
+def save_plots(station: Station, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from bruce_drake.models.joints import CONTACT_NAMES, JOINT_NAMES
+
+    ctx = station.diagram_context
+    logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
+    written = []
+
+    com = logs[ports.TRUE_COM]
+    t, c = com.sample_times(), com.data().T
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for i, axis in enumerate("xyz"):
+        axes[0].plot(t, 1e3 * (c[:, i] - c[0, i]), label=axis)
+        axes[1].plot(t, c[:, 3 + i], label=axis)
+    axes[0].set_ylabel("CoM deviation [mm]")
+    axes[1].set_ylabel("CoM velocity [m/s]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True)
+        ax.legend(loc="upper right")
+    fig.suptitle(f"{station.scenario.name}: centre of mass")
+    fig.tight_layout()
+    fig.savefig(out / "com.png", dpi=100)
+    plt.close(fig)
+    written.append("com.png")
+
+    tau = logs[ports.APPLIED_TORQUE]
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for i, name in enumerate(JOINT_NAMES):
+        axes[i // 5].plot(tau.sample_times(), tau.data()[i], label=name)
+    for ax, side in zip(axes, ("right", "left")):
+        ax.set_ylabel(f"{side} leg torque [N m]")
+        ax.grid(True)
+        ax.legend(loc="upper right", fontsize=7, ncol=5)
+    axes[1].set_xlabel("time [s]")
+    fig.suptitle(f"{station.scenario.name}: joint torques applied")
+    fig.tight_layout()
+    fig.savefig(out / "torques.png", dpi=100)
+    plt.close(fig)
+    written.append("torques.png")
+
+    f = logs[ports.TRUE_CONTACT_FORCES]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for i, name in enumerate(CONTACT_NAMES):
+        ax.plot(f.sample_times(), f.data()[3 * i + 2], label=name)
+    ax.set_ylabel("normal force [N]")
+    ax.set_xlabel("time [s]")
+    ax.grid(True)
+    ax.legend(loc="upper right")
+    fig.suptitle(f"{station.scenario.name}: contact forces")
+    fig.tight_layout()
+    fig.savefig(out / "contact_forces.png", dpi=100)
+    plt.close(fig)
+    written.append("contact_forces.png")
+    if hasattr(station.controller, "save_plots"):
+        written += station.controller.save_plots(logs, out)
+    return written
+
+
+def _set_initial_state(station: Station, context) -> None:
+    init = station.scenario.initial_state
+    robot_context = station.robot.GetMyMutableContextFromRoot(context)
+    station.robot.set_standing_state(robot_context, init.drop_height, init.base_offset, init.base_velocity)
+
+
+def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=None,
+                 progress: bool = True) -> dict:
+    """Simulates the scenario; with ``out_dir``, writes the run directory.
+
+    Returns the summary (also written as summary.json).
+    """
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "scenario.yaml").write_text(dump_scenario(scenario))
+    if meshcat is None and out is not None and scenario.outputs.recording:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+    station = build_station(scenario, meshcat=meshcat if scenario.outputs.recording else None)
+    simulator = Simulator(station.diagram)
+    context = simulator.get_mutable_context()
+    station.diagram_context = context
+    _set_initial_state(station, context)
+    simulator.set_target_realtime_rate(scenario.realtime_rate)
+    simulator.Initialize()
+    if station.visualizer is not None:
+        station.visualizer.StartRecording(False)
+
+    duration = scenario.duration
+    chunks = max(1, int(math.ceil(duration / 0.5)))
+    show = progress and duration > 3.0
+    t0 = time.perf_counter()
+    for k in range(1, chunks + 1):
+        simulator.AdvanceTo(min(duration, k * duration / chunks))
+        if show:
+            elapsed = time.perf_counter() - t0
+            sys.stderr.write(f"\r  simulated {context.get_time():5.2f} / {duration:.2f} s "
+                             f"({context.get_time() / max(elapsed, 1e-9):.1f}x real time)")
+            sys.stderr.flush()
+    wall = time.perf_counter() - t0
+    if show:
+        sys.stderr.write("\n")
+
+    summary = summarize(station, wall, context.get_time())
+    if out is not None:
+        if station.visualizer is not None:
+            station.visualizer.StopRecording()
+            station.visualizer.PublishRecording()
+            (out / "recording.html").write_text(meshcat.StaticHtml())
+        save_log(station, out / "log.npz")
+        if scenario.outputs.plots:
+            summary["plots"] = save_plots(station, out)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary

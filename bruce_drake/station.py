@@ -1,0 +1,91 @@
+"""Builds the diagram of a scenario: robot block, controller, logging, viewer.
+
+The controller side connects to the robot block by port name only (the
+contract of :mod:`bruce_drake.ports`), so a ``!Sim`` and a ``!Hardware``
+robot give the same controller side. Controllers are made by the factory
+registered for their config type in ``CONTROLLER_FACTORIES``; a factory adds
+the controller (and whatever it needs, such as a reference source) to the
+builder, connects it, and returns it.
+"""
+
+from dataclasses import dataclass, field
+
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from bruce_drake import ports
+from bruce_drake.config import Damping, Impedance, Scenario, Sim
+from bruce_drake.models.description import BruceModel, make_bruce_plant
+from bruce_drake.systems.baseline import DampingController, ImpedanceController
+from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
+
+
+@dataclass
+class Station:
+    scenario: Scenario
+    diagram: object
+    robot: object  # SimBruce (or the hardware block)
+    controller: object
+    controller_model: BruceModel
+    loggers: dict = field(default_factory=dict)
+    visualizer: object = None
+    meshcat: object = None
+
+
+def _impedance(builder, scenario, robot, model):
+    c = scenario.controller
+    controller = builder.AddNamedSystem(
+        "controller", ImpedanceController(model, c.rate_hz, c.kp, c.kd, c.gravity_compensation))
+    builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
+    return controller
+
+
+def _damping(builder, scenario, robot, model):
+    controller = builder.AddNamedSystem("controller", DampingController(scenario.controller.kd))
+    builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
+    return controller
+
+
+CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping}
+
+
+def make_robot_block(scenario: Scenario):
+    if isinstance(scenario.robot, Sim):
+        return SimBruce(scenario.robot, scenario.pushes)
+    raise NotImplementedError("robot: !Hardware is not available yet (hardware interface issue)")
+
+
+def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool = True) -> Station:
+    """The whole diagram of a scenario. With ``meshcat``, a visualizer is
+    added (recording is started by the runner)."""
+    builder = DiagramBuilder()
+    robot = builder.AddNamedSystem("robot", make_robot_block(scenario))
+    model = make_bruce_plant(resolve_params(scenario.controller_model))
+    factory = CONTROLLER_FACTORIES.get(type(scenario.controller))
+    if factory is None:
+        raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")
+    controller = factory(builder, scenario, robot, model)
+    builder.Connect(controller.GetOutputPort(ports.COMMAND), robot.GetInputPort(ports.COMMAND))
+
+    loggers = {}
+    if log:
+        period = scenario.outputs.log_period
+        names = list(ports.ROBOT_OUTPUTS)
+        if isinstance(scenario.robot, Sim):
+            names += list(ports.GROUND_TRUTH_OUTPUTS)
+        for name in names:
+            loggers[name] = LogVectorOutput(robot.GetOutputPort(name), builder, period)
+        loggers[ports.COMMAND] = LogVectorOutput(controller.GetOutputPort(ports.COMMAND), builder, period)
+        if controller.HasOutputPort("diagnostics"):
+            loggers["diagnostics"] = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, period)
+
+    visualizer = None
+    if meshcat is not None and isinstance(robot, SimBruce):
+        params = MeshcatVisualizerParams(publish_period=1.0 / scenario.outputs.recording_fps)
+        # The scene graph lives inside the robot block, which exports its query port.
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, robot.GetOutputPort("query_object"), meshcat, params)
+    diagram = builder.Build()
+    diagram.set_name(scenario.name)
+    return Station(scenario, diagram, robot, controller, model, loggers, visualizer, meshcat)
+
