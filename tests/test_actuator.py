@@ -1,0 +1,64 @@
+import numpy as np
+import pytest
+
+from bruce_drake import ports
+from bruce_drake.models.transmission import Transmission
+from bruce_drake.systems.actuator import BruceActuators
+
+
+def _eval(system, command, joint_state):
+    ctx = system.CreateDefaultContext()
+    system.command_port.FixValue(ctx, command)
+    system.joint_state_port.FixValue(ctx, joint_state)
+    return system.get_output_port().Eval(ctx)
+
+
+def test_feedforward_torque_passes_through_when_feasible():
+    act = BruceActuators()
+    tau = np.array([0.5, -1.0, 3.0, -2.0, 1.0, 0.2, 1.0, -3.0, 2.0, -1.0])
+    out = _eval(act, ports.pack_command(0, 0, tau, 0, 0), np.zeros(20))
+    np.testing.assert_allclose(out, tau, atol=1e-12)
+
+
+def test_pd_acts_on_the_motor_axes():
+    act = BruceActuators()
+    tx = Transmission()
+    q = np.zeros(10)
+    q_des = np.zeros(10)
+    q_des[2] = 0.01  # right hip pitch: both differential motors see it
+    kp = np.full(10, 30.0)
+    out = _eval(act, ports.pack_command(q_des, 0, 0, kp, 0), np.concatenate([q, np.zeros(10)]))
+    expected = tx.M.T @ (kp * (tx.M @ (q_des - q)))
+    np.testing.assert_allclose(out, expected, atol=1e-12)
+    assert out[2] == pytest.approx(2 * 30.0 * 0.01)  # two motors, each 30 N m/rad
+    v = np.zeros(10)
+    v[3] = 1.0  # right knee moving: damping opposes it
+    out = _eval(act, ports.pack_command(0, 0, 0, 0, 0.5), np.concatenate([q, v]))
+    assert out[3] < 0
+
+
+def test_torque_saturates_at_the_motor_limit():
+    act = BruceActuators(torque_limit=10.5)
+    tau = np.zeros(10)
+    tau[2] = 100.0  # a pure pitch torque can reach 21 N m and no more
+    out = _eval(act, ports.pack_command(0, 0, tau, 0, 0), np.zeros(20))
+    assert out[2] == pytest.approx(21.0)
+    A, lb, ub = Transmission().torque_constraint(10.5)
+    assert np.all(A @ out <= ub + 1e-9) and np.all(A @ out >= lb - 1e-9)
+
+
+def test_non_finite_command_is_refused_and_damps():
+    act = BruceActuators(damping_gain=0.5)
+    cmd = ports.pack_command(0, 0, 1.0, 10, 0.1)
+    cmd[25] = np.nan
+    v = np.full(10, 0.2)
+    out = _eval(act, cmd, np.concatenate([np.zeros(10), v]))
+    assert np.all(np.isfinite(out))
+    assert act.num_rejected_commands == 1
+    tx = Transmission()
+    np.testing.assert_allclose(out, tx.M.T @ (-0.5 * (tx.M @ v)), atol=1e-12)
+
+
+def test_bad_limit_is_an_error():
+    with pytest.raises(ValueError):
+        BruceActuators(torque_limit=0.0)
