@@ -99,7 +99,7 @@ class Outputs:
 
     recording: bool = True  # Meshcat recording as recording.html
     recording_fps: float = 32.0
-    log_period: float = 0.002  # s between logged samples
+    log_period: float = 0.004  # s between logged samples (250 Hz)
     plots: bool = True
 
 
@@ -125,7 +125,6 @@ class Scenario:
                              "robot.penetration_allowance": r.penetration_allowance,
                              "robot.motor_torque_limit": r.motor_torque_limit,
                              "robot.imu.rate_hz": r.imu.rate_hz,
-                             "robot.contact_switch.rate_hz": r.contact_switch.rate_hz,
                              "robot.model.body_mass_scale": r.model.body_mass_scale})
             if r.discrete_contact_approximation not in ("lagged", "sap", "similar"):
                 raise ConfigError("robot.discrete_contact_approximation: expected 'lagged', 'sap' or "

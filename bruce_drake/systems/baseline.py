@@ -40,9 +40,13 @@ class StandingGravityCompensation:
         m.plant.SetPositions(self._ctx, self._q)
         tau_g = m.plant.CalcGravityGeneralizedForces(self._ctx)
         J = np.vstack([m.contact_jacobian(self._ctx, side) for side in ("r", "l")])  # 12 x nv
-        F = -np.linalg.lstsq(J[:, self._base_v].T, tau_g[self._base_v], rcond=None)[0]
+        # Least-norm contact forces meeting the base rows: A F = b with A = J_b^T (6 x 12).
+        A = J[:, self._base_v].T
+        F = -A.T @ np.linalg.solve(A @ A.T, tau_g[self._base_v])
         tau = -tau_g[self._joint_v] - J[:, self._joint_v].T @ F
-        return self._tx.saturate_joint_torque(tau, self._limit)
+        # Clip per motor, as the actuators would (the input is finite by construction).
+        tau_m = np.clip(self._tx.M_inv_T @ tau, -self._limit, self._limit)
+        return self._tx.M.T @ tau_m
 
 
 class ImpedanceController(LeafSystem):

@@ -19,7 +19,9 @@ from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 
 @dataclass
 class ImuConfig:
-    """IMU sampling and error model (white noise std per sample; constant bias)."""
+    """IMU sampling and error model (white noise std per sample; constant bias).
+
+    ``rate_hz`` is the sense board's sample rate (IMU and foot switches)."""
 
     rate_hz: float = 1000.0
     accel_noise_std: float = 0.0  # m/s^2
@@ -32,11 +34,10 @@ class ImuConfig:
 @dataclass
 class ContactSwitchConfig:
     """Foot switch: closed above a normal force, after ``debounce_samples``
-    consecutive samples agree."""
+    consecutive samples agree. Sampled with the IMU, at ``imu.rate_hz``."""
 
     threshold_n: float = 2.0
     debounce_samples: int = 2
-    rate_hz: float = 1000.0
 
 
 @dataclass
@@ -46,46 +47,6 @@ class EncoderConfig:
     resolution_rad: float = 0.0
     velocity_noise_std: float = 0.0  # rad/s
     seed: int = 1
-
-
-class ImuSampler(LeafSystem):
-    """Samples ideal accelerometer and gyro signals, adding noise and bias.
-
-    @system{ ImuSampler,
-        @input_port{specific_force} @input_port{angular_rate},
-        @output_port{imu} }
-
-    The output is held between samples (a zero-order hold in discrete state),
-    [specific force (3) m/s^2, angular rate (3) rad/s] in the IMU frame.
-    Noise is drawn from a generator seeded by ``config.seed``, so runs repeat.
-    """
-
-    def __init__(self, config: ImuConfig):
-        super().__init__()
-        if config.rate_hz <= 0:
-            raise ValueError("imu.rate_hz must be > 0")
-        self._config = config
-        self._bias = np.concatenate([config.accel_bias, config.gyro_bias]).astype(float)
-        self._std = np.repeat([config.accel_noise_std, config.gyro_noise_std], 3).astype(float)
-        self._rng = np.random.default_rng(config.seed)
-        self._noise_block = np.zeros((0, 6))
-        self._accel = self.DeclareVectorInputPort("specific_force", 3)
-        self._gyro = self.DeclareVectorInputPort("angular_rate", 3)
-        state = self.DeclareDiscreteState(6)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._sample)
-        self.DeclareStateOutputPort(ports.IMU, state)
-
-    def _sample(self, context, discrete_state):
-        ideal = np.concatenate([self._accel.Eval(context), self._gyro.Eval(context)])
-        discrete_state.set_value(ideal + self._bias + self._next_noise())
-
-    def _next_noise(self):
-        if not self._std.any():
-            return 0.0
-        if not len(self._noise_block):  # drawn in blocks: one call per sample is slow
-            self._noise_block = self._std * self._rng.standard_normal((1000, 6))
-        sample, self._noise_block = self._noise_block[0], self._noise_block[1:]
-        return sample
 
 
 class ContactForceReader(LeafSystem):
@@ -128,50 +89,87 @@ def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.nd
     return f
 
 
-class ContactSwitches(LeafSystem):
-    """Foot switches: closed when the normal force exceeds a threshold, debounced.
+class SenseBoard(LeafSystem):
+    """The sense board: IMU and the four foot switches, sampled together.
 
-    @system{ ContactSwitches,
+    @system{ SenseBoard,
+        @input_port{specific_force} @input_port{angular_rate}
         @input_port{contact_results},
-        @output_port{contacts} }
+        @output_port{imu} @output_port{contacts} }
 
-    A switch changes state only after ``debounce_samples`` consecutive samples
-    disagree with its current state. Output: 1.0 closed, 0.0 open, in contact
-    order (right toe, right heel, left toe, left heel).
+    Every 1 / ``imu.rate_hz`` seconds it reads the ideal accelerometer and
+    gyro (adding white noise and a constant bias; noise drawn from a
+    generator seeded by ``imu.seed``, so runs repeat) and the normal force on
+    each contact point, and holds both until the next sample (a zero-order
+    hold in discrete state). A switch closes above ``threshold_n`` and changes
+    state only after ``debounce_samples`` consecutive samples disagree with it.
+
+    ``imu``: [specific force (3) m/s^2, angular rate (3) rad/s] in the IMU
+    frame. ``contacts``: 1.0 closed / 0.0 open, in contact order (right toe,
+    right heel, left toe, left heel). ``contact_geometry_ids`` lists the
+    collision geometry of each contact point, in that order.
     """
 
-    def __init__(self, config: ContactSwitchConfig, contact_geometry_ids: list):
+    def __init__(self, imu: ImuConfig, switches: ContactSwitchConfig, contact_geometry_ids: list):
         super().__init__()
-        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
-        if config.debounce_samples < 1:
+        if imu.rate_hz <= 0:
+            raise ValueError("imu.rate_hz must be > 0")
+        if switches.debounce_samples < 1:
             raise ValueError("contact_switch.debounce_samples must be >= 1")
-        if config.rate_hz <= 0:
-            raise ValueError("contact_switch.rate_hz must be > 0")
-        self._config = config
+        self._switches = switches
+        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
+        self._bias = np.concatenate([imu.accel_bias, imu.gyro_bias]).astype(float)
+        self._std = np.repeat([imu.accel_noise_std, imu.gyro_noise_std], 3).astype(float)
+        self._rng = np.random.default_rng(imu.seed)
+        self._noise_block = np.zeros((0, 6))
+        self._accel = self.DeclareVectorInputPort("specific_force", 3)
+        self._gyro = self.DeclareVectorInputPort("angular_rate", 3)
         self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
-        # State: [switch state (4), count of disagreeing samples (4)].
-        self._state = self.DeclareDiscreteState(2 * NUM_CONTACTS)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._sample)
-        self.DeclareVectorOutputPort(ports.CONTACTS, NUM_CONTACTS, self._output,
-                                     prerequisites_of_calc={self.xd_ticket()})
-
-    def _sample(self, context, discrete_state):
-        x = context.get_discrete_state_vector().get_value()
-        closed, count = x[:NUM_CONTACTS].copy(), x[NUM_CONTACTS:].copy()
-        raw = (self.normal_forces(context) > self._config.threshold_n).astype(float)
-        disagree = raw != closed
-        count = np.where(disagree, count + 1, 0.0)
-        flip = count >= self._config.debounce_samples
-        closed = np.where(flip, raw, closed)
-        count = np.where(flip, 0.0, count)
-        discrete_state.set_value(np.concatenate([closed, count]))
+        # State: [imu (6), switch state (4), samples disagreeing with it (4)].
+        self.DeclareDiscreteState(6 + 2 * NUM_CONTACTS)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / imu.rate_hz, 0.0, self._sample)
+        held = {self.xd_ticket()}
+        self.DeclareVectorOutputPort(ports.IMU, 6, self._output_imu, prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort(ports.CONTACTS, NUM_CONTACTS, self._output_contacts,
+                                     prerequisites_of_calc=held)
 
     def normal_forces(self, context) -> np.ndarray:
         """Normal force [N] on each contact point (the ground is flat, z up)."""
         return contact_point_forces(self._results.Eval(context), self._geometry_index)[:, 2]
 
-    def _output(self, context, output: BasicVector):
-        output.SetFromVector(context.get_discrete_state_vector().get_value()[:NUM_CONTACTS])
+    def _next_noise(self):
+        if not self._std.any():
+            return 0.0
+        if not len(self._noise_block):  # drawn in blocks: one call per sample is slow
+            self._noise_block = self._std * self._rng.standard_normal((1000, 6))
+        sample, self._noise_block = self._noise_block[0], self._noise_block[1:]
+        return sample
+
+    def _sample(self, context, discrete_state):
+        # Runs every sample (1 kHz): plain Python on four switches is faster
+        # than numpy on arrays this small.
+        x = context.get_discrete_state_vector().get_value()
+        out = x.copy()
+        out[:3] = self._accel.Eval(context)
+        out[3:6] = self._gyro.Eval(context)
+        out[:6] += self._bias
+        if self._std.any():
+            out[:6] += self._next_noise()
+        normal = self.normal_forces(context)
+        threshold, debounce = self._switches.threshold_n, self._switches.debounce_samples
+        for i in range(NUM_CONTACTS):
+            raw = 1.0 if normal[i] > threshold else 0.0
+            count = x[10 + i] + 1.0 if raw != x[6 + i] else 0.0
+            if count >= debounce:
+                out[6 + i], count = raw, 0.0
+            out[10 + i] = count
+        discrete_state.set_value(out)
+
+    def _output_imu(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state_vector().get_value()[:6])
+
+    def _output_contacts(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state_vector().get_value()[6 : 6 + NUM_CONTACTS])
 
 
 class JointEncoders(LeafSystem):

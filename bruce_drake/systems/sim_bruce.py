@@ -33,7 +33,7 @@ from bruce_drake.models.params import RobotParams, load_params
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators
 from bruce_drake.systems.pushes import Push, PushSchedule
-from bruce_drake.systems.sensors import ContactForceReader, ContactSwitches, ImuSampler, JointEncoders
+from bruce_drake.systems.sensors import ContactForceReader, JointEncoders, SenseBoard
 
 GRAVITY = 9.81
 
@@ -124,7 +124,7 @@ class SimBruce(Diagram):
         else:  # ideal encoders: no system in the loop
             builder.ExportOutput(joints.get_output_port(), ports.JOINT_STATE)
 
-        # IMU: Drake's ideal sensors on the base, then sampling, noise, bias.
+        # IMU: Drake's ideal sensors on the base; the sense board samples them.
         X_BS = m.imu_frame.GetFixedPoseInBodyFrame()
         accel = builder.AddNamedSystem("accelerometer", Accelerometer(m.base_body, X_BS, [0, 0, -GRAVITY]))
         gyro = builder.AddNamedSystem("gyroscope", Gyroscope(m.base_body, X_BS))
@@ -132,11 +132,6 @@ class SimBruce(Diagram):
             builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
             builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
         builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
-        imu = builder.AddNamedSystem("imu", ImuSampler(config.imu))
-        builder.Connect(accel.get_measurement_output_port(), imu.GetInputPort("specific_force"))
-        builder.Connect(gyro.get_measurement_output_port(), imu.GetInputPort("angular_rate"))
-        builder.ExportOutput(imu.get_output_port(), ports.IMU)
-
         # Foot switches from the contact forces on the toe and heel spheres.
         inspector = scene_graph.model_inspector()
         ids = []
@@ -146,11 +141,14 @@ class SimBruce(Diagram):
             if len(matches) != 1:
                 raise RuntimeError(f"collision geometry for contact '{name}' not found")
             ids.append(matches[0])
+        sense = builder.AddNamedSystem("sense_board", SenseBoard(config.imu, config.contact_switch, ids))
+        builder.Connect(accel.get_measurement_output_port(), sense.GetInputPort("specific_force"))
+        builder.Connect(gyro.get_measurement_output_port(), sense.GetInputPort("angular_rate"))
+        builder.Connect(plant.get_contact_results_output_port(), sense.GetInputPort("contact_results"))
+        builder.ExportOutput(sense.GetOutputPort(ports.IMU), ports.IMU)
+        builder.ExportOutput(sense.GetOutputPort(ports.CONTACTS), ports.CONTACTS)
         forces = builder.AddNamedSystem("contact_forces", ContactForceReader(ids))
         builder.Connect(plant.get_contact_results_output_port(), forces.get_input_port())
-        switches = builder.AddNamedSystem("contact_switches", ContactSwitches(config.contact_switch, ids))
-        builder.Connect(plant.get_contact_results_output_port(), switches.get_input_port())
-        builder.ExportOutput(switches.get_output_port(), ports.CONTACTS)
         builder.ExportOutput(self.actuators.get_output_port(), ports.APPLIED_TORQUE)
 
         com = builder.AddNamedSystem("com", ComReader(plant, instance))
