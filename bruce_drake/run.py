@@ -167,6 +167,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=
     simulator.set_target_realtime_rate(scenario.realtime_rate)
     simulator.Initialize()
     if station.visualizer is not None:
+        # Close enough to see a 0.66 m robot; from the front-right.
+        meshcat.SetCameraPose([0.9, -0.9, 0.5], [0.0, 0.0, 0.25])
         station.visualizer.StartRecording(False)
 
     duration = scenario.duration

@@ -97,3 +97,23 @@ def test_cli_run_writes_the_run_directory(tmp_path, capsys):
     assert code == 0
     assert (out / "summary.json").exists() and (out / "log.npz").exists()
     assert "summary:" in capsys.readouterr().out
+
+
+def _chromium():
+    import shutil
+
+    return shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+
+
+@pytest.mark.skipif(_chromium() is None, reason="no Chromium on this machine (.ci/run installs it)")
+def test_recording_renders_in_a_real_browser(stand_run, tmp_path):
+    import subprocess
+
+    out, _ = stand_run
+    cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           f"--user-data-dir={tmp_path / 'profile'}", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+           "--virtual-time-budget=5000", "--dump-dom", (out / "recording.html").resolve().as_uri()]
+    dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
+    assert 'data-engine="three.js' in dom  # the viewer started and made its WebGL canvas, offline
+    assert "Animations" in dom  # the recorded animation has its player controls

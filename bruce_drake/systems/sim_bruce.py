@@ -94,7 +94,7 @@ class SimBruce(Diagram):
         instance = add_bruce(plant, self.params, config.friction)
         ground = CoulombFriction(config.friction, config.friction)
         plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(), "ground", ground)
-        plant.RegisterVisualGeometry(plant.world_body(), RigidTransform([0, 0, -0.005]), Box(3.0, 3.0, 0.01),
+        plant.RegisterVisualGeometry(plant.world_body(), RigidTransform([0, 0, -0.005]), Box(2.0, 2.0, 0.01),
                                      "ground_visual", [0.55, 0.6, 0.55, 1.0])
         plant.Finalize()
         self.model = BruceModel(self.params, plant, instance)
