@@ -1,0 +1,197 @@
+"""Footstep plan and timeline of a walk: where each foot lands and when.
+
+A walk starts and ends in double support with the feet side by side. In
+between, steps alternate between the feet; step k has a single-support
+(swing) phase of ``swing_duration`` followed by a double-support phase of
+``double_support_duration``::
+
+    t_start            t_k          t_k + T_ss        t_{k+1} = t_k + T_ss + T_ds
+    |-- initial DS --| ... |--- swing k ---|---- DS ----|--- swing k+1 ---| ...
+
+Footsteps come from a constant velocity command (vx, vy forward/left in the
+body frame [m/s], yaw rate [rad/s]). Each step moves the walk's "body frame"
+S (starting between the feet) by (vx T, vy T, wz T), T = T_ss + T_ds, and
+puts the swing foot half a step width to its side of S, so the average speed
+is the command. The target is then
+clipped, in the stance foot's frame, to the step limits of
+:class:`StepLimits` (bruce_facts.md section 2: step length <= 0.20 m, lateral
+foot spacing 0.04-0.20 m). A last step brings the feet side by side again.
+
+A foot pose is (x, y, yaw) of its *sole point*, the point of the sole under
+the ankle axis (foot frame (0, 0, -foot_height)), on the ground.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+SIDES = ("r", "l")
+
+
+def rot2(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+def wrap_angle(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass
+class StepLimits:
+    """Limits on a footstep relative to the stance foot (in its frame)."""
+
+    max_step_length: float = 0.20  # forward, m
+    max_step_back: float = 0.10  # backward, m
+    min_width: float = 0.04  # lateral foot spacing, m
+    max_width: float = 0.20
+    max_turn: float = 0.35  # yaw change per step, rad
+
+
+@dataclass
+class Footstep:
+    """One step: ``side`` swings from ``start`` to ``target`` (x, y, yaw)
+    during [t_liftoff, t_touchdown]."""
+
+    index: int
+    side: str
+    start: np.ndarray
+    target: np.ndarray
+    t_liftoff: float
+    t_touchdown: float
+
+
+@dataclass
+class GaitTiming:
+    start_time: float = 0.6  # initial double support, s
+    swing_duration: float = 0.24  # single support per step, s
+    double_support_duration: float = 0.04  # s
+    # Quantum of the timeline (the MPC sample time); phase durations are
+    # rounded to it so that MPC samples never straddle a phase change.
+    quantum: float = 0.04
+
+    def rounded(self) -> "GaitTiming":
+        q = self.quantum
+
+        def r(x):
+            return max(q, round(x / q) * q)
+
+        return GaitTiming(round(self.start_time / q) * q, r(self.swing_duration), r(self.double_support_duration), q)
+
+    @property
+    def step_period(self) -> float:
+        return self.swing_duration + self.double_support_duration
+
+
+def clip_step(stance: np.ndarray, target: np.ndarray, swing_side: str, limits: StepLimits) -> np.ndarray:
+    """The target pose clipped to the step limits, in the stance foot's frame."""
+    R = rot2(stance[2])
+    d = R.T @ (target[:2] - stance[:2])
+    outward = 1.0 if swing_side == "l" else -1.0
+    dx = np.clip(d[0], -limits.max_step_back, limits.max_step_length)
+    dy = outward * np.clip(outward * d[1], limits.min_width, limits.max_width)
+    dyaw = np.clip(wrap_angle(target[2] - stance[2]), -limits.max_turn, limits.max_turn)
+    p = stance[:2] + R @ [dx, dy]
+    return np.array([p[0], p[1], stance[2] + dyaw])
+
+
+@dataclass
+class GaitPlan:
+    """Footsteps and the contact schedule of a whole walk."""
+
+    timing: GaitTiming
+    initial_feet: dict  # side -> (x, y, yaw)
+    steps: list = field(default_factory=list)
+
+    @property
+    def end_time(self) -> float:
+        """Time of the last touchdown (double support from then on)."""
+        return self.steps[-1].t_touchdown if self.steps else self.timing.start_time
+
+    def step_at(self, t: float):
+        """The step whose swing phase contains t, or None in double support."""
+        T = self.timing.step_period
+        if not self.steps or t < self.timing.start_time:
+            return None
+        k = int((t - self.timing.start_time + 1e-9) // T)
+        if k >= len(self.steps):
+            return None
+        s = self.steps[k]
+        return s if s.t_liftoff <= t < s.t_touchdown else None
+
+    def feet_at(self, t: float) -> dict:
+        """Pose of each foot on the ground at t (a swinging foot: its start)."""
+        feet = dict(self.initial_feet)
+        for s in self.steps:
+            if s.t_touchdown <= t:
+                feet[s.side] = s.target
+            else:
+                break
+        return feet
+
+    def last_touchdown_before(self, t: float):
+        for s in reversed(self.steps):
+            if s.t_touchdown <= t:
+                return s
+        return None
+
+    def contact(self, t: float) -> dict:
+        """Planned contact of each foot at t (True: on the ground)."""
+        s = self.step_at(t)
+        return {side: not (s is not None and s.side == side) for side in SIDES}
+
+    def next_step_after(self, t: float):
+        for s in self.steps:
+            if s.t_touchdown > t:
+                return s
+        return None
+
+
+def plan_footsteps(initial_feet: dict, command, duration: float, timing: GaitTiming,
+                   limits: StepLimits | None = None, step_width: float | None = None,
+                   first_side: str | None = None) -> GaitPlan:
+    """Footsteps for walking at ``command`` = (vx, vy, wz) for ``duration`` s.
+
+    ``initial_feet``: side -> (x, y, yaw) of the feet standing side by side.
+    ``step_width`` defaults to their current spacing. The number of steps is
+    the walking duration over the step period (at least one), plus one
+    closing step that puts the feet side by side.
+    """
+    limits = limits or StepLimits()
+    timing = timing.rounded()
+    vx, vy, wz = (float(c) for c in command)
+    feet = {s: np.asarray(initial_feet[s], float) for s in SIDES}
+    if step_width is None:
+        step_width = float(abs((rot2(feet["l"][2]).T @ (feet["l"][:2] - feet["r"][:2]))[1]))
+    step_width = float(np.clip(step_width, limits.min_width, limits.max_width))
+    if first_side is None:
+        first_side = "l" if (vy > 0 or (vy == 0 and wz > 0)) else "r"
+    T = timing.step_period
+    n_walk = max(1, int(round(duration / T))) if duration > 0 else 0
+    plan = GaitPlan(timing, {s: feet[s].copy() for s in SIDES})
+    # The walk's body frame, starting between the feet.
+    body = np.concatenate([0.5 * (feet["r"][:2] + feet["l"][:2]), [0.5 * (feet["r"][2] + feet["l"][2])]])
+    side = first_side
+    t = timing.start_time
+    for k in range(n_walk + 1 if n_walk else 0):
+        stance_side = "l" if side == "r" else "r"
+        stance = feet[stance_side]
+        outward = 1.0 if side == "l" else -1.0
+        if k < n_walk:
+            yaw = body[2] + wz * T
+            p = body[:2] + rot2(body[2]) @ [vx * T, vy * T]
+            body = np.array([p[0], p[1], yaw])
+            p = p + rot2(yaw) @ [0.0, outward * step_width / 2]
+            target = clip_step(stance, np.array([p[0], p[1], yaw]), side, limits)
+        else:  # closing step: beside the stance foot, parallel to it
+            p = stance[:2] + rot2(stance[2]) @ [0.0, outward * step_width]
+            target = clip_step(stance, np.array([p[0], p[1], stance[2]]), side, limits)
+        # The body frame follows the step as placed (a clipped step moves it),
+        # so the walk never drifts off its feet.
+        c = target[:2] - rot2(target[2]) @ [0.0, outward * step_width / 2]
+        body = np.array([c[0], c[1], target[2]])
+        plan.steps.append(Footstep(k, side, feet[side].copy(), target, t, t + timing.swing_duration))
+        feet[side] = target
+        t += T
+        side = stance_side
+    return plan

@@ -1,0 +1,141 @@
+"""Walking pattern generator parts: footstep planner, swing, leg IK, LIPM MPC."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from bruce_drake.systems.walking.gait import GaitTiming, StepLimits, plan_footsteps, rot2
+from bruce_drake.systems.walking.leg_ik import LegIK, forward_sole
+from bruce_drake.systems.walking.lipm_mpc import LipmMpc, SoleGeometry
+from bruce_drake.systems.walking.swing import swing_pose
+
+FEET = {"r": np.array([0.041, -0.075, 0.0]), "l": np.array([0.041, 0.075, 0.0])}
+
+
+def _relative(stance, target):
+    d = rot2(stance[2]).T @ (target[:2] - stance[:2])
+    return d[0], d[1], target[2] - stance[2]
+
+
+@pytest.mark.parametrize("command", [(0.1, 0, 0), (1.5, 0, 0), (0, 0.8, 0), (0, -0.8, 0), (0.05, 0.02, 2.0),
+                                     (-0.5, 0, -1.0)])
+def test_planner_respects_step_limits(command):
+    limits = StepLimits()
+    plan = plan_footsteps(FEET, command, 3.0, GaitTiming(), limits, step_width=0.10)
+    feet = dict(plan.initial_feet)
+    for step in plan.steps:
+        stance = feet["l" if step.side == "r" else "r"]
+        dx, dy, dyaw = _relative(stance, step.target)
+        outward = 1.0 if step.side == "l" else -1.0
+        assert -limits.max_step_back - 1e-9 <= dx <= limits.max_step_length + 1e-9
+        assert limits.min_width - 1e-9 <= outward * dy <= limits.max_width + 1e-9
+        assert abs(dyaw) <= limits.max_turn + 1e-9
+        np.testing.assert_allclose(step.start, feet[step.side])
+        feet[step.side] = step.target
+    # Sides alternate, and the walk ends with the feet side by side.
+    assert all(a.side != b.side for a, b in zip(plan.steps, plan.steps[1:]))
+    last, before = plan.steps[-1], plan.steps[-2]
+    dx, dy, dyaw = _relative(before.target if before.side != last.side else feet[before.side], last.target)
+    assert abs(dx) < 1e-9 and abs(dyaw) < 1e-9
+
+
+def test_planner_average_speed_is_the_command():
+    timing = GaitTiming()
+    plan = plan_footsteps(FEET, (0.1, 0.0, 0.0), 4.0, timing)
+    mid0 = 0.5 * (FEET["r"][0] + FEET["l"][0])
+    end = plan.feet_at(plan.end_time + 1.0)
+    mid1 = 0.5 * (end["r"][0] + end["l"][0])
+    walked = plan.steps[-2].t_touchdown - plan.timing.start_time + plan.timing.double_support_duration
+    assert (mid1 - mid0) / walked == pytest.approx(0.1, rel=0.05)
+    turn = plan_footsteps(FEET, (0.0, 0.0, 0.3), 4.0, timing)
+    end = turn.feet_at(turn.end_time + 1.0)
+    assert end["r"][2] == pytest.approx(end["l"][2])
+    assert end["r"][2] == pytest.approx(0.3 * (len(turn.steps) - 1) * timing.step_period, rel=1e-6)
+
+
+def test_contact_schedule():
+    plan = plan_footsteps(FEET, (0.1, 0, 0), 1.0, GaitTiming())
+    s = plan.steps[0]
+    assert plan.contact(0.5 * (s.t_liftoff + s.t_touchdown)) == {"r": s.side != "r", "l": s.side != "l"}
+    assert plan.contact(s.t_touchdown + 1e-6) == {"r": True, "l": True}
+    assert plan.contact(0.0) == {"r": True, "l": True}
+
+
+def test_swing_endpoints_and_apex():
+    start, target, apex = np.array([0.0, -0.05, 0.0]), np.array([0.06, -0.04, 0.2]), 0.035
+    p0, v0 = swing_pose(start, target, apex, 1.0, 1.0, 1.24)
+    p1, v1 = swing_pose(start, target, apex, 1.24, 1.0, 1.24)
+    pm, vm = swing_pose(start, target, apex, 1.12, 1.0, 1.24)
+    np.testing.assert_allclose(p0, [0.0, -0.05, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(p1, [0.06, -0.04, 0.0, 0.2], atol=1e-12)
+    np.testing.assert_allclose(v0, 0.0, atol=1e-12)
+    np.testing.assert_allclose(v1, 0.0, atol=1e-12)
+    assert pm[2] == pytest.approx(apex)
+    np.testing.assert_allclose(pm[[0, 1, 3]], 0.5 * (np.r_[start[:2], start[2]] + np.r_[target[:2], target[2]]))
+    # The velocity is the derivative of the position.
+    t, h = 1.07, 1e-6
+    pa, va = swing_pose(start, target, apex, t, 1.0, 1.24)
+    pb, _ = swing_pose(start, target, apex, t + h, 1.0, 1.24)
+    np.testing.assert_allclose((pb - pa) / h, va, rtol=1e-4, atol=1e-6)
+    zs = [swing_pose(start, target, apex, t, 1.0, 1.24)[0][2] for t in np.linspace(1.0, 1.24, 49)]
+    assert max(zs) == pytest.approx(apex) and min(zs) >= 0.0
+
+
+@pytest.mark.parametrize("variant", ["paper", "bruce_op"])
+def test_leg_ik_round_trip_against_the_plant(variant, paper_model, op_model):
+    m = paper_model if variant == "paper" else op_model
+    rng = np.random.default_rng(1)
+    ctx = m.plant.CreateDefaultContext()
+    for side, legs in (("r", slice(0, 5)), ("l", slice(5, 10))):
+        ik = LegIK(m.params, side)
+        for _ in range(10):
+            q5 = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.25, 0.25), rng.uniform(-0.2, 1.0),
+                           rng.uniform(-1.6, -0.25), 0.0])
+            q5[4] = -(q5[2] + q5[3])  # foot level in pitch
+            qj = m.q_nominal_joints.copy()
+            qj[legs] = q5
+            X_WB = RigidTransform(RollPitchYaw(0.05, -0.03, 0.4), [0.1, 0.2, 0.4])
+            m.plant.SetPositions(ctx, m.make_q(X_WB, qj))
+            X_WF = m.foot_frames[side].CalcPoseInWorld(ctx)
+            p_BS = X_WB.inverse().multiply(X_WF.multiply([0, 0, -m.params.foot_height]))
+            sol, ok = ik.solve(p_BS, q5[0])
+            assert ok
+            np.testing.assert_allclose(sol, q5, atol=1e-9)
+            p_fk, _ = forward_sole(m.params, side, sol)
+            np.testing.assert_allclose(p_fk, p_BS, atol=1e-12)
+            # The foot's x axis stays horizontal (level in pitch) in the base frame.
+            R_BF = X_WB.rotation().inverse().multiply(X_WF.rotation()).matrix()
+            assert abs(R_BF[2, 0]) < 1e-9
+
+
+def test_leg_ik_out_of_reach_is_flagged(paper_model):
+    ik = LegIK(paper_model.params, "r")
+    q, ok = ik.solve([0.03, -0.075, -0.6], 0.0)
+    assert not ok and np.all(np.isfinite(q)) and abs(q[3]) < 0.25
+
+
+@pytest.mark.parametrize("command", [(0.1, 0, 0), (0.0, 0.0, 0.4), (0.0, 0.05, 0.0)])
+def test_lipm_mpc_keeps_the_zmp_in_the_support(command):
+    timing = GaitTiming()
+    plan = plan_footsteps(FEET, command, 1.5, timing, step_width=0.10)
+    sole = SoleGeometry(0.05, -0.035)
+    mpc = LipmMpc(plan, sole, com_height=0.2945)
+    x0 = np.array([[0.0485, 0.0], [0.0, 0.0]])
+    zmp = x0[:, 0].copy()
+    t, worst, states = 0.0, 0.0, []
+    while t < plan.end_time + 1.0:
+        sol = mpc.solve(t, x0, zmp)
+        assert sol.status == "solved"
+        worst = max(worst, mpc.support_violation(t + 0.5 * mpc.dt, sol.zmp[0]))
+        c, cd, _, _ = sol.state_at(t + mpc.dt)
+        x0, zmp = np.column_stack([c, cd]), sol.zmp[0]
+        states.append(np.concatenate([c, cd]))
+        t = round(t + mpc.dt, 9)
+    assert worst < 1e-4  # OSQP tolerance
+    states = np.array(states)
+    assert np.abs(states[:, 2:]).max() < 0.4  # bounded CoM velocity
+    # The robot ends at rest over the middle of its feet.
+    end = plan.feet_at(t)
+    mid = 0.5 * (sole.centre(end["r"]) + sole.centre(end["l"]))
+    np.testing.assert_allclose(states[-1, :2], mid, atol=3e-3)
+    np.testing.assert_allclose(states[-1, 2:], 0.0, atol=0.02)
