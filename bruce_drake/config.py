@@ -84,6 +84,50 @@ class Damping:
 
 
 @dataclass
+class Walk:
+    """Walking (issue 6): footsteps from a velocity command, LIPM CoM MPC,
+    cycloidal swing, leg IK; see bruce_drake/systems/walking. ``mode``
+    'open_loop' (joint targets tracked by the actuator PD, as in the paper)
+    or 'closed_loop' (the MHPC tracks the plan; needs the MHPC). Gains are
+    motor-side. Times in s, lengths in m, angles in rad."""
+
+    mode: str = "open_loop"
+    rate_hz: float = 500.0
+    velocity: list[float] = field(default_factory=lambda: [0.1, 0.0, 0.0])  # vx, vy, yaw rate
+    walk_duration: float = 20.0  # time spent stepping
+    start_time: float = 0.6  # standing (double support) before the first step
+    swing_duration: float = 0.24
+    double_support_duration: float = 0.04
+    step_width: float = 0.10  # lateral foot spacing; 0: as the robot stands
+    swing_apex: float = 0.035
+    com_height: float = 0.0  # LIPM height; 0: the standing CoM height
+    max_step_length: float = 0.20
+    min_step_width: float = 0.04
+    max_step_width: float = 0.20
+    max_turn_per_step: float = 0.35
+    mpc_dt: float = 0.04
+    mpc_horizon: float = 1.2
+    zmp_margin: float = 0.005
+    kp: float = 40.0
+    kd: float = 0.8
+    feedforward: bool = True
+
+    def validate(self) -> None:
+        if self.mode not in ("open_loop", "closed_loop"):
+            raise ConfigError(f"controller.mode: expected 'open_loop' or 'closed_loop', got '{self.mode}'")
+        if len(self.velocity) != 3:
+            raise ConfigError(f"controller.velocity: expected [vx, vy, yaw_rate], got {self.velocity}")
+        for key in ("swing_duration", "double_support_duration", "mpc_dt", "mpc_horizon", "swing_apex",
+                    "max_step_length", "max_step_width", "kp"):
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"controller.{key}: must be > 0, got {getattr(self, key)}")
+        if not 0 < self.min_step_width < self.max_step_width:
+            raise ConfigError("controller.min_step_width: must be > 0 and below max_step_width")
+        if self.walk_duration < 0 or self.start_time < 0:
+            raise ConfigError("controller.walk_duration and controller.start_time: must be >= 0")
+
+
+@dataclass
 class InitialState:
     """Initial pose: the nominal standing posture, lifted by ``drop_height``
     [m] (the robot falls onto its feet), shifted by ``base_offset`` [m]."""
@@ -109,7 +153,7 @@ class Scenario:
     robot: Union[Sim, Hardware] = field(default_factory=Sim)
     # The controller's own model; separate from the simulated plant's.
     controller_model: ModelConfig = field(default_factory=ModelConfig)
-    controller: Union[Impedance, Damping] = field(default_factory=Impedance)
+    controller: Union[Impedance, Damping, Walk] = field(default_factory=Impedance)
     duration: float = 2.0
     realtime_rate: float = 0.0  # 0 runs as fast as possible
     initial_state: InitialState = field(default_factory=InitialState)
@@ -142,6 +186,8 @@ class Scenario:
         for key, value in positive.items():
             if not value > 0:
                 raise ConfigError(f"{key}: must be > 0, got {value}")
+        if isinstance(self.controller, Walk):
+            self.controller.validate()
         if self.realtime_rate < 0:
             raise ConfigError(f"realtime_rate: must be >= 0, got {self.realtime_rate}")
         if self.initial_state.drop_height < 0:

@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from bruce_drake import ports
-from bruce_drake.config import Damping, Impedance, Scenario, Sim
+from bruce_drake.config import Damping, Impedance, Scenario, Sim, Walk
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
@@ -47,7 +47,15 @@ def _damping(builder, scenario, robot, model):
     return controller
 
 
-CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping}
+def _walk(builder, scenario, robot, model):
+    from bruce_drake.systems.walking.factory import make_walking_controller
+
+    controller = builder.AddNamedSystem("controller", make_walking_controller(scenario.controller, model))
+    builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
+    return controller
+
+
+CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Walk: _walk}
 
 
 def make_robot_block(scenario: Scenario):

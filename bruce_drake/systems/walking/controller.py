@@ -1,0 +1,335 @@
+"""WalkingController: the walking pattern generator as a sampled LeafSystem.
+
+Open-loop mode (the paper's): footsteps from the velocity command, the LIPM
+MPC for the CoM, cycloidal swing feet, and the leg IK give joint targets
+that the actuators' PD tracks; an optional feed-forward holds the weight on
+the planned stance feet. Nothing is fed back into the plan: the MPC replans
+every sample from its own predicted state (so the CoM plan stays smooth and
+deterministic), and the robot's joint encoders are read only for the
+feed-forward.
+
+Closed-loop mode (not built here): the MHPC (issue 3) tracks the CoM plan,
+the swing-foot targets and the contact schedule. For it the controller
+exports ``reference`` (the instantaneous targets, layout ``REFERENCE_FIELDS``)
+and ``plan`` (a :class:`WalkingPlan` that samples the same quantities at any
+future time of the MPC horizon, for a horizon of N_s steps).
+
+@system{ WalkingController,
+    @input_port{joint_state},
+    @output_port{command} @output_port{reference} @output_port{plan}
+    @output_port{diagnostics} }
+
+command (50) is the robot-block command of :mod:`bruce_drake.ports`;
+diagnostics (``DIAGNOSTIC_FIELDS``) is what the run log records per tick.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from bruce_drake import ports
+from bruce_drake.models.description import BruceModel
+from bruce_drake.models.joints import NUM_JOINTS
+from bruce_drake.models.transmission import Transmission
+from bruce_drake.systems.walking.gait import SIDES, GaitPlan, GaitTiming, StepLimits, plan_footsteps
+from bruce_drake.systems.walking.leg_ik import LegIK
+from bruce_drake.systems.walking.lipm_mpc import LipmMpc, MpcSolution, MpcWeights, SoleGeometry
+from bruce_drake.systems.walking.swing import swing_pose
+
+N = NUM_JOINTS
+GRAVITY = 9.81
+
+
+def _layout(fields):
+    out, i = {}, 0
+    for name, size in fields:
+        out[name] = slice(i, i + size)
+        i += size
+    return out, i
+
+
+# Instantaneous reference for a closed-loop tracker (world frame, SI).
+REFERENCE_FIELDS, REFERENCE_SIZE = _layout([
+    ("com", 3), ("com_velocity", 3), ("com_acceleration", 3), ("zmp", 2),
+    ("base_yaw", 1), ("base_yaw_rate", 1),
+    ("contacts", 4),  # planned contact of r_toe, r_heel, l_toe, l_heel (1/0)
+    ("r_foot", 4), ("r_foot_velocity", 4),  # sole point (x, y, z) and yaw
+    ("l_foot", 4), ("l_foot_velocity", 4),
+])
+DIAGNOSTIC_FIELDS, DIAGNOSTIC_SIZE = _layout([
+    ("com_plan", 3), ("com_velocity_plan", 3), ("zmp_plan", 2),
+    ("contact_plan", 2),  # r, l
+    ("step_index", 1),  # index of the step swinging (or about to), -1 before the first
+    ("swing_side", 1),  # +1 left, -1 right, 0 double support
+    ("r_foot_plan", 4), ("l_foot_plan", 4),
+    ("base_yaw_plan", 1), ("mpc_solve_time_ms", 1), ("mpc_ok", 1), ("ik_reachable", 1),
+])
+
+
+@dataclass
+class WalkingParams:
+    """What the controller needs; built from the scenario's ``Walk`` config."""
+
+    velocity: tuple = (0.1, 0.0, 0.0)  # vx, vy [m/s] (body frame), yaw rate [rad/s]
+    walk_duration: float = 20.0  # s of stepping
+    timing: GaitTiming = None
+    limits: StepLimits = None
+    step_width: float = 0.10  # lateral foot spacing [m]; 0: as the robot stands
+    swing_apex: float = 0.035  # m
+    com_height: float = 0.0  # LIPM height [m]; 0: the standing CoM height
+    mpc_horizon: float = 1.2  # s
+    mpc_weights: MpcWeights = None
+    zmp_margin: float = 0.005  # m, kept from toe and heel
+    zmp_half_width: float = 0.002  # m, lateral tolerance of the line foot
+    kp: float = 40.0  # motor-side N m/rad
+    kd: float = 0.8  # motor-side N m s/rad
+    feedforward: bool = True
+    rate_hz: float = 500.0
+
+    def __post_init__(self):
+        self.timing = self.timing or GaitTiming()
+        self.limits = self.limits or StepLimits()
+        self.mpc_weights = self.mpc_weights or MpcWeights()
+
+
+class PlannedContactFeedforward:
+    """Joint torques that carry the planned contact forces.
+
+    The LIPM plan fixes the total ground force, m (c''_x, c''_y, g), and its
+    centre of pressure, the planned CoP. The force is split over the planned
+    contact points so that their pressure centre is that CoP (between the
+    feet along the segment joining them, then along each foot's heel-toe
+    line), and the joint torques follow from the joint rows of static
+    balance, tau = -tau_g(q) - J_c(q)^T F, with the measured joint angles and
+    the base upright at the planned yaw. Saturated per motor as the
+    actuators would. Still open loop: the plan is not corrected.
+    """
+
+    def __init__(self, model: BruceModel, limit_nm: float = 10.5):
+        self._m = model
+        self._ctx = model.plant.CreateDefaultContext()
+        self._tx = Transmission()
+        self._limit = limit_nm
+        p = model.params
+        self._toe_x, self._heel_x = p.toe[0], p.heel[0]
+
+    def forces(self, feet: dict, contact: dict, zmp, acc) -> dict:
+        """Force on each contact point (name -> 3-vector, world) of the plan."""
+        m = self._m
+        total = m.mass * np.array([acc[0], acc[1], GRAVITY])
+        lines = {}
+        for s in SIDES:
+            f = feet[s]
+            u = np.array([np.cos(f[3]), np.sin(f[3])])
+            lines[s] = (f[:2] + self._heel_x * u, f[:2] + self._toe_x * u)
+        down = [s for s in SIDES if contact[s]]
+        share = {s: 0.0 for s in SIDES}
+        if len(down) == 1:
+            share[down[0]] = 1.0
+        elif len(down) == 2:
+            cr, cl = (0.5 * (lines[s][0] + lines[s][1]) for s in SIDES)
+            d = cl - cr
+            a = float(np.clip((np.asarray(zmp) - cr) @ d / max(d @ d, 1e-12), 0.0, 1.0))
+            share["r"], share["l"] = 1.0 - a, a
+        out = {}
+        for s in SIDES:
+            heel, toe = lines[s]
+            e = toe - heel
+            b = float(np.clip((np.asarray(zmp) - heel) @ e / max(e @ e, 1e-12), 0.0, 1.0))
+            out[f"{s}_toe"] = share[s] * b * total
+            out[f"{s}_heel"] = share[s] * (1.0 - b) * total
+        return out
+
+    def torques(self, q_joints, yaw: float, feet: dict, contact: dict, zmp, acc) -> np.ndarray:
+        m = self._m
+        q = m.make_q(RigidTransform(RotationMatrix.MakeZRotation(yaw), [0.0, 0.0, 0.0]), q_joints)
+        m.plant.SetPositions(self._ctx, q)
+        tau_g = m.plant.CalcGravityGeneralizedForces(self._ctx)
+        F = self.forces(feet, contact, zmp, acc)
+        tau = -tau_g[m.joint_v_index]
+        for s in SIDES:
+            if not contact[s]:
+                continue
+            J = m.contact_jacobian(self._ctx, s)  # toe then heel
+            f = np.concatenate([F[f"{s}_toe"], F[f"{s}_heel"]])
+            tau -= J[:, m.joint_v_index].T @ f
+        tau_m = np.clip(self._tx.M_inv_T @ tau, -self._limit, self._limit)
+        return self._tx.M.T @ tau_m
+
+
+class WalkingPlan:
+    """The walk's plan at one instant: footsteps, contact schedule and the
+    CoM plan of the current MPC solution; samples any time of the horizon.
+    Immutable; a new one is made every replan."""
+
+    def __init__(self, gait: GaitPlan, solution: MpcSolution, com_height: float, apex: float):
+        self.gait, self.solution = gait, solution
+        self.com_height, self.apex = com_height, apex
+
+    def __deepcopy__(self, memo):
+        # Immutable: Drake copies abstract state values; sharing is safe and
+        # avoids deep-copying the whole footstep plan every tick.
+        return self
+
+    @property
+    def horizon_end(self) -> float:
+        return self.solution.horizon_end
+
+    def com(self, t: float):
+        """CoM position, velocity, acceleration (3 each) and the CoP (2) at t."""
+        c, cd, a, p = self.solution.state_at(t)
+        return np.r_[c, self.com_height], np.r_[cd, 0.0], np.r_[a, 0.0], p
+
+    def contacts(self, t: float) -> dict:
+        return self.gait.contact(t)
+
+    def foot(self, side: str, t: float):
+        """Sole point (x, y, z) and yaw of a foot, and their rates, at t."""
+        step = self.gait.step_at(t)
+        if step is not None and step.side == side:
+            return swing_pose(step.start, step.target, self.apex, t, step.t_liftoff, step.t_touchdown)
+        f = self.gait.feet_at(t)[side]
+        return np.array([f[0], f[1], 0.0, f[2]]), np.zeros(4)
+
+    def base_yaw(self, t: float):
+        (pr, vr), (pl, vl) = self.foot("r", t), self.foot("l", t)
+        return 0.5 * (pr[3] + pl[3]), 0.5 * (vr[3] + vl[3])
+
+
+class WalkingController(LeafSystem):
+    """See the module docstring for ports and modes."""
+
+    name = "walk"
+
+    def __init__(self, model: BruceModel, params: WalkingParams | None = None):
+        super().__init__()
+        self._model = m = model
+        self.params = p = params or WalkingParams()
+        self._ctx = m.plant.CreateDefaultContext()
+        self._ik = {s: LegIK(m.params, s) for s in SIDES}
+        self._legs = {"r": slice(0, 5), "l": slice(5, 10)}
+        q0 = m.q_nominal
+        self._q0_joints = m.q_nominal_joints.copy()
+        # The plan's world: the robot standing in its nominal posture at the origin.
+        m.plant.SetPositions(self._ctx, q0)
+        feet = {}
+        for s in SIDES:
+            X = m.foot_frames[s].CalcPoseInWorld(self._ctx)
+            sole = X.multiply([0.0, 0.0, -m.params.foot_height])
+            yaw = np.arctan2(X.rotation().matrix()[1, 0], X.rotation().matrix()[0, 0])
+            feet[s] = np.array([sole[0], sole[1], yaw])
+        com0 = m.com_position(q0, self._ctx)
+        self.com_height = p.com_height if p.com_height > 0 else float(com0[2])
+        width = p.step_width if p.step_width > 0 else None
+        timing = p.timing.rounded() if p.timing.quantum > 0 else p.timing
+        self.gait = plan_footsteps(feet, p.velocity, p.walk_duration, timing, p.limits, width)
+        heel_x, toe_x = m.params.heel[0], m.params.toe[0]
+        self.sole = SoleGeometry(toe_x, heel_x, p.zmp_margin, p.zmp_half_width)
+        self.mpc = LipmMpc(self.gait, self.sole, self.com_height, dt=timing.quantum, horizon=p.mpc_horizon,
+                           weights=p.mpc_weights)
+        first = self.mpc.solve(0.0, np.column_stack([com0[:2], np.zeros(2)]), com0[:2])
+        self._com_offset_B = com0 - m.base_pose(q0).translation()  # CoM relative to the base, base frame
+        self._feedforward = PlannedContactFeedforward(m) if p.feedforward else None
+        self._period = 1.0 / p.rate_hz
+
+        self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
+        plan0 = WalkingPlan(self.gait, first, self.com_height, p.swing_apex)
+        self._plan_index = self.DeclareAbstractState(AbstractValue.Make(plan0))
+        self._cmd_index = self.DeclareDiscreteState(ports.pack_command(self._q0_joints, 0.0, 0.0, p.kp, p.kd))
+        self._ref_index = self.DeclareDiscreteState(np.zeros(REFERENCE_SIZE))
+        self._diag_index = self.DeclareDiscreteState(np.zeros(DIAGNOSTIC_SIZE))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareStateOutputPort(ports.COMMAND, self._cmd_index)
+        self.DeclareStateOutputPort("reference", self._ref_index)
+        self.DeclareStateOutputPort("plan", self._plan_index)
+        self.DeclareStateOutputPort("diagnostics", self._diag_index)
+
+    # --- targets ---------------------------------------------------------
+    def _targets(self, plan: WalkingPlan, t: float, offset_B: np.ndarray):
+        """Joint targets at t: (q (10), base pose, feet, reachable)."""
+        c, _, _, _ = plan.com(t)
+        yaw, _ = plan.base_yaw(t)
+        R_WB = RotationMatrix.MakeZRotation(yaw)
+        p_WB = c - R_WB.multiply(offset_B)
+        X_BW = RigidTransform(R_WB, p_WB).inverse()
+        q = np.zeros(N)
+        reachable = True
+        feet = {}
+        for s in SIDES:
+            pose, _ = plan.foot(s, t)
+            feet[s] = pose
+            q5, ok = self._ik[s].solve(X_BW.multiply(pose[:3]), pose[3] - yaw)
+            q[self._legs[s]] = q5
+            reachable &= ok
+        return q, feet, reachable
+
+    def _update(self, context, state):
+        t = context.get_time()
+        p = self.params
+        plan: WalkingPlan = context.get_abstract_state(self._plan_index).get_value()
+        sol = plan.solution
+        if t >= sol.t0 + sol.dt - 1e-9:  # a new MPC sample: replan from the predicted state
+            t0 = sol.t0 + sol.dt * np.floor((t - sol.t0) / sol.dt + 1e-9)
+            c, cd, _, _ = sol.state_at(t0)
+            zmp_prev = sol.zmp[min(int(round((t0 - sol.t0) / sol.dt)) - 1, len(sol.zmp) - 1)]
+            sol = self.mpc.solve(t0, np.column_stack([c, cd]), zmp_prev)
+            plan = WalkingPlan(self.gait, sol, self.com_height, p.swing_apex)
+            state.get_mutable_abstract_state(self._plan_index).set_value(plan)
+        # CoM offset of the commanded posture (one fixed-point step per tick).
+        q_prev = context.get_discrete_state(self._cmd_index).get_value()[ports.Q_DES]
+        self._model.plant.SetPositions(self._ctx, self._model.make_q(RigidTransform(), q_prev))
+        offset_B = self._model.plant.CalcCenterOfMassPositionInWorld(self._ctx, [self._model.instance])
+        q_des, feet, reachable = self._targets(plan, t, offset_B)
+        h = 1e-3
+        q_next, _, _ = self._targets(plan, t + h, offset_B)
+        v_des = (q_next - q_des) / h
+        contact = plan.contacts(t)
+        c, cd, a, zmp = plan.com(t)
+        yaw, yaw_rate = plan.base_yaw(t)
+        tau = np.zeros(N)
+        if self._feedforward is not None:
+            q_meas = self._joint_state.Eval(context)[:N]
+            if np.all(np.isfinite(q_meas)):
+                tau = self._feedforward.torques(q_meas, yaw, feet, contact, zmp, a)
+        state.get_mutable_discrete_state(self._cmd_index).set_value(
+            ports.pack_command(q_des, v_des, tau, p.kp, p.kd))
+
+        ref = np.zeros(REFERENCE_SIZE)
+        F = REFERENCE_FIELDS
+        ref[F["com"]], ref[F["com_velocity"]], ref[F["com_acceleration"]], ref[F["zmp"]] = c, cd, a, zmp
+        ref[F["base_yaw"]], ref[F["base_yaw_rate"]] = yaw, yaw_rate
+        ref[F["contacts"]] = [contact["r"], contact["r"], contact["l"], contact["l"]]
+        for s in SIDES:
+            pose, vel = plan.foot(s, t)
+            ref[F[f"{s}_foot"]], ref[F[f"{s}_foot_velocity"]] = pose, vel
+        state.get_mutable_discrete_state(self._ref_index).set_value(ref)
+
+        step = self.gait.step_at(t)
+        nxt = self.gait.next_step_after(t)
+        d = np.zeros(DIAGNOSTIC_SIZE)
+        D = DIAGNOSTIC_FIELDS
+        d[D["com_plan"]], d[D["com_velocity_plan"]], d[D["zmp_plan"]] = c, cd, zmp
+        d[D["contact_plan"]] = [contact["r"], contact["l"]]
+        d[D["step_index"]] = nxt.index if nxt is not None else len(self.gait.steps)
+        d[D["swing_side"]] = 0.0 if step is None else (1.0 if step.side == "l" else -1.0)
+        d[D["r_foot_plan"]], d[D["l_foot_plan"]] = feet["r"], feet["l"]
+        d[D["base_yaw_plan"]] = yaw
+        d[D["mpc_solve_time_ms"]] = 1e3 * sol.solve_time_s
+        d[D["mpc_ok"]] = float(sol.status == "solved")
+        d[D["ik_reachable"]] = float(reachable)
+        state.get_mutable_discrete_state(self._diag_index).set_value(d)
+
+    # --- run hooks (bruce_drake.run) ---------------------------------------
+    def summarize_run(self, logs: dict, robot_model: BruceModel) -> dict:
+        from bruce_drake.systems.walking.evaluation import evaluate_walk
+
+        self.last_evaluation = evaluate_walk(self, logs, robot_model)
+        return self.last_evaluation.summary
+
+    def save_plots(self, logs: dict, out) -> list[str]:
+        from bruce_drake.systems.walking.evaluation import plot_walk
+
+        return plot_walk(self, logs, out)

@@ -1,0 +1,24 @@
+"""Builds the WalkingController from the scenario's ``Walk`` config."""
+
+from bruce_drake.models.description import BruceModel
+from bruce_drake.systems.walking.controller import WalkingController, WalkingParams
+from bruce_drake.systems.walking.gait import GaitTiming, StepLimits
+
+
+def walking_params(c) -> WalkingParams:
+    """WalkingParams from a :class:`bruce_drake.config.Walk`."""
+    timing = GaitTiming(c.start_time, c.swing_duration, c.double_support_duration, c.mpc_dt)
+    limits = StepLimits(max_step_length=c.max_step_length, min_width=c.min_step_width,
+                        max_width=c.max_step_width, max_turn=c.max_turn_per_step)
+    return WalkingParams(velocity=tuple(c.velocity), walk_duration=c.walk_duration, timing=timing, limits=limits,
+                         step_width=c.step_width, swing_apex=c.swing_apex, com_height=c.com_height,
+                         mpc_horizon=c.mpc_horizon, zmp_margin=c.zmp_margin, kp=c.kp, kd=c.kd,
+                         feedforward=c.feedforward, rate_hz=c.rate_hz)
+
+
+def make_walking_controller(c, model: BruceModel) -> WalkingController:
+    if c.mode == "closed_loop":
+        raise NotImplementedError(
+            "controller.mode 'closed_loop' needs the MHPC (issue 3); connect WalkingController's 'reference' "
+            "and 'plan' outputs to it. Use mode 'open_loop' meanwhile.")
+    return WalkingController(model, walking_params(c))
