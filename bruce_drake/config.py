@@ -108,9 +108,13 @@ class Walk:
     mpc_dt: float = 0.04
     mpc_horizon: float = 1.2
     zmp_margin: float = 0.005
-    kp: float = 40.0
-    kd: float = 0.8
-    feedforward: bool = True
+    # Stiffer than the standing baseline: a swinging foot is light, so a
+    # motor-side kd of 1.0 needs the simulator's time step at 0.5 ms (at
+    # 1 ms the explicit PD on the reflected rotor inertia chatters above
+    # kd ~ 0.5, see examples/walk.yaml).
+    kp: float = 80.0
+    kd: float = 1.0
+    feedforward: bool = True  # planned contact forces as joint torques
 
     def validate(self) -> None:
         if self.mode not in ("open_loop", "closed_loop"):

@@ -84,8 +84,8 @@ class WalkingParams:
     mpc_weights: MpcWeights = None
     zmp_margin: float = 0.005  # m, kept from toe and heel
     zmp_half_width: float = 0.002  # m, lateral tolerance of the line foot
-    kp: float = 40.0  # motor-side N m/rad
-    kd: float = 0.8  # motor-side N m s/rad
+    kp: float = 80.0  # motor-side N m/rad
+    kd: float = 1.0  # motor-side N m s/rad
     feedforward: bool = True
     rate_hz: float = 500.0
 
@@ -242,6 +242,7 @@ class WalkingController(LeafSystem):
         self._ref_index = self.DeclareDiscreteState(np.zeros(REFERENCE_SIZE))
         self._diag_index = self.DeclareDiscreteState(np.zeros(DIAGNOSTIC_SIZE))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # one tick on demand (tests, tools)
         self.DeclareStateOutputPort(ports.COMMAND, self._cmd_index)
         self.DeclareStateOutputPort("reference", self._ref_index)
         self.DeclareStateOutputPort("plan", self._plan_index)

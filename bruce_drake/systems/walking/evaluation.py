@@ -1,0 +1,241 @@
+"""How well a walk went: figures for summary.json and the walking plots.
+
+Ground truth (the simulated plant's state, contact forces) is read here for
+evaluation only; the controller never sees it.
+
+Footstep placement is measured where each foot rests at the end of the
+double support after its touchdown (weight on it, before the other foot
+lifts). Two errors are reported:
+
+* ``world``: measured vs planned sole point in the plan's world frame (the
+  robot's start pose). Open loop, nothing corrects a slip, so this one
+  accumulates over a walk;
+* ``step``: the step as placed relative to the stance foot (in the stance
+  foot's frame), measured vs planned -- what the pattern generator and the
+  joint tracking control, step by step. The acceptance figure.
+
+Touchdowns "seen by the switches": for every planned step, a switch of the
+swinging foot opens during the swing and closes again between mid-swing and
+0.1 s after the planned touchdown.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bruce_drake import ports
+from bruce_drake.models.joints import CONTACT_NAMES
+from bruce_drake.systems.walking.gait import rot2, wrap_angle
+
+TOUCHDOWN_WINDOW_S = 0.1
+
+
+@dataclass
+class WalkEvaluation:
+    summary: dict
+    planned: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # per step (x, y, yaw)
+    measured: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    sides: list = field(default_factory=list)
+
+
+def _sample(log_t, t):
+    return int(np.clip(np.searchsorted(log_t, t), 0, len(log_t) - 1))
+
+
+def _feet_poses(robot_model, q) -> dict:
+    m = robot_model
+    ctx = m.plant.CreateDefaultContext()
+    m.plant.SetPositions(ctx, q)
+    out = {}
+    for s, frame in m.foot_frames.items():
+        X = frame.CalcPoseInWorld(ctx)
+        p = X.multiply([0.0, 0.0, -m.params.foot_height])
+        R = X.rotation().matrix()
+        out[s] = np.array([p[0], p[1], np.arctan2(R[1, 0], R[0, 0])])
+    return out
+
+
+def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
+    from bruce_drake.systems.walking.controller import DIAGNOSTIC_FIELDS as D
+
+    gait = controller.gait
+    timing = gait.timing
+    state_log = logs[ports.TRUE_STATE]
+    t_state, x = state_log.sample_times(), state_log.data().T
+    nq = robot_model.plant.num_positions()
+    # Align the plan's world with where the robot actually started.
+    feet0 = _feet_poses(robot_model, x[0, :nq])
+    offset = 0.5 * sum(feet0[s][:2] - gait.initial_feet[s][:2] for s in "rl")
+
+    planned, measured, sides = [], [], []
+    rest = {s: np.r_[feet0[s][:2] - offset, feet0[s][2]] for s in "rl"}
+    plan_rest = {s: np.asarray(gait.initial_feet[s], float) for s in "rl"}
+    step_err, world_err = [], []
+    end = t_state[-1]
+    for step in gait.steps:
+        t_rest = step.t_touchdown + max(timing.double_support_duration - 0.004, 0.02)
+        if t_rest > end:
+            break
+        q = x[_sample(t_state, t_rest), :nq]
+        pose = _feet_poses(robot_model, q)[step.side]
+        pose = np.r_[pose[:2] - offset, pose[2]]
+        stance = "l" if step.side == "r" else "r"
+        d_plan = rot2(plan_rest[stance][2]).T @ (step.target[:2] - plan_rest[stance][:2])
+        d_meas = rot2(rest[stance][2]).T @ (pose[:2] - rest[stance][:2])
+        step_err.append(float(np.linalg.norm(d_meas - d_plan)))
+        world_err.append(float(np.linalg.norm(pose[:2] - step.target[:2])))
+        planned.append(step.target.copy())
+        measured.append(pose)
+        sides.append(step.side)
+        rest[step.side], plan_rest[step.side] = pose, step.target
+
+    s = {"walk_steps_planned": len(gait.steps), "walk_steps_evaluated": len(step_err)}
+    if step_err:
+        s.update({
+            "footstep_error_step_max_m": max(step_err),
+            "footstep_error_step_mean_m": float(np.mean(step_err)),
+            "footstep_error_step_rms_m": float(np.sqrt(np.mean(np.square(step_err)))),
+            "footstep_error_world_max_m": max(world_err),
+            "footstep_error_world_final_m": world_err[-1],
+        })
+
+    # Switches: liftoff and touchdown of every step.
+    c_log = logs[ports.CONTACTS]
+    t_c, sw = c_log.sample_times(), c_log.data().T
+    cols = {side: [i for i, n in enumerate(CONTACT_NAMES) if n[0] == side] for side in "rl"}
+    seen, lifted, delays = 0, 0, []
+    checked = 0
+    for step in gait.steps:
+        if step.t_touchdown + TOUCHDOWN_WINDOW_S > t_c[-1]:
+            break
+        checked += 1
+        foot = sw[:, cols[step.side]].max(axis=1)
+        swing = (t_c >= step.t_liftoff) & (t_c < step.t_touchdown)
+        if np.any(foot[swing] < 0.5):
+            lifted += 1
+        t_mid = 0.5 * (step.t_liftoff + step.t_touchdown)
+        window = np.where((t_c >= t_mid) & (t_c <= step.t_touchdown + TOUCHDOWN_WINDOW_S) & (foot > 0.5))[0]
+        # A touchdown is a closing after the foot was seen open in the swing.
+        if window.size and np.any(foot[swing] < 0.5):
+            seen += 1
+            delays.append(float(t_c[window[0]] - step.t_touchdown))
+    s.update({"switch_steps_checked": checked, "switch_liftoffs_seen": lifted, "switch_touchdowns_seen": seen,
+              "switches_saw_every_touchdown": bool(checked > 0 and seen == checked and lifted == checked)})
+    if delays:
+        s["switch_touchdown_delay_mean_s"] = float(np.mean(delays))
+        s["switch_touchdown_delay_max_abs_s"] = float(np.max(np.abs(delays)))
+
+    # CoM: plan vs ground truth, speed.
+    com_log, d_log = logs[ports.TRUE_COM], logs["diagnostics"]
+    t_com, com = com_log.sample_times(), com_log.data().T
+    diag = d_log.data().T
+    n = min(len(t_com), len(diag))
+    plan_c = diag[:n, D["com_plan"]]
+    err = com[:n, :3] - plan_c
+    err[:, :2] -= offset
+    valid = t_com[:n] > 1.5 / controller.params.rate_hz  # the first tick fills the diagnostics
+    eh = np.linalg.norm(err[valid, :2], axis=1)
+    s.update({
+        "com_tracking_rms_m": float(np.sqrt(np.mean(eh ** 2))),
+        "com_tracking_max_m": float(eh.max()),
+        "com_tracking_z_rms_m": float(np.sqrt(np.mean(err[valid, 2] ** 2))),
+    })
+    s["com_displacement_m"] = [float(v) for v in com[-1, :2] - com[0, :2]]
+    s["planned_com_displacement_m"] = [float(v) for v in plan_c[n - 1, :2] - plan_c[1, :2]]
+    # Speed over the steady part of the walk (two steps in, two steps before the end).
+    t0, t1 = timing.start_time, min(gait.end_time, t_com[-1])
+    if t1 - t0 > 4 * timing.step_period + 1.0:
+        t0, t1 = t0 + 2 * timing.step_period, t1 - 2 * timing.step_period
+    if t1 > t0 + 0.5:
+        i0, i1 = _sample(t_com, t0), _sample(t_com, t1)
+        moved = com[i1, :2] - com[i0, :2]
+        moved_plan = plan_c[min(i1, n - 1), :2] - plan_c[min(i0, n - 1), :2]
+        dt = t_com[i1] - t_com[i0]
+        s.update({
+            "walk_time_s": float(dt),
+            "achieved_speed_m_s": float(np.linalg.norm(moved) / dt),
+            "planned_speed_m_s": float(np.linalg.norm(moved_plan) / dt),
+            "distance_m": float(np.linalg.norm(moved)),
+            "planned_distance_m": float(np.linalg.norm(moved_plan)),
+        })
+    m = robot_model
+    qb = x[-1, m.base_q_start:m.base_q_start + 4]
+    w, qx, qy, qz = qb / np.linalg.norm(qb)
+    yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    s["final_yaw_rad"] = float(yaw)
+    s["planned_final_yaw_rad"] = float(diag[n - 1, D["base_yaw_plan"]][0])
+    s["final_yaw_error_rad"] = float(wrap_angle(yaw - s["planned_final_yaw_rad"]))
+    solve_ms = diag[valid[: len(diag)], D["mpc_solve_time_ms"]].ravel()
+    s.update({
+        "mpc_solve_time_mean_ms": float(solve_ms.mean()),
+        "mpc_solve_time_max_ms": float(solve_ms.max()),
+        "mpc_all_solved": bool(np.all(diag[valid[: len(diag)], D["mpc_ok"]] > 0.5)),
+        "ik_always_reachable": bool(np.all(diag[valid[: len(diag)], D["ik_reachable"]] > 0.5)),
+    })
+    return WalkEvaluation(s, np.array(planned).reshape(-1, 3), np.array(measured).reshape(-1, 3), sides)
+
+
+def plot_walk(controller, logs: dict, out) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from bruce_drake.systems.walking.controller import DIAGNOSTIC_FIELDS as D
+
+    name = "walk"
+    written = []
+    com_log, d_log = logs[ports.TRUE_COM], logs["diagnostics"]
+    t, com = com_log.sample_times(), com_log.data().T
+    diag = d_log.data().T
+    n = min(len(t), len(diag))
+    plan_c, zmp = diag[:n, D["com_plan"]], diag[:n, D["zmp_plan"]]
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 8))
+    for i, axis in enumerate("xy"):
+        axes[i].plot(t[:n], com[:n, i], label="CoM (ground truth)")
+        axes[i].plot(t[:n], plan_c[:, i], "--", label="CoM plan")
+        axes[i].plot(t[:n], zmp[:, i], ":", label="CoP plan")
+        axes[i].set_ylabel(f"{axis} [m]")
+    axes[2].plot(t[:n], 1e3 * np.linalg.norm(com[:n, :2] - plan_c[:, :2], axis=1))
+    axes[2].set_ylabel("|CoM - plan| [mm]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True)
+    axes[0].legend(loc="upper left", fontsize=8)
+    fig.suptitle("walk: CoM vs plan")
+    fig.tight_layout()
+    fig.savefig(out / "com_vs_plan.png", dpi=100)
+    plt.close(fig)
+    written.append("com_vs_plan.png")
+
+    ev = getattr(controller, "last_evaluation", None)
+    fig, ax = plt.subplots(figsize=(9, 6))
+    gait = controller.gait
+    heel, toe = controller.sole.back, controller.sole.front
+    colours = {"r": "tab:red", "l": "tab:blue"}
+
+    def foot(pose, style, colour, label=None):
+        u = np.array([np.cos(pose[2]), np.sin(pose[2])])
+        a, b = pose[:2] + heel * u, pose[:2] + toe * u
+        ax.plot([a[0], b[0]], [a[1], b[1]], style, color=colour, lw=3 if style == "-" else 1.5, label=label)
+
+    for s in "rl":
+        foot(gait.initial_feet[s], "-", colours[s])
+    for i, step in enumerate(gait.steps):
+        foot(step.target, "-", colours[step.side], f"planned ({step.side})" if i < 2 else None)
+    if ev is not None:
+        for i, (pose, side) in enumerate(zip(ev.measured, ev.sides)):
+            foot(pose, "--", "k", "measured" if i == 0 else None)
+    ax.plot(plan_c[:, 0], plan_c[:, 1], color="tab:green", lw=1, label="CoM plan")
+    ax.plot(com[:n, 0], com[:n, 1], color="tab:orange", lw=1, label="CoM (ground truth)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{name}: footsteps (sole heel-toe lines), planned and measured")
+    fig.tight_layout()
+    fig.savefig(out / "footsteps.png", dpi=100)
+    plt.close(fig)
+    written.append("footsteps.png")
+    return written

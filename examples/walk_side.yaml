@@ -1,0 +1,19 @@
+# BRUCE (paper prototype) side-steps left at 0.05 m/s for 8 s, open loop: footsteps
+# from the velocity command, LIPM CoM MPC, cycloidal swing, leg IK, joint
+# targets tracked by the actuators' PD (the paper's walking mode).
+#   turn:      --set controller.velocity=[0.0,0.0,0.3]   (examples/walk_turn.yaml)
+#   side step: --set controller.velocity=[0.0,0.05,0.0]  (examples/walk_side.yaml)
+# The simulator runs at 0.5 ms: with a swinging (unloaded) foot, the explicit
+# actuator PD at 1 ms chatters for motor-side kd above about 0.5 (the ankle's
+# reflected rotor inertia is 4e-4 kg m^2), and open-loop walking needs kd ~ 1.
+name: walk_side
+robot: !Sim
+  time_step: 0.0005
+  model: {params: paper}
+controller: !Walk
+  mode: open_loop
+  velocity: [0.0, 0.05, 0.0]
+  walk_duration: 8.0
+duration: 10.0
+outputs:
+  recording_fps: 16.0

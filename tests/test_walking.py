@@ -1,0 +1,79 @@
+"""Walking controller and a shortened open-loop walk (whole diagram)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bruce_drake import ports
+from bruce_drake.config import ConfigError, Walk, load_scenario
+from bruce_drake.run import run_scenario
+from bruce_drake.station import build_station
+from bruce_drake.systems.walking.controller import (DIAGNOSTIC_SIZE, REFERENCE_FIELDS, REFERENCE_SIZE,
+                                                    WalkingController, WalkingParams)
+
+
+@pytest.fixture(scope="module")
+def short_walk(tmp_path_factory):
+    out = tmp_path_factory.mktemp("walk")
+    scenario = load_scenario("examples/walk.yaml", ["duration=3.2", "controller.walk_duration=2.0",
+                                                    "outputs.recording=false"])
+    summary = run_scenario(scenario, out, progress=False)
+    return out, summary
+
+
+@pytest.mark.slow
+def test_short_walk_does_not_fall_and_moves_forward(short_walk):
+    out, s = short_walk
+    assert s["fell"] is False
+    assert s["max_tilt_deg"] < 10.0
+    assert s["com_displacement_m"][0] > 0.15  # planned: about 0.2 m in 2 s at 0.1 m/s
+    assert abs(s["com_displacement_m"][1]) < 0.03
+    assert s["achieved_speed_m_s"] > 0.07
+    assert s["footstep_error_step_max_m"] <= 0.01
+    assert s["switches_saw_every_touchdown"] is True
+    assert s["mpc_all_solved"] and s["ik_always_reachable"]
+    written = json.loads((out / "summary.json").read_text())
+    assert "footstep_error_step_mean_m" in written
+    for png in ("com_vs_plan.png", "footsteps.png"):
+        assert (out / png).stat().st_size > 10_000
+
+
+def test_controller_outputs_and_initial_command(paper_model):
+    c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    ctx = c.CreateDefaultContext()
+    q0 = paper_model.q_nominal_joints
+    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.r_[q0, np.zeros(10)])
+    cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
+    np.testing.assert_allclose(cmd[ports.Q_DES], q0)
+    # One update: the IK reproduces the standing posture the plan starts from.
+    state = ctx.get_mutable_state()
+    c.CalcForcedUnrestrictedUpdate(ctx, state)
+    cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
+    np.testing.assert_allclose(cmd[ports.Q_DES], q0, atol=2e-3)
+    assert np.abs(cmd[ports.V_DES]).max() < 0.1
+    # Standing on both feet, the feed-forward carries the weight (knees work).
+    assert np.abs(cmd[ports.TAU_FF]).max() > 0.3
+    ref = c.GetOutputPort("reference").Eval(ctx)
+    assert len(ref) == REFERENCE_SIZE
+    np.testing.assert_allclose(ref[REFERENCE_FIELDS["contacts"]], 1.0)
+    np.testing.assert_allclose(ref[REFERENCE_FIELDS["com"]], paper_model.com_position(paper_model.q_nominal),
+                               atol=1e-6)
+    assert len(c.GetOutputPort("diagnostics").Eval(ctx)) == DIAGNOSTIC_SIZE
+    plan = c.GetOutputPort("plan").Eval(ctx)
+    step = plan.gait.steps[0]
+    t_mid = 0.5 * (step.t_liftoff + step.t_touchdown)
+    assert plan.contacts(t_mid)[step.side] is False
+    pose, _ = plan.foot(step.side, t_mid)
+    assert pose[2] == pytest.approx(c.params.swing_apex)
+
+
+def test_walk_config_checks_and_closed_loop_not_yet(tmp_path):
+    with pytest.raises(ConfigError, match="controller.mode"):
+        load_scenario("examples/walk.yaml", ["controller.mode=bogus"])
+    with pytest.raises(ConfigError, match="controller.velocity"):
+        load_scenario("examples/walk.yaml", ["controller.velocity=[0.1]"])
+    scenario = load_scenario("examples/walk.yaml", ["controller.mode=closed_loop"])
+    with pytest.raises(NotImplementedError, match="MHPC"):
+        build_station(scenario, log=False)
+    assert isinstance(scenario.controller, Walk)
