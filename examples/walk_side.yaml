@@ -13,6 +13,7 @@ robot: !Sim
 controller: !Walk
   mode: open_loop
   velocity: [0.0, 0.05, 0.0]
+  step_width: 0.12  # a side step needs room: the narrow step is 0.12 - 0.05 * 0.28
   walk_duration: 8.0
 duration: 10.0
 outputs:
