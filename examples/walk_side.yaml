@@ -1,4 +1,4 @@
-# BRUCE (paper prototype) side-steps left at 0.05 m/s for 8 s, open loop: footsteps
+# BRUCE (paper prototype) side-steps left at 0.05 m/s for 4 s, open loop: footsteps
 # from the velocity command, LIPM CoM MPC, cycloidal swing, leg IK, joint
 # targets tracked by the actuators' PD (the paper's walking mode).
 #   turn:      --set controller.velocity=[0.0,0.0,0.3]   (examples/walk_turn.yaml)
@@ -14,7 +14,7 @@ controller: !Walk
   mode: open_loop
   velocity: [0.0, 0.05, 0.0]
   step_width: 0.12  # a side step needs room: the narrow step is 0.12 - 0.05 * 0.28
-  walk_duration: 8.0
-duration: 10.0
+  walk_duration: 4.0
+duration: 6.0
 outputs:
   recording_fps: 16.0

@@ -45,7 +45,7 @@ def test_controller_outputs_and_initial_command(paper_model):
     q0 = paper_model.q_nominal_joints
     c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.r_[q0, np.zeros(10)])
     cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
-    np.testing.assert_allclose(cmd[ports.Q_DES], q0)
+    np.testing.assert_allclose(cmd[ports.Q_DES], q0, atol=2e-3)
     # One update: the IK reproduces the standing posture the plan starts from.
     state = ctx.get_mutable_state()
     c.CalcForcedUnrestrictedUpdate(ctx, state)
@@ -77,3 +77,17 @@ def test_walk_config_checks_and_closed_loop_not_yet(tmp_path):
     with pytest.raises(NotImplementedError, match="MHPC"):
         build_station(scenario, log=False)
     assert isinstance(scenario.controller, Walk)
+
+
+def test_com_state_input_replans_from_the_estimate(paper_model):
+    c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    ctx = c.CreateDefaultContext()
+    q0 = paper_model.q_nominal_joints
+    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.r_[q0, np.zeros(10)])
+    com0 = paper_model.com_position(paper_model.q_nominal)
+    c.GetInputPort("com_state").FixValue(ctx, np.r_[com0 + [0.0, 0.01, 0.0], 0.0, 0.05, 0.0])
+    ctx.SetTime(c.mpc.dt)  # the next MPC sample
+    c.CalcForcedUnrestrictedUpdate(ctx, ctx.get_mutable_state())
+    plan = c.GetOutputPort("plan").Eval(ctx)
+    assert plan.solution.t0 == pytest.approx(c.mpc.dt)
+    np.testing.assert_allclose(plan.solution.x0[1], [com0[1] + 0.01, 0.05])

@@ -15,12 +15,15 @@ and ``plan`` (a :class:`WalkingPlan` that samples the same quantities at any
 future time of the MPC horizon, for a horizon of N_s steps).
 
 @system{ WalkingController,
-    @input_port{joint_state},
+    @input_port{joint_state} @input_port{com_state (optional)},
     @output_port{command} @output_port{reference} @output_port{plan}
     @output_port{diagnostics} }
 
 command (50) is the robot-block command of :mod:`bruce_drake.ports`;
 diagnostics (``DIAGNOSTIC_FIELDS``) is what the run log records per tick.
+com_state (6, optional: CoM position and velocity in world, from an
+estimator): when connected, the MPC replans every sample from it (the CoM
+feedback of a closed-loop mode); unconnected, from its own prediction.
 """
 
 from dataclasses import dataclass
@@ -231,16 +234,19 @@ class WalkingController(LeafSystem):
         self.mpc = LipmMpc(self.gait, self.sole, self.com_height, dt=timing.quantum, horizon=p.mpc_horizon,
                            weights=p.mpc_weights)
         first = self.mpc.solve(0.0, np.column_stack([com0[:2], np.zeros(2)]), com0[:2])
-        self._com_offset_B = com0 - m.base_pose(q0).translation()  # CoM relative to the base, base frame
         self._feedforward = PlannedContactFeedforward(m) if p.feedforward else None
         self._period = 1.0 / p.rate_hz
 
         self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
+        # Optional: [CoM position (3), velocity (3)] from an estimator; when
+        # connected, the MPC replans from it instead of its own prediction.
+        self._com_state = self.DeclareVectorInputPort("com_state", 6)
         plan0 = WalkingPlan(self.gait, first, self.com_height, p.swing_apex)
+        command0, ref0, diag0 = self._tick(plan0, 0.0, self._q0_joints, self._q0_joints)
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(plan0))
-        self._cmd_index = self.DeclareDiscreteState(ports.pack_command(self._q0_joints, 0.0, 0.0, p.kp, p.kd))
-        self._ref_index = self.DeclareDiscreteState(np.zeros(REFERENCE_SIZE))
-        self._diag_index = self.DeclareDiscreteState(np.zeros(DIAGNOSTIC_SIZE))
+        self._cmd_index = self.DeclareDiscreteState(command0)
+        self._ref_index = self.DeclareDiscreteState(ref0)
+        self._diag_index = self.DeclareDiscreteState(diag0)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # one tick on demand (tests, tools)
         self.DeclareStateOutputPort(ports.COMMAND, self._cmd_index)
@@ -267,20 +273,25 @@ class WalkingController(LeafSystem):
             reachable &= ok
         return q, feet, reachable
 
-    def _update(self, context, state):
-        t = context.get_time()
-        p = self.params
-        plan: WalkingPlan = context.get_abstract_state(self._plan_index).get_value()
+    def _replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
+        """A new plan if t reached the next MPC sample, else ``plan``."""
         sol = plan.solution
-        if t >= sol.t0 + sol.dt - 1e-9:  # a new MPC sample: replan from the predicted state
-            t0 = sol.t0 + sol.dt * np.floor((t - sol.t0) / sol.dt + 1e-9)
+        if t < sol.t0 + sol.dt - 1e-9:
+            return plan
+        t0 = sol.t0 + sol.dt * np.floor((t - sol.t0) / sol.dt + 1e-9)
+        k = int(round((t0 - sol.t0) / sol.dt))
+        zmp_prev = sol.zmp[min(k - 1, len(sol.zmp) - 1)]
+        if com_state is None:  # open loop: from the plan's own prediction
             c, cd, _, _ = sol.state_at(t0)
-            zmp_prev = sol.zmp[min(int(round((t0 - sol.t0) / sol.dt)) - 1, len(sol.zmp) - 1)]
-            sol = self.mpc.solve(t0, np.column_stack([c, cd]), zmp_prev)
-            plan = WalkingPlan(self.gait, sol, self.com_height, p.swing_apex)
-            state.get_mutable_abstract_state(self._plan_index).set_value(plan)
+        else:  # from the estimated CoM (its horizontal part)
+            c, cd = np.asarray(com_state[:2], float), np.asarray(com_state[3:5], float)
+        sol = self.mpc.solve(t0, np.column_stack([c, cd]), zmp_prev)
+        return WalkingPlan(self.gait, sol, self.com_height, self.params.swing_apex)
+
+    def _tick(self, plan: WalkingPlan, t: float, q_prev, q_meas):
+        """Command, reference and diagnostics at t (pure, given the plan)."""
+        p = self.params
         # CoM offset of the commanded posture (one fixed-point step per tick).
-        q_prev = context.get_discrete_state(self._cmd_index).get_value()[ports.Q_DES]
         self._model.plant.SetPositions(self._ctx, self._model.make_q(RigidTransform(), q_prev))
         offset_B = self._model.plant.CalcCenterOfMassPositionInWorld(self._ctx, [self._model.instance])
         q_des, feet, reachable = self._targets(plan, t, offset_B)
@@ -291,12 +302,9 @@ class WalkingController(LeafSystem):
         c, cd, a, zmp = plan.com(t)
         yaw, yaw_rate = plan.base_yaw(t)
         tau = np.zeros(N)
-        if self._feedforward is not None:
-            q_meas = self._joint_state.Eval(context)[:N]
-            if np.all(np.isfinite(q_meas)):
-                tau = self._feedforward.torques(q_meas, yaw, feet, contact, zmp, a)
-        state.get_mutable_discrete_state(self._cmd_index).set_value(
-            ports.pack_command(q_des, v_des, tau, p.kp, p.kd))
+        if self._feedforward is not None and np.all(np.isfinite(q_meas)):
+            tau = self._feedforward.torques(q_meas, yaw, feet, contact, zmp, a)
+        command = ports.pack_command(q_des, v_des, tau, p.kp, p.kd)
 
         ref = np.zeros(REFERENCE_SIZE)
         F = REFERENCE_FIELDS
@@ -306,7 +314,6 @@ class WalkingController(LeafSystem):
         for s in SIDES:
             pose, vel = plan.foot(s, t)
             ref[F[f"{s}_foot"]], ref[F[f"{s}_foot_velocity"]] = pose, vel
-        state.get_mutable_discrete_state(self._ref_index).set_value(ref)
 
         step = self.gait.step_at(t)
         nxt = self.gait.next_step_after(t)
@@ -318,10 +325,24 @@ class WalkingController(LeafSystem):
         d[D["swing_side"]] = 0.0 if step is None else (1.0 if step.side == "l" else -1.0)
         d[D["r_foot_plan"]], d[D["l_foot_plan"]] = feet["r"], feet["l"]
         d[D["base_yaw_plan"]] = yaw
-        d[D["mpc_solve_time_ms"]] = 1e3 * sol.solve_time_s
-        d[D["mpc_ok"]] = float(sol.status == "solved")
+        d[D["mpc_solve_time_ms"]] = 1e3 * plan.solution.solve_time_s
+        d[D["mpc_ok"]] = float(plan.solution.status == "solved")
         d[D["ik_reachable"]] = float(reachable)
-        state.get_mutable_discrete_state(self._diag_index).set_value(d)
+        return command, ref, d
+
+    def _update(self, context, state):
+        t = context.get_time()
+        plan: WalkingPlan = context.get_abstract_state(self._plan_index).get_value()
+        com_state = self._com_state.Eval(context) if self._com_state.HasValue(context) else None
+        new_plan = self._replan(plan, t, com_state)
+        if new_plan is not plan:
+            state.get_mutable_abstract_state(self._plan_index).set_value(new_plan)
+        q_prev = context.get_discrete_state(self._cmd_index).get_value()[ports.Q_DES]
+        q_meas = self._joint_state.Eval(context)[:N]
+        command, ref, diag = self._tick(new_plan, t, q_prev, q_meas)
+        state.get_mutable_discrete_state(self._cmd_index).set_value(command)
+        state.get_mutable_discrete_state(self._ref_index).set_value(ref)
+        state.get_mutable_discrete_state(self._diag_index).set_value(diag)
 
     # --- run hooks (bruce_drake.run) ---------------------------------------
     def summarize_run(self, logs: dict, robot_model: BruceModel) -> dict:

@@ -159,6 +159,11 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
             "planned_distance_m": float(np.linalg.norm(moved_plan)),
         })
     m = robot_model
+    quat = x[:, m.base_q_start:m.base_q_start + 4]
+    tilt = np.degrees(np.arccos(np.clip(1.0 - 2.0 * (quat[:, 1] ** 2 + quat[:, 2] ** 2), -1.0, 1.0)))
+    low = x[:, m.base_q_start + 6] < 0.5 * m.params.standing_base_height
+    fallen = np.where((tilt > 45.0) | low)[0]  # the fall criterion of bruce_drake.run
+    s["fall_time_s"] = float(t_state[fallen[0]]) if fallen.size else None
     qb = x[-1, m.base_q_start:m.base_q_start + 4]
     w, qx, qy, qz = qb / np.linalg.norm(qb)
     yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
