@@ -222,6 +222,7 @@ class LipmMpc:
         self._solver.setup(self._P, np.zeros(4 * N), A, self._l, self._u, verbose=False, polishing=False,
                            eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, warm_starting=True)
         self._hull_cache = {}
+        self._support_cache = {}
 
     # --- support and references ------------------------------------------
     def references(self, t0: float):
@@ -238,7 +239,15 @@ class LipmMpc:
         return r[: self.N], xi[: self.N]
 
     def support(self, t: float, polygon: bool = True):
-        """(normals, offsets, reference CoP) of the support at t."""
+        """(normals, offsets, reference CoP) of the support at t (memoized:
+        the footstep plan is fixed, and replans ask for the same instants)."""
+        key = (round(t * 1e6), polygon)
+        hit = self._support_cache.get(key)
+        if hit is None:
+            hit = self._support_cache[key] = self._support(t, polygon)
+        return hit
+
+    def _support(self, t: float, polygon: bool):
         g = self.gait
         feet = g.feet_at(t)
         step = g.step_at(t)
