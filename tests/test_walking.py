@@ -91,3 +91,25 @@ def test_com_state_input_replans_from_the_estimate(paper_model):
     plan = c.GetOutputPort("plan").Eval(ctx)
     assert plan.solution.t0 == pytest.approx(c.mpc.dt)
     np.testing.assert_allclose(plan.solution.x0[1], [com0[1] + 0.01, 0.05])
+
+
+def test_planned_contact_forces_carry_the_weight_at_the_planned_cop(paper_model):
+    from bruce_drake.systems.walking.controller import PlannedContactFeedforward
+
+    ff = PlannedContactFeedforward(paper_model)
+    feet = {"r": np.array([0.04, -0.05, 0.0, 0.0]), "l": np.array([0.04, 0.05, 0.0, 0.0])}
+    weight = paper_model.mass * 9.81
+    centre = 0.04 + 0.5 * (paper_model.params.toe[0] + paper_model.params.heel[0])
+    # Double support, CoP midway: half on each foot, toe and heel alike.
+    F = ff.forces(feet, {"r": True, "l": True}, [centre, 0.0], [0.0, 0.0])
+    for name, f in F.items():
+        assert f[2] == pytest.approx(weight / 4, rel=1e-9), name
+    # Single support on the left, CoP on its toe: all of it on the left toe;
+    # a CoM acceleration shows as a horizontal force.
+    toe = 0.04 + paper_model.params.toe[0]
+    F = ff.forces(feet, {"r": False, "l": True}, [toe, 0.05], [0.5, 0.0])
+    np.testing.assert_allclose(F["l_toe"], [paper_model.mass * 0.5, 0.0, weight])
+    assert all(np.allclose(F[k], 0.0) for k in ("l_heel", "r_toe", "r_heel"))
+    # The joint torques are finite and within the motor limits.
+    tau = ff.torques(paper_model.q_nominal_joints, 0.0, feet, {"r": True, "l": True}, [centre, 0.0], [0.0, 0.0])
+    assert np.all(np.isfinite(tau)) and np.abs(tau).max() < 21.0
