@@ -14,6 +14,11 @@ lifts). Two errors are reported:
   foot's frame), measured vs planned -- what the pattern generator and the
   joint tracking control, step by step. The acceptance figure.
 
+CoM tracking, likewise, in the world (``com_tracking_*``, drift included)
+and relative to the feet (``com_tracking_relative_to_feet_*``: the CoM
+relative to the mean of both feet's last rest positions, measured vs
+planned -- how well the body follows the plan over the feet it stands on).
+
 Touchdowns "seen by the switches": for every planned step, a switch of the
 swinging foot opens during the swing and closes again between mid-swing and
 0.1 s after the planned touchdown.
@@ -71,6 +76,7 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
     rest = {s: np.r_[feet0[s][:2] - offset, feet0[s][2]] for s in "rl"}
     plan_rest = {s: np.asarray(gait.initial_feet[s], float) for s in "rl"}
     step_err, world_err = [], []
+    landed = []  # (planned touchdown time, side, measured rest pose)
     end = t_state[-1]
     for step in gait.steps:
         t_rest = step.t_touchdown + max(timing.double_support_duration - 0.004, 0.02)
@@ -88,6 +94,7 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
         measured.append(pose)
         sides.append(step.side)
         rest[step.side], plan_rest[step.side] = pose, step.target
+        landed.append((step.t_touchdown, step.side, pose))
 
     s = {"walk_steps_planned": len(gait.steps), "walk_steps_evaluated": len(step_err)}
     if step_err:
@@ -135,7 +142,25 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
     err[:, :2] -= offset
     valid = t_com[:n] > 1.5 / controller.params.rate_hz  # the first tick fills the diagnostics
     eh = np.linalg.norm(err[valid, :2], axis=1)
+    # The same, relative to where the feet actually rest: the body's motion over
+    # its feet, without the drift of the feet themselves (open loop, nothing
+    # corrects that). Anchor: the mean of both feet's last rest positions.
+    anchor_meas = np.zeros((n, 2))
+    anchor_plan = np.zeros((n, 2))
+    rest_m = {s_: np.r_[feet0[s_][:2] - offset] for s_ in "rl"}
+    j = 0
+    for i in range(n):
+        while j < len(landed) and landed[j][0] <= t_com[i]:
+            rest_m[landed[j][1]] = landed[j][2][:2]
+            j += 1
+        planned_feet = gait.feet_at(t_com[i])
+        anchor_meas[i] = 0.5 * (rest_m["r"] + rest_m["l"])
+        anchor_plan[i] = 0.5 * (planned_feet["r"][:2] + planned_feet["l"][:2])
+    rel = (com[:n, :2] - offset - anchor_meas) - (plan_c[:, :2] - anchor_plan)
+    er = np.linalg.norm(rel[valid], axis=1)
     s.update({
+        "com_tracking_relative_to_feet_rms_m": float(np.sqrt(np.mean(er ** 2))),
+        "com_tracking_relative_to_feet_max_m": float(er.max()),
         "com_tracking_rms_m": float(np.sqrt(np.mean(eh ** 2))),
         "com_tracking_max_m": float(eh.max()),
         "com_tracking_z_rms_m": float(np.sqrt(np.mean(err[valid, 2] ** 2))),
