@@ -41,6 +41,8 @@ class WalkEvaluation:
     planned: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # per step (x, y, yaw)
     measured: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     sides: list = field(default_factory=list)
+    step_errors: list = field(default_factory=list)  # per step [m]
+    world_errors: list = field(default_factory=list)
 
 
 def _sample(log_t, t):
@@ -202,7 +204,8 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
         "mpc_all_solved": bool(np.all(diag[valid[: len(diag)], D["mpc_ok"]] > 0.5)),
         "ik_always_reachable": bool(np.all(diag[valid[: len(diag)], D["ik_reachable"]] > 0.5)),
     })
-    return WalkEvaluation(s, np.array(planned).reshape(-1, 3), np.array(measured).reshape(-1, 3), sides)
+    return WalkEvaluation(s, np.array(planned).reshape(-1, 3), np.array(measured).reshape(-1, 3), sides,
+                          step_err, world_err)
 
 
 def plot_walk(controller, logs: dict, out) -> list[str]:
@@ -239,7 +242,7 @@ def plot_walk(controller, logs: dict, out) -> list[str]:
     written.append("com_vs_plan.png")
 
     ev = getattr(controller, "last_evaluation", None)
-    fig, ax = plt.subplots(figsize=(9, 6))
+    fig, (ax, ax_err) = plt.subplots(2, 1, figsize=(9, 9), gridspec_kw={"height_ratios": [2, 1]})
     gait = controller.gait
     heel, toe = controller.sole.back, controller.sole.front
     colours = {"r": "tab:red", "l": "tab:blue"}
@@ -264,6 +267,16 @@ def plot_walk(controller, logs: dict, out) -> list[str]:
     ax.grid(True)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"{name}: footsteps (sole heel-toe lines), planned and measured")
+    if ev is not None and len(ev.step_errors):
+        k = np.arange(len(ev.step_errors))
+        ax_err.plot(k, 1e3 * np.asarray(ev.step_errors), "o-", ms=3, label="step, relative to the stance foot")
+        ax_err.plot(k, 1e3 * np.asarray(ev.world_errors), "s-", ms=3, label="world (drift included)")
+        ax_err.axhline(10.0, color="k", ls=":", lw=1, label="10 mm")
+        ax_err.set_yscale("log")
+        ax_err.legend(loc="best", fontsize=8)
+    ax_err.set_xlabel("step")
+    ax_err.set_ylabel("placement error [mm]")
+    ax_err.grid(True, which="both")
     fig.tight_layout()
     fig.savefig(out / "footsteps.png", dpi=100)
     plt.close(fig)
