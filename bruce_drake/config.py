@@ -54,12 +54,115 @@ class Sim:
 
 
 @dataclass
-class Hardware:
-    """The real robot over BRUCE-CAN. Not yet implemented (hardware issue)."""
+class CanBus:
+    """One CAN bus: a python-can interface and channel, and the nodes on it.
 
-    can_interface: str = "socketcan"
-    can_channel: str = "can0"
-    lcm_url: str = ""
+    ``interface`` is any python-can interface name ('socketcan' on the robot,
+    'virtual' in tests and with the emulator). ``nodes`` lists the BRUCE-CAN
+    nodes wired to this bus (actuators 1-10, sense board 20); every node must
+    be on exactly one bus.
+    """
+
+    interface: str = "socketcan"
+    channel: str = "can0"
+    bitrate: int = 1000000
+    nodes: list[int] = field(default_factory=lambda: [*range(1, 11), 20])
+
+
+@dataclass
+class HardwareEmulator:
+    """Emulated actuators and sense board answering on the (virtual) bus,
+    driven by a simulated BRUCE (the ``sim`` section, as for ``robot: !Sim``).
+
+    ``encoder_offsets`` [rad, motor side] is the emulated robot's
+    uncalibrated encoder zero: it reports ``p_true + encoder_offsets``, so
+    ``robot.homing_offsets`` must equal it for joint angles to come out right.
+    """
+
+    enabled: bool = False
+    sim: Sim = field(default_factory=Sim)
+    encoder_offsets: list[float] = field(default_factory=lambda: [0.0] * 10)
+    watchdog_s: float = 0.020  # actuator watchdog: no valid JOINT_CMD for this long -> DAMP (latched)
+    damping_kd: float = 0.5  # the actuators' DAMP-mode register, N m s/rad motor side
+
+
+@dataclass
+class Hardware:
+    """The real robot (or the emulator) over BRUCE-CAN; see docs/bringup.md.
+
+    mode: 'in_process' -- the robot block owns the CAN driver and runs one
+    I/O cycle per tick; 'lcm' -- the robot block publishes commands and reads
+    status over LCM from a separate ``bruce-drake driver`` process.
+
+    Gains: JOINT_CMD carries only one ``gain_scale`` byte; the actuators hold
+    Kp and Kd as configuration registers (set while DISABLED, outside
+    BRUCE-CAN v1). ``kp_register`` and ``kd_register`` [motor side, N m/rad,
+    N m s/rad] are what the actuators were configured with; the driver sends
+    ``gain_scale = min(kp/Kp, kd/Kd)`` clipped to [0, 1] per motor, so the
+    actuator is never stiffer or more damped than asked, and with
+    ``host_residual_gains`` adds the rest, ``(kp - s Kp)(p_des - p) +
+    (kd - s Kd)(pd_des - pd)``, to tau_ff from the latest reply.
+    """
+
+    mode: str = "in_process"  # 'in_process' or 'lcm'
+    buses: list[CanBus] = field(default_factory=lambda: [CanBus()])
+    rate_hz: float = 500.0
+    reply_deadline_s: float = 0.0015  # collect replies this long after sending
+    clock: str = "monotonic"  # 'monotonic' (robot) or 'sim' (deterministic emulator runs)
+    model: ModelConfig = field(default_factory=ModelConfig)  # joint limits and torque limits
+    homing_offsets: list[float] = field(default_factory=lambda: [0.0] * 10)  # motor side [rad]
+    kp_register: list[float] = field(default_factory=lambda: [40.0] * 10)
+    kd_register: list[float] = field(default_factory=lambda: [1.0] * 10)
+    host_residual_gains: bool = True
+    motor_torque_limit: float = 10.5  # N m per motor, tau_ff is clipped to it
+    max_joint_velocity: float = 20.0  # rad/s, |v_des| is clipped to it
+    max_reply_age_s: float = 0.010  # host watchdog on every actuator's newest valid reply
+    command_timeout_s: float = 0.050  # host watchdog on the command input
+    start_guard_s: float = 0.25  # after ENABLE, hold the measured pose and ignore commands
+    auto_enable: bool = False  # enable as soon as every node answers (emulator, tests)
+    lcm_url: str = "memq://"
+    command_channel: str = "BRUCE_COMMAND"
+    status_channel: str = "BRUCE_STATUS"
+    emulator: HardwareEmulator = field(default_factory=HardwareEmulator)
+
+    def validate(self) -> None:
+        """Raises ConfigError naming the first bad key (``robot.`` prefix)."""
+        if self.mode not in ("in_process", "lcm"):
+            raise ConfigError(f"robot.mode: expected 'in_process' or 'lcm', got '{self.mode}'")
+        if self.clock not in ("monotonic", "sim"):
+            raise ConfigError(f"robot.clock: expected 'monotonic' or 'sim', got '{self.clock}'")
+        for key in ("rate_hz", "reply_deadline_s", "motor_torque_limit", "max_joint_velocity",
+                    "max_reply_age_s", "command_timeout_s"):
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"robot.{key}: must be > 0, got {getattr(self, key)}")
+        if self.reply_deadline_s >= 1.0 / self.rate_hz:
+            raise ConfigError(f"robot.reply_deadline_s: {self.reply_deadline_s} must be shorter than the "
+                              f"period 1/rate_hz = {1.0 / self.rate_hz}")
+        if self.start_guard_s < 0:
+            raise ConfigError("robot.start_guard_s: must be >= 0")
+        for key in ("homing_offsets", "kp_register", "kd_register"):
+            if len(getattr(self, key)) != 10:
+                raise ConfigError(f"robot.{key}: expected 10 values (motor nodes 1-10), got {len(getattr(self, key))}")
+        for key in ("kp_register", "kd_register"):
+            if any(not g >= 0 for g in getattr(self, key)):
+                raise ConfigError(f"robot.{key}: gains must be >= 0")
+        if not self.buses or len(self.buses) > 2:
+            raise ConfigError(f"robot.buses: expected one or two buses, got {len(self.buses)}")
+        seen = {}
+        for i, bus in enumerate(self.buses):
+            for node in bus.nodes:
+                if node not in (*range(1, 11), 20):
+                    raise ConfigError(f"robot.buses[{i}].nodes: unknown node {node} (actuators 1-10, sense board 20)")
+                if node in seen:
+                    raise ConfigError(f"robot.buses[{i}].nodes: node {node} is already on bus {seen[node]}")
+                seen[node] = i
+        missing = sorted(set((*range(1, 11), 20)) - set(seen))
+        if missing:
+            raise ConfigError(f"robot.buses: nodes {missing} are on no bus")
+        if len(self.emulator.encoder_offsets) != 10:
+            raise ConfigError("robot.emulator.encoder_offsets: expected 10 values")
+        if not self.emulator.watchdog_s > 0:
+            raise ConfigError("robot.emulator.watchdog_s: must be > 0")
 
 
 @dataclass
@@ -136,6 +239,8 @@ class Scenario:
             for key, vec in (("robot.imu.accel_bias", r.imu.accel_bias), ("robot.imu.gyro_bias", r.imu.gyro_bias)):
                 if len(vec) != 3:
                     raise ConfigError(f"{key}: expected 3 values, got {len(vec)}")
+        if isinstance(self.robot, Hardware):
+            self.robot.validate()
         positive["controller_model.body_mass_scale"] = self.controller_model.body_mass_scale
         positive["controller.rate_hz"] = self.controller.rate_hz
         positive["outputs.recording_fps"] = self.outputs.recording_fps

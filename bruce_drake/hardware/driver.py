@@ -1,0 +1,489 @@
+"""The BRUCE-CAN host driver: one I/O cycle per tick, safety state machine, host watchdogs.
+
+One :meth:`BruceCanDriver.cycle`:
+
+1. host watchdogs (while ENABLED): the command input silent for longer than
+   ``command_timeout_s``, or any actuator's newest valid reply older than
+   ``max_reply_age_s`` -> DAMP;
+2. sends SYNC and one JOINT_CMD per actuator, all with this cycle's 4-bit seq;
+3. calls the ``service`` hook (the emulator in tests; nothing on the robot);
+4. collects replies until every node has answered or ``reply_deadline_s``
+   has passed. A JOINT_STATE whose seq is not this cycle's (late, stale,
+   duplicated) is counted stale and ignored; a malformed or unknown frame is
+   counted rejected; an error frame counts as a bus error; an NMT DAMP frame
+   from anyone else on the bus (the e-stop) latches DAMP.
+
+Safety state machine (host side; the actuators hold the same one)::
+
+    DISABLED --enable()--> ENABLED --(watchdog | fault | e-stop | bad command
+       ^                     |        | send error | damp())--> DAMP (latched)
+       |                  disable()                              |
+       +---------------------+------------ clear() <-------------+
+
+ENABLE is accepted only from DISABLED, with every node answering fresh and
+fault-free (the start guard's first half); for ``start_guard_s`` after
+enabling the driver holds the pose measured at ENABLE and ignores commands
+(as Drake's iiwa driver holds position until it has a command it trusts).
+DAMP is left only by ``clear()`` (CLEAR_FAULT, back to DISABLED) and then
+``enable()``. :meth:`close` -- also reached from ``with`` on an exception
+or Ctrl-C -- puts every actuator in damping.
+
+Command: the port contract's 50-vector (``bruce_drake.ports``): joint-space
+q_des, v_des, tau_ff and motor-side kp, kd per motor node. It is clamped
+(q_des to the joint limits, |v_des| to ``max_joint_velocity``, motor
+torques to ``motor_torque_limit``, gains to >= 0); a non-finite value
+latches DAMP. Gains map onto JOINT_CMD's one ``gain_scale`` byte as
+described in :class:`bruce_drake.config.Hardware`.
+
+Everything that measures time reads the injected ``clock`` (monotonic).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable, Optional
+
+import can
+import numpy as np
+
+from bruce_drake import ports
+from bruce_drake.hardware import protocol as P
+from bruce_drake.models.joints import LEG_JOINTS, NUM_JOINTS
+from bruce_drake.models.transmission import Transmission
+
+N = NUM_JOINTS
+_NODES = P.ACTUATOR_NODES
+
+
+class DriverState(enum.IntEnum):
+    """Host safety state; values equal lcmt_bruce_status.STATE_*."""
+
+    DISABLED = 0
+    ENABLED = 1
+    DAMP = 2
+
+
+@dataclass
+class DriverSettings:
+    """What the driver needs from the configuration, in arrays.
+
+    q_min, q_max: joint position limits [rad] (10, stack joint order);
+    kp_register, kd_register: the actuators' configured gains (10, motor side).
+    """
+
+    period_s: float = 0.002
+    reply_deadline_s: float = 0.0015
+    homing_offsets: np.ndarray = field(default_factory=lambda: np.zeros(N))
+    kp_register: np.ndarray = field(default_factory=lambda: np.full(N, 40.0))
+    kd_register: np.ndarray = field(default_factory=lambda: np.full(N, 1.0))
+    host_residual_gains: bool = True
+    motor_torque_limit: float = 10.5
+    q_min: np.ndarray = field(default_factory=lambda: np.full(N, -np.pi))
+    q_max: np.ndarray = field(default_factory=lambda: np.full(N, np.pi))
+    max_joint_velocity: float = 20.0
+    max_reply_age_s: float = 0.010
+    command_timeout_s: float = 0.050
+    start_guard_s: float = 0.25
+
+    @classmethod
+    def from_hardware(cls, hw) -> "DriverSettings":
+        """From a :class:`bruce_drake.config.Hardware` (limits from its model)."""
+        from bruce_drake.systems.sim_bruce import resolve_params
+
+        limits = resolve_params(hw.model).limits
+        lo = np.array([getattr(limits, j)[0] for j in LEG_JOINTS] * 2)
+        hi = np.array([getattr(limits, j)[1] for j in LEG_JOINTS] * 2)
+        return cls(
+            period_s=1.0 / hw.rate_hz,
+            reply_deadline_s=hw.reply_deadline_s,
+            homing_offsets=np.asarray(hw.homing_offsets, float),
+            kp_register=np.asarray(hw.kp_register, float),
+            kd_register=np.asarray(hw.kd_register, float),
+            host_residual_gains=hw.host_residual_gains,
+            motor_torque_limit=hw.motor_torque_limit,
+            q_min=lo,
+            q_max=hi,
+            max_joint_velocity=hw.max_joint_velocity,
+            max_reply_age_s=hw.max_reply_age_s,
+            command_timeout_s=hw.command_timeout_s,
+            start_guard_s=hw.start_guard_s,
+        )
+
+
+@dataclass
+class Counters:
+    """Since the driver started. ``stale`` counts replies with the wrong seq
+    (late, duplicated, reordered); ``missing`` expected replies that did not
+    come by the deadline; ``clamped`` commands changed by a limit."""
+
+    cycles: int = 0
+    sent: int = 0
+    received: int = 0
+    stale: int = 0
+    rejected: int = 0
+    bus_errors: int = 0
+    missing: int = 0
+    clamped: int = 0
+    commands_rejected: int = 0
+    ticks_skipped: int = 0
+
+
+@dataclass
+class DriverStatus:
+    """One cycle's outcome, joint space unless named motor."""
+
+    time: float
+    state: DriverState
+    seq: int
+    q: np.ndarray  # (10) rad
+    v: np.ndarray  # (10) rad/s
+    tau: np.ndarray  # (10) joint torque the actuators report applying, N m
+    fault: np.ndarray  # (10) fault byte per motor node
+    reply_age: np.ndarray  # (10) per joint: the oldest of its motors' newest replies, s
+    imu: np.ndarray  # (6) specific force, angular rate (IMU frame)
+    contacts: np.ndarray  # (4) 1.0 closed
+    contacts_valid: bool
+    imu_age: float
+    command_seq: int
+    damp_reason: str
+    counters: Counters
+
+
+class DriverError(RuntimeError):
+    """A request the safety state machine refuses (the message says why)."""
+
+
+# Joint j depends on motor i where M^-1[j, i] != 0 (hip roll/pitch on both hip motors).
+_JOINT_MOTORS = np.abs(np.linalg.inv(Transmission().M)) > 1e-12
+_DAMP_CMD = P.JointCommand(P.Mode.DAMP, 0, 0.0, 0.0, 0.0, 0.0)
+
+
+class BruceCanDriver:
+    """Host side of BRUCE-CAN v1 (see the module docstring).
+
+    Args:
+        transport: a :class:`~bruce_drake.hardware.transport.CanTransport`.
+        settings: :class:`DriverSettings`.
+        clock: monotonic seconds (``time.monotonic``; a ManualClock in tests).
+        service: called after sending and before collecting (emulated devices
+            serviced synchronously); None on the robot.
+    """
+
+    def __init__(self, transport, settings: DriverSettings, clock: Callable[[], float] = time.monotonic,
+                 service: Optional[Callable[[], None]] = None):
+        self.transport = transport
+        self.settings = s = settings
+        self.clock = clock
+        self.service = service
+        self.tx = Transmission(s.homing_offsets)
+        self._M, self._Minv_T = self.tx.M, self.tx.M_inv_T
+        self.state = DriverState.DISABLED
+        self.damp_reason = ""
+        self.counters = Counters()
+        self._seq = 0
+        # Newest valid reply per motor: motor side.
+        self._p = np.zeros(N)
+        self._pd = np.zeros(N)
+        self._tau_m = np.zeros(N)
+        self._fault = np.zeros(N, dtype=np.int64)
+        self._reply_time = np.full(N, -math.inf)
+        self._got = np.zeros(N, dtype=bool)
+        self._health: dict[int, P.JointHealth] = {}
+        self._accel = np.zeros(3)
+        self._gyro = np.zeros(3)
+        self._contacts = np.zeros(4)
+        self._contacts_valid = False
+        self._accel_time = -math.inf
+        self._gyro_time = -math.inf
+        self._got_accel = self._got_gyro = False
+        self._command: Optional[np.ndarray] = None
+        self._modes: Optional[np.ndarray] = None
+        self._command_time = -math.inf
+        self._command_seq = -1
+        self._enabled_at = -math.inf
+        self._hold_p = np.zeros(N)
+        kp, kd = s.kp_register, s.kd_register
+        self._inv_kp = np.where(kp > 0, 1.0 / np.where(kp > 0, kp, 1.0), np.inf)
+        self._inv_kd = np.where(kd > 0, 1.0 / np.where(kd > 0, kd, 1.0), np.inf)
+        self.last_sent: list[P.Frame] = []  # this cycle's frames, for inspection
+
+    # --- requests -----------------------------------------------------------
+
+    def set_command(self, command, seq: int = -1, modes=None) -> bool:
+        """Takes the latest command (port-contract 50-vector); returns False if refused.
+
+        ``modes``: optional per-motor protocol.Mode (10); IMPEDANCE by default.
+        A non-finite value is a controller fault: the command is refused and
+        the driver latches DAMP.
+        """
+        c = np.asarray(command, dtype=float)
+        if c.shape != (5 * N,) or not np.all(np.isfinite(c)):
+            self.counters.commands_rejected += 1
+            self.damp("non-finite or malformed command" if c.size == 5 * N else f"command of shape {c.shape}")
+            return False
+        if modes is not None:
+            modes = np.asarray(modes, dtype=np.int64)
+            if modes.shape != (N,) or np.any((modes < 0) | (modes > 2)):
+                self.counters.commands_rejected += 1
+                self.damp(f"command with invalid modes {modes}")
+                return False
+        self._command = c
+        self._modes = modes
+        self._command_time = self.clock()
+        self._command_seq = seq
+        return True
+
+    def enable(self) -> None:
+        """DISABLED -> ENABLED; raises DriverError (nothing sent) when not safe to."""
+        reason = self.enable_refusal()
+        if reason:
+            raise DriverError(f"ENABLE refused: {reason}")
+        self._send_nmt(P.NmtCommand.ENABLE)
+        self.state = DriverState.ENABLED
+        self._enabled_at = self.clock()
+        self._hold_p = self._p.copy()
+        # A command older than the enable is not one to act on.
+        self._command = None
+        self._command_time = -math.inf
+
+    def enable_refusal(self) -> str:
+        """Why :meth:`enable` would refuse now ('' when it would not)."""
+        if self.state != DriverState.DISABLED:
+            return f"state is {self.state.name}, ENABLE only from DISABLED (after DAMP: clear() first)"
+        now = self.clock()
+        age = now - self._reply_time
+        stale = [n for n, a in zip(_NODES, age) if not a <= self.settings.max_reply_age_s]
+        if stale:
+            return f"nodes {stale} have no fresh reply"
+        if not now - min(self._accel_time, self._gyro_time) <= self.settings.max_reply_age_s:
+            return "the sense board has no fresh reply"
+        faulty = {n: str(P.Fault(int(f))) for n, f in zip(_NODES, self._fault) if f}
+        if faulty:
+            return f"faults reported: {faulty}"
+        return ""
+
+    def disable(self) -> None:
+        """ENABLED -> DISABLED (no torque). From DAMP nothing happens: clear() first."""
+        if self.state == DriverState.ENABLED:
+            self._send_nmt(P.NmtCommand.DISABLE)
+            self.state = DriverState.DISABLED
+
+    def damp(self, reason: str) -> None:
+        """Latches DAMP (all actuators damping) and says why; idempotent."""
+        if self.state == DriverState.DAMP:
+            return
+        self.state = DriverState.DAMP
+        self.damp_reason = reason
+        self._send_nmt(P.NmtCommand.DAMP)
+
+    def clear(self) -> None:
+        """DAMP -> DISABLED by CLEAR_FAULT; ENABLE is then needed to move again."""
+        if self.state != DriverState.DAMP:
+            return
+        self._send_nmt(P.NmtCommand.CLEAR_FAULT)
+        self.state = DriverState.DISABLED
+        self.damp_reason = ""
+
+    def close(self) -> None:
+        """Damping on the way out (every path: normal, exception, Ctrl-C)."""
+        try:
+            self.damp(self.damp_reason or "driver closed")
+            self._send_nmt(P.NmtCommand.DAMP)  # again, in case DAMP was entered before a bus recovered
+            self._send_frames([P.encode_joint_command(n, _DAMP_CMD) for n in _NODES])
+        finally:
+            self.transport.close()
+
+    def __enter__(self) -> "BruceCanDriver":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close()
+
+    # --- the cycle ------------------------------------------------------------
+
+    def cycle(self) -> DriverStatus:
+        """One I/O cycle (see the module docstring); returns its status."""
+        s = self.settings
+        now = self.clock()
+        self.counters.cycles += 1
+        if self.state == DriverState.ENABLED:
+            self._check_watchdogs(now)
+        self._seq = P.next_seq(self._seq)
+        frames = [P.encode_sync(P.Sync(self._seq))]
+        frames += self._joint_frames(now)
+        self.last_sent = frames
+        self._got[:] = False
+        self._got_accel = self._got_gyro = False
+        if not self._send_frames(frames) and self.state != DriverState.DAMP:
+            self.damp("send failed (bus off?)")
+        if self.service is not None:
+            self.service()
+        self._collect(now + s.reply_deadline_s)
+        self.counters.missing += int(N - self._got.sum()) + (not self._got_accel) + (not self._got_gyro)
+        return self.status()
+
+    def _check_watchdogs(self, now: float) -> None:
+        s = self.settings
+        guard_over = now - self._enabled_at >= s.start_guard_s
+        if guard_over and not now - self._command_time <= s.command_timeout_s:
+            self.damp(f"command input silent for {now - self._command_time:.3f} s")
+            return
+        age = now - self._reply_time
+        worst = int(np.argmax(age))
+        if not age[worst] <= s.max_reply_age_s:
+            self.damp(f"node {worst + 1}: newest reply {age[worst]:.4f} s old")
+            return
+        if not now - min(self._accel_time, self._gyro_time) <= s.max_reply_age_s:
+            self.damp("sense board: no fresh IMU frame")
+
+    def _joint_frames(self, now: float) -> list[P.Frame]:
+        seq = self._seq
+        if self.state != DriverState.ENABLED:
+            cmd = replace(_DAMP_CMD, seq=seq)
+            return [P.encode_joint_command(n, cmd) for n in _NODES]
+        s = self.settings
+        if now - self._enabled_at < s.start_guard_s or self._command is None:
+            # Start guard: hold the pose measured at ENABLE with the register gains.
+            return [P.encode_joint_command(n, P.JointCommand(P.Mode.IMPEDANCE, seq, float(self._hold_p[i]), 0.0, 0.0, 1.0))
+                    for i, n in enumerate(_NODES)]
+        p_des, pd_des, tau_m, scale = self.motor_command(self._command)
+        modes = self._modes
+        out = []
+        for i, n in enumerate(_NODES):
+            mode = P.Mode.IMPEDANCE if modes is None else P.Mode(int(modes[i]))
+            if mode == P.Mode.DAMP:
+                out.append(P.encode_joint_command(n, replace(_DAMP_CMD, seq=seq)))
+                continue
+            g = 0.0 if mode == P.Mode.TORQUE_ONLY else float(scale[i])
+            out.append(P.encode_joint_command(
+                n, P.JointCommand(mode, seq, float(p_des[i]), float(pd_des[i]), float(tau_m[i]), g)))
+        return out
+
+    def motor_command(self, command: np.ndarray):
+        """Clamped motor-side (p_des, pd_des, tau_ff, gain_scale) from a port-contract command."""
+        s = self.settings
+        q_des = np.clip(command[ports.Q_DES], s.q_min, s.q_max)
+        v_des = np.clip(command[ports.V_DES], -s.max_joint_velocity, s.max_joint_velocity)
+        kp = np.maximum(command[ports.KP], 0.0)
+        kd = np.maximum(command[ports.KD], 0.0)
+        p_des = self._M @ q_des + self.tx.offset
+        pd_des = self._M @ v_des
+        tau_m = self._Minv_T @ command[ports.TAU_FF]
+        scale = np.clip(np.minimum(kp * self._inv_kp, kd * self._inv_kd), 0.0, 1.0)
+        scale = np.floor(scale * P.GAIN_SCALE_STEPS) / P.GAIN_SCALE_STEPS  # what the byte carries
+        if s.host_residual_gains:
+            tau_m = tau_m + (kp - scale * s.kp_register) * (p_des - self._p) \
+                + (kd - scale * s.kd_register) * (pd_des - self._pd)
+        lim = s.motor_torque_limit
+        clamped = (np.any(q_des != command[ports.Q_DES]) or np.any(v_des != command[ports.V_DES])
+                   or np.any(np.abs(tau_m) > lim) or np.any(command[ports.KP] < 0) or np.any(command[ports.KD] < 0))
+        if clamped:
+            self.counters.clamped += 1
+        return p_des, pd_des, np.clip(tau_m, -lim, lim), scale
+
+    def _send_frames(self, frames) -> bool:
+        for frame in frames:
+            try:
+                self.transport.send(frame)
+            except can.CanError:
+                self.counters.bus_errors += 1
+                return False
+            self.counters.sent += 1
+        return True
+
+    def _send_nmt(self, command: P.NmtCommand) -> bool:
+        return self._send_frames([P.encode_nmt(P.Nmt(command, P.ALL_NODES))])
+
+    def _collect(self, deadline: float) -> None:
+        recv, clock = self.transport.recv, self.clock
+        while not (self._got_accel and self._got_gyro and self._got.all()):
+            remaining = deadline - clock()
+            if remaining <= 0:
+                return
+            msg = recv(remaining)
+            if msg is None:
+                return
+            self._handle(msg)
+
+    def _handle(self, msg: can.Message) -> None:
+        c = self.counters
+        c.received += 1
+        if msg.is_error_frame:
+            c.bus_errors += 1
+            return
+        if msg.is_extended_id or msg.is_remote_frame:
+            c.rejected += 1
+            return
+        try:
+            kind, node, value = P.decode_frame(msg.arbitration_id, msg.data)
+        except P.FrameError:
+            c.rejected += 1
+            return
+        if kind is P.FrameKind.JOINT_STATE:
+            i = node - 1
+            if value.seq != self._seq or self._got[i]:
+                c.stale += 1
+                return
+            self._got[i] = True
+            self._p[i], self._pd[i], self._tau_m[i] = value.q, value.qd, value.tau
+            self._fault[i] = int(value.fault)
+            self._reply_time[i] = self.clock()
+            if value.fault and self.state == DriverState.ENABLED:
+                self.damp(f"node {node} reports {P.Fault(value.fault)!r}")
+        elif kind is P.FrameKind.IMU_ACCEL:
+            if value.seq != self._seq or self._got_accel:
+                c.stale += 1
+                return
+            self._got_accel = True
+            self._accel[:] = value.accel
+            self._contacts[:] = value.contacts
+            self._contacts_valid = value.contacts_valid
+            self._accel_time = self.clock()
+        elif kind is P.FrameKind.IMU_GYRO:
+            if value.seq != self._seq or self._got_gyro:
+                c.stale += 1
+                return
+            self._got_gyro = True
+            self._gyro[:] = value.gyro
+            self._gyro_time = self.clock()
+        elif kind is P.FrameKind.JOINT_HEALTH:
+            self._health[node] = value
+        elif kind is P.FrameKind.NMT:
+            # We do not hear our own frames: an NMT is someone else's, e.g. an e-stop button.
+            if value.command == P.NmtCommand.DAMP:
+                self.damp(f"e-stop frame on the bus (target {value.target_node})")
+        else:  # JOINT_CMD or SYNC from another host: not ours to act on
+            c.rejected += 1
+
+    # --- readout ----------------------------------------------------------------
+
+    def status(self) -> DriverStatus:
+        now = self.clock()
+        tx = self.tx
+        age = now - self._reply_time
+        joint_age = np.where(_JOINT_MOTORS, age[None, :], -np.inf).max(axis=1)
+        return DriverStatus(
+            time=now,
+            state=self.state,
+            seq=self._seq,
+            q=(self._p - tx.offset) @ tx._M_inv.T,
+            v=self._pd @ tx._M_inv.T,
+            tau=self._tau_m @ self._M,
+            fault=self._fault.copy(),
+            reply_age=joint_age,
+            imu=np.concatenate([self._accel, self._gyro]),
+            contacts=self._contacts.copy(),
+            contacts_valid=self._contacts_valid,
+            imu_age=now - min(self._accel_time, self._gyro_time),
+            command_seq=self._command_seq,
+            damp_reason=self.damp_reason,
+            counters=replace(self.counters),
+        )
+
+    @property
+    def health(self) -> dict[int, P.JointHealth]:
+        """Newest JOINT_HEALTH per node."""
+        return dict(self._health)

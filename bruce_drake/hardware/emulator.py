@@ -1,0 +1,346 @@
+"""Emulated BRUCE electronics: ten actuators and the sense board on a (virtual) CAN bus.
+
+:class:`BruceEmulator` implements the device side of BRUCE-CAN v1 as the spec
+states it: per actuator the states DISABLED / ENABLED / DAMP (latched until
+CLEAR_FAULT, then ENABLE only from DISABLED), the force-mode law
+``tau = tau_ff + gain_scale (Kp (p_des - p) + Kd (pd_des - pd))`` with Kp and
+Kd as configuration registers, DAMP as ``tau = -Kd_damp pd``, the current
+limit, the 20 ms command watchdog, fault bits, one JOINT_STATE per JOINT_CMD
+with the seq echoed; the sense board answers SYNC with IMU_ACCEL and IMU_GYRO.
+
+It is *serviced*, not threaded: :meth:`service` reads every frame waiting on
+its bus, advances the physics to ``clock()`` and answers, all in the
+caller's thread (threads starve under the GIL on this machine). The driver's
+``service`` hook calls it between sending and collecting.
+
+The physics behind it is pluggable: :class:`PlantPhysics` runs a
+:class:`~bruce_drake.systems.sim_bruce.SimBruce` (MultibodyPlant, sensors)
+on its own Simulator; :class:`HeldPhysics` holds a fixed pose (the fault
+tests need the protocol, not the dynamics).
+
+Faults are injected through :attr:`BruceEmulator.faults`
+(:class:`EmulatorFaults`), never by sleeping.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from bruce_drake import ports
+from bruce_drake.hardware import protocol as P
+from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
+from bruce_drake.models.transmission import MOTOR_TORQUE_PEAK_NM, Transmission
+
+N = NUM_JOINTS
+_NOMINAL = Transmission()
+
+
+class ActuatorState(enum.IntEnum):
+    DISABLED = 0
+    ENABLED = 1
+    DAMP = 2
+
+
+@dataclass
+class EmulatorFaults:
+    """Faults to inject; nodes are 1-10 for actuators, 20 for the sense board."""
+
+    drop: set = field(default_factory=set)  # replies never sent
+    corrupt: set = field(default_factory=set)  # replies with an invalid mode nibble
+    short: set = field(default_factory=set)  # replies truncated to 5 bytes
+    duplicate: set = field(default_factory=set)  # replies sent twice
+    stale_seq: set = field(default_factory=set)  # replies echoing the previous seq
+    fault_bits: dict = field(default_factory=dict)  # node -> Fault OR-ed into every reply
+    late: bool = False  # replies held back until the next service (after the host's deadline)
+    deaf: set = field(default_factory=set)  # nodes that ignore every frame (unplugged)
+
+
+@dataclass
+class MotorLaw:
+    """Per motor (10): tau = a + kp (p_des - p) + kd (pd_des - pd), p in the true
+    (calibrated) motor frame; saturated at the current limit by the physics."""
+
+    a: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    p_des: np.ndarray
+    pd_des: np.ndarray
+
+    def as_port_command(self) -> np.ndarray:
+        """The same law as a port-contract command of SimBruce's actuator model."""
+        tx = _NOMINAL
+        q_des = tx.motor_to_joint_position(self.p_des)
+        v_des = tx.motor_to_joint_velocity(self.pd_des)
+        tau_ff = tx.motor_to_joint_torque(self.a)
+        return ports.pack_command(q_des, v_des, tau_ff, self.kp, self.kd)
+
+
+@dataclass
+class Reading:
+    """What the electronics measure, true motor frame."""
+
+    p: np.ndarray  # (10) rad
+    pd: np.ndarray  # (10) rad/s
+    tau: np.ndarray  # (10) applied motor torque, N m
+    imu: np.ndarray  # (6)
+    contacts: np.ndarray  # (4) 1.0 closed
+
+
+class HeldPhysics:
+    """A robot held still at joint angles ``q`` (no dynamics): torques follow the
+    law at that state, saturated. For protocol and fault tests."""
+
+    def __init__(self, q=None, torque_limit: float = MOTOR_TORQUE_PEAK_NM):
+        self.p = _NOMINAL.joint_to_motor_position(np.zeros(N) if q is None else np.asarray(q, float))
+        self.limit = torque_limit
+        self.tau = np.zeros(N)
+        self.law: Optional[MotorLaw] = None
+
+    def advance_to(self, t: float, law: MotorLaw) -> None:
+        self.law = law
+        tau = law.a + law.kp * (law.p_des - self.p) + law.kd * (law.pd_des - 0.0)
+        self.tau = np.clip(tau, -self.limit, self.limit)
+
+    def read(self) -> Reading:
+        return Reading(self.p.copy(), np.zeros(N), self.tau.copy(), np.array([0, 0, 9.81, 0, 0, 0.0]),
+                       np.ones(NUM_CONTACTS))
+
+
+class PlantPhysics:
+    """SimBruce (MultibodyPlant + actuator and sensor models) on its own Simulator,
+    started in the standing posture unless ``standing`` is False."""
+
+    def __init__(self, sim_config, standing: bool = True, drop_height: float = 0.0):
+        from pydrake.systems.analysis import Simulator
+
+        from bruce_drake.systems.sim_bruce import SimBruce
+
+        self.robot = SimBruce(sim_config)
+        self.simulator = Simulator(self.robot)
+        self.context = self.simulator.get_mutable_context()
+        if standing:
+            self.robot.set_standing_state(self.context, drop_height=drop_height)
+        self._command = self.robot.get_input_port().FixValue(self.context, np.zeros(5 * N))
+        self._ports = {name: self.robot.GetOutputPort(name)
+                       for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS, ports.APPLIED_TORQUE)}
+        self.simulator.Initialize()
+
+    def advance_to(self, t: float, law: MotorLaw) -> None:
+        self._command.GetMutableData().set_value(law.as_port_command())
+        if t > self.context.get_time():
+            self.simulator.AdvanceTo(t)
+
+    def read(self) -> Reading:
+        ctx = self.context
+        x = self._ports[ports.JOINT_STATE].Eval(ctx)
+        tau_j = self._ports[ports.APPLIED_TORQUE].Eval(ctx)
+        return Reading(
+            p=_NOMINAL.joint_to_motor_position(x[:N]),
+            pd=_NOMINAL.joint_to_motor_velocity(x[N:]),
+            tau=_NOMINAL.joint_to_motor_torque(tau_j),
+            imu=self._ports[ports.IMU].Eval(ctx).copy(),
+            contacts=self._ports[ports.CONTACTS].Eval(ctx).copy(),
+        )
+
+
+class BruceEmulator:
+    """Actuators 1-10 and the sense board on ``transport`` (a CanTransport on the
+    virtual bus(es), the device side), over ``physics``.
+
+    Args:
+        kp_register, kd_register: the actuators' configured gains (10, motor side).
+        damping_kd: DAMP-mode gain; watchdog_s: the actuator command watchdog.
+        encoder_offsets: (10) the uncalibrated encoder zero, added to every
+            reported position and subtracted from every commanded one.
+        record: keep every frame received in :attr:`log` as (time, kind, node, value).
+    """
+
+    def __init__(self, transport, physics, clock: Callable[[], float], kp_register=40.0, kd_register=1.0,
+                 damping_kd: float = 0.5, watchdog_s: float = 0.020, encoder_offsets=None,
+                 torque_limit: float = MOTOR_TORQUE_PEAK_NM, record: bool = False):
+        self.transport = transport
+        self.physics = physics
+        self.clock = clock
+        self.kp_register = np.broadcast_to(np.asarray(kp_register, float), (N,)).copy()
+        self.kd_register = np.broadcast_to(np.asarray(kd_register, float), (N,)).copy()
+        self.damping_kd = damping_kd
+        self.watchdog_s = watchdog_s
+        self.torque_limit = torque_limit
+        self.encoder_offsets = np.zeros(N) if encoder_offsets is None else np.asarray(encoder_offsets, float)
+        self.state = np.full(N, ActuatorState.DISABLED, dtype=object)
+        self.fault = np.zeros(N, dtype=np.int64)
+        self.last_cmd: list[Optional[P.JointCommand]] = [None] * N
+        self.last_cmd_time = np.full(N, -np.inf)
+        self.faults = EmulatorFaults()
+        self.record = record
+        self.log: list[tuple] = []
+        self.rx_errors = 0
+        self._held: list[P.Frame] = []
+        self._t0: Optional[float] = None
+        self._last_seq = 0
+
+    @classmethod
+    def from_config(cls, hw, transport, clock, physics=None, record: bool = False) -> "BruceEmulator":
+        """From a :class:`bruce_drake.config.Hardware` with its ``emulator`` section."""
+        emu = hw.emulator
+        return cls(transport, physics if physics is not None else PlantPhysics(emu.sim), clock,
+                   kp_register=hw.kp_register, kd_register=hw.kd_register, damping_kd=emu.damping_kd,
+                   watchdog_s=emu.watchdog_s, encoder_offsets=emu.encoder_offsets,
+                   torque_limit=emu.sim.motor_torque_limit, record=record)
+
+    # --- the actuator law -------------------------------------------------------
+
+    def law(self) -> MotorLaw:
+        a, kp, kd = np.zeros(N), np.zeros(N), np.zeros(N)
+        p_des, pd_des = np.zeros(N), np.zeros(N)
+        for i in range(N):
+            st, cmd = self.state[i], self.last_cmd[i]
+            if st == ActuatorState.DAMP or (st == ActuatorState.ENABLED and cmd is not None and cmd.mode == P.Mode.DAMP):
+                kd[i] = self.damping_kd
+            elif st == ActuatorState.ENABLED and cmd is not None:
+                a[i] = cmd.tau_ff
+                if cmd.mode == P.Mode.IMPEDANCE:
+                    kp[i] = cmd.gain_scale * self.kp_register[i]
+                    kd[i] = cmd.gain_scale * self.kd_register[i]
+                    p_des[i] = cmd.q_des - self.encoder_offsets[i]
+                    pd_des[i] = cmd.qd_des
+        return MotorLaw(a, kp, kd, p_des, pd_des)
+
+    def _check_watchdogs(self, now: float) -> None:
+        for i in range(N):
+            if self.state[i] == ActuatorState.ENABLED and now - self.last_cmd_time[i] > self.watchdog_s:
+                self._damp(i)
+
+    def _damp(self, i: int) -> None:
+        self.state[i] = ActuatorState.DAMP
+        self.fault[i] |= P.Fault.WATCHDOG
+
+    # --- servicing ------------------------------------------------------------------
+
+    def _now(self) -> float:
+        t = self.clock()
+        if self._t0 is None:
+            self._t0 = t
+        return t - self._t0
+
+    def service(self) -> int:
+        """Answers every frame waiting on the bus; returns how many it read."""
+        now = self.clock()
+        t = self._now()
+        self._check_watchdogs(now)
+        self.physics.advance_to(t, self.law())
+        if self._held:  # last cycle's late replies arrive now, after the host's deadline
+            self._send_all(self._held)
+            self._held = []
+        out: list[P.Frame] = []
+        count = 0
+        reading = None
+        while True:
+            msg = self.transport.recv(0.0)
+            if msg is None:
+                break
+            count += 1
+            if msg.is_error_frame:
+                continue
+            try:
+                kind, node, value = P.decode_frame(msg.arbitration_id, msg.data)
+            except P.FrameError:
+                self.rx_errors += 1
+                continue
+            if self.record:
+                self.log.append((now, kind, node, value))
+            if kind is P.FrameKind.NMT:
+                self._nmt(value, now)
+            elif kind is P.FrameKind.SYNC:
+                if P.SENSE_NODE in self.faults.deaf:
+                    continue
+                reading = reading or self.physics.read()
+                out += self._sense_frames(value.seq, reading)
+            elif kind is P.FrameKind.JOINT_CMD:
+                i = node - 1
+                if node in self.faults.deaf:
+                    continue
+                if self.state[i] == ActuatorState.ENABLED:
+                    if now - self.last_cmd_time[i] > self.watchdog_s:
+                        self._damp(i)
+                    else:
+                        self.last_cmd[i] = value
+                        self.last_cmd_time[i] = now
+                reading = reading or self.physics.read()
+                out.append(self._joint_state(node, value, reading))
+        if out:
+            # New commands act from now on: the law changes at this instant.
+            self.physics.advance_to(t, self.law())
+            out = self._inject(out)
+            if self.faults.late:
+                self._held += out
+            else:
+                self._send_all(out)
+        return count
+
+    def _nmt(self, nmt: P.Nmt, now: float) -> None:
+        targets = range(N) if nmt.target_node == P.ALL_NODES else (
+            [nmt.target_node - 1] if nmt.target_node in P.ACTUATOR_NODES else [])
+        for i in targets:
+            if i + 1 in self.faults.deaf:
+                continue
+            st = self.state[i]
+            if nmt.command == P.NmtCommand.DAMP:
+                self._damp(i)
+            elif nmt.command == P.NmtCommand.DISABLE and st == ActuatorState.ENABLED:
+                self.state[i] = ActuatorState.DISABLED
+            elif nmt.command == P.NmtCommand.ENABLE and st == ActuatorState.DISABLED and not self.fault[i]:
+                self.state[i] = ActuatorState.ENABLED
+                self.last_cmd[i] = None
+                self.last_cmd_time[i] = now  # the watchdog starts now
+            elif nmt.command == P.NmtCommand.CLEAR_FAULT:
+                self.state[i] = ActuatorState.DISABLED
+                self.fault[i] = 0
+                self.last_cmd[i] = None
+
+    def _joint_state(self, node: int, cmd: P.JointCommand, r: Reading) -> P.Frame:
+        i = node - 1
+        mode = P.Mode.DAMP if self.state[i] == ActuatorState.DAMP else cmd.mode
+        fault = int(self.fault[i]) | int(self.faults.fault_bits.get(node, 0))
+        seq = (cmd.seq - 1) % P.SEQ_MODULUS if node in self.faults.stale_seq else cmd.seq
+        return P.encode_joint_state(node, P.JointState(
+            mode, seq, float(r.p[i] + self.encoder_offsets[i]), float(r.pd[i]), float(r.tau[i]), P.Fault(fault)))
+
+    def _sense_frames(self, seq: int, r: Reading) -> list[P.Frame]:
+        s = (seq - 1) % P.SEQ_MODULUS if P.SENSE_NODE in self.faults.stale_seq else seq
+        contacts = tuple(bool(c > 0.5) for c in r.contacts)
+        return [
+            P.encode_imu_accel(P.ImuAccel(tuple(float(x) for x in r.imu[:3]), contacts, True, 0, s)),
+            P.encode_imu_gyro(P.ImuGyro(tuple(float(x) for x in r.imu[3:]), 30.0, 0, s)),
+        ]
+
+    def _inject(self, frames: list[P.Frame]) -> list[P.Frame]:
+        f = self.faults
+        if not (f.drop or f.corrupt or f.short or f.duplicate):
+            return frames
+        out = []
+        for frame in frames:
+            fid = frame.arbitration_id
+            node = P.SENSE_NODE if fid in (P.IMU_ACCEL_ID, P.IMU_GYRO_ID) else fid & 0x7F
+            if node in f.drop:
+                continue
+            data = frame.data
+            if node in f.corrupt:
+                data = bytes([data[0] | 0x0F]) + data[1:]
+            if node in f.short:
+                data = data[:5]
+            out.append(P.Frame(fid, data))
+            if node in f.duplicate:
+                out.append(P.Frame(fid, data))
+        return out
+
+    def _send_all(self, frames) -> None:
+        for frame in frames:
+            self.transport.send(frame)
+
+    def close(self) -> None:
+        self.transport.close()

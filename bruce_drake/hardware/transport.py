@@ -1,0 +1,133 @@
+"""CAN transport under the driver: one or two python-can buses and a node -> bus map.
+
+The driver never touches python-can directly; it hands :class:`Frame` values
+to a :class:`CanTransport` and gets ``can.Message`` objects back. The bus is
+chosen by configuration (``socketcan`` on the robot, ``virtual`` in tests,
+any python-can interface). Frames addressed to a node go to that node's bus;
+NMT goes to every bus; SYNC goes to the sense board's bus (actuators ignore
+it, and the bus budget is tight).
+
+Faults are injected by wrappers, not by sleeping: :class:`RecordingBus`
+records what was sent, :class:`FaultyBus` raises on send (bus off).
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import can
+
+from bruce_drake.hardware.protocol import ACTUATOR_NODES, NMT_ID, SENSE_NODE, SYNC_ID, Frame
+
+ALL_BUS_NODES = (*ACTUATOR_NODES, SENSE_NODE)
+
+
+def open_bus(interface: str, channel: str, bitrate: int = 1_000_000) -> can.BusABC:
+    """A python-can bus. The virtual interface does not echo our own frames."""
+    if interface == "virtual":
+        return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    return can.Bus(interface=interface, channel=channel, bitrate=bitrate)
+
+
+class CanTransport:
+    """Sends frames to the bus of their node; receives from all buses.
+
+    Args:
+        buses: one or two python-can buses (owned: :meth:`close` shuts them down).
+        node_bus: node -> index into ``buses`` for every actuator and the sense board.
+    """
+
+    def __init__(self, buses: Sequence[can.BusABC], node_bus: dict[int, int]):
+        if not 1 <= len(buses) <= 2:
+            raise ValueError(f"expected one or two buses, got {len(buses)}")
+        missing = [n for n in ALL_BUS_NODES if n not in node_bus]
+        if missing:
+            raise ValueError(f"nodes {missing} are on no bus")
+        if any(not 0 <= i < len(buses) for i in node_bus.values()):
+            raise ValueError(f"node -> bus map {node_bus} names a bus that does not exist")
+        self.buses = list(buses)
+        self.node_bus = dict(node_bus)
+        self._by_id: dict[int, can.BusABC] = {}
+        for node in ACTUATOR_NODES:  # the host's frames and the devices' replies
+            self._by_id[0x100 + node] = self.buses[node_bus[node]]
+            self._by_id[0x180 + node] = self.buses[node_bus[node]]
+            self._by_id[0x200 + node] = self.buses[node_bus[node]]
+        for frame_id in (SYNC_ID, 0x300, 0x301):
+            self._by_id[frame_id] = self.buses[node_bus[SENSE_NODE]]
+        self._next = 0  # round-robin start for receiving from two buses
+
+    @classmethod
+    def from_config(cls, bus_configs: Iterable, wrap=None) -> "CanTransport":
+        """From ``config.CanBus`` entries (interface, channel, bitrate, nodes);
+        ``wrap(bus)`` optionally wraps each bus (recording, fault injection)."""
+        buses, node_bus = [], {}
+        for i, cfg in enumerate(bus_configs):
+            bus = open_bus(cfg.interface, cfg.channel, cfg.bitrate)
+            buses.append(wrap(bus) if wrap else bus)
+            node_bus.update({n: i for n in cfg.nodes})
+        return cls(buses, node_bus)
+
+    def send(self, frame: Frame) -> None:
+        """Sends one frame; raises ``can.CanError`` when a bus refuses it."""
+        msg = can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False, check=False)
+        if frame.arbitration_id == NMT_ID:
+            for bus in self.buses:
+                bus.send(msg)
+        else:
+            self._by_id.get(frame.arbitration_id, self.buses[0]).send(msg)
+
+    def recv(self, timeout: float) -> can.Message | None:
+        """The next frame from any bus, waiting at most ``timeout`` seconds."""
+        if len(self.buses) == 1:
+            return self.buses[0].recv(max(timeout, 0.0))
+        n = len(self.buses)
+        for k in range(n):
+            msg = self.buses[(self._next + k) % n].recv(0.0)
+            if msg is not None:
+                self._next = (self._next + k + 1) % n
+                return msg
+        # Nothing waiting: block briefly on one bus, alternating, so neither starves.
+        bus = self.buses[self._next]
+        self._next = (self._next + 1) % n
+        return bus.recv(min(max(timeout, 0.0), 2e-4))
+
+    def close(self) -> None:
+        for bus in self.buses:
+            bus.shutdown()
+
+
+class RecordingBus(can.BusABC):
+    """Wraps a bus and records every message sent through it (for tests)."""
+
+    def __init__(self, bus: can.BusABC):
+        self._bus = bus
+        self.sent: list[can.Message] = []
+        self.channel_info = f"recording({getattr(bus, 'channel_info', '')})"
+        super().__init__(channel=None)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._bus.send(msg, timeout)
+        self.sent.append(msg)
+
+    def _recv_internal(self, timeout):
+        return self._bus.recv(timeout), False
+
+    def shutdown(self) -> None:
+        self._bus.shutdown()
+        super().shutdown()
+
+
+class FaultyBus(RecordingBus):
+    """A recording bus whose sends fail while ``bus_off`` is set, as a CAN
+    controller in bus-off state refuses to transmit."""
+
+    def __init__(self, bus: can.BusABC):
+        super().__init__(bus)
+        self.bus_off = False
+        self.refused = 0
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self.bus_off:
+            self.refused += 1
+            raise can.CanOperationError("bus off")
+        super().send(msg, timeout)
