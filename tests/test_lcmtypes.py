@@ -18,8 +18,8 @@ def _command():
     msg.q_des = [0.1 * i for i in range(10)]
     msg.v_des = [-0.2 * i for i in range(10)]
     msg.tau_ff = [0.5 - 0.1 * i for i in range(10)]
-    msg.kp = [30.0 + i for i in range(10)]
-    msg.kd = [1.0 + 0.01 * i for i in range(10)]
+    msg.kp_motor = [30.0 + i for i in range(10)]
+    msg.kd_motor = [1.0 + 0.01 * i for i in range(10)]
     return msg
 
 

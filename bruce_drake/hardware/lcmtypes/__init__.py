@@ -4,8 +4,9 @@ The ``.lcm`` files here are the source; ``bruce_lcm/`` is lcm-gen's Python
 output, committed (regenerate with ``regenerate.sh``). Channel names and the
 driver live elsewhere; this package only defines the messages:
 
-* ``lcmt_bruce_command`` — joint-space command (mode, q_des, v_des, tau_ff,
-  kp, kd per joint; utime [us], seq).
+* ``lcmt_bruce_command`` — the port contract's command: joint-space q_des,
+  v_des, tau_ff; motor-side kp_motor, kd_motor and mode per motor node;
+  utime [us], seq.
 * ``lcmt_bruce_status`` — joint-space state, per-joint fault and reply age,
   driver state and counters, IMU and foot contacts.
 """

@@ -9,19 +9,21 @@ import struct
 
 class lcmt_bruce_command(object):
     """
-    Joint-space command from a controller to the BRUCE robot block (hardware
-    driver or simulation), one message per control tick.
+    Command from a controller to the BRUCE robot block (hardware driver or
+    simulation), one message per control tick: the robot-block port contract's
+    `command` input (bruce_drake.ports) plus a per-motor mode.
     
-    Joint order of every array: bruce_drake.models.joints.JOINT_NAMES, the right
-    leg then the left, each hip yaw, hip roll, hip pitch, knee, ankle. Values are
-    in JOINT space; the driver maps them to motor space (hip differential,
-    knee/ankle linkage) before they go on the bus as BRUCE-CAN JOINT_CMD frames.
-    
-    Intended control law per joint:
-    tau = tau_ff + kp (q_des - q) + kd (v_des - v)
+    q_des, v_des and tau_ff are in JOINT space, in the order of
+    bruce_drake.models.joints.JOINT_NAMES (the right leg then the left, each hip
+    yaw, hip roll, hip pitch, knee, ankle). kp_motor, kd_motor and mode are per
+    MOTOR node 1..10 (right hip1 yaw, hip2, hip3, knee motor, ankle motor, then
+    the left leg), motor side (after the gear). The driver maps the joint values
+    to motor space (hip differential, knee/ankle linkage) and applies, per motor,
+    tau_m = M^-T tau_ff + kp_motor (p_des - p) + kd_motor (pd_des - pd)
+    with p = M q + offset, as BRUCE-CAN JOINT_CMD frames.
     """
 
-    __slots__ = ["utime", "seq", "mode", "q_des", "v_des", "tau_ff", "kp", "kd"]
+    __slots__ = ["utime", "seq", "mode", "q_des", "v_des", "tau_ff", "kp_motor", "kd_motor"]
 
     __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "double", "double", "double", "double"]
 
@@ -50,7 +52,7 @@ class lcmt_bruce_command(object):
 
         self.q_des = [ 0.0 for dim0 in range(10) ]
         """
-        MODE_* per joint
+        MODE_* per motor node
         LCM Type: double[10]
         """
 
@@ -66,15 +68,15 @@ class lcmt_bruce_command(object):
         LCM Type: double[10]
         """
 
-        self.kp = [ 0.0 for dim0 in range(10) ]
+        self.kp_motor = [ 0.0 for dim0 in range(10) ]
         """
         feed-forward joint torque [N m]
         LCM Type: double[10]
         """
 
-        self.kd = [ 0.0 for dim0 in range(10) ]
+        self.kd_motor = [ 0.0 for dim0 in range(10) ]
         """
-        position gain [N m / rad]
+        position gain per motor node, motor side [N m / rad]
         LCM Type: double[10]
         """
 
@@ -91,8 +93,8 @@ class lcmt_bruce_command(object):
         buf.write(struct.pack('>10d', *self.q_des[:10]))
         buf.write(struct.pack('>10d', *self.v_des[:10]))
         buf.write(struct.pack('>10d', *self.tau_ff[:10]))
-        buf.write(struct.pack('>10d', *self.kp[:10]))
-        buf.write(struct.pack('>10d', *self.kd[:10]))
+        buf.write(struct.pack('>10d', *self.kp_motor[:10]))
+        buf.write(struct.pack('>10d', *self.kd_motor[:10]))
 
     @staticmethod
     def decode(data: bytes):
@@ -112,14 +114,14 @@ class lcmt_bruce_command(object):
         self.q_des = struct.unpack('>10d', buf.read(80))
         self.v_des = struct.unpack('>10d', buf.read(80))
         self.tau_ff = struct.unpack('>10d', buf.read(80))
-        self.kp = struct.unpack('>10d', buf.read(80))
-        self.kd = struct.unpack('>10d', buf.read(80))
+        self.kp_motor = struct.unpack('>10d', buf.read(80))
+        self.kd_motor = struct.unpack('>10d', buf.read(80))
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if lcmt_bruce_command in parents: return 0
-        tmphash = (0xbdb7227c53d5ffde) & 0xffffffffffffffff
+        tmphash = (0x968ce50ea2f4914b) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
