@@ -1,0 +1,238 @@
+"""BruceHardware: the robot block for the real robot (or its emulator).
+
+It exports exactly the robot-block contract of :mod:`bruce_drake.ports`
+(``command`` in; ``joint_state``, ``imu``, ``contacts``, ``applied_torque``
+out), as :class:`~bruce_drake.systems.sim_bruce.SimBruce` does, so the
+controller side is the same diagram either way. There is no ground truth on
+a robot: the ``true_*`` ports exist only in simulation.
+
+Two modes (``robot: !Hardware {mode: ...}``):
+
+* ``in_process`` -- a :class:`CanDriverSystem` owns the CAN driver and runs
+  one I/O cycle per period in a discrete update; outputs are held in discrete
+  state (a zero-order hold, no algebraic loop with the controller).
+* ``lcm`` -- the block publishes ``lcmt_bruce_command`` and reads
+  ``lcmt_bruce_status`` (``LcmInterfaceSystem``, ``LcmPublisherSystem``,
+  ``LcmSubscriberSystem``) from a ``bruce-drake driver`` process.
+
+@system{ BruceHardware,
+    @input_port{command},
+    @output_port{joint_state} @output_port{imu} @output_port{contacts}
+    @output_port{applied_torque} }
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Optional
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem
+
+from bruce_drake import ports
+from bruce_drake.config import Hardware
+from bruce_drake.hardware.clock import ManualClock
+from bruce_drake.hardware.driver import BruceCanDriver, DriverSettings, DriverState, DriverStatus
+from bruce_drake.hardware.transport import CanTransport
+from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
+
+N = NUM_JOINTS
+# Held outputs, in this order, in the driver system's discrete state.
+_LAYOUT = ((ports.JOINT_STATE, 2 * N), (ports.IMU, 6), (ports.CONTACTS, NUM_CONTACTS), (ports.APPLIED_TORQUE, N))
+
+
+def open_driver(hw: Hardware, clock: Callable[[], float] = time.monotonic, emulator_physics=None,
+                record: bool = False):
+    """The driver of ``hw`` on its buses, and the emulator when ``hw.emulator.enabled``.
+
+    The emulator answers on the same (virtual) channels from its own bus
+    objects and is serviced from the driver's cycle. Returns (driver, emulator or None).
+    """
+    transport = CanTransport.from_config(hw.buses)
+    emulator = None
+    if hw.emulator.enabled:
+        from bruce_drake.hardware.emulator import BruceEmulator
+
+        if any(b.interface != "virtual" for b in hw.buses):
+            raise ValueError("robot.emulator.enabled needs every robot.buses[*].interface to be 'virtual'")
+        emulator = BruceEmulator.from_config(hw, CanTransport.from_config(hw.buses), clock,
+                                             physics=emulator_physics, record=record)
+    driver = BruceCanDriver(transport, DriverSettings.from_hardware(hw), clock,
+                            service=emulator.service if emulator else None)
+    return driver, emulator
+
+
+def _unpack(status: DriverStatus) -> np.ndarray:
+    return np.concatenate([status.q, status.v, status.imu, status.contacts, status.tau])
+
+
+class CanDriverSystem(LeafSystem):
+    """Runs the CAN driver: one I/O cycle per ``period`` (and one at
+    initialization, so the outputs hold real readings from the start).
+
+    @system{ CanDriverSystem,
+        @input_port{command},
+        @output_port{joint_state} @output_port{imu} @output_port{contacts}
+        @output_port{applied_torque} }
+
+    ``clock='sim'`` makes the driver's (and emulator's) clock the context
+    time -- deterministic runs against the emulator; ``'monotonic'`` reads
+    ``time.monotonic`` (the robot). With ``auto_enable`` the driver is
+    enabled once, as soon as every node answers; after DAMP it stays there
+    (an operator clears it). The last status is in :attr:`last_status`.
+    """
+
+    def __init__(self, hw: Hardware, emulator_physics=None, record: bool = False):
+        super().__init__()
+        self._hw = hw
+        self._manual = ManualClock(0.0) if hw.clock == "sim" else None
+        self.driver, self.emulator = open_driver(hw, self._manual or time.monotonic, emulator_physics, record)
+        self._auto_enable = hw.auto_enable
+        self.last_status: Optional[DriverStatus] = None
+        self.command_port = self.DeclareVectorInputPort(ports.COMMAND, 5 * N)
+        self._state = self.DeclareDiscreteState(sum(n for _, n in _LAYOUT))
+        period = 1.0 / hw.rate_hz
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._tick)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        start = 0
+        for name, n in _LAYOUT:
+            self.DeclareVectorOutputPort(name, n, self._output(start, n),
+                                         prerequisites_of_calc={self.xd_ticket()})
+            start += n
+
+    def _output(self, start, n):
+        def calc(context, output: BasicVector):
+            output.SetFromVector(context.get_discrete_state_vector().value()[start:start + n])
+        return calc
+
+    def _set_clock(self, context) -> None:
+        if self._manual is not None:
+            t = context.get_time()
+            if t > self._manual.t:
+                self._manual.set(t)
+
+    def _initialize(self, context, discrete_state):
+        self._set_clock(context)
+        self.last_status = self.driver.cycle()
+        discrete_state.set_value(_unpack(self.last_status))
+        return EventStatus.Succeeded()
+
+    def _tick(self, context, discrete_state):
+        self._set_clock(context)
+        d = self.driver
+        if self._auto_enable and d.state == DriverState.DISABLED and not d.enable_refusal():
+            d.enable()
+            self._auto_enable = False  # once: after DAMP only an operator enables again
+        if d.state == DriverState.ENABLED:
+            d.set_command(self.command_port.Eval(context))
+        self.last_status = d.cycle()
+        discrete_state.set_value(_unpack(self.last_status))
+        return EventStatus.Succeeded()
+
+    def close(self) -> None:
+        """Damping, then the buses closed."""
+        self.driver.close()
+        if self.emulator is not None:
+            self.emulator.service()
+            self.emulator.close()
+
+
+class StatusDecoder(LeafSystem):
+    """lcmt_bruce_status -> the robot block's four vector outputs.
+
+    @system{ StatusDecoder, @input_port{status},
+        @output_port{joint_state} @output_port{imu} @output_port{contacts}
+        @output_port{applied_torque} }
+    """
+
+    def __init__(self):
+        super().__init__()
+        from bruce_drake.hardware.lcm_bridge import status_vectors
+        from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
+
+        self._vectors = status_vectors
+        self._status = self.DeclareAbstractInputPort("status", AbstractValue.Make(lcmt_bruce_status()))
+        for name, n in _LAYOUT:
+            self.DeclareVectorOutputPort(name, n, self._output(name))
+
+    def _output(self, name):
+        def calc(context, output: BasicVector):
+            output.SetFromVector(self._vectors(self._status.Eval(context))[name])
+        return calc
+
+
+class CommandEncoder(LeafSystem):
+    """The command vector -> lcmt_bruce_command (utime from the context time).
+
+    @system{ CommandEncoder, @input_port{command}, @output_port{lcmt_bruce_command} }
+    """
+
+    def __init__(self):
+        super().__init__()
+        from bruce_drake.hardware.lcm_bridge import command_to_lcm
+        from bruce_drake.hardware.lcmtypes import lcmt_bruce_command
+
+        self._to_lcm = command_to_lcm
+        self._seq = 0
+        self.command_port = self.DeclareVectorInputPort(ports.COMMAND, 5 * N)
+        self.DeclareAbstractOutputPort("lcmt_bruce_command", lambda: AbstractValue.Make(lcmt_bruce_command()),
+                                       self._calc)
+
+    def _calc(self, context, output):
+        self._seq += 1
+        output.set_value(self._to_lcm(self.command_port.Eval(context), int(context.get_time() * 1e6), self._seq))
+
+
+class BruceHardware(Diagram):
+    """The hardware robot block (see the module docstring).
+
+    Args:
+        config: the ``robot: !Hardware`` section.
+        lcm: a DrakeLcm for ``mode: lcm`` (default: a new one on ``config.lcm_url``).
+        emulator_physics: physics behind the emulator (default: a SimBruce from
+            ``config.emulator.sim``).
+
+    Attributes: ``driver_system`` (in-process) or ``lcm`` (LCM mode).
+    """
+
+    def __init__(self, config: Hardware, lcm=None, emulator_physics=None, record: bool = False):
+        super().__init__()
+        config.validate()
+        self.config = config
+        builder = DiagramBuilder()
+        self.driver_system = None
+        self.lcm = None
+        if config.mode == "in_process":
+            sys = builder.AddNamedSystem("can_driver", CanDriverSystem(config, emulator_physics, record))
+            self.driver_system = sys
+            builder.ExportInput(sys.command_port, ports.COMMAND)
+            for name, _ in _LAYOUT:
+                builder.ExportOutput(sys.GetOutputPort(name), name)
+        else:
+            from pydrake.lcm import DrakeLcm
+            from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+
+            from bruce_drake.hardware.lcmtypes import lcmt_bruce_command, lcmt_bruce_status
+
+            self.lcm = lcm if lcm is not None else DrakeLcm(config.lcm_url)
+            iface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm=self.lcm))
+            sub = builder.AddNamedSystem("status_subscriber", LcmSubscriberSystem.Make(
+                channel=config.status_channel, lcm_type=lcmt_bruce_status, lcm=iface, use_cpp_serializer=False))
+            decoder = builder.AddNamedSystem("status_decoder", StatusDecoder())
+            builder.Connect(sub.get_output_port(), decoder.get_input_port())
+            encoder = builder.AddNamedSystem("command_encoder", CommandEncoder())
+            pub = builder.AddNamedSystem("command_publisher", LcmPublisherSystem.Make(
+                channel=config.command_channel, lcm_type=lcmt_bruce_command, lcm=iface,
+                publish_period=1.0 / config.rate_hz, use_cpp_serializer=False))
+            builder.Connect(encoder.get_output_port(), pub.get_input_port())
+            builder.ExportInput(encoder.command_port, ports.COMMAND)
+            for name, _ in _LAYOUT:
+                builder.ExportOutput(decoder.GetOutputPort(name), name)
+        builder.BuildInto(self)
+        self.set_name("bruce_hardware")
+
+    def close(self) -> None:
+        if self.driver_system is not None:
+            self.driver_system.close()
+

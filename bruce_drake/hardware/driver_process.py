@@ -1,0 +1,151 @@
+"""The driver process, ``bruce-drake driver --config hw.yaml``.
+
+Runs the CAN cycle at ``rate_hz`` on a :class:`~bruce_drake.hardware.clock.Ticker`
+(overrun ticks are skipped and counted, never replayed), takes only the
+latest ``lcmt_bruce_command`` each tick, and publishes ``lcmt_bruce_status``.
+Damping goes out on every way out: the end of the run, an exception,
+Ctrl-C (KeyboardInterrupt) and SIGTERM.
+
+The configuration is a scenario file with ``robot: !Hardware {...}`` or a
+bare Hardware mapping. With ``emulator.enabled`` the emulated robot runs in
+this process too, serviced from the driver's cycle.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+import yaml
+
+from bruce_drake.config import ConfigError, Hardware
+from bruce_drake.hardware.clock import Ticker
+from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState
+
+
+class DriverProcess:
+    """One driver over LCM: ``step()`` is one tick, ``run()`` the real-time loop.
+
+    Args:
+        hw: the Hardware configuration (channels, rate, auto_enable).
+        driver: a BruceCanDriver (see ``open_driver``).
+        lcm: a DrakeLcm (``memq://`` in tests; shared with the diagram there).
+    """
+
+    def __init__(self, hw: Hardware, driver: BruceCanDriver, lcm, emulator=None):
+        from bruce_drake.hardware.lcmtypes import lcmt_bruce_command
+
+        self.hw, self.driver, self.lcm, self.emulator = hw, driver, lcm, emulator
+        self._latest: Optional[bytes] = None
+        self._command_type = lcmt_bruce_command
+        self._seq = 0
+        self.commands_received = 0
+        self.ticks = 0
+        self.skipped = 0
+        self._auto_enable = hw.auto_enable
+        lcm.Subscribe(hw.command_channel, self._on_command)
+
+    def _on_command(self, data: bytes) -> None:
+        self._latest = data  # only the newest counts; older ones are dropped unread
+        self.commands_received += 1
+
+    def step(self) -> None:
+        from bruce_drake.hardware.lcm_bridge import command_from_lcm, status_to_lcm
+
+        self.lcm.HandleSubscriptions(0)
+        d = self.driver
+        if self._auto_enable and d.state == DriverState.DISABLED and not d.enable_refusal():
+            d.enable()
+            self._auto_enable = False
+        if self._latest is not None:
+            data, self._latest = self._latest, None
+            try:
+                msg = self._command_type.decode(data)
+            except ValueError:
+                d.counters.commands_rejected += 1
+            else:
+                if d.state == DriverState.ENABLED:
+                    command, modes, seq = command_from_lcm(msg)
+                    d.set_command(command, seq=seq, modes=modes)
+        status = d.cycle()
+        status.counters.ticks_skipped = self.skipped
+        self._seq += 1
+        self.lcm.Publish(self.hw.status_channel, status_to_lcm(status, int(time.time() * 1e6), self._seq).encode())
+        self.ticks += 1
+
+    def run(self, duration: float = float("inf"), clock: Callable[[], float] = time.monotonic,
+            sleep: Callable[[float], None] = time.sleep) -> None:
+        """Ticks until ``duration`` [s] has passed; damping on every way out."""
+        ticker = Ticker(1.0 / self.hw.rate_hz, clock, sleep)
+        try:
+            while ticker.time < duration:
+                self.step()
+                ticker.wait()
+                self.skipped = ticker.skipped
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        self.driver.close()
+        if self.emulator is not None:
+            self.emulator.service()
+            self.emulator.close()
+
+
+def load_hardware(path: str | Path) -> Hardware:
+    """A Hardware config from a scenario file (its ``robot``) or a bare Hardware file."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    from bruce_drake.config import check_schema, load_scenario, _TaggedLoader
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    raw = yaml.load(path.read_text(), Loader=_TaggedLoader) or {}
+    if "robot" in raw:
+        robot = load_scenario(path).robot
+        if not isinstance(robot, Hardware):
+            raise ConfigError(f"{path}: robot: the driver needs !Hardware, got !{type(robot).__name__}")
+        return robot
+    try:
+        check_schema({k: v for k, v in raw.items() if k != "_tag"}, Hardware)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    hw = yaml_load_typed(schema=Hardware, filename=str(path), defaults=Hardware())
+    hw.validate()
+    return hw
+
+
+def main(config: str, duration: float = float("inf"), enable: bool = False) -> int:
+    """Entry point of ``bruce-drake driver``; returns the exit status."""
+    from pydrake.lcm import DrakeLcm
+
+    from bruce_drake.hardware.bruce_hardware import open_driver
+
+    hw = load_hardware(config)
+    if enable:
+        hw.auto_enable = True
+    driver, emulator = open_driver(hw)
+    process = DriverProcess(hw, driver, DrakeLcm(hw.lcm_url), emulator)
+
+    def on_sigterm(signum, frame):
+        raise KeyboardInterrupt  # the same way out as Ctrl-C: damping in finally
+
+    signal.signal(signal.SIGTERM, on_sigterm)
+    print(f"bruce-drake driver: {len(hw.buses)} bus(es), {hw.rate_hz:g} Hz, status on {hw.status_channel}, "
+          f"commands from {hw.command_channel} ({hw.lcm_url}); "
+          + ("enabling when every node answers" if hw.auto_enable else "DISABLED (pass --enable to enable)"))
+    try:
+        process.run(duration)
+    except KeyboardInterrupt:
+        pass
+    except DriverError as e:
+        print(f"bruce-drake driver: {e}")
+        return 1
+    c = driver.counters
+    print(f"stopped in {driver.state.name}{' (' + driver.damp_reason + ')' if driver.damp_reason else ''}: "
+          f"{process.ticks} ticks, {process.skipped} skipped, sent {c.sent}, received {c.received}, "
+          f"stale {c.stale}, rejected {c.rejected}, bus errors {c.bus_errors}, missing {c.missing}")
+    return 0
