@@ -1,0 +1,58 @@
+"""The hardware diagram's real-time loop: fixed rate, overrun ticks skipped and counted.
+
+Drake's real-time Simulator catches up after a stall by running the missed
+periodic events back to back; on hardware that would send a burst of stale
+commands. :func:`run_realtime` instead waits for each tick of a
+:class:`~bruce_drake.hardware.clock.Ticker`; after an overrun it moves the
+diagram's time forward to the tick that is due (re-initializing the event
+schedule without initialization events) so the missed ticks never run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+from pydrake.systems.analysis import InitializeParams
+
+from bruce_drake.hardware.clock import Ticker
+
+
+@dataclass
+class RealtimeStats:
+    ticks: int  # ticks that ran
+    skipped: int  # ticks skipped after overruns
+    wall_s: float
+    achieved_hz: float  # ticks that ran per wall second
+
+    def __str__(self) -> str:
+        return (f"{self.ticks} ticks in {self.wall_s:.3f} s wall = {self.achieved_hz:.1f} Hz, "
+                f"{self.skipped} skipped")
+
+
+def run_realtime(simulator, rate_hz: float, duration: float, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> RealtimeStats:
+    """Advances ``simulator`` one period per wall tick until ``duration`` [s] of ticks.
+
+    The diagram's periodic events at ``rate_hz`` (the CAN driver, the
+    controller) run once per tick that is not skipped. Returns the counts.
+    """
+    period = 1.0 / rate_hz
+    context = simulator.get_mutable_context()
+    start_time = context.get_time()
+    simulator.Initialize()
+    ticker = Ticker(period, clock, sleep)
+    ran = 0
+    t_wall0 = clock()
+    while ticker.time < duration:
+        missed = ticker.wait()
+        target = start_time + ticker.time
+        if missed:
+            # Jump over the missed ticks: their events are never run.
+            context.SetTime(target - period)
+            simulator.Initialize(InitializeParams(suppress_initialization_events=True))
+        simulator.AdvanceTo(target)
+        ran += 1
+    wall = clock() - t_wall0
+    return RealtimeStats(ran, ticker.skipped, wall, ran / wall if wall > 0 else float("nan"))

@@ -1,0 +1,56 @@
+"""The real-time loop skips (and counts) overrun ticks, never replays a backlog."""
+
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from bruce_drake.hardware.clock import ManualClock, Ticker
+from bruce_drake.hardware.realtime import run_realtime
+
+
+class TickRecorder(LeafSystem):
+    def __init__(self, period):
+        super().__init__()
+        self.times = []
+        self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _update(self, context, discrete_state):
+        self.times.append(round(context.get_time(), 9))
+        return EventStatus.Succeeded()
+
+
+def stalling_sleep(clock, stalls):
+    """A sleep on the manual clock; call number k additionally stalls stalls[k] seconds."""
+    calls = [0]
+
+    def sleep(dt):
+        clock.advance(dt)
+        calls[0] += 1
+        clock.advance(stalls.get(calls[0], 0.0))
+    return sleep
+
+
+def test_ticker_sleeps_to_the_tick_and_skips_after_an_overrun():
+    clock = ManualClock(5.0)
+    ticker = Ticker(0.002, clock, clock.advance)
+    assert ticker.wait() == 0 and clock() == pytest.approx(5.002)
+    clock.advance(0.0101)  # a 10 ms stall: ticks 2..6 are due; 6 runs, 2..5 are skipped
+    assert ticker.wait() == 4
+    assert ticker.tick == 6 and ticker.skipped == 4
+    assert ticker.wait() == 0 and clock() == pytest.approx(5.0 + 7 * 0.002)
+
+
+def test_run_realtime_runs_each_tick_once_and_jumps_over_missed_ones():
+    period = 0.002
+    recorder = TickRecorder(period)
+    simulator = Simulator(recorder)
+    clock = ManualClock(0.0)
+    stats = run_realtime(simulator, 1.0 / period, 0.1, clock, stalling_sleep(clock, {10: 0.05}))
+    times = recorder.times
+    assert stats.skipped == 24
+    assert stats.ticks + stats.skipped == 50
+    assert len(times) == len(set(times)) == stats.ticks  # no tick twice, no backlog burst
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert max(gaps) == pytest.approx(0.05, abs=period)  # one jump, over the stall
+    assert sum(g > 1.5 * period for g in gaps) == 1
