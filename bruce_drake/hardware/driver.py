@@ -159,6 +159,7 @@ class DriverError(RuntimeError):
 # Joint j depends on motor i where M^-1[j, i] != 0 (hip roll/pitch on both hip motors).
 _JOINT_MOTORS = np.abs(np.linalg.inv(Transmission().M)) > 1e-12
 _DAMP_CMD = P.JointCommand(P.Mode.DAMP, 0, 0.0, 0.0, 0.0, 0.0)
+_MAX_LATE_FRAMES = 64
 
 
 class BruceCanDriver:
@@ -398,12 +399,18 @@ class BruceCanDriver:
         return self._send_frames([P.encode_nmt(P.Nmt(command, P.ALL_NODES))])
 
     def _collect(self, deadline: float) -> None:
+        """Waits for replies until ``deadline``; frames already queued by then
+        are still read (the deadline bounds the waiting, not the reading), at
+        most ``_MAX_LATE_FRAMES`` of them, so a babbling node cannot hold the cycle."""
         recv, clock = self.transport.recv, self.clock
+        late = 0
         while not (self._got_accel and self._got_gyro and self._got.all()):
             remaining = deadline - clock()
             if remaining <= 0:
-                return
-            msg = recv(remaining)
+                late += 1
+                if late > _MAX_LATE_FRAMES:
+                    return
+            msg = recv(max(remaining, 0.0))
             if msg is None:
                 return
             self._handle(msg)

@@ -49,8 +49,9 @@ def run_realtime(simulator, rate_hz: float, duration: float, clock: Callable[[],
         missed = ticker.wait()
         target = start_time + ticker.time
         if missed:
-            # Jump over the missed ticks: their events are never run.
-            context.SetTime(target - period)
+            # Jump over the missed ticks: their events are never run. Half a
+            # period before the due tick's event, so rounding cannot lose it.
+            context.SetTime(target - 1.5 * period)
             simulator.Initialize(InitializeParams(suppress_initialization_events=True))
         simulator.AdvanceTo(target)
         ran += 1
