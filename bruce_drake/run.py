@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from bruce_drake import ports
-from bruce_drake.config import Scenario, dump_scenario
+from bruce_drake.config import Scenario, Sim, dump_scenario
 from bruce_drake.station import Station, build_station
 
 FALL_TILT_DEG = 45.0
@@ -145,6 +145,49 @@ def _set_initial_state(station: Station, context) -> None:
     station.robot.set_standing_state(robot_context, init.drop_height, init.base_offset, init.base_velocity)
 
 
+def _advance_in_chunks(simulator, context, duration: float, progress: bool) -> None:
+    chunks = max(1, int(math.ceil(duration / 0.5)))
+    show = progress and duration > 3.0
+    t0 = time.perf_counter()
+    for k in range(1, chunks + 1):
+        simulator.AdvanceTo(min(duration, k * duration / chunks))
+        if show:
+            elapsed = time.perf_counter() - t0
+            sys.stderr.write(f"\r  simulated {context.get_time():5.2f} / {duration:.2f} s "
+                             f"({context.get_time() / max(elapsed, 1e-9):.1f}x real time)")
+            sys.stderr.flush()
+    if show:
+        sys.stderr.write("\n")
+
+
+def _summarize_hardware(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
+    """Summary of a ``robot: !Hardware`` run: the driver's figures, and with the
+    emulator the emulated robot's final state (there is no logged ground truth)."""
+    summary = {
+        "scenario": station.scenario.name,
+        "controller": getattr(station.controller, "name", type(station.controller).__name__),
+        "duration_s": sim_time_s,
+        "wall_time_s": wall_time_s,
+        "realtime_factor": sim_time_s / wall_time_s if wall_time_s > 0 else float("inf"),
+    }
+    summary.update(station.robot.summary())
+    stats = getattr(station, "realtime_stats", None)
+    if stats is not None:
+        summary.update({"ticks": stats.ticks, "ticks_skipped": stats.skipped, "achieved_hz": stats.achieved_hz})
+    physics = station.robot.emulated_physics
+    if physics is not None and hasattr(physics, "robot"):
+        m = physics.robot.model
+        x = physics.robot.GetOutputPort(ports.TRUE_STATE).Eval(physics.context)
+        tilt = float(_tilt_deg(x[None, m.base_q_start:m.base_q_start + 4])[0])
+        base_z = float(x[m.base_q_start + 6])
+        com = physics.robot.GetOutputPort(ports.TRUE_COM).Eval(physics.context)
+        summary["emulated_final_tilt_deg"] = tilt
+        summary["emulated_final_base_height_m"] = base_z
+        summary["com_final_m"] = [float(v) for v in com[:3]]
+        summary["fell"] = bool(tilt > FALL_TILT_DEG or base_z < FALL_HEIGHT_FRACTION * m.params.standing_base_height)
+    return summary
+
+
 def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=None,
                  progress: bool = True) -> dict:
     """Simulates the scenario; with ``out_dir``, writes the run directory.
@@ -155,7 +198,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "scenario.yaml").write_text(dump_scenario(scenario))
-    if meshcat is None and out is not None and scenario.outputs.recording:
+    if meshcat is None and out is not None and scenario.outputs.recording and isinstance(scenario.robot, Sim):
         from pydrake.geometry import Meshcat
 
         meshcat = Meshcat()
@@ -170,20 +213,27 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=
         station.visualizer.StartRecording(False)
 
     duration = scenario.duration
-    chunks = max(1, int(math.ceil(duration / 0.5)))
-    show = progress and duration > 3.0
+    hardware = not isinstance(scenario.robot, Sim)
     t0 = time.perf_counter()
-    for k in range(1, chunks + 1):
-        simulator.AdvanceTo(min(duration, k * duration / chunks))
-        if show:
-            elapsed = time.perf_counter() - t0
-            sys.stderr.write(f"\r  simulated {context.get_time():5.2f} / {duration:.2f} s "
-                             f"({context.get_time() / max(elapsed, 1e-9):.1f}x real time)")
-            sys.stderr.flush()
-    wall = time.perf_counter() - t0
-    if show:
-        sys.stderr.write("\n")
+    try:
+        if hardware and scenario.robot.clock == "monotonic":
+            # The robot's clock: fixed rate, overruns skipped and counted (never replayed).
+            from bruce_drake.hardware.realtime import run_realtime
 
+            station.realtime_stats = run_realtime(simulator, scenario.robot.rate_hz, duration)
+        else:
+            _advance_in_chunks(simulator, context, duration, progress)
+    finally:
+        if hardware:
+            station.robot.close()  # damping on every way out
+    wall = time.perf_counter() - t0
+
+    if hardware:
+        summary = _summarize_hardware(station, wall, context.get_time())
+        if out is not None:
+            save_log(station, out / "log.npz")
+            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        return summary
     summary = summarize(station, wall, context.get_time())
     if out is not None:
         if station.visualizer is not None:

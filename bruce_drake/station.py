@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from bruce_drake import ports
-from bruce_drake.config import Damping, Impedance, Scenario, Sim
+from bruce_drake.config import Damping, Hardware, Impedance, Scenario, Sim
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
@@ -53,7 +53,13 @@ CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping}
 def make_robot_block(scenario: Scenario):
     if isinstance(scenario.robot, Sim):
         return SimBruce(scenario.robot, scenario.pushes)
-    raise NotImplementedError("robot: !Hardware is not available yet (hardware interface issue)")
+    if isinstance(scenario.robot, Hardware):
+        # The real robot over BRUCE-CAN (or its emulator): the same contract
+        # ports, no ground truth. Pushes act on the emulated robot only.
+        from bruce_drake.hardware.bruce_hardware import BruceHardware
+
+        return BruceHardware(scenario.robot, pushes=scenario.pushes)
+    raise NotImplementedError(f"no robot block for {type(scenario.robot).__name__}")
 
 
 def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool = True) -> Station:

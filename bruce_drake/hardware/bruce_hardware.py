@@ -43,7 +43,7 @@ _LAYOUT = ((ports.JOINT_STATE, 2 * N), (ports.IMU, 6), (ports.CONTACTS, NUM_CONT
 
 
 def open_driver(hw: Hardware, clock: Callable[[], float] = time.monotonic, emulator_physics=None,
-                record: bool = False):
+                record: bool = False, pushes=None):
     """The driver of ``hw`` on its buses, and the emulator when ``hw.emulator.enabled``.
 
     The emulator answers on the same (virtual) channels from its own bus
@@ -57,7 +57,7 @@ def open_driver(hw: Hardware, clock: Callable[[], float] = time.monotonic, emula
         if any(b.interface != "virtual" for b in hw.buses):
             raise ValueError("robot.emulator.enabled needs every robot.buses[*].interface to be 'virtual'")
         emulator = BruceEmulator.from_config(hw, CanTransport.from_config(hw.buses), clock,
-                                             physics=emulator_physics, record=record)
+                                             physics=emulator_physics, record=record, pushes=pushes)
     driver = BruceCanDriver(transport, DriverSettings.from_hardware(hw), clock,
                             service=emulator.service if emulator else None)
     return driver, emulator
@@ -83,11 +83,12 @@ class CanDriverSystem(LeafSystem):
     (an operator clears it). The last status is in :attr:`last_status`.
     """
 
-    def __init__(self, hw: Hardware, emulator_physics=None, record: bool = False):
+    def __init__(self, hw: Hardware, emulator_physics=None, record: bool = False, pushes=None):
         super().__init__()
         self._hw = hw
         self._manual = ManualClock(0.0) if hw.clock == "sim" else None
-        self.driver, self.emulator = open_driver(hw, self._manual or time.monotonic, emulator_physics, record)
+        self.driver, self.emulator = open_driver(hw, self._manual or time.monotonic, emulator_physics, record,
+                                                 pushes)
         self._auto_enable = hw.auto_enable
         self.last_status: Optional[DriverStatus] = None
         self.command_port = self.DeclareVectorInputPort(ports.COMMAND, 5 * N)
@@ -191,12 +192,12 @@ class BruceHardware(Diagram):
         config: the ``robot: !Hardware`` section.
         lcm: a DrakeLcm for ``mode: lcm`` (default: a new one on ``config.lcm_url``).
         emulator_physics: physics behind the emulator (default: a SimBruce from
-            ``config.emulator.sim``).
+            ``config.emulator.sim``, with ``pushes`` applied to it).
 
     Attributes: ``driver_system`` (in-process) or ``lcm`` (LCM mode).
     """
 
-    def __init__(self, config: Hardware, lcm=None, emulator_physics=None, record: bool = False):
+    def __init__(self, config: Hardware, lcm=None, emulator_physics=None, record: bool = False, pushes=None):
         super().__init__()
         config.validate()
         self.config = config
@@ -204,7 +205,7 @@ class BruceHardware(Diagram):
         self.driver_system = None
         self.lcm = None
         if config.mode == "in_process":
-            sys = builder.AddNamedSystem("can_driver", CanDriverSystem(config, emulator_physics, record))
+            sys = builder.AddNamedSystem("can_driver", CanDriverSystem(config, emulator_physics, record, pushes))
             self.driver_system = sys
             builder.ExportInput(sys.command_port, ports.COMMAND)
             for name, _ in _LAYOUT:
@@ -232,7 +233,35 @@ class BruceHardware(Diagram):
         builder.BuildInto(self)
         self.set_name("bruce_hardware")
 
+    @property
+    def emulated_physics(self):
+        """The physics behind the in-process emulator (None on a robot or in LCM mode)."""
+        ds = self.driver_system
+        return ds.emulator.physics if ds is not None and ds.emulator is not None else None
+
+    def set_standing_state(self, context=None, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0)):
+        """The emulated robot's initial state (as SimBruce's); ``context`` is unused
+        (the emulated plant has its own). On a robot, the robot is where it is:
+        nothing happens."""
+        physics = self.emulated_physics
+        if physics is not None and hasattr(physics, "set_standing_state"):
+            physics.set_standing_state(drop_height, base_offset, base_velocity)
+
+    def summary(self) -> dict:
+        """The driver's figures for a run's summary.json."""
+        import dataclasses
+
+        out = {"robot_mode": self.config.mode}
+        ds = self.driver_system
+        if ds is not None and ds.last_status is not None:
+            st = ds.last_status
+            out["driver_state"] = st.state.name
+            out["damp_reason"] = st.damp_reason
+            out["driver_counters"] = dataclasses.asdict(st.counters)
+        return out
+
     def close(self) -> None:
+        """Damping on every actuator, then the buses closed (in-process mode)."""
         if self.driver_system is not None:
             self.driver_system.close()
 

@@ -114,12 +114,12 @@ class PlantPhysics:
     """SimBruce (MultibodyPlant + actuator and sensor models) on its own Simulator,
     started in the standing posture unless ``standing`` is False."""
 
-    def __init__(self, sim_config, standing: bool = True, drop_height: float = 0.0):
+    def __init__(self, sim_config, standing: bool = True, drop_height: float = 0.0, pushes=None):
         from pydrake.systems.analysis import Simulator
 
         from bruce_drake.systems.sim_bruce import SimBruce
 
-        self.robot = SimBruce(sim_config)
+        self.robot = SimBruce(sim_config, pushes)
         self.simulator = Simulator(self.robot)
         self.context = self.simulator.get_mutable_context()
         if standing:
@@ -127,6 +127,11 @@ class PlantPhysics:
         self._command = self.robot.get_input_port().FixValue(self.context, np.zeros(5 * N))
         self._ports = {name: self.robot.GetOutputPort(name)
                        for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS, ports.APPLIED_TORQUE)}
+        self.simulator.Initialize()
+
+    def set_standing_state(self, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0)) -> None:
+        """The initial state (before the first service), as SimBruce.set_standing_state."""
+        self.robot.set_standing_state(self.context, drop_height, base_offset, base_velocity)
         self.simulator.Initialize()
 
     def advance_to(self, t: float, law: MotorLaw) -> None:
@@ -184,10 +189,10 @@ class BruceEmulator:
         self._last_seq = 0
 
     @classmethod
-    def from_config(cls, hw, transport, clock, physics=None, record: bool = False) -> "BruceEmulator":
+    def from_config(cls, hw, transport, clock, physics=None, record: bool = False, pushes=None) -> "BruceEmulator":
         """From a :class:`bruce_drake.config.Hardware` with its ``emulator`` section."""
         emu = hw.emulator
-        return cls(transport, physics if physics is not None else PlantPhysics(emu.sim), clock,
+        return cls(transport, physics if physics is not None else PlantPhysics(emu.sim, pushes=pushes), clock,
                    kp_register=hw.kp_register, kd_register=hw.kd_register, damping_kd=emu.damping_kd,
                    watchdog_s=emu.watchdog_s, encoder_offsets=emu.encoder_offsets,
                    torque_limit=emu.sim.motor_torque_limit, record=record)

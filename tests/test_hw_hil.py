@@ -1,0 +1,49 @@
+"""examples/hil_stand.yaml: the stand scenario through the whole CAN path
+(controller -> BruceHardware -> driver -> virtual buses -> emulator -> plant)
+builds the same controller side as examples/stand.yaml and ends where the pure
+simulation ends."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bruce_drake import ports
+from bruce_drake.config import Hardware, Sim, load_scenario
+from bruce_drake.run import run_scenario
+from bruce_drake.station import build_station
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+OVERRIDES = ["duration=1.0", "outputs.recording=false", "outputs.plots=false"]
+
+
+def _ports(system):
+    return ([system.get_input_port(i).get_name() for i in range(system.num_input_ports())],
+            [system.get_output_port(i).get_name() for i in range(system.num_output_ports())])
+
+
+def test_hil_scenario_loads_as_hardware_with_the_emulator():
+    scenario = load_scenario(EXAMPLES / "hil_stand.yaml")
+    assert isinstance(scenario.robot, Hardware)
+    assert scenario.robot.emulator.enabled and len(scenario.robot.buses) == 2
+
+
+@pytest.mark.slow
+def test_hil_stand_matches_the_simulated_stand(tmp_path):
+    sim = load_scenario(EXAMPLES / "stand.yaml", OVERRIDES)
+    hil = load_scenario(EXAMPLES / "hil_stand.yaml", OVERRIDES)
+    assert isinstance(sim.robot, Sim) and isinstance(hil.robot, Hardware)
+    # The controller side is the same: same controller, same ports, same connections.
+    s_sim, s_hil = build_station(sim, log=False), build_station(hil, log=False)
+    assert _ports(s_sim.controller) == _ports(s_hil.controller)
+    assert type(s_sim.controller) is type(s_hil.controller)
+    s_hil.robot.close()
+    result_sim = run_scenario(sim, tmp_path / "sim", progress=False)
+    result_hil = run_scenario(hil, tmp_path / "hil", progress=False)
+    assert not result_sim["fell"] and not result_hil["fell"]
+    assert result_hil["driver_state"] == "ENABLED"
+    c = result_hil["driver_counters"]
+    assert c["missing"] == c["stale"] == c["rejected"] == c["bus_errors"] == 0
+    np.testing.assert_allclose(result_hil["com_final_m"], result_sim["com_final_m"], atol=1e-3)
+    log = np.load(tmp_path / "hil" / "log.npz")
+    assert set(ports.ROBOT_OUTPUTS) <= set(log.files)
