@@ -1,4 +1,4 @@
-"""Command line: ``bruce-drake run``, ``bruce-drake show-config``."""
+"""Command line: ``bruce-drake run``, ``bruce-drake show-config``, ``bruce-drake driver``."""
 
 import argparse
 import json
@@ -35,6 +35,14 @@ def cmd_show_config(args) -> int:
     return 0
 
 
+def cmd_driver(args) -> int:
+    # The hardware driver process (BRUCE-CAN <-> LCM); see docs/bringup.md.
+    from bruce_drake.hardware.driver_process import main as driver_main
+
+    return driver_main(args.config, duration=args.duration if args.duration is not None else float("inf"),
+                       enable=args.enable)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="bruce-drake", description="BRUCE biped simulation and control on Drake")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -54,6 +62,14 @@ def main(argv=None) -> int:
     show = sub.add_parser("show-config", help="print the resolved scenario")
     scenario_args(show)
     show.set_defaults(func=cmd_show_config)
+
+    driver = sub.add_parser("driver", help="run the BRUCE-CAN driver process (status/command over LCM)")
+    driver.add_argument("--config", required=True,
+                        help="scenario with robot: !Hardware, or a bare Hardware YAML file")
+    driver.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    driver.add_argument("--enable", action="store_true",
+                        help="enable the actuators as soon as every node answers (otherwise stay DISABLED)")
+    driver.set_defaults(func=cmd_driver)
 
     args = parser.parse_args(argv)
     try:

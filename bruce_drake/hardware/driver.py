@@ -330,7 +330,9 @@ class BruceCanDriver:
         s = self.settings
         guard_over = now - self._enabled_at >= s.start_guard_s
         if guard_over and not now - self._command_time <= s.command_timeout_s:
-            self.damp(f"command input silent for {now - self._command_time:.3f} s")
+            silent = now - self._command_time
+            self.damp(f"command input silent for {silent:.3f} s" if math.isfinite(silent)
+                      else "command input silent: no command since ENABLE")
             return
         age = now - self._reply_time
         worst = int(np.argmax(age))
