@@ -110,3 +110,16 @@ def test_cli_driver_runs_and_stops_in_damping(tmp_path, capsys):
 def test_hardware_config_errors_name_the_key(text, key):
     with pytest.raises(ConfigError, match=key):
         loads_scenario(text)
+
+
+def test_status_message_ors_motor_faults_per_joint():
+    from bruce_drake.hardware import protocol as P
+    from bruce_drake.hardware.lcm_bridge import status_to_lcm
+
+    process, clock, lcm = make_process()
+    status = process.driver.cycle()
+    status.fault[3] = int(P.Fault.OVERHEAT)  # right knee motor: the knee and the ankle joint
+    status.fault[6] = int(P.Fault.JOINT_LIMIT)  # left hip2: left roll and pitch
+    msg = status_to_lcm(status, 0, 1)
+    assert msg.fault == [0, 0, 0, 2, 2, 0, 16, 16, 0, 0]
+    process.close()

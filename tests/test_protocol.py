@@ -437,3 +437,36 @@ def test_saturated_extremes_agree_with_dbc_range(dbc):
     assert decoded["qd_des"] == pytest.approx(sig["qd_des"].minimum)
     assert decoded["tau_ff"] == pytest.approx(sig["tau_ff"].maximum)
     assert decoded["gain_scale"] == pytest.approx(sig["gain_scale"].maximum)
+
+
+def test_batch_joint_command_encoder_equals_the_per_frame_encoder():
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        modes = rng.integers(0, 3, 10)
+        q = rng.uniform(-8, 8, 10)  # beyond +-6.55 rad saturates
+        qd = rng.uniform(-80, 80, 10)
+        tau = rng.uniform(-40, 40, 10)
+        gain = rng.uniform(-0.2, 1.2, 10)
+        if trial % 3 == 0:  # exact ties and steps
+            q = np.round(q / p.Q_SCALE * 2) / 2 * p.Q_SCALE
+            gain = rng.integers(0, 256, 10) / 255.0
+        seq = int(trial % 16)
+        batch = p.encode_joint_commands(seq, modes, q, qd, tau, gain)
+        single = [p.encode_joint_command(n, p.JointCommand(p.Mode(int(modes[n - 1])), seq,
+                                                                          q[n - 1], qd[n - 1], tau[n - 1], gain[n - 1]))
+                  for n in p.ACTUATOR_NODES]
+        assert batch == single
+
+
+def test_batch_joint_command_encoder_refuses_non_finite_values():
+    import numpy as np
+
+    ok = np.zeros(10)
+    bad = ok.copy()
+    bad[4] = np.nan
+    with pytest.raises(p.FrameError, match="tau_ff"):
+        p.encode_joint_commands(0, [1] * 10, ok, ok, bad, ok)
+    with pytest.raises(p.FrameError, match="seq"):
+        p.encode_joint_commands(16, [1] * 10, ok, ok, ok, ok)

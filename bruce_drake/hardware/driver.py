@@ -141,7 +141,7 @@ class DriverStatus:
     q: np.ndarray  # (10) rad
     v: np.ndarray  # (10) rad/s
     tau: np.ndarray  # (10) joint torque the actuators report applying, N m
-    fault: np.ndarray  # (10) fault byte per motor node
+    fault: np.ndarray  # (10) fault byte per MOTOR node (lcm_bridge ORs them per joint)
     reply_age: np.ndarray  # (10) per joint: the oldest of its motors' newest replies, s
     imu: np.ndarray  # (6) specific force, angular rate (IMU frame)
     contacts: np.ndarray  # (4) 1.0 closed
@@ -157,9 +157,13 @@ class DriverError(RuntimeError):
 
 
 # Joint j depends on motor i where M^-1[j, i] != 0 (hip roll/pitch on both hip motors).
-_JOINT_MOTORS = np.abs(np.linalg.inv(Transmission().M)) > 1e-12
+JOINT_MOTORS = np.abs(np.linalg.inv(Transmission().M)) > 1e-12
 _DAMP_CMD = P.JointCommand(P.Mode.DAMP, 0, 0.0, 0.0, 0.0, 0.0)
 _MAX_LATE_FRAMES = 64
+_ZEROS = np.zeros(N)
+_ONES = np.ones(N)
+_ALL_DAMP = [P.Mode.DAMP] * N
+_ALL_IMPEDANCE = [P.Mode.IMPEDANCE] * N
 
 
 class BruceCanDriver:
@@ -293,7 +297,7 @@ class BruceCanDriver:
         try:
             self.damp(self.damp_reason or "driver closed")
             self._send_nmt(P.NmtCommand.DAMP)  # again, in case DAMP was entered before a bus recovered
-            self._send_frames([P.encode_joint_command(n, _DAMP_CMD) for n in _NODES])
+            self._send_frames(P.encode_joint_commands(self._seq, _ALL_DAMP, _ZEROS, _ZEROS, _ZEROS, _ZEROS))
         finally:
             self.transport.close()
 
@@ -345,25 +349,20 @@ class BruceCanDriver:
     def _joint_frames(self, now: float) -> list[P.Frame]:
         seq = self._seq
         if self.state != DriverState.ENABLED:
-            cmd = replace(_DAMP_CMD, seq=seq)
-            return [P.encode_joint_command(n, cmd) for n in _NODES]
+            return P.encode_joint_commands(seq, _ALL_DAMP, _ZEROS, _ZEROS, _ZEROS, _ZEROS)
         s = self.settings
         if now - self._enabled_at < s.start_guard_s or self._command is None:
             # Start guard: hold the pose measured at ENABLE with the register gains.
-            return [P.encode_joint_command(n, P.JointCommand(P.Mode.IMPEDANCE, seq, float(self._hold_p[i]), 0.0, 0.0, 1.0))
-                    for i, n in enumerate(_NODES)]
+            return P.encode_joint_commands(seq, _ALL_IMPEDANCE, self._hold_p, _ZEROS, _ZEROS, _ONES)
         p_des, pd_des, tau_m, scale = self.motor_command(self._command)
         modes = self._modes
-        out = []
-        for i, n in enumerate(_NODES):
-            mode = P.Mode.IMPEDANCE if modes is None else P.Mode(int(modes[i]))
-            if mode == P.Mode.DAMP:
-                out.append(P.encode_joint_command(n, replace(_DAMP_CMD, seq=seq)))
-                continue
-            g = 0.0 if mode == P.Mode.TORQUE_ONLY else float(scale[i])
-            out.append(P.encode_joint_command(
-                n, P.JointCommand(mode, seq, float(p_des[i]), float(pd_des[i]), float(tau_m[i]), g)))
-        return out
+        if modes is None:
+            return P.encode_joint_commands(seq, _ALL_IMPEDANCE, p_des, pd_des, tau_m, scale)
+        damp = modes == P.Mode.DAMP
+        torque_only = modes == P.Mode.TORQUE_ONLY
+        keep = ~damp
+        return P.encode_joint_commands(seq, modes.tolist(), np.where(keep, p_des, 0.0), np.where(keep, pd_des, 0.0),
+                                       np.where(keep, tau_m, 0.0), np.where(keep & ~torque_only, scale, 0.0))
 
     def motor_command(self, command: np.ndarray):
         """Clamped motor-side (p_des, pd_des, tau_ff, gain_scale) from a port-contract command."""
@@ -473,7 +472,7 @@ class BruceCanDriver:
         now = self.clock()
         tx = self.tx
         age = now - self._reply_time
-        joint_age = np.where(_JOINT_MOTORS, age[None, :], -np.inf).max(axis=1)
+        joint_age = np.where(JOINT_MOTORS, age[None, :], -np.inf).max(axis=1)
         return DriverStatus(
             time=now,
             state=self.state,

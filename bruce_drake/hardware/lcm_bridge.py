@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from bruce_drake import ports
-from bruce_drake.hardware.driver import DriverStatus
+from bruce_drake.hardware.driver import JOINT_MOTORS, DriverStatus
 from bruce_drake.hardware.lcmtypes import lcmt_bruce_command, lcmt_bruce_status
 from bruce_drake.hardware.protocol import Mode
 
@@ -41,7 +41,10 @@ def status_to_lcm(status: DriverStatus, utime: int, seq: int) -> lcmt_bruce_stat
     msg.q = status.q.tolist()
     msg.v = status.v.tolist()
     msg.tau = status.tau.tolist()
-    msg.fault = [int(f) for f in status.fault]
+    # Per joint: the OR of the fault bytes of the motors it depends on (hip roll and
+    # pitch share the differential pair, the ankle depends on the knee motor too).
+    motor_fault = np.asarray(status.fault, dtype=np.int64)
+    msg.fault = [int(np.bitwise_or.reduce(motor_fault[JOINT_MOTORS[j]])) for j in range(10)]
     # An age is infinite before the first reply; LCM carries a large finite stand-in.
     msg.reply_age = np.minimum(status.reply_age, 1e9).tolist()
     msg.driver_state = int(status.state)

@@ -368,6 +368,36 @@ def encode_joint_command(node: int, cmd: JointCommand) -> Frame:
     )
 
 
+def encode_joint_commands(seq: int, modes, q_des, qd_des, tau_ff, gain_scale) -> list[Frame]:
+    """JOINT_CMD frames for all actuators 1..10 at once (the driver's hot path).
+
+    Each argument but ``seq`` is a length-10 sequence in node order (``modes``
+    of :class:`Mode`). The bytes equal :func:`encode_joint_command` node by
+    node (same rounding, saturation and refusal of NaN/Inf; tested), with the
+    quantization done once for the ten values.
+    """
+    import numpy as np
+
+    seq_bits = _uint(seq, 15, "seq") << 4
+    raw = []
+    for values, scale, lo, hi, name in ((q_des, Q_SCALE, _I16_MIN, _I16_MAX, "q_des"),
+                                        (qd_des, QD_SCALE, _I16_MIN, _I16_MAX, "qd_des"),
+                                        (tau_ff, TAU_SCALE, _I16_MIN, _I16_MAX, "tau_ff"),
+                                        (gain_scale, 1.0 / GAIN_SCALE_STEPS, 0, 255, "gain_scale")):
+        x = np.asarray(values, dtype=float)
+        if x.shape != (len(ACTUATOR_NODES),):
+            raise FrameError(f"{name} needs {len(ACTUATOR_NODES)} values, got shape {x.shape}")
+        if not np.isfinite(x).all():
+            raise FrameError(f"{name} holds {x[~np.isfinite(x)][0]}; refusing to encode a non-finite value")
+        # Same as _quantize: divide by the scale, saturate, round half to even.
+        raw.append(np.clip(np.rint(x / scale), lo, hi).astype(np.int64).tolist())
+    pack = _JOINT.pack
+    return [
+        Frame(JOINT_CMD_BASE + node, pack(_mode(m) | seq_bits, q, qd, tau, g))
+        for node, m, q, qd, tau, g in zip(ACTUATOR_NODES, modes, *raw)
+    ]
+
+
 def encode_joint_state(node: int, state: JointState) -> Frame:
     """JOINT_STATE frame 0x180 + node (8 bytes), as an actuator sends it."""
     return Frame(
