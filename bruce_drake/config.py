@@ -120,7 +120,7 @@ class Hardware:
     command_timeout_s: float = 0.050  # host watchdog on the command input
     start_guard_s: float = 0.25  # after ENABLE, hold the measured pose and ignore commands
     auto_enable: bool = False  # enable as soon as every node answers (emulator, tests)
-    lcm_url: str = "memq://"
+    lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"  # LCM default; tests use memq:// (in-process only)
     command_channel: str = "BRUCE_COMMAND"
     status_channel: str = "BRUCE_STATUS"
     emulator: HardwareEmulator = field(default_factory=HardwareEmulator)

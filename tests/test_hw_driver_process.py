@@ -91,6 +91,7 @@ def test_cli_driver_runs_and_stops_in_damping(tmp_path, capsys):
     cfg = tmp_path / "hw.yaml"
     cfg.write_text(textwrap.dedent("""\
         mode: lcm
+        lcm_url: "memq://"
         buses: [{interface: virtual, channel: cli_driver}]
         emulator: {enabled: true}
     """))

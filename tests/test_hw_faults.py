@@ -219,13 +219,12 @@ def test_out_of_range_command_is_clamped(rig):
     cmds = rig.sent_since(start)[-10:]
     assert_nothing_unsafe(cmds, limit=rig.settings.motor_torque_limit)
     assert max(abs(v.tau_ff) for _, _, v in cmds) == pytest.approx(rig.settings.motor_torque_limit, abs=1e-3)
-    p_max = rig.driver.tx.joint_to_motor_position(rig.settings.q_max)
-    p_min = rig.driver.tx.joint_to_motor_position(rig.settings.q_min)
+    p_clamped = rig.driver.tx.joint_to_motor_position(np.clip(Q_STAND + 10.0, rig.settings.q_min, rig.settings.q_max))
+    pd_clamped = rig.driver.tx.joint_to_motor_velocity(np.full(10, rig.settings.max_joint_velocity))
     for _, node, v in cmds:
         assert v.gain_scale == 0.0  # kp clamped to 0 allows no actuator stiffness
-        lo, hi = sorted((p_min[node - 1], p_max[node - 1]))
-        # hip pair: a joint clamp maps into the parallelogram; bounded by its corners
-        assert abs(v.q_des) <= max(abs(lo), abs(hi)) + 3.2
+        assert v.q_des == pytest.approx(p_clamped[node - 1], abs=1e-4)  # q_des at the joint limits
+        assert v.qd_des == pytest.approx(pd_clamped[node - 1], abs=1e-3)
 
 
 def test_command_input_silence_damps(rig):
