@@ -45,7 +45,7 @@ def test_normal_operation_follows_the_command(rig):
     np.testing.assert_allclose(s.q, Q_STAND, atol=2e-4)
     c = s.counters
     assert c.stale == c.rejected == c.bus_errors == c.missing == 0
-    assert c.received == 12 * c.cycles  # 10 joint states + 2 IMU frames per cycle
+    assert c.received >= 12 * c.cycles  # 10 joint states + 2 IMU frames per cycle, and JOINT_HEALTH
     cmds = rig.sent_since(start)
     assert {v.mode for _, _, v in cmds} == {P.Mode.IMPEDANCE}
     assert_nothing_unsafe(cmds)
@@ -310,3 +310,13 @@ def test_gain_scale_and_host_residual_realize_the_requested_gains(rig):
     expected = np.floor(np.clip(np.minimum(kp / 40.0, kd / 1.0), 0, 1) * 255) / 255
     np.testing.assert_allclose(scale, expected)
     assert s.state == DriverState.ENABLED
+
+
+def test_joint_health_arrives_at_its_rate_and_costs_no_reply(rig):
+    enabled(rig)
+    rig.tick(60, command=hold_command())
+    health = rig.driver.health
+    assert sorted(health) == list(range(1, 11))
+    assert health[1].bus_voltage == pytest.approx(24.0) and health[1].fault == P.Fault.NONE
+    c = rig.status.counters
+    assert c.missing == c.stale == c.rejected == 0

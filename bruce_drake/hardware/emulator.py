@@ -186,6 +186,8 @@ class BruceEmulator:
         self.rx_errors = 0
         self._held: list[P.Frame] = []
         self._t0: Optional[float] = None
+        self.health_period = 0.1  # JOINT_HEALTH of every actuator at 10 Hz
+        self._last_health = -np.inf
         self._last_seq = 0
 
     @classmethod
@@ -277,6 +279,9 @@ class BruceEmulator:
                         self.last_cmd_time[i] = now
                 reading = reading or self.physics.read()
                 out.append(self._joint_state(node, value, reading))
+        if count and now - self._last_health >= self.health_period:
+            self._last_health = now
+            out += [self._health(n, now) for n in P.ACTUATOR_NODES if n not in self.faults.deaf]
         if out:
             # New commands act from now on: the law changes at this instant.
             self.physics.advance_to(t, self.law())
@@ -314,6 +319,12 @@ class BruceEmulator:
         seq = (cmd.seq - 1) % P.SEQ_MODULUS if node in self.faults.stale_seq else cmd.seq
         return P.encode_joint_state(node, P.JointState(
             mode, seq, float(r.p[i] + self.encoder_offsets[i]), float(r.pd[i]), float(r.tau[i]), P.Fault(fault)))
+
+    def _health(self, node: int, now: float) -> P.Frame:
+        i = node - 1
+        fault = int(self.fault[i]) | int(self.faults.fault_bits.get(node, 0))
+        return P.encode_joint_health(node, P.JointHealth(35.0, 32.0, 24.0, P.Fault(fault), 0, min(self.rx_errors, 255),
+                                                         int(self._now()) % 256))
 
     def _sense_frames(self, seq: int, r: Reading) -> list[P.Frame]:
         s = (seq - 1) % P.SEQ_MODULUS if P.SENSE_NODE in self.faults.stale_seq else seq
