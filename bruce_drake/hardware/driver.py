@@ -459,6 +459,8 @@ class BruceCanDriver:
             self._gyro_time = self.clock()
         elif kind is P.FrameKind.JOINT_HEALTH:
             self._health[node] = value
+            if value.fault and self.state == DriverState.ENABLED:
+                self.damp(f"node {node} health reports {P.Fault(value.fault)!r}")
         elif kind is P.FrameKind.NMT:
             # We do not hear our own frames: an NMT is someone else's, e.g. an e-stop button.
             if value.command == P.NmtCommand.DAMP:
