@@ -173,7 +173,8 @@ def _summarize_hardware(station: Station, wall_time_s: float, sim_time_s: float)
     summary.update(station.robot.summary())
     stats = getattr(station, "realtime_stats", None)
     if stats is not None:
-        summary.update({"ticks": stats.ticks, "ticks_skipped": stats.skipped, "achieved_hz": stats.achieved_hz})
+        summary.update({"ticks": stats.ticks, "ticks_skipped": stats.skipped, "achieved_hz": stats.achieved_hz,
+                        "longest_tick_gap_s": stats.max_gap_s})
     physics = station.robot.emulated_physics
     if physics is not None and hasattr(physics, "robot"):
         m = physics.robot.model

@@ -47,3 +47,12 @@ def test_hil_stand_matches_the_simulated_stand(tmp_path):
     np.testing.assert_allclose(result_hil["com_final_m"], result_sim["com_final_m"], atol=1e-3)
     log = np.load(tmp_path / "hil" / "log.npz")
     assert set(ports.ROBOT_OUTPUTS) <= set(log.files)
+
+
+@pytest.mark.slow
+def test_hil_on_the_monotonic_clock_reports_rate_and_skipped_ticks(tmp_path):
+    hil = load_scenario(EXAMPLES / "hil_stand.yaml",
+                        ["duration=0.2", "outputs.recording=false", "outputs.plots=false", "robot.clock=monotonic"])
+    summary = run_scenario(hil, tmp_path, progress=False)
+    assert summary["ticks"] + summary["ticks_skipped"] == pytest.approx(100, abs=1)
+    assert summary["achieved_hz"] > 0 and "driver_counters" in summary

@@ -54,3 +54,4 @@ def test_run_realtime_runs_each_tick_once_and_jumps_over_missed_ones():
     gaps = [b - a for a, b in zip(times, times[1:])]
     assert max(gaps) == pytest.approx(0.05, abs=period)  # one jump, over the stall
     assert sum(g > 1.5 * period for g in gaps) == 1
+    assert stats.max_gap_s == pytest.approx(0.05 + period, abs=period)

@@ -25,10 +25,11 @@ class RealtimeStats:
     skipped: int  # ticks skipped after overruns
     wall_s: float
     achieved_hz: float  # ticks that ran per wall second
+    max_gap_s: float = 0.0  # longest wall time between two ticks that ran
 
     def __str__(self) -> str:
         return (f"{self.ticks} ticks in {self.wall_s:.3f} s wall = {self.achieved_hz:.1f} Hz, "
-                f"{self.skipped} skipped")
+                f"{self.skipped} skipped, longest gap {1e3 * self.max_gap_s:.1f} ms")
 
 
 def run_realtime(simulator, rate_hz: float, duration: float, clock: Callable[[], float] = time.monotonic,
@@ -45,8 +46,11 @@ def run_realtime(simulator, rate_hz: float, duration: float, clock: Callable[[],
     ticker = Ticker(period, clock, sleep)
     ran = 0
     t_wall0 = clock()
+    t_prev, max_gap = t_wall0, 0.0
     while ticker.time < duration:
         missed = ticker.wait()
+        t_now = clock()
+        max_gap, t_prev = max(max_gap, t_now - t_prev), t_now
         target = start_time + ticker.time
         if missed:
             # Jump over the missed ticks: their events are never run. Half a
@@ -56,4 +60,4 @@ def run_realtime(simulator, rate_hz: float, duration: float, clock: Callable[[],
         simulator.AdvanceTo(target)
         ran += 1
     wall = clock() - t_wall0
-    return RealtimeStats(ran, ticker.skipped, wall, ran / wall if wall > 0 else float("nan"))
+    return RealtimeStats(ran, ticker.skipped, wall, ran / wall if wall > 0 else float("nan"), max_gap)
