@@ -320,3 +320,16 @@ def test_joint_health_arrives_at_its_rate_and_costs_no_reply(rig):
     assert health[1].bus_voltage == pytest.approx(24.0) and health[1].fault == P.Fault.NONE
     c = rig.status.counters
     assert c.missing == c.stale == c.rejected == 0
+
+
+def test_enable_on_a_bus_that_is_off_ends_in_damp(rig):
+    rig.tick(2)
+    for bus in rig.host_buses:
+        bus.bus_off = True
+    with pytest.raises(DriverError, match="could not be sent"):
+        rig.driver.enable()
+    assert rig.driver.state == DriverState.DAMP
+    for bus in rig.host_buses:
+        bus.bus_off = False
+    rig.tick(2)
+    assert all(st != ActuatorState.ENABLED for st in rig.emulator.state)

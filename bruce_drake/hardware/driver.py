@@ -246,7 +246,9 @@ class BruceCanDriver:
         reason = self.enable_refusal()
         if reason:
             raise DriverError(f"ENABLE refused: {reason}")
-        self._send_nmt(P.NmtCommand.ENABLE)
+        if not self._send_nmt(P.NmtCommand.ENABLE):
+            self.damp("ENABLE could not be sent (bus off?)")
+            raise DriverError("ENABLE could not be sent (bus off?); the driver is in DAMP")
         self.state = DriverState.ENABLED
         self._enabled_at = self.clock()
         self._hold_p = self._p.copy()
@@ -479,9 +481,9 @@ class BruceCanDriver:
             time=now,
             state=self.state,
             seq=self._seq,
-            q=(self._p - tx.offset) @ tx._M_inv.T,
-            v=self._pd @ tx._M_inv.T,
-            tau=self._tau_m @ self._M,
+            q=tx.motor_to_joint_position(self._p),
+            v=tx.motor_to_joint_velocity(self._pd),
+            tau=tx.motor_to_joint_torque(self._tau_m),
             fault=self._fault.copy(),
             reply_age=joint_age,
             imu=np.concatenate([self._accel, self._gyro]),
