@@ -40,7 +40,7 @@ def cmd_driver(args) -> int:
     from bruce_drake.hardware.driver_process import main as driver_main
 
     return driver_main(args.config, duration=args.duration if args.duration is not None else float("inf"),
-                       enable=args.enable)
+                       enable=args.enable, clear=args.clear)
 
 
 def main(argv=None) -> int:
@@ -69,6 +69,8 @@ def main(argv=None) -> int:
     driver.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
     driver.add_argument("--enable", action="store_true",
                         help="enable the actuators as soon as every node answers (otherwise stay DISABLED)")
+    driver.add_argument("--clear", action="store_true",
+                        help="first clear latched faults (DAMP, then CLEAR_FAULT), e.g. after a previous run")
     driver.set_defaults(func=cmd_driver)
 
     args = parser.parse_args(argv)

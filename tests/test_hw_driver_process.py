@@ -95,7 +95,7 @@ def test_cli_driver_runs_and_stops_in_damping(tmp_path, capsys):
         buses: [{interface: virtual, channel: cli_driver}]
         emulator: {enabled: true}
     """))
-    assert cli_main(["driver", "--config", str(cfg), "--duration", "0.2", "--enable"]) == 0
+    assert cli_main(["driver", "--config", str(cfg), "--duration", "0.2", "--clear", "--enable"]) == 0
     out = capsys.readouterr().out
     assert "stopped in DAMP" in out
 

@@ -118,8 +118,12 @@ def load_hardware(path: str | Path) -> Hardware:
     return hw
 
 
-def main(config: str, duration: float = float("inf"), enable: bool = False) -> int:
-    """Entry point of ``bruce-drake driver``; returns the exit status."""
+def main(config: str, duration: float = float("inf"), enable: bool = False, clear: bool = False) -> int:
+    """Entry point of ``bruce-drake driver``; returns the exit status.
+
+    ``clear``: the actuators may still be latched in DAMP from a previous run;
+    send DAMP then CLEAR_FAULT first (DISABLED, faults cleared), so that
+    ``enable`` can succeed. Both are deliberate operator choices."""
     from pydrake.lcm import DrakeLcm
 
     from bruce_drake.hardware.bruce_hardware import open_driver
@@ -128,6 +132,9 @@ def main(config: str, duration: float = float("inf"), enable: bool = False) -> i
     if enable:
         hw.auto_enable = True
     driver, emulator = open_driver(hw)
+    if clear:
+        driver.damp("clear requested at start")
+        driver.clear()
     process = DriverProcess(hw, driver, DrakeLcm(hw.lcm_url), emulator)
 
     def on_sigterm(signum, frame):
