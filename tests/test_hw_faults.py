@@ -15,6 +15,7 @@ import pytest
 from bruce_drake.hardware import protocol as P
 from bruce_drake.hardware.driver import DriverError, DriverState
 from bruce_drake.hardware.emulator import ActuatorState
+from bruce_drake.models.transmission import ankle_range
 
 from hw_harness import PERIOD, Q_STAND, Rig, assert_damping_after, assert_nothing_unsafe, hold_command
 
@@ -219,7 +220,10 @@ def test_out_of_range_command_is_clamped(rig):
     cmds = rig.sent_since(start)[-10:]
     assert_nothing_unsafe(cmds, limit=rig.settings.motor_torque_limit)
     assert max(abs(v.tau_ff) for _, _, v in cmds) == pytest.approx(rig.settings.motor_torque_limit, abs=1e-3)
-    p_clamped = rig.driver.tx.joint_to_motor_position(np.clip(Q_STAND + 10.0, rig.settings.q_min, rig.settings.q_max))
+    q_clamped = np.clip(Q_STAND + 10.0, rig.settings.q_min, rig.settings.q_max)
+    for knee, ankle in ((3, 4), (8, 9)):
+        q_clamped[ankle] = np.clip(q_clamped[ankle], *ankle_range(q_clamped[knee]))
+    p_clamped = rig.driver.tx.joint_to_motor_position(q_clamped)
     pd_clamped = rig.driver.tx.joint_to_motor_velocity(np.full(10, rig.settings.max_joint_velocity))
     for _, node, v in cmds:
         assert v.gain_scale == 0.0  # kp clamped to 0 allows no actuator stiffness
@@ -333,3 +337,14 @@ def test_enable_on_a_bus_that_is_off_ends_in_damp(rig):
         bus.bus_off = False
     rig.tick(2)
     assert all(st != ActuatorState.ENABLED for st in rig.emulator.state)
+
+
+def test_ankle_command_is_clamped_to_its_knee_dependent_range(rig):
+    enabled(rig)
+    q = Q_STAND.copy()
+    q[4] = q[9] = 1.4  # within the box limit (1.5), beyond the linkage's range at this knee
+    p_des, *_ = rig.driver.motor_command(hold_command(q=q))
+    q_sent = rig.driver.tx.motor_to_joint_position(p_des)
+    assert q_sent[4] == pytest.approx(ankle_range(q[3])[1]) and q_sent[9] == pytest.approx(ankle_range(q[8])[1])
+    rig.tick(1, command=hold_command(q=q))
+    assert rig.status.counters.clamped == 2  # the call above, and the cycle

@@ -30,7 +30,8 @@ or Ctrl-C -- puts every actuator in damping.
 
 Command: the port contract's 50-vector (``bruce_drake.ports``): joint-space
 q_des, v_des, tau_ff and motor-side kp, kd per motor node. It is clamped
-(q_des to the joint limits, |v_des| to ``max_joint_velocity``, motor
+(q_des to the joint limits and the ankle to its knee-dependent range,
+|v_des| to ``max_joint_velocity``, motor
 torques to ``motor_torque_limit``, gains to >= 0); a non-finite value
 latches DAMP. Gains map onto JOINT_CMD's one ``gain_scale`` byte as
 described in :class:`bruce_drake.config.Hardware`.
@@ -52,7 +53,7 @@ import numpy as np
 from bruce_drake import ports
 from bruce_drake.hardware import protocol as P
 from bruce_drake.models.joints import LEG_JOINTS, NUM_JOINTS
-from bruce_drake.models.transmission import Transmission
+from bruce_drake.models.transmission import Transmission, ankle_range
 
 N = NUM_JOINTS
 _NODES = P.ACTUATOR_NODES
@@ -160,6 +161,8 @@ class DriverError(RuntimeError):
 JOINT_MOTORS = np.abs(np.linalg.inv(Transmission().M)) > 1e-12
 _DAMP_CMD = P.JointCommand(P.Mode.DAMP, 0, 0.0, 0.0, 0.0, 0.0)
 _MAX_LATE_FRAMES = 64
+_KNEES = [LEG_JOINTS.index("knee"), 5 + LEG_JOINTS.index("knee")]
+_ANKLES = [LEG_JOINTS.index("ankle"), 5 + LEG_JOINTS.index("ankle")]
 _ZEROS = np.zeros(N)
 _ONES = np.ones(N)
 _ALL_DAMP = [P.Mode.DAMP] * N
@@ -370,6 +373,9 @@ class BruceCanDriver:
         """Clamped motor-side (p_des, pd_des, tau_ff, gain_scale) from a port-contract command."""
         s = self.settings
         q_des = np.clip(command[ports.Q_DES], s.q_min, s.q_max)
+        # The ankle's range depends on the knee (paper Table III, the linkage).
+        lo, hi = ankle_range(q_des[_KNEES])
+        q_des[_ANKLES] = np.clip(q_des[_ANKLES], lo, hi)
         v_des = np.clip(command[ports.V_DES], -s.max_joint_velocity, s.max_joint_velocity)
         kp = np.maximum(command[ports.KP], 0.0)
         kd = np.maximum(command[ports.KD], 0.0)
