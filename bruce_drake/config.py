@@ -107,8 +107,9 @@ class Outputs:
 class Scenario:
     name: str = "scenario"
     robot: Union[Sim, Hardware] = field(default_factory=Sim)
-    # The controller's own model; separate from the simulated plant's.
-    controller_model: ModelConfig = field(default_factory=ModelConfig)
+    # The controller's own model, separate from the simulated plant's. Unset:
+    # the same as the robot's model (no model error); on hardware, 'paper'.
+    controller_model: Optional[ModelConfig] = None
     controller: Union[Impedance, Damping] = field(default_factory=Impedance)
     duration: float = 2.0
     realtime_rate: float = 0.0  # 0 runs as fast as possible
@@ -134,7 +135,8 @@ class Scenario:
             for key, vec in (("robot.imu.accel_bias", r.imu.accel_bias), ("robot.imu.gyro_bias", r.imu.gyro_bias)):
                 if len(vec) != 3:
                     raise ConfigError(f"{key}: expected 3 values, got {len(vec)}")
-        positive["controller_model.body_mass_scale"] = self.controller_model.body_mass_scale
+        if self.controller_model is not None:
+            positive["controller_model.body_mass_scale"] = self.controller_model.body_mass_scale
         if hasattr(self.controller, "rate_hz"):
             positive["controller.rate_hz"] = self.controller.rate_hz
         positive["outputs.recording_fps"] = self.outputs.recording_fps
@@ -236,6 +238,15 @@ def _parse_checked(text: str, source: str) -> None:
         raise ConfigError(f"{source}: {e}") from None
 
 
+def controller_model_config(scenario: "Scenario") -> ModelConfig:
+    """The controller's model: as configured, else the simulated robot's."""
+    if scenario.controller_model is not None:
+        return scenario.controller_model
+    if isinstance(scenario.robot, Sim):
+        return scenario.robot.model
+    return ModelConfig()
+
+
 def _drake_message(e: Exception) -> str:
     return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
 
@@ -302,7 +313,15 @@ def _child(obj, part, key):
     if not dataclasses.is_dataclass(obj) or part not in {f.name for f in dataclasses.fields(obj)}:
         known = ", ".join(f.name for f in dataclasses.fields(obj)) if dataclasses.is_dataclass(obj) else "none"
         raise ConfigError(f"--set {key}: unknown key '{part}' (known here: {known})")
-    return getattr(obj, part)
+    value = getattr(obj, part)
+    if value is None:  # an unset optional section: setting one of its keys creates it
+        import typing
+
+        options = [a for a in typing.get_args(typing.get_type_hints(type(obj))[part]) if dataclasses.is_dataclass(a)]
+        if len(options) == 1:
+            value = options[0]()
+            setattr(obj, part, value)
+    return value
 
 
 def _coerce(old, value, key):

@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from bruce_drake import ports
-from bruce_drake.config import Damping, Impedance, Scenario, Sim
+from bruce_drake.config import Damping, Impedance, Scenario, Sim, controller_model_config
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
@@ -61,7 +61,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     added (recording is started by the runner)."""
     builder = DiagramBuilder()
     robot = builder.AddNamedSystem("robot", make_robot_block(scenario))
-    model = make_bruce_plant(resolve_params(scenario.controller_model))
+    model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
     factory = CONTROLLER_FACTORIES.get(type(scenario.controller))
     if factory is None:
         raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")

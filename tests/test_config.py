@@ -52,3 +52,14 @@ def test_overrides(tmp_path):
 def test_missing_file_is_named(tmp_path):
     with pytest.raises(ConfigError, match="nope.yaml"):
         load_scenario(tmp_path / "nope.yaml")
+
+
+def test_controller_model_defaults_to_the_robot_model(tmp_path):
+    from bruce_drake.config import controller_model_config
+
+    path = tmp_path / "s.yaml"
+    path.write_text("robot: !Sim {model: {params: bruce_op}}\n")
+    s = load_scenario(path)
+    assert s.controller_model is None and controller_model_config(s).params == "bruce_op"
+    s = load_scenario(path, ["controller_model.params=paper", "robot.model.body_mass_scale=1.2"])
+    assert controller_model_config(s).params == "paper" and s.robot.model.body_mass_scale == 1.2
