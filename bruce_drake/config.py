@@ -159,6 +159,14 @@ class Hardware:
         missing = sorted(set((*range(1, 11), 20)) - set(seen))
         if missing:
             raise ConfigError(f"robot.buses: nodes {missing} are on no bus")
+        if self.clock == "sim" and not (self.mode == "in_process" and self.emulator.enabled):
+            raise ConfigError("robot.clock: 'sim' is only for the in-process emulator (mode: in_process, "
+                              "emulator.enabled: true); a robot runs on 'monotonic'")
+        if self.emulator.enabled:
+            real = [i for i, b in enumerate(self.buses) if b.interface != "virtual"]
+            if real:
+                raise ConfigError(f"robot.buses[{real[0]}].interface: the emulator answers on 'virtual' buses only, "
+                                  f"got '{self.buses[real[0]].interface}'")
         if len(self.emulator.encoder_offsets) != 10:
             raise ConfigError("robot.emulator.encoder_offsets: expected 10 values")
         if not self.emulator.watchdog_s > 0:

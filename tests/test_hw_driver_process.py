@@ -107,6 +107,8 @@ def test_cli_driver_runs_and_stops_in_damping(tmp_path, capsys):
     ("robot: !Hardware {reply_deadline_s: 0.01}", "robot.reply_deadline_s"),
     ("robot: !Hardware {homing_offsets: [0.0]}", "robot.homing_offsets"),
     ("robot: !Hardware {kd_register: [1, 1, 1, 1, 1, 1, 1, 1, 1, -1]}", "robot.kd_register"),
+    ("robot: !Hardware {clock: sim}", "robot.clock"),
+    ("robot: !Hardware {emulator: {enabled: true}}", r"robot.buses\[0\].interface"),
 ])
 def test_hardware_config_errors_name_the_key(text, key):
     with pytest.raises(ConfigError, match=key):

@@ -27,6 +27,8 @@ def hardware_config(**kw):
     defaults = dict(buses=[CanBus(interface="virtual", channel=f"block{next(_channel)}")], clock="sim",
                     auto_enable=True, start_guard_s=0.0, emulator=HardwareEmulator(enabled=True))
     defaults.update(kw)
+    if not (defaults.get("mode", "in_process") == "in_process" and defaults["emulator"].enabled):
+        defaults["clock"] = "monotonic"  # the driver process's clock is passed in by the test
     return Hardware(**defaults)
 
 
