@@ -223,7 +223,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=
             # The robot's clock: fixed rate, overruns skipped and counted (never replayed).
             from bruce_drake.hardware.realtime import run_realtime
 
-            station.realtime_stats = run_realtime(simulator, scenario.robot.rate_hz, duration)
+            station.realtime_stats = run_realtime(simulator, scenario.robot.rate_hz, duration,
+                                                  initialize=False)
         else:
             _advance_in_chunks(simulator, context, duration, progress)
     finally:

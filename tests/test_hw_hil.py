@@ -54,5 +54,5 @@ def test_hil_on_the_monotonic_clock_reports_rate_and_skipped_ticks(tmp_path):
     hil = load_scenario(EXAMPLES / "hil_stand.yaml",
                         ["duration=0.2", "outputs.recording=false", "outputs.plots=false", "robot.clock=monotonic"])
     summary = run_scenario(hil, tmp_path, progress=False)
-    assert summary["ticks"] + summary["ticks_skipped"] == pytest.approx(100, abs=1)
+    assert summary["ticks"] + summary["ticks_skipped"] == 100
     assert summary["achieved_hz"] > 0 and "driver_counters" in summary

@@ -33,22 +33,27 @@ class RealtimeStats:
 
 
 def run_realtime(simulator, rate_hz: float, duration: float, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep) -> RealtimeStats:
+                 sleep: Callable[[float], None] = time.sleep, initialize: bool = True) -> RealtimeStats:
     """Advances ``simulator`` one period per wall tick until ``duration`` [s] of ticks.
 
     The diagram's periodic events at ``rate_hz`` (the CAN driver, the
     controller) run once per tick that is not skipped. Returns the counts.
+    ``initialize=False`` when the caller has already initialized the simulator.
     """
     period = 1.0 / rate_hz
     context = simulator.get_mutable_context()
     start_time = context.get_time()
-    simulator.Initialize()
+    if initialize:
+        simulator.Initialize()
     ticker = Ticker(period, clock, sleep)
     ran = 0
+    n_ticks = int(round(duration / period))
     t_wall0 = clock()
     t_prev, max_gap = t_wall0, 0.0
-    while ticker.time < duration:
+    while ticker.tick < n_ticks:
         missed = ticker.wait()
+        if ticker.tick > n_ticks:
+            break  # stalled past the end: the remaining ticks are skipped
         t_now = clock()
         max_gap, t_prev = max(max_gap, t_now - t_prev), t_now
         target = start_time + ticker.time
@@ -60,4 +65,5 @@ def run_realtime(simulator, rate_hz: float, duration: float, clock: Callable[[],
         simulator.AdvanceTo(target)
         ran += 1
     wall = clock() - t_wall0
-    return RealtimeStats(ran, ticker.skipped, wall, ran / wall if wall > 0 else float("nan"), max_gap)
+    # Every tick 1..n_ticks either ran or was skipped.
+    return RealtimeStats(ran, n_ticks - ran, wall, ran / wall if wall > 0 else float("nan"), max_gap)
