@@ -16,7 +16,6 @@ Usage: python benchmarks/can_cycle.py [--cycles 5000] [--seconds 10] [--rate 500
 """
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -103,7 +102,6 @@ def bench_realtime(seconds: float, rate: float, physics_kind: str) -> None:
     from bruce_drake.hardware.bruce_hardware import BruceHardware
     from bruce_drake.hardware.emulator import HeldPhysics, PlantPhysics
     from bruce_drake.hardware.realtime import run_realtime
-    from bruce_drake.systems.sim_bruce import SimBruce
 
     hw = Hardware(buses=[CanBus(interface="virtual", channel="bench_rt")], rate_hz=rate, clock="monotonic",
                   auto_enable=True, start_guard_s=0.1, emulator=HardwareEmulator(enabled=True))
