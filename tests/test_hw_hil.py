@@ -56,3 +56,15 @@ def test_hil_on_the_monotonic_clock_reports_rate_and_skipped_ticks(tmp_path):
     summary = run_scenario(hil, tmp_path, progress=False)
     assert summary["ticks"] + summary["ticks_skipped"] == 100
     assert summary["achieved_hz"] > 0 and "driver_counters" in summary
+
+
+@pytest.mark.slow
+def test_pushes_of_a_hardware_scenario_act_on_the_emulated_robot(tmp_path):
+    overrides = ["duration=0.4", "outputs.recording=false", "outputs.plots=false"]
+    calm = run_scenario(load_scenario(EXAMPLES / "hil_stand.yaml", overrides), None, progress=False)
+    pushed = load_scenario(EXAMPLES / "hil_stand.yaml", overrides)
+    from bruce_drake.systems.pushes import Push
+
+    pushed.pushes = [Push(time=0.1, duration=0.05, force=[15.0, 0.0, 0.0])]
+    result = run_scenario(pushed, None, progress=False)
+    assert result["com_final_m"][0] > calm["com_final_m"][0] + 1e-3
