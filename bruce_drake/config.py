@@ -67,6 +67,7 @@ class CanBus:
     channel: str = "can0"
     bitrate: int = 1000000
     nodes: list[int] = field(default_factory=lambda: [*range(1, 11), 20])
+    log: str = ""  # write every frame to this python-can log file (.log, .asc, .blf, .csv); '' = off
 
 
 @dataclass

@@ -126,3 +126,28 @@ def test_status_message_ors_motor_faults_per_joint():
     msg = status_to_lcm(status, 0, 1)
     assert msg.fault == [0, 0, 0, 2, 2, 0, 16, 16, 0, 0]
     process.close()
+
+
+def test_a_bus_log_records_every_frame_both_ways(tmp_path):
+    import can
+
+    from bruce_drake.hardware import protocol as P
+
+    path = tmp_path / "bus.log"
+    hw = Hardware(buses=[CanBus(interface="virtual", channel=f"proc{next(_channel)}", log=str(path))],
+                  emulator=HardwareEmulator(enabled=True))
+    clock = ManualClock(1.0)
+    driver, emulator = open_driver(hw, clock, emulator_physics=HeldPhysics(Q))
+    for _ in range(3):
+        driver.cycle()
+        clock.advance(0.002)
+    driver.close()
+    emulator.close()
+    frames = list(can.LogReader(str(path)))
+    kinds = [P.decode_frame(m.arbitration_id, m.data).kind for m in frames]
+    # Sent: SYNC and 10 JOINT_CMD per cycle, then NMT DAMP (twice) and 10 DAMP commands on close.
+    assert kinds.count(P.FrameKind.SYNC) == 3 and kinds.count(P.FrameKind.JOINT_CMD) == 40
+    assert kinds.count(P.FrameKind.NMT) == 2
+    # Received: 10 JOINT_STATE and 2 IMU frames per cycle (and JOINT_HEALTH).
+    assert kinds.count(P.FrameKind.JOINT_STATE) == 30
+    assert kinds.count(P.FrameKind.IMU_ACCEL) == kinds.count(P.FrameKind.IMU_GYRO) == 3

@@ -9,6 +9,8 @@ it, and the bus budget is tight).
 
 Faults are injected by wrappers, not by sleeping: :class:`RecordingBus`
 records what was sent, :class:`FaultyBus` raises on send (bus off).
+:class:`LoggingBus` writes every frame to a python-can log file
+(``buses[*].log`` in the configuration).
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ class CanTransport:
         buses, node_bus = [], {}
         for i, cfg in enumerate(bus_configs):
             bus = open_bus(cfg.interface, cfg.channel, cfg.bitrate)
+            if getattr(cfg, "log", ""):
+                bus = LoggingBus(bus, cfg.log)
             buses.append(wrap(bus) if wrap else bus)
             node_bus.update({n: i for n in cfg.nodes})
         return cls(buses, node_bus)
@@ -115,6 +119,40 @@ class RecordingBus(can.BusABC):
     def shutdown(self) -> None:
         self._bus.shutdown()
         super().shutdown()
+
+
+class LoggingBus(can.BusABC):
+    """Wraps a bus and writes every frame sent and received to a python-can log
+    file (the extension picks the format: .log candump, .asc, .blf, .csv), for
+    bring-up and post-mortems; ``can.LogReader`` (or candump tools) reads it back."""
+
+    def __init__(self, bus: can.BusABC, path: str):
+        import time
+
+        self._bus = bus
+        self._time = time.time
+        self._writer = can.Logger(path)
+        self.channel_info = f"logging({getattr(bus, 'channel_info', '')}) -> {path}"
+        super().__init__(channel=None)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._bus.send(msg, timeout)
+        self._writer.on_message_received(can.Message(
+            timestamp=self._time(), arbitration_id=msg.arbitration_id, data=msg.data, is_extended_id=False,
+            is_rx=False, check=False))
+
+    def _recv_internal(self, timeout):
+        msg = self._bus.recv(timeout)
+        if msg is not None:
+            self._writer.on_message_received(msg)
+        return msg, False
+
+    def shutdown(self) -> None:
+        try:
+            self._writer.stop()
+        finally:
+            self._bus.shutdown()
+            super().shutdown()
 
 
 class FaultyBus(RecordingBus):
