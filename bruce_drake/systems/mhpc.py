@@ -1,0 +1,857 @@
+"""Convex model-hierarchy predictive control (MHPC) of BRUCE.
+
+The paper's controller (eqs. 3a-3h): one convex QP per tick whose first step
+is the whole-body dynamics of the robot and whose remaining N_s steps are the
+centroidal momentum dynamics, solved with OSQP.
+
+Decision variables, in this order (``QpLayout``)::
+
+    z = [ qdd (16) | F (4 x 3) | x_1 .. x_Ns (9 each) | u_1 .. u_{Ns-1} (12 each) ]
+
+with x_k = [p_k (CoM position); l_k (linear momentum); k_k (angular momentum
+about the CoM)] the centroidal state at t + k dt, F the contact forces of the
+whole-body step and u_k the contact forces applied over [t + k dt, t + (k+1) dt].
+
+Constraints:
+
+* the six floating-base rows of M qdd + C v - tau_g = B tau + J_c^T F (3b);
+* motor torque limits (3c): tau = (M qdd + C v - tau_g - J_c^T F)_joints,
+  bounded as motor torques through the transmission's polytope;
+* stance-point accelerations J_c qdd + Jdot_c v = 0 (3d) for the contacts
+  the schedule says are closed, free (infinite bounds) for the others;
+* friction pyramids and normal-force bounds on F and on every u_k (3e, 3g),
+  an open contact has its force bounded to zero;
+* the transition (3h): l_1 = l + dt (sum F + m g), k_1 = k + dt sum (r_i - p) x F_i,
+  p_1 = p + dt l_1 / m -- Newton-Euler of the whole-body step's forces, which is
+  exact because the floating-base rows above are those same equations;
+* the centroidal dynamics (3f) with each contact point r_i held at its
+  current position and the moment arm taken about the reference CoM.
+
+Cost (3a, 5): operational-space tasks on the whole-body step (base
+orientation, CoM acceleration, swing-foot pose, joint posture), a small force
+regularization, and sum_k ||x_k - x_d,k||^2_Q + ||u_k||^2_R.
+
+The QP is built once, for all four contact points; every tick only the
+coefficients and bounds change, so a contact change moves bounds and never
+the structure. Two backends solve the same QP:
+
+* ``mathprog``: a Drake MathematicalProgram (constraint and cost objects
+  updated with ``UpdateCoefficients``/``set_bounds``) solved with OsqpSolver.
+  OsqpSolver sets up a new OSQP workspace (and factorization) on every Solve.
+* ``osqp``: the same matrices written into fixed-pattern sparse arrays and
+  handed to one persistent OSQP workspace (``update`` + warm start of primal
+  and dual). Same problem, less overhead; see ``benchmarks/mhpc_rate.py``.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from bruce_drake import ports
+from bruce_drake.models.description import BruceModel
+from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
+from bruce_drake.models.transmission import Transmission
+
+GRAVITY = 9.81
+N = NUM_JOINTS
+NC = NUM_CONTACTS
+
+
+# ---------------------------------------------------------------- configuration
+@dataclass
+class MhpcWeights:
+    """Cost weights. Task weights multiply squared accelerations [(m/s^2)^2,
+    (rad/s^2)^2]; horizon weights multiply squared centroidal errors."""
+
+    base_orientation: float = 20.0
+    com: float = 1.0  # CoM acceleration of the whole-body step (written on F)
+    swing_foot: float = 10.0
+    posture: float = 0.05
+    force: float = 1e-4  # ||F||^2 of the whole-body step
+    # Horizon: ||x_k - x_d,k||^2_Q with Q = diag(position, linear, angular)
+    com_position: list[float] = field(default_factory=lambda: [3e4, 3e4, 3e4])
+    linear_momentum: list[float] = field(default_factory=lambda: [3e2, 3e2, 3e2])
+    angular_momentum: list[float] = field(default_factory=lambda: [1e3, 1e3, 1e3])
+    horizon_force: float = 1e-3  # R = horizon_force * I on each u_k
+
+
+@dataclass
+class MhpcGains:
+    """PD gains of the operational-space tasks (desired accelerations)."""
+
+    base_orientation_kp: float = 200.0
+    base_orientation_kd: float = 25.0
+    com_kp: float = 60.0
+    com_kd: float = 15.0
+    swing_foot_kp: float = 400.0
+    swing_foot_kd: float = 40.0
+    posture_kp: float = 50.0
+    posture_kd: float = 10.0
+
+
+@dataclass
+class OsqpSettings:
+    """OSQP settings (OSQP 1.0 names). Polishing is off: costly, no gain here."""
+
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-4
+    max_iter: int = 400
+    polishing: bool = False
+    adaptive_rho: bool = True
+    rho: float = 0.1
+
+
+@dataclass
+class MhpcReferenceConfig:
+    """The reference the controller's behaviour block produces: stand at the
+    nominal CoM (plus ``com_offset`` [m]), optionally sway sinusoidally along
+    ``sway_axis`` (0 x, 1 y, 2 z) with ``sway_amplitude`` [m] at
+    ``sway_frequency`` [Hz], starting at ``sway_start`` [s]."""
+
+    com_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    sway_amplitude: float = 0.0
+    sway_frequency: float = 0.5
+    sway_axis: int = 1
+    sway_start: float = 0.0
+
+
+@dataclass
+class Mhpc:
+    """The convex MHPC (systems/mhpc.py).
+
+    ``horizon_steps`` is the paper's N_s and ``horizon_dt`` its dt. Forces are
+    per contact point [N]; ``mu`` is the controller's friction coefficient
+    (keep it below the real one). ``backend`` is ``osqp`` (persistent OSQP
+    workspace) or ``mathprog`` (Drake MathematicalProgram + OsqpSolver).
+    ``kp_motor``/``kd_motor`` are the motor-side gains of the actuator PD about
+    the step's predicted motion; ``fallback_kp``/``fallback_kd`` (motor-side)
+    are used when the solver fails twice in a row: joint damping toward the
+    nominal posture.
+    """
+
+    rate_hz: float = 500.0
+    horizon_steps: int = 5
+    horizon_dt: float = 0.1
+    mu: float = 0.6
+    normal_force_min: float = 0.0
+    normal_force_max: float = 60.0
+    motor_torque_limit: float = 10.5
+    backend: str = "osqp"
+    kp_motor: float = 0.0
+    kd_motor: float = 0.05
+    fallback_kp: float = 20.0
+    fallback_kd: float = 0.5
+    weights: MhpcWeights = field(default_factory=MhpcWeights)
+    gains: MhpcGains = field(default_factory=MhpcGains)
+    osqp: OsqpSettings = field(default_factory=OsqpSettings)
+    reference: MhpcReferenceConfig = field(default_factory=MhpcReferenceConfig)
+
+
+# ---------------------------------------------------------------- layouts
+class ReferenceLayout:
+    """Layout of the ``reference`` port for a horizon of N_s steps.
+
+    ============  ==================  ======================================
+    slice         size                meaning
+    ============  ==================  ======================================
+    x_d           9 (N_s + 1)         x_d,k = [p (3) m, l (3) N s, k (3) N m s]
+                                      for k = 0 .. N_s (time t + k dt); k = 0
+                                      gives the whole-body step's CoM task
+    contact       4 N_s               contact schedule, 1 closed / 0 open, per
+                                      step k = 0 .. N_s - 1 (k = 0: whole-body
+                                      step), contacts in CONTACT_NAMES order
+    base_rpy      3                   desired base roll, pitch, yaw [rad]
+    foot          6                   swing targets: sole-centre positions of
+                                      the right then left foot [m], world
+    ============  ==================  ======================================
+    """
+
+    def __init__(self, horizon_steps: int):
+        ns = horizon_steps
+        self.horizon_steps = ns
+        sizes = [("x_d", 9 * (ns + 1)), ("contact", NC * ns), ("base_rpy", 3), ("foot", 6)]
+        start = 0
+        for name, size in sizes:
+            setattr(self, name, slice(start, start + size))
+            start += size
+        self.size = start
+
+    def pack(self, x_d, contact, base_rpy=(0, 0, 0), foot=None) -> np.ndarray:
+        out = np.zeros(self.size)
+        out[self.x_d] = np.asarray(x_d, float).ravel()
+        out[self.contact] = np.broadcast_to(np.asarray(contact, float), (self.horizon_steps, NC)).ravel()
+        out[self.base_rpy] = base_rpy
+        if foot is not None:
+            out[self.foot] = np.asarray(foot, float).ravel()
+        return out
+
+    def unpack(self, ref):
+        ns = self.horizon_steps
+        return (ref[self.x_d].reshape(ns + 1, 9), ref[self.contact].reshape(ns, NC), ref[self.base_rpy],
+                ref[self.foot].reshape(2, 3))
+
+
+DIAGNOSTICS = (
+    "tick_time", "solve_time", "iterations", "status", "cost", "fallback", "fallback_count",
+    "consecutive_failures", "time_dynamics", "time_assembly", "time_update",
+) + tuple(f"F_{c}_{a}" for c in ("r_toe", "r_heel", "l_toe", "l_heel") for a in "xyz")
+DIAG = {name: i for i, name in enumerate(DIAGNOSTICS)}
+
+# Status codes on the diagnostics port.
+STATUS_SOLVED = 0
+STATUS_NOT_SOLVED = 1  # solver did not report an optimal solution
+STATUS_NON_FINITE = 2  # input or solution not finite
+
+
+class QpLayout:
+    """Index ranges of the decision variables (see the module docstring)."""
+
+    def __init__(self, nv: int, horizon_steps: int):
+        ns = horizon_steps
+        self.nv, self.ns = nv, ns
+        self.qdd = np.arange(0, nv)
+        self.F = np.arange(nv, nv + 3 * NC)
+        self.wb = np.arange(0, nv + 3 * NC)  # whole-body step: [qdd, F]
+        x0 = nv + 3 * NC
+        self.X = np.arange(x0, x0 + 9 * ns)
+        u0 = x0 + 9 * ns
+        self.U = np.arange(u0, u0 + 3 * NC * (ns - 1))
+        self.n = u0 + 3 * NC * (ns - 1)
+
+    def x(self, k):  # k = 1 .. N_s
+        return self.X[9 * (k - 1) : 9 * k]
+
+    def u(self, k):  # k = 1 .. N_s - 1
+        return self.U[3 * NC * (k - 1) : 3 * NC * k]
+
+
+def _skew_blocks(d: np.ndarray) -> np.ndarray:
+    """[d_1]x ... [d_n]x side by side (3 x 3n) for d of shape (n, 3)."""
+    n = d.shape[0]
+    S = np.zeros((3, 3, n))
+    S[0, 1], S[0, 2] = -d[:, 2], d[:, 1]
+    S[1, 0], S[1, 2] = d[:, 2], -d[:, 0]
+    S[2, 0], S[2, 1] = -d[:, 1], d[:, 0]
+    return S.transpose(0, 2, 1).reshape(3, 3 * n)
+
+
+def _rpy_to_R(rpy) -> np.ndarray:
+    r, p, y = rpy
+    cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
+                     [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
+                     [-sp_, cp * sr, cp * cr]])
+
+
+def _quat_to_R(w, x, y, z) -> np.ndarray:
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+# ---------------------------------------------------------------- the QP
+class MhpcQp:
+    """The MHPC's QP on its own BruceModel: dynamics terms, assembly, solve.
+
+    Kept apart from the LeafSystem so the benchmark and the tests can drive
+    it tick by tick. :meth:`solve` takes the plant state and a reference
+    vector and returns a :class:`MhpcSolution`-like dict.
+    """
+
+    def __init__(self, model: BruceModel, config: Mhpc, transmission: Transmission | None = None):
+        self.model, self.config = model, config
+        plant = model.plant
+        self.plant = plant
+        self.context = plant.CreateDefaultContext()
+        self.nq, self.nv = plant.num_positions(), plant.num_velocities()
+        self.ns = config.horizon_steps
+        if self.ns < 2:
+            raise ValueError("horizon_steps must be >= 2")
+        self.dt = config.horizon_dt
+        self.mass = plant.CalcTotalMass(self.context)
+        self.L = QpLayout(self.nv, self.ns)
+        self.ref_layout = ReferenceLayout(self.ns)
+        tx = transmission or Transmission()
+        self.A_motor, self.tau_m_lb, self.tau_m_ub = tx.torque_constraint(config.motor_torque_limit)
+        self.jv = model.joint_v_index
+        self.bv = np.arange(model.base_v_start, model.base_v_start + 6)
+        self.bq = model.base_q_start
+        self.q_nominal_joints = model.q_nominal_joints.copy()
+        self.feet = [model.foot_frames[s] for s in ("r", "l")]
+        # Contact points per foot (3 x 2), toe and heel, and the sole centre.
+        self.p_FC = [np.column_stack([c.p_FC for c in model.contacts if c.name[0] == s]) for s in ("r", "l")]
+        self.p_FSole = [pts.mean(axis=1) for pts in self.p_FC]
+        self.world = plant.world_frame()
+        self.g = np.array([0.0, 0.0, -GRAVITY])
+        self._build_constants()
+        if config.backend == "osqp":
+            self.backend = _OsqpBackend(self)
+        elif config.backend == "mathprog":
+            self.backend = _MathProgBackend(self)
+        else:
+            raise ValueError(f"Mhpc.backend: expected 'osqp' or 'mathprog', got '{config.backend}'")
+
+    # -- constant pieces ---------------------------------------------------
+    def _build_constants(self):
+        c, L, ns, dt, m = self.config, self.L, self.ns, self.dt, self.mass
+        mu = c.mu
+        # Friction pyramid for one contact point: |f_x| <= mu f_z, |f_y| <= mu f_z.
+        pyr = np.array([[1, 0, -mu], [-1, 0, -mu], [0, 1, -mu], [0, -1, -mu]], float)
+        self.friction = np.kron(np.eye(NC), pyr)  # 16 x 12
+        # Horizon dynamics rows, 9 per step k = 1..N_s-1, on [X, U]:
+        #   l_{k+1} - l_k - dt sum u = dt m g
+        #   k_{k+1} - k_k - dt sum [r_i - p_ref,k]x u_i = 0
+        #   p_{k+1} - p_k - dt/m l_{k+1} = 0
+        nX, nU = len(L.X), len(L.U)
+        A = np.zeros((9 * (ns - 1), nX + nU))
+        b = np.zeros(9 * (ns - 1))
+        I3 = np.eye(3)
+        sumF = np.tile(I3, (1, NC))
+        for k in range(1, ns):
+            r = 9 * (k - 1)
+            xk, xk1 = 9 * (k - 1), 9 * k
+            uk = nX + 3 * NC * (k - 1)
+            # p rows
+            A[r : r + 3, xk1 : xk1 + 3] = I3
+            A[r : r + 3, xk : xk + 3] = -I3
+            A[r : r + 3, xk1 + 3 : xk1 + 6] = -dt / m * I3
+            # l rows
+            A[r + 3 : r + 6, xk1 + 3 : xk1 + 6] = I3
+            A[r + 3 : r + 6, xk + 3 : xk + 6] = -I3
+            A[r + 3 : r + 6, uk : uk + 3 * NC] = -dt * sumF
+            b[r + 3 : r + 6] = dt * m * self.g
+            # k rows (the skew block is written every tick)
+            A[r + 6 : r + 9, xk1 + 6 : xk1 + 9] = I3
+            A[r + 6 : r + 9, xk + 6 : xk + 9] = -I3
+        self.A_hor, self.b_hor = A, b
+        self.hor_skew_cols = [nX + 3 * NC * (k - 1) for k in range(1, ns)]
+        # Transition rows (9) on [F, x_1]:
+        #   p_1 - dt/m l_1 = p;  l_1 - dt sum F = l + dt m g;  k_1 - dt sum [r-p]x F = k
+        At = np.zeros((9, 3 * NC + 9))
+        At[0:3, 3 * NC : 3 * NC + 3] = I3
+        At[0:3, 3 * NC + 3 : 3 * NC + 6] = -dt / m * I3
+        At[3:6, 3 * NC + 3 : 3 * NC + 6] = I3
+        At[3:6, 0 : 3 * NC] = -dt * sumF
+        At[6:9, 3 * NC + 6 : 3 * NC + 9] = I3
+        self.A_trans = At
+        self.sumF = sumF
+        w = c.weights
+        qdiag = np.concatenate([w.com_position, w.linear_momentum, w.angular_momentum]).astype(float)
+        if qdiag.shape != (9,):
+            raise ValueError("Mhpc.weights: com_position, linear_momentum, angular_momentum need 3 values each")
+        self.Q_x = np.tile(qdiag, ns)  # diagonal, 9 N_s
+        self.R_u = np.full(nU, w.horizon_force)
+        # Posture selection (joints of qdd).
+        self.S_joint = np.zeros((N, self.nv))
+        self.S_joint[np.arange(N), self.jv] = 1.0
+        self.fz_idx = 3 * np.arange(NC) + 2
+
+    # -- per tick ----------------------------------------------------------
+    def dynamics(self, x: np.ndarray):
+        """Evaluates every plant term the QP needs at the state x = [q, v]."""
+        plant, ctx = self.plant, self.context
+        q, v = x[: self.nq], x[self.nq :]
+        plant.SetPositionsAndVelocities(ctx, x)
+        d = {}
+        d["q"], d["v"] = q, v
+        d["M"] = plant.CalcMassMatrix(ctx)
+        d["Cv"] = plant.CalcBiasTerm(ctx)
+        d["tau_g"] = plant.CalcGravityGeneralizedForces(ctx)
+        Jc, Jdv, r, Jf, Jfdv, pf = [], [], [], [], [], []
+        kV = JacobianWrtVariable.kV
+        for frame, pts in zip(self.feet, self.p_FC):
+            Jc.append(plant.CalcJacobianTranslationalVelocity(ctx, kV, frame, pts, self.world, self.world))
+            Jdv.append(plant.CalcBiasTranslationalAcceleration(ctx, kV, frame, pts, self.world, self.world))
+            r.append(plant.CalcPointsPositions(ctx, frame, pts, self.world))
+        d["Jc"] = np.vstack(Jc)  # 12 x nv, contact order r_toe, r_heel, l_toe, l_heel
+        d["Jc_dot_v"] = np.concatenate([b.T.ravel() for b in Jdv])  # 12
+        d["r"] = np.vstack([p.T for p in r])  # 4 x 3
+        d["com"] = plant.CalcCenterOfMassPositionInWorld(ctx)
+        h = plant.CalcSpatialMomentumInWorldAboutPoint(ctx, d["com"])
+        d["l"], d["k"] = h.translational(), h.rotational()
+        return d
+
+    def swing_terms(self, side: int):
+        """Spatial Jacobian (6 x nv), bias and pose of a foot's sole centre."""
+        plant, ctx, frame = self.plant, self.context, self.feet[side]
+        kV = JacobianWrtVariable.kV
+        p = self.p_FSole[side]
+        J = plant.CalcJacobianSpatialVelocity(ctx, kV, frame, p, self.world, self.world)
+        bias = plant.CalcBiasSpatialAcceleration(ctx, kV, frame, p, self.world, self.world)
+        X = plant.CalcRelativeTransform(ctx, self.world, frame)
+        return J, np.concatenate([bias.rotational(), bias.translational()]), X.rotation().matrix(), X @ p
+
+    def assemble(self, d, ref):
+        """All QP data of this tick as dense blocks (see the backends)."""
+        c, L, dt, m = self.config, self.L, self.dt, self.mass
+        w, gk = c.weights, c.gains
+        x_d, schedule, base_rpy, foot_target = self.ref_layout.unpack(ref)
+        M, Cv, tau_g, Jc = d["M"], d["Cv"], d["tau_g"], d["Jc"]
+        q, v = d["q"], d["v"]
+        nv = self.nv
+        bias = Cv - tau_g
+        a = {}
+        # (3b) floating-base rows: M_b qdd - Jc_b^T F = -bias_b
+        a["dyn_A"] = np.hstack([M[self.bv], -Jc[:, self.bv].T])
+        a["dyn_b"] = -bias[self.bv]
+        # (3c) motor torques: A_m (M_j qdd - Jc_j^T F + bias_j) in [lb, ub]
+        Am = self.A_motor
+        a["tau_A"] = Am @ np.hstack([M[self.jv], -Jc[:, self.jv].T])
+        off = Am @ bias[self.jv]
+        a["tau_lb"], a["tau_ub"] = self.tau_m_lb - off, self.tau_m_ub - off
+        # (3d) stance accelerations, closed contacts only
+        closed0 = schedule[0] > 0.5
+        rows_closed = np.repeat(closed0, 3)
+        a["stance_A"] = Jc
+        sb = -d["Jc_dot_v"]
+        a["stance_lb"] = np.where(rows_closed, sb, -np.inf)
+        a["stance_ub"] = np.where(rows_closed, sb, np.inf)
+        # (3e, 3g) force boxes following the schedule
+        fmax, fmin = c.normal_force_max, c.normal_force_min
+        box_ub = np.tile([c.mu * fmax, c.mu * fmax, fmax], (self.ns, NC))  # (ns, 12)
+        box_lb = np.tile([-c.mu * fmax, -c.mu * fmax, fmin], (self.ns, NC))
+        closed = np.repeat(schedule > 0.5, 3, axis=1)
+        box_ub = np.where(closed, box_ub, 0.0)
+        box_lb = np.where(closed, box_lb, 0.0)
+        a["F_lb"], a["F_ub"] = box_lb[0], box_ub[0]
+        a["U_lb"], a["U_ub"] = box_lb[1:].ravel(), box_ub[1:].ravel()
+        # (3h) transition
+        p, l, k = d["com"], d["l"], d["k"]
+        r = d["r"]
+        S = _skew_blocks(r - p)  # 3 x 12
+        a["trans_skew"] = -dt * S
+        a["trans_b"] = np.concatenate([p, l + dt * m * self.g, k])
+        # (3f) horizon: moment arms about the reference CoM of step k
+        a["hor_skew"] = [-dt * _skew_blocks(r - x_d[kk, 0:3]) for kk in range(1, self.ns)]
+        # (3a) whole-body cost: 0.5 z^T P z + g^T z on [qdd, F]
+        nwb = len(L.wb)
+        P = np.zeros((nwb, nwb))
+        g = np.zeros(nwb)
+        # base orientation: w_WB = v[0:3] for the floating base, so J = [I 0]
+        R = _quat_to_R(*(q[self.bq : self.bq + 4] / np.linalg.norm(q[self.bq : self.bq + 4])))
+        Rd = _rpy_to_R(base_rpy)
+        E = Rd @ R.T
+        e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+        wv = v[self.bv[:3]]
+        a_rot = gk.base_orientation_kp * e_rot - gk.base_orientation_kd * wv
+        iw = self.bv[:3]
+        P[iw, iw] += 2 * w.base_orientation
+        g[iw] += -2 * w.base_orientation * a_rot
+        # CoM acceleration, by Newton-Euler on F: a_com = sum F / m + g
+        v_com = l / m
+        p_d0, v_d0 = x_d[0, 0:3], x_d[0, 3:6] / m
+        a_ff = (x_d[1, 3:6] - x_d[0, 3:6]) / (m * dt)
+        a_com = a_ff + gk.com_kp * (p_d0 - p) + gk.com_kd * (v_d0 - v_com)
+        iF = L.F
+        A_c = self.sumF / m
+        P[np.ix_(iF, iF)] += 2 * w.com * A_c.T @ A_c
+        g[iF] += -2 * w.com * A_c.T @ (a_com - self.g)
+        # swing feet: pose of the sole centre, feet whose contacts are all open
+        for side in (0, 1):
+            if not np.any(closed0[2 * side : 2 * side + 2]) and w.swing_foot > 0:
+                J, Jdv, R_WF, p_WF = self.swing_terms(side)
+                Ef = R_WF.T  # target: a flat foot with the base's yaw (identity here)
+                e_f = 0.5 * np.array([Ef[2, 1] - Ef[1, 2], Ef[0, 2] - Ef[2, 0], Ef[1, 0] - Ef[0, 1]])
+                vf = J @ v
+                e = np.concatenate([e_f, foot_target[side] - p_WF])
+                a_f = gk.swing_foot_kp * e - gk.swing_foot_kd * vf - Jdv
+                P[:nv, :nv] += 2 * w.swing_foot * J.T @ J
+                g[:nv] += -2 * w.swing_foot * J.T @ a_f
+        # joint posture
+        qj, vj = q[self.model.joint_q_index], v[self.jv]
+        a_post = gk.posture_kp * (self.q_nominal_joints - qj) - gk.posture_kd * vj
+        P[self.jv, self.jv] += 2 * w.posture
+        g[self.jv] += -2 * w.posture * a_post
+        P[iF, iF] += 2 * w.force
+        a["P_wb"], a["g_wb"] = P, g
+        # horizon cost: sum ||x_k - x_d,k||_Q^2 -> 0.5 x^T (2Q) x - 2 (Q x_d)^T x
+        a["g_X"] = -2 * self.Q_x * x_d[1:].ravel()
+        a["bias"] = bias
+        return a
+
+    def solve(self, x: np.ndarray, ref: np.ndarray):
+        """One tick. Returns a dict with the solution, timings and status."""
+        t0 = time.perf_counter()
+        d = self.dynamics(x)
+        t1 = time.perf_counter()
+        a = self.assemble(d, ref)
+        t2 = time.perf_counter()
+        self.backend.update(a)
+        t3 = time.perf_counter()
+        ok, z, iters, cost = self.backend.solve()
+        t4 = time.perf_counter()
+        out = {"ok": ok, "iterations": iters, "cost": cost, "time_dynamics": t1 - t0, "time_assembly": t2 - t1,
+               "time_update": t3 - t2, "time_solve": t4 - t3, "z": z, "dyn": d}
+        if ok and np.all(np.isfinite(z)):
+            L = self.L
+            qdd, F = z[L.qdd], z[L.F]
+            tau = d["M"][self.jv] @ qdd + a["bias"][self.jv] - d["Jc"][:, self.jv].T @ F
+            out.update(qdd=qdd, F=F, tau=tau, X=z[L.X].reshape(self.ns, 9))
+        else:
+            out["ok"] = False
+        out["time_total"] = time.perf_counter() - t0
+        return out
+
+
+class _MathProgBackend:
+    """The QP as a Drake MathematicalProgram, built once, updated per tick."""
+
+    def __init__(self, qp: MhpcQp):
+        L, ns = qp.L, qp.ns
+        self.qp = qp
+        prog = MathematicalProgram()
+        z = prog.NewContinuousVariables(L.n, "z")
+        self.prog, self.z = prog, z
+        wb, qdd, F, X, U = z[L.wb], z[L.qdd], z[L.F], z[L.X], z[L.U]
+        nwb = len(L.wb)
+        self.c_dyn = prog.AddLinearEqualityConstraint(np.zeros((6, nwb)), np.zeros(6), wb).evaluator()
+        self.c_tau = prog.AddLinearConstraint(np.zeros((N, nwb)), -np.ones(N), np.ones(N), wb).evaluator()
+        self.c_stance = prog.AddLinearConstraint(np.zeros((3 * NC, qp.nv)), np.zeros(3 * NC), np.zeros(3 * NC),
+                                                 qdd).evaluator()
+        prog.AddLinearConstraint(qp.friction, np.full(4 * NC, -np.inf), np.zeros(4 * NC), F)
+        self.c_F = prog.AddBoundingBoxConstraint(np.zeros(3 * NC), np.zeros(3 * NC), F).evaluator()
+        trans_vars = np.concatenate([F, z[L.x(1)]])
+        self.A_trans = qp.A_trans.copy()
+        self.c_trans = prog.AddLinearEqualityConstraint(self.A_trans, np.zeros(9), trans_vars).evaluator()
+        self.A_hor = qp.A_hor.copy()
+        self.c_hor = prog.AddLinearEqualityConstraint(self.A_hor, qp.b_hor, np.concatenate([X, U])).evaluator()
+        fricU = np.kron(np.eye(ns - 1), qp.friction)
+        prog.AddLinearConstraint(fricU, np.full(fricU.shape[0], -np.inf), np.zeros(fricU.shape[0]), U)
+        self.c_U = prog.AddBoundingBoxConstraint(np.zeros(len(U)), np.zeros(len(U)), U).evaluator()
+        self.cost_wb = prog.AddQuadraticCost(np.eye(nwb), np.zeros(nwb), wb, is_convex=True).evaluator()
+        self.Q_X = np.diag(2 * qp.Q_x)
+        self.cost_X = prog.AddQuadraticCost(self.Q_X, np.zeros(len(X)), X, is_convex=True).evaluator()
+        prog.AddQuadraticCost(np.diag(2 * qp.R_u), np.zeros(len(U)), U, is_convex=True)
+        self.solver = OsqpSolver()
+        o = qp.config.osqp
+        self.options = SolverOptions()
+        sid = self.solver.solver_id()
+        for key, value in (("eps_abs", o.eps_abs), ("eps_rel", o.eps_rel), ("max_iter", o.max_iter),
+                           ("polishing", int(o.polishing)), ("adaptive_rho", int(o.adaptive_rho)),
+                           ("rho", o.rho), ("verbose", 0)):
+            self.options.SetOption(sid, key, value)
+        self.guess = np.zeros(L.n)
+        self.nX = len(X)
+
+    def update(self, a):
+        qp = self.qp
+        self.c_dyn.UpdateCoefficients(a["dyn_A"], a["dyn_b"])
+        self.c_tau.UpdateCoefficients(a["tau_A"], a["tau_lb"], a["tau_ub"])
+        self.c_stance.UpdateCoefficients(a["stance_A"], a["stance_lb"], a["stance_ub"])
+        self.c_F.set_bounds(a["F_lb"], a["F_ub"])
+        self.c_U.set_bounds(a["U_lb"], a["U_ub"])
+        self.A_trans[6:9, : 3 * NC] = a["trans_skew"]
+        self.c_trans.UpdateCoefficients(self.A_trans, a["trans_b"])
+        for k, (col, S) in enumerate(zip(qp.hor_skew_cols, a["hor_skew"])):
+            r = 9 * k
+            self.A_hor[r + 6 : r + 9, col : col + 3 * NC] = S
+        self.c_hor.UpdateCoefficients(self.A_hor, qp.b_hor)
+        self.cost_wb.UpdateCoefficients(a["P_wb"], a["g_wb"], 0.0, True)
+        self.cost_X.UpdateCoefficients(self.Q_X, a["g_X"], 0.0, True)
+
+    def solve(self):
+        result = self.solver.Solve(self.prog, self.guess, self.options)
+        z = result.GetSolution(self.z)
+        ok = result.is_success()
+        details = result.get_solver_details()
+        if ok:
+            self.guess = z
+        return ok, z, int(details.iter), float(result.get_optimal_cost())
+
+
+class _OsqpBackend:
+    """The same QP in one persistent OSQP workspace with fixed sparsity.
+
+    Every matrix block is structurally dense (explicit zeros kept), so the
+    pattern never changes; each tick writes the block values into the CSC
+    data arrays through precomputed permutations and calls ``update``.
+    """
+
+    def __init__(self, qp: MhpcQp):
+        import osqp
+
+        self.osqp = osqp
+        self.qp = qp
+        L, ns, nv = qp.L, qp.ns, qp.nv
+        nwb, nF = len(L.wb), 3 * NC
+        # --- constraint rows, in order
+        rows = {}
+        r = 0
+        for name, size in (("dyn", 6), ("tau", N), ("stance", 3 * NC), ("fricF", 4 * NC), ("boxF", nF),
+                           ("trans", 9), ("hor", 9 * (ns - 1)), ("fricU", 4 * NC * (ns - 1)),
+                           ("boxU", nF * (ns - 1))):
+            rows[name] = np.arange(r, r + size)
+            r += size
+        self.rows, self.m = rows, r
+        # --- triplets of A: (row, col, slot) blocks
+        trip_r, trip_c = [], []
+        self.slots = {}
+
+        def block(name, rr, cc):
+            R, C = np.meshgrid(rr, cc, indexing="ij")
+            start = sum(len(x) for x in trip_r)
+            trip_r.append(R.ravel())
+            trip_c.append(C.ravel())
+            self.slots[name] = (start, start + R.size, R.shape)
+
+        block("dyn", rows["dyn"], L.wb)
+        block("tau", rows["tau"], L.wb)
+        block("stance", rows["stance"], L.qdd)
+        fr = qp.friction
+        nzr, nzc = np.nonzero(fr)
+        trip_r.append(rows["fricF"][nzr]); trip_c.append(L.F[nzc])
+        trip_r.append(rows["boxF"]); trip_c.append(L.F)
+        x1 = L.x(1)
+        block("trans", rows["trans"], np.concatenate([L.F, x1]))
+        XU = np.concatenate([L.X, L.U])
+        hnz_r, hnz_c = np.nonzero(qp.A_hor)
+        # horizon: constant nonzeros plus the structurally dense skew blocks
+        skew_mask = np.zeros_like(qp.A_hor, dtype=bool)
+        for k, col in enumerate(qp.hor_skew_cols):
+            skew_mask[9 * k + 6 : 9 * k + 9, col : col + 3 * NC] = True
+        const_mask = (qp.A_hor != 0) & ~skew_mask
+        cr, cc = np.nonzero(const_mask)
+        self.hor_const_vals = qp.A_hor[cr, cc]
+        start = sum(len(x) for x in trip_r)
+        trip_r.append(rows["hor"][cr]); trip_c.append(XU[cc])
+        self.slots["hor_const"] = (start, start + len(cr), None)
+        for k, col in enumerate(qp.hor_skew_cols):
+            block(f"hor_skew{k}", rows["hor"][9 * k + 6 : 9 * k + 9], XU[col : col + 3 * NC])
+        fU = np.kron(np.eye(ns - 1), fr)
+        fr_r, fr_c = np.nonzero(fU)
+        trip_r.append(rows["fricU"][fr_r]); trip_c.append(L.U[fr_c])
+        trip_r.append(rows["boxU"]); trip_c.append(L.U)
+        tr, tc = np.concatenate(trip_r), np.concatenate(trip_c)
+        self.nnzA = len(tr)
+        self.A_vals = np.zeros(self.nnzA)
+        # constant values
+        s = sum(len(x) for x in trip_r[:3])  # after dyn, tau, stance blocks
+        self.A_vals[s : s + len(nzr)] = fr[nzr, nzc]
+        s += len(nzr)
+        self.A_vals[s : s + nF] = 1.0
+        s0, s1, _ = self.slots["trans"]
+        self.A_trans = qp.A_trans.copy()
+        h0, h1, _ = self.slots["hor_const"]
+        self.A_vals[h0:h1] = self.hor_const_vals
+        s = self.slots[f"hor_skew{ns - 2}"][1]
+        self.A_vals[s : s + len(fr_r)] = fU[fr_r, fr_c]
+        s += len(fr_r)
+        self.A_vals[s : s + nF * (ns - 1)] = 1.0
+        self.A_csc, self.A_perm = self._pattern(tr, tc, (self.m, L.n))
+        # --- P: upper triangle of the dense whole-body block plus diagonals
+        iu, ju = np.triu_indices(nwb)
+        self.P_wb_idx = (iu, ju)
+        pr = np.concatenate([L.wb[iu], L.X, L.U])
+        pc = np.concatenate([L.wb[ju], L.X, L.U])
+        self.P_vals = np.concatenate([np.zeros(len(iu)), 2 * qp.Q_x, 2 * qp.R_u])
+        self.P_csc, self.P_perm = self._pattern(pr, pc, (L.n, L.n))
+        self.nP_wb = len(iu)
+        self.qvec = np.zeros(L.n)
+        self.l = np.zeros(self.m)
+        self.u = np.zeros(self.m)
+        self.l[rows["fricF"]] = -np.inf
+        self.l[rows["fricU"]] = -np.inf
+        self.l[rows["hor"]] = self.u[rows["hor"]] = qp.b_hor
+        o = qp.config.osqp
+        self.solver = osqp.OSQP()
+        self.settings = dict(eps_abs=o.eps_abs, eps_rel=o.eps_rel, max_iter=o.max_iter, polishing=o.polishing,
+                             adaptive_rho=o.adaptive_rho, rho=o.rho, verbose=False, warm_starting=True)
+        self._setup_done = False
+        self.solved_status = osqp.SolverStatus.OSQP_SOLVED
+
+    @staticmethod
+    def _pattern(rows, cols, shape):
+        """CSC matrix of the pattern and the permutation from slot to data."""
+        order = np.arange(len(rows))
+        M = sp.csc_matrix((order + 1.0, (rows, cols)), shape=shape)
+        M.sort_indices()
+        if M.nnz != len(rows):
+            raise RuntimeError("duplicate entries in the QP pattern")
+        perm = (M.data - 1).astype(np.int64)  # data[j] = vals[perm[j]]
+        return M, perm
+
+    def _put(self, name, values):
+        s0, s1, _ = self.slots[name]
+        self.A_vals[s0:s1] = values.ravel()
+
+    def update(self, a):
+        qp, rows = self.qp, self.rows
+        self._put("dyn", a["dyn_A"])
+        self._put("tau", a["tau_A"])
+        self._put("stance", a["stance_A"])
+        self.A_trans[6:9, : 3 * NC] = a["trans_skew"]
+        self._put("trans", self.A_trans)
+        for k, S in enumerate(a["hor_skew"]):
+            self._put(f"hor_skew{k}", S)
+        self.P_vals[: self.nP_wb] = a["P_wb"][self.P_wb_idx]
+        nwb = len(qp.L.wb)
+        self.qvec[:nwb] = a["g_wb"]
+        self.qvec[qp.L.X] = a["g_X"]
+        l, u = self.l, self.u
+        l[rows["dyn"]] = u[rows["dyn"]] = a["dyn_b"]
+        l[rows["tau"]], u[rows["tau"]] = a["tau_lb"], a["tau_ub"]
+        l[rows["stance"]], u[rows["stance"]] = a["stance_lb"], a["stance_ub"]
+        l[rows["boxF"]], u[rows["boxF"]] = a["F_lb"], a["F_ub"]
+        l[rows["trans"]] = u[rows["trans"]] = a["trans_b"]
+        l[rows["boxU"]], u[rows["boxU"]] = a["U_lb"], a["U_ub"]
+        Px = self.P_vals[self.P_perm]
+        Ax = self.A_vals[self.A_perm]
+        if not self._setup_done:
+            P = self.P_csc.copy(); P.data = Px
+            A = self.A_csc.copy(); A.data = Ax
+            self.solver.setup(P, self.qvec, A, l, u, **self.settings)
+            self._setup_done = True
+        else:
+            self.solver.update(q=self.qvec, l=l, u=u, Px=Px, Ax=Ax)
+
+    def solve(self):
+        res = self.solver.solve(raise_error=False)
+        ok = res.info.status_val == self.solved_status
+        return ok, res.x, int(res.info.iter), float(res.info.obj_val)
+
+
+# ---------------------------------------------------------------- the system
+class MhpcController(LeafSystem):
+    """The convex MHPC as a sampled controller on its own plant.
+
+    @system{ MhpcController,
+        @input_port{estimated_state} @input_port{reference},
+        @output_port{command} @output_port{diagnostics} }
+
+    * ``estimated_state`` (33): the plant's [q (17), v (16)] (floating base
+      first), from the estimator or, in simulation, ground truth.
+    * ``reference``: see :class:`ReferenceLayout`.
+    * ``command`` (50): the robot-block command (:mod:`bruce_drake.ports`):
+      tau_ff = the whole-body step's optimal joint torques, q_des/v_des = the
+      step's predicted joint motion half a period ahead, gains
+      ``kp_motor``/``kd_motor``.
+    * ``diagnostics``: see :data:`DIAGNOSTICS` (times in s; status 0 solved,
+      1 not solved, 2 non-finite; fallback 1 on ticks that did not use a
+      fresh solution; contact forces of the whole-body step, world, N).
+
+    On failure (non-optimal status or non-finite input or solution) the
+    previous command is held for one tick, then the joints are damped toward
+    the nominal posture (``fallback_kp``/``fallback_kd``, no feed-forward);
+    never a NaN. The solver's warm start lives in the QP object (a cache;
+    the command and the counters live in the context).
+    """
+
+    def __init__(self, model: BruceModel, config: Mhpc | None = None, transmission: Transmission | None = None):
+        super().__init__()
+        self.config = config = config or Mhpc()
+        self.model = model
+        self.qp = MhpcQp(model, config, transmission)
+        self.period = 1.0 / config.rate_hz
+        self.ref_layout = self.qp.ref_layout
+        nx = self.qp.nq + self.qp.nv
+        self._state_port = self.DeclareVectorInputPort("estimated_state", nx)
+        self._ref_port = self.DeclareVectorInputPort("reference", self.ref_layout.size)
+        self._fallback_command = ports.pack_command(model.q_nominal_joints, 0.0, 0.0, config.fallback_kp,
+                                                    config.fallback_kd)
+        self._cmd_index = self.DeclareDiscreteState(self._fallback_command.copy())
+        self._diag_index = self.DeclareDiscreteState(np.zeros(len(DIAGNOSTICS)))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareStateOutputPort(ports.COMMAND, self._cmd_index)
+        self.DeclareStateOutputPort("diagnostics", self._diag_index)
+
+    def _update(self, context, discrete_state):
+        t0 = time.perf_counter()
+        x = self._state_port.Eval(context)
+        ref = self._ref_port.Eval(context)
+        prev_cmd = context.get_discrete_state(self._cmd_index).get_value()
+        prev_diag = context.get_discrete_state(self._diag_index).get_value()
+        diag = np.zeros(len(DIAGNOSTICS))
+        diag[DIAG["fallback_count"]] = prev_diag[DIAG["fallback_count"]]
+        status = STATUS_NON_FINITE
+        sol = None
+        if np.all(np.isfinite(x)) and np.all(np.isfinite(ref)):
+            sol = self.qp.solve(x, ref)
+            status = STATUS_SOLVED if sol["ok"] else STATUS_NOT_SOLVED
+            if sol["ok"] and not np.all(np.isfinite(sol["tau"])):
+                status = STATUS_NON_FINITE
+            diag[DIAG["solve_time"]] = sol["time_solve"]
+            diag[DIAG["iterations"]] = sol["iterations"]
+            diag[DIAG["cost"]] = sol["cost"] if np.isfinite(sol["cost"]) else 0.0
+            for key in ("time_dynamics", "time_assembly", "time_update"):
+                diag[DIAG[key]] = sol[key]
+        if status == STATUS_SOLVED:
+            q = x[: self.qp.nq]
+            v = x[self.qp.nq :]
+            qj, vj = q[self.model.joint_q_index], v[self.model.joint_v_index]
+            qddj = sol["qdd"][self.model.joint_v_index]
+            h = 0.5 * self.period
+            cmd = ports.pack_command(qj + h * vj, vj + h * qddj, sol["tau"], self.config.kp_motor,
+                                     self.config.kd_motor)
+            diag[DIAG["F_r_toe_x"] : DIAG["F_r_toe_x"] + 3 * NC] = sol["F"]
+        else:
+            failures = prev_diag[DIAG["consecutive_failures"]] + 1
+            diag[DIAG["consecutive_failures"]] = failures
+            diag[DIAG["fallback"]] = 1.0
+            diag[DIAG["fallback_count"]] += 1
+            cmd = prev_cmd if failures <= 1 and np.all(np.isfinite(prev_cmd)) else self._fallback_command
+        diag[DIAG["status"]] = status
+        diag[DIAG["tick_time"]] = time.perf_counter() - t0
+        discrete_state.get_mutable_vector(self._cmd_index).SetFromVector(cmd)
+        discrete_state.get_mutable_vector(self._diag_index).SetFromVector(diag)
+
+
+class CentroidalReference(LeafSystem):
+    """Behaviour block for standing, push recovery and CoM tracking.
+
+    @system{ CentroidalReference, @output_port{reference} }
+
+    The CoM reference is the controller model's nominal CoM plus
+    ``com_offset``, plus a sinusoid a sin(2 pi f (t - t0)) along one axis; the
+    linear momentum is m times its derivative, the angular momentum zero,
+    both feet closed, the base upright. The horizon samples the reference at
+    t + k dt, so the MHPC sees the sinusoid coming.
+    """
+
+    def __init__(self, model: BruceModel, config: Mhpc):
+        super().__init__()
+        self.layout = ReferenceLayout(config.horizon_steps)
+        self.config = config
+        self.dt = config.horizon_dt
+        self.mass = model.plant.CalcTotalMass(model.plant.CreateDefaultContext())
+        self.com0 = model.com_position(model.q_nominal) + np.asarray(config.reference.com_offset, float)
+        r = model.contact_positions(model.q_nominal)
+        self.feet = np.array([r[0:2].mean(axis=0), r[2:4].mean(axis=0)])
+        self._contact = np.ones((config.horizon_steps, NC))
+        self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
+
+    def com(self, t):
+        """Reference CoM position and velocity at time(s) t."""
+        c = self.config.reference
+        t = np.atleast_1d(np.asarray(t, float))
+        tau = np.maximum(t - c.sway_start, 0.0)
+        w = 2 * np.pi * c.sway_frequency
+        p = np.tile(self.com0, (len(t), 1))
+        v = np.zeros_like(p)
+        p[:, c.sway_axis] += c.sway_amplitude * np.sin(w * tau)
+        v[:, c.sway_axis] += np.where(t > c.sway_start, c.sway_amplitude * w * np.cos(w * tau), 0.0)
+        return p, v
+
+    def _calc(self, context, output: BasicVector):
+        t = context.get_time() + self.dt * np.arange(self.config.horizon_steps + 1)
+        p, v = self.com(t)
+        x_d = np.hstack([p, self.mass * v, np.zeros_like(p)])
+        output.SetFromVector(self.layout.pack(x_d, self._contact, (0.0, 0.0, 0.0), self.feet))
+
+
+def add_mhpc(builder, robot, model: BruceModel, config: Mhpc, state_port=None):
+    """Adds the MHPC and its reference to ``builder`` and connects them to the
+    robot block by port name. ``state_port`` is the estimated-state output to
+    read; by default the robot block's ground truth ``true_state`` (until the
+    estimator lands). Returns (controller, reference)."""
+    controller = builder.AddNamedSystem("mhpc", MhpcController(model, config))
+    reference = builder.AddNamedSystem("mhpc_reference", CentroidalReference(model, config))
+    builder.Connect(reference.get_output_port(), controller.GetInputPort("reference"))
+    builder.Connect(state_port or robot.GetOutputPort(ports.TRUE_STATE), controller.GetInputPort("estimated_state"))
+    builder.Connect(controller.GetOutputPort(ports.COMMAND), robot.GetInputPort(ports.COMMAND))
+    return controller, reference
