@@ -240,6 +240,14 @@ def _skew_blocks(d: np.ndarray) -> np.ndarray:
     return S.transpose(0, 2, 1).reshape(3, 3 * n)
 
 
+def _line_basis(d: np.ndarray) -> np.ndarray:
+    """Orthonormal rows [d, n1, n2] with d along the given vector."""
+    d = d / np.linalg.norm(d)
+    n1 = np.cross(d, [0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.cross(d, [1.0, 0.0, 0.0])
+    n1 /= np.linalg.norm(n1)
+    return np.array([d, n1, np.cross(d, n1)])
+
+
 def _rpy_to_R(rpy) -> np.ndarray:
     r, p, y = rpy
     cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
@@ -407,10 +415,26 @@ class MhpcQp:
         # (3d) stance accelerations, closed contacts only
         closed0 = schedule[0] > 0.5
         rows_closed = np.repeat(closed0, 3)
-        a["stance_A"] = Jc
+        # Toe and heel of one foot are one rigid body: the component of their
+        # relative acceleration along the toe-heel line is fixed by the foot's
+        # angular velocity, so requiring both points to stop along it is
+        # infeasible while the foot turns. The heel rows are therefore taken
+        # in a basis [d, n1, n2] of that line and the d row is left free.
+        Js = Jc.copy()
         sb = -d["Jc_dot_v"]
-        a["stance_lb"] = np.where(rows_closed, sb, -np.inf)
-        a["stance_ub"] = np.where(rows_closed, sb, np.inf)
+        free = np.zeros(3 * NC, bool)
+        r = d["r"]
+        for toe in (0, 2):
+            heel = toe + 1
+            T = _line_basis(r[toe] - r[heel])
+            rows = slice(3 * heel, 3 * heel + 3)
+            Js[rows] = T @ Jc[rows]
+            sb[rows] = T @ sb[rows]
+            free[3 * heel] = True
+        bounded = rows_closed & ~free
+        a["stance_A"] = Js
+        a["stance_lb"] = np.where(bounded, sb, -np.inf)
+        a["stance_ub"] = np.where(bounded, sb, np.inf)
         # (3e, 3g) force boxes following the schedule
         fmax, fmin = c.normal_force_max, c.normal_force_min
         box_ub = np.tile([c.mu * fmax, c.mu * fmax, fmax], (self.ns, NC))  # (ns, 12)
@@ -422,7 +446,6 @@ class MhpcQp:
         a["U_lb"], a["U_ub"] = box_lb[1:].ravel(), box_ub[1:].ravel()
         # (3h) transition
         p, l, k = d["com"], d["l"], d["k"]
-        r = d["r"]
         S = _skew_blocks(r - p)  # 3 x 12
         a["trans_skew"] = -dt * S
         a["trans_b"] = np.concatenate([p, l + dt * m * self.g, k])
