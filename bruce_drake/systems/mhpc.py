@@ -28,8 +28,8 @@ Constraints:
   current position and the moment arm taken about the reference CoM.
 
 Cost (3a, 5): operational-space tasks on the whole-body step (base
-orientation, CoM acceleration, swing-foot pose, joint posture), a small force
-regularization, and sum_k ||x_k - x_d,k||^2_Q + ||u_k||^2_R.
+orientation, CoM acceleration, swing-foot pose, joint posture), a force
+regularization about the static weight share, and sum_k ||x_k - x_d,k||^2_Q + ||u_k||^2_R.
 
 The QP is built once, for all four contact points; every tick only the
 coefficients and bounds change, so a contact change moves bounds and never
@@ -72,7 +72,7 @@ class MhpcWeights:
     com: float = 1.0  # CoM acceleration of the whole-body step (written on F)
     swing_foot: float = 10.0
     posture: float = 0.05
-    force: float = 1e-4  # ||F||^2 of the whole-body step
+    force: float = 0.1  # ||F - F_static||^2 of the whole-body step
     # Horizon: ||x_k - x_d,k||^2_Q with Q = diag(position, linear, angular)
     com_position: list[float] = field(default_factory=lambda: [3e4, 3e4, 3e4])
     linear_momentum: list[float] = field(default_factory=lambda: [3e2, 3e2, 3e2])
@@ -490,7 +490,13 @@ class MhpcQp:
         a_post = gk.posture_kp * (self.q_nominal_joints - qj) - gk.posture_kd * vj
         P[self.jv, self.jv] += 2 * w.posture
         g[self.jv] += -2 * w.posture * a_post
+        # Force regularization about the static share of the weight, which
+        # pins down the internal (toe-heel, left-right) forces without biasing
+        # the net force.
+        F_ref = np.zeros(3 * NC)
+        F_ref[self.fz_idx] = np.where(closed0, m * GRAVITY / max(closed0.sum(), 1), 0.0)
         P[iF, iF] += 2 * w.force
+        g[iF] += -2 * w.force * F_ref
         a["P_wb"], a["g_wb"] = P, g
         # horizon cost: sum ||x_k - x_d,k||_Q^2 -> 0.5 x^T (2Q) x - 2 (Q x_d)^T x
         a["g_X"] = -2 * self.Q_x * x_d[1:].ravel()

@@ -1,0 +1,179 @@
+"""Unit tests of the convex MHPC (systems/mhpc.py) on its own model."""
+
+import numpy as np
+import pytest
+
+from bruce_drake import ports
+from bruce_drake.models.description import make_bruce_plant
+from bruce_drake.models.joints import NUM_JOINTS
+from bruce_drake.systems.mhpc import (DIAG, STATUS_NON_FINITE, STATUS_NOT_SOLVED, STATUS_SOLVED,
+                                      CentroidalReference, Mhpc, MhpcController, MhpcQp)
+
+TOL_FORCE = 1e-2  # N: OSQP eps_abs + eps_rel * (force bound)
+TOL_TORQUE = 1e-3  # N m
+
+
+@pytest.fixture(scope="module")
+def model():
+    return make_bruce_plant("paper")
+
+
+@pytest.fixture(scope="module")
+def config():
+    return Mhpc()
+
+
+@pytest.fixture(scope="module")
+def reference(model, config):
+    source = CentroidalReference(model, config)
+    return source.get_output_port().Eval(source.CreateDefaultContext())
+
+
+@pytest.fixture(scope="module")
+def qp(model, config):
+    return MhpcQp(model, config)
+
+
+def standing_state(model, base_velocity=(0.0, 0.0, 0.0), joint_velocity=None):
+    v = model.make_v(np.zeros(3), np.asarray(base_velocity, float),
+                     np.zeros(NUM_JOINTS) if joint_velocity is None else joint_velocity)
+    return np.concatenate([model.q_nominal, v])
+
+
+def check_constraints(qp, sol):
+    cfg = qp.config
+    F = sol["F"].reshape(4, 3)
+    assert np.all(F[:, 2] >= cfg.normal_force_min - TOL_FORCE)
+    assert np.all(F[:, 2] <= cfg.normal_force_max + TOL_FORCE)
+    assert np.all(np.abs(F[:, 0]) <= cfg.mu * F[:, 2] + TOL_FORCE)
+    assert np.all(np.abs(F[:, 1]) <= cfg.mu * F[:, 2] + TOL_FORCE)
+    tau_motor = qp.A_motor @ sol["tau"]
+    assert np.all(np.abs(tau_motor) <= cfg.motor_torque_limit + TOL_TORQUE)
+    U = sol["z"][qp.L.U].reshape(-1, 4, 3)
+    assert np.all(np.abs(U[..., 0]) <= cfg.mu * U[..., 2] + TOL_FORCE)
+    assert np.all(np.abs(U[..., 1]) <= cfg.mu * U[..., 2] + TOL_FORCE)
+    # floating-base rows of the dynamics hold with the returned torques
+    d = sol["dyn"]
+    M, bias, Jc = d["M"], d["Cv"] - d["tau_g"], d["Jc"]
+    residual = M @ sol["qdd"] + bias - Jc.T @ sol["F"]
+    assert np.allclose(residual[qp.bv], 0.0, atol=1e-3)
+    assert np.allclose(residual[qp.jv], sol["tau"], atol=1e-9)
+
+
+def test_standing_at_rest(model, qp, reference):
+    sol = qp.solve(standing_state(model), reference)
+    assert sol["ok"]
+    F = sol["F"].reshape(4, 3)
+    mg = model.mass * 9.81
+    assert F[:, 2].sum() == pytest.approx(mg, rel=0.01)
+    assert np.abs(F[:, :2].sum(axis=0)).max() < 0.01 * mg
+    assert np.abs(sol["qdd"]).max() < 0.05
+    check_constraints(qp, sol)
+    # the horizon holds the robot up too
+    U = sol["z"][qp.L.U].reshape(-1, 4, 3)
+    assert np.allclose(U[..., 2].sum(axis=1), mg, rtol=0.01)
+
+
+def test_forward_velocity_is_decelerated(model, qp, reference):
+    sol = qp.solve(standing_state(model, base_velocity=(0.1, 0.0, 0.0)), reference)
+    assert sol["ok"]
+    F = sol["F"].reshape(4, 3)
+    assert F[:, 0].sum() < -0.05  # N, backwards on the robot
+    X = sol["X"]
+    assert X[-1, 3] < X[0, 3]  # forward momentum decays over the horizon
+    check_constraints(qp, sol)
+
+
+def test_constraints_hold_when_moving(model, qp, reference):
+    rng = np.random.default_rng(3)
+    x = standing_state(model, base_velocity=(-0.15, 0.05, 0.02), joint_velocity=0.3 * rng.standard_normal(NUM_JOINTS))
+    sol = qp.solve(x, reference)
+    assert sol["ok"]
+    check_constraints(qp, sol)
+
+
+def test_transition_matches_plant_momentum(model, qp, reference):
+    x = standing_state(model, base_velocity=(0.08, -0.03, 0.0), joint_velocity=np.linspace(-0.2, 0.2, NUM_JOINTS))
+    sol = qp.solve(x, reference)
+    assert sol["ok"]
+    plant = model.plant
+    ctx = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+
+    def momentum(q, v):
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        p = plant.CalcCenterOfMassPositionInWorld(ctx)
+        h = plant.CalcSpatialMomentumInWorldAboutPoint(ctx, p)
+        return p, np.concatenate([h.translational(), h.rotational()])
+
+    q, v = x[:nq], x[nq:]
+    p0, h0 = momentum(q, v)
+    eps = 1e-6
+    plant.SetPositions(ctx, q)
+    qdot = plant.MapVelocityToQDot(ctx, v)
+    _, h1 = momentum(q + eps * qdot, v + eps * sol["qdd"])
+    hdot = (h1 - h0) / eps  # the plant's momentum rate under the step's qdd
+    expected = h0 + qp.dt * hdot
+    x1 = sol["X"][0]
+    np.testing.assert_allclose(x1[3:9], expected, atol=2e-3)
+    np.testing.assert_allclose(x1[0:3], p0 + qp.dt * x1[3:6] / model.mass, atol=1e-4)
+
+
+def test_backends_agree(model, config, qp, reference):
+    mp = MhpcQp(model, Mhpc(backend="mathprog"))
+    x = standing_state(model, base_velocity=(0.05, 0.0, 0.0))
+    a, b = qp.solve(x, reference), mp.solve(x, reference)
+    assert a["ok"] and b["ok"]
+    # The toe/heel split is weakly determined; the totals are not.
+    np.testing.assert_allclose(a["F"], b["F"], atol=0.2)
+    np.testing.assert_allclose(a["F"].reshape(4, 3).sum(axis=0), b["F"].reshape(4, 3).sum(axis=0), atol=0.02)
+    np.testing.assert_allclose(a["tau"], b["tau"], atol=0.02)
+
+
+def _tick(system, context):
+    """Runs one periodic update of ``system`` and stores it in ``context``."""
+    values = system.EvalUniquePeriodicDiscreteUpdate(context)
+    context.SetDiscreteState(values)
+    return (context.get_discrete_state(0).get_value().copy(), context.get_discrete_state(1).get_value().copy())
+
+
+def test_fallback_on_non_finite_state(model, reference):
+    ctrl = MhpcController(model, Mhpc())
+    ctx = ctrl.CreateDefaultContext()
+    ref_port, state_port = ctrl.GetInputPort("reference"), ctrl.GetInputPort("estimated_state")
+    ref_port.FixValue(ctx, reference)
+    state_port.FixValue(ctx, standing_state(model))
+    good, diag = _tick(ctrl, ctx)
+    assert diag[DIAG["status"]] == STATUS_SOLVED and diag[DIAG["fallback"]] == 0
+    assert np.abs(good[ports.TAU_FF]).max() > 0.1
+    bad = standing_state(model)
+    bad[3] = np.nan
+    state_port.FixValue(ctx, bad)
+    held, diag = _tick(ctrl, ctx)  # first failure: previous command held
+    assert diag[DIAG["status"]] == STATUS_NON_FINITE and diag[DIAG["fallback"]] == 1
+    np.testing.assert_array_equal(held, good)
+    damped, diag = _tick(ctrl, ctx)  # then damping toward the nominal posture
+    assert diag[DIAG["fallback_count"]] == 2
+    assert np.all(np.isfinite(damped))
+    np.testing.assert_array_equal(damped[ports.TAU_FF], 0.0)
+    np.testing.assert_allclose(damped[ports.Q_DES], model.q_nominal_joints)
+    assert np.all(damped[ports.KD] > 0)
+    state_port.FixValue(ctx, standing_state(model))  # recovers on the next good tick
+    again, diag = _tick(ctrl, ctx)
+    assert diag[DIAG["status"]] == STATUS_SOLVED and diag[DIAG["consecutive_failures"]] == 0
+    assert diag[DIAG["fallback_count"]] == 2
+
+
+def test_infeasible_problem_gives_fallback(model, reference):
+    # Four contacts pushing at least 20 N each on a 35 N robot must accelerate
+    # it upward, which 0.2 N m motors cannot do: OSQP reports it infeasible.
+    ctrl = MhpcController(model, Mhpc(normal_force_min=20.0, motor_torque_limit=0.2))
+    ctx = ctrl.CreateDefaultContext()
+    ctrl.GetInputPort("reference").FixValue(ctx, reference)
+    ctrl.GetInputPort("estimated_state").FixValue(ctx, standing_state(model))
+    for expected_count in (1, 2):
+        cmd, diag = _tick(ctrl, ctx)
+        assert diag[DIAG["status"]] == STATUS_NOT_SOLVED
+        assert diag[DIAG["fallback"]] == 1 and diag[DIAG["fallback_count"]] == expected_count
+        assert np.all(np.isfinite(cmd))
