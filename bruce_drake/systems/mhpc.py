@@ -8,8 +8,9 @@ Decision variables, in this order (``QpLayout``)::
 
     z = [ qdd (16) | F (4 x 3) | x_1 .. x_Ns (9 each) | u_1 .. u_{Ns-1} (12 each) ]
 
-with x_k = [p_k (CoM position); l_k (linear momentum); k_k (angular momentum
-about the CoM)] the centroidal state at t + k dt, F the contact forces of the
+with x_k = [p_k (CoM position, relative to the current CoM inside the QP);
+l_k (linear momentum); k_k (angular momentum about the CoM)] the centroidal
+state at t + k dt, F the contact forces of the
 whole-body step and u_k the contact forces applied over [t + k dt, t + (k+1) dt].
 
 Constraints:
@@ -104,6 +105,7 @@ class OsqpSettings:
     polishing: bool = False
     adaptive_rho: bool = True
     rho: float = 0.1
+    check_termination: int = 5  # iterations between convergence checks (OSQP's default 25)
 
 
 @dataclass
@@ -208,6 +210,14 @@ STATUS_NOT_SOLVED = 1  # solver did not report an optimal solution
 STATUS_NON_FINITE = 2  # input or solution not finite
 
 
+def _as_slice(index: np.ndarray):
+    """A slice for a contiguous increasing index array (faster to apply)."""
+    index = np.asarray(index)
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 class QpLayout:
     """Index ranges of the decision variables (see the module docstring)."""
 
@@ -230,22 +240,27 @@ class QpLayout:
         return self.U[3 * NC * (k - 1) : 3 * NC * k]
 
 
-def _skew_blocks(d: np.ndarray) -> np.ndarray:
-    """[d_1]x ... [d_n]x side by side (3 x 3n) for d of shape (n, 3)."""
-    n = d.shape[0]
-    S = np.zeros((3, 3, n))
-    S[0, 1], S[0, 2] = -d[:, 2], d[:, 1]
-    S[1, 0], S[1, 2] = d[:, 2], -d[:, 0]
-    S[2, 0], S[2, 1] = -d[:, 1], d[:, 0]
-    return S.transpose(0, 2, 1).reshape(3, 3 * n)
-
-
 def _line_basis(d: np.ndarray) -> np.ndarray:
-    """Orthonormal rows [d, n1, n2] with d along the given vector."""
-    d = d / np.linalg.norm(d)
-    n1 = np.cross(d, [0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.cross(d, [1.0, 0.0, 0.0])
-    n1 /= np.linalg.norm(n1)
-    return np.array([d, n1, np.cross(d, n1)])
+    """Orthonormal rows [d, n1, n2] with d along the given vector (written out:
+    np.cross is slow on 3-vectors)."""
+    d = d / np.sqrt(d @ d)
+    # n1 = d x e_z, or d x e_x when d is near vertical
+    if abs(d[2]) < 0.9:
+        n1 = np.array([d[1], -d[0], 0.0])
+    else:
+        n1 = np.array([0.0, d[2], -d[1]])
+    n1 /= np.sqrt(n1 @ n1)
+    n2 = np.array([d[1] * n1[2] - d[2] * n1[1], d[2] * n1[0] - d[0] * n1[2], d[0] * n1[1] - d[1] * n1[0]])
+    return np.array([d, n1, n2])
+
+
+def _skew_stack(d: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """For d of shape (k, n, 3): out[j] = [d_j1]x ... [d_jn]x side by side,
+    shape (k, 3, 3n). ``out`` is a zeroed (k, 3, n, 3) buffer (zeros stay)."""
+    out[:, 0, :, 1], out[:, 0, :, 2] = -d[..., 2], d[..., 1]
+    out[:, 1, :, 0], out[:, 1, :, 2] = d[..., 2], -d[..., 0]
+    out[:, 2, :, 0], out[:, 2, :, 1] = -d[..., 1], d[..., 0]
+    return out.reshape(out.shape[0], 3, -1).copy()
 
 
 def _rpy_to_R(rpy) -> np.ndarray:
@@ -358,6 +373,24 @@ class MhpcQp:
         self.S_joint = np.zeros((N, self.nv))
         self.S_joint[np.arange(N), self.jv] = 1.0
         self.fz_idx = 3 * np.arange(NC) + 2
+        self.bs, self.js = _as_slice(self.bv), _as_slice(self.jv)
+        self.ws = _as_slice(self.bv[:3])  # w_WB: the base's angular velocity in world
+        nwb = len(L.wb)
+        # Whole-body Hessian without the swing-foot tasks (constant).
+        P = np.zeros((nwb, nwb))
+        P[self.ws, self.ws] += 2 * w.base_orientation * np.eye(3)
+        A_c = self.sumF / m
+        P[self.nv :, self.nv :] += 2 * w.com * A_c.T @ A_c + 2 * w.force * np.eye(3 * NC)
+        P[self.jv, self.jv] += 2 * w.posture
+        self.P_const = P
+        self._minus_2Q = -2 * self.Q_x
+        self._schedule_cache = {}
+        self._rpy_cached, self._Rd = None, None
+        self._centres = np.zeros((ns, 3))
+        self._skew_buf = np.zeros((ns, 3, NC, 3))
+        self._wb_joint = np.zeros((N, nwb))
+        self._a = {"dyn_A": np.zeros((6, nwb)), "tau_A": np.zeros((N, nwb)), "stance_A": np.zeros((3 * NC, self.nv)),
+                   "g_wb": np.zeros(nwb), "P_wb": None}
 
     # -- per tick ----------------------------------------------------------
     def dynamics(self, x: np.ndarray):
@@ -384,6 +417,33 @@ class MhpcQp:
         d["l"], d["k"] = h.translational(), h.rotational()
         return d
 
+    def structural_pattern(self):
+        """Structural nonzeros of the changing QP blocks: the union of the
+        nonzeros at a few random states (the zeros that remain are those of
+        the kinematic tree, exact at every state)."""
+        rng = np.random.default_rng(0)
+        ref = self.ref_layout.pack(np.zeros((self.ns + 1, 9)), np.ones((self.ns, NC)))
+        pattern = {}
+        for _ in range(3):
+            x = np.zeros(self.nq + self.nv)
+            quat = rng.standard_normal(4)
+            x[self.bq : self.bq + 4] = quat / np.linalg.norm(quat)
+            x[self.bq + 4 : self.bq + 7] = rng.standard_normal(3)
+            x[self.model.joint_q_index] = rng.uniform(-1.0, 1.0, N)
+            x[self.nq :] = rng.standard_normal(self.nv)
+            d = self.dynamics(x)
+            a = self.assemble(d, ref)
+            nz = {k: a[k] != 0 for k in ("dyn_A", "tau_A", "stance_A")}
+            P = self.P_const != 0
+            for side in (0, 1):
+                J = self.swing_terms(side)[0]
+                P[: self.nv, : self.nv] |= (J.T @ J) != 0
+            nz["P_wb"] = P
+            for k, mask in nz.items():
+                pattern[k] = pattern.get(k, mask) | mask
+        self._a["P_wb"] = None
+        return pattern
+
     def swing_terms(self, side: int):
         """Spatial Jacobian (6 x nv), bias and pose of a foot's sole centre."""
         plant, ctx, frame = self.plant, self.context, self.feet[side]
@@ -394,113 +454,136 @@ class MhpcQp:
         X = plant.CalcRelativeTransform(ctx, self.world, frame)
         return J, np.concatenate([bias.rotational(), bias.translational()]), X.rotation().matrix(), X @ p
 
-    def assemble(self, d, ref):
-        """All QP data of this tick as dense blocks (see the backends)."""
-        c, L, dt, m = self.config, self.L, self.dt, self.mass
-        w, gk = c.weights, c.gains
-        x_d, schedule, base_rpy, foot_target = self.ref_layout.unpack(ref)
-        M, Cv, tau_g, Jc = d["M"], d["Cv"], d["tau_g"], d["Jc"]
-        q, v = d["q"], d["v"]
-        nv = self.nv
-        bias = Cv - tau_g
-        a = {}
-        # (3b) floating-base rows: M_b qdd - Jc_b^T F = -bias_b
-        a["dyn_A"] = np.hstack([M[self.bv], -Jc[:, self.bv].T])
-        a["dyn_b"] = -bias[self.bv]
-        # (3c) motor torques: A_m (M_j qdd - Jc_j^T F + bias_j) in [lb, ub]
-        Am = self.A_motor
-        a["tau_A"] = Am @ np.hstack([M[self.jv], -Jc[:, self.jv].T])
-        off = Am @ bias[self.jv]
-        a["tau_lb"], a["tau_ub"] = self.tau_m_lb - off, self.tau_m_ub - off
-        # (3d) stance accelerations, closed contacts only
-        closed0 = schedule[0] > 0.5
-        rows_closed = np.repeat(closed0, 3)
-        # Toe and heel of one foot are one rigid body: the component of their
-        # relative acceleration along the toe-heel line is fixed by the foot's
-        # angular velocity, so requiring both points to stop along it is
-        # infeasible while the foot turns. The heel rows are therefore taken
-        # in a basis [d, n1, n2] of that line and the d row is left free.
-        Js = Jc.copy()
-        sb = -d["Jc_dot_v"]
+    def _schedule_terms(self, schedule: np.ndarray):
+        """Bounds and force targets that depend only on the contact schedule
+        (cached: schedules repeat)."""
+        key = schedule.tobytes()
+        hit = self._schedule_cache.get(key)
+        if hit is not None:
+            return hit
+        c, m = self.config, self.mass
+        closed = schedule > 0.5
+        fmax, fmin = c.normal_force_max, c.normal_force_min
+        ub = np.where(np.repeat(closed, 3, axis=1), np.tile([c.mu * fmax, c.mu * fmax, fmax], (self.ns, NC)), 0.0)
+        lb = np.where(np.repeat(closed, 3, axis=1), np.tile([-c.mu * fmax, -c.mu * fmax, fmin], (self.ns, NC)), 0.0)
+        closed0 = closed[0]
+        # The heel rows are expressed in the basis [d, n1, n2] of the foot's
+        # toe-heel line (see assemble); the d row stays free.
         free = np.zeros(3 * NC, bool)
+        free[[3, 9]] = True
+        bounded = np.repeat(closed0, 3) & ~free
+        F_ref = np.zeros(3 * NC)
+        F_ref[self.fz_idx] = np.where(closed0, m * GRAVITY / max(closed0.sum(), 1), 0.0)
+        swing = [not np.any(closed0[2 * s : 2 * s + 2]) for s in (0, 1)]
+        terms = dict(F_lb=lb[0].copy(), F_ub=ub[0].copy(), U_lb=lb[1:].ravel(), U_ub=ub[1:].ravel(),
+                     bounded=bounded, g_force=-2 * self.config.weights.force * F_ref, swing=swing)
+        if len(self._schedule_cache) < 64:
+            self._schedule_cache[key] = terms
+        return terms
+
+    def assemble(self, d, ref):
+        """All QP data of this tick, written into preallocated arrays (a dict
+        of named blocks, consumed by the backends)."""
+        c, dt, m, ns, nv = self.config, self.dt, self.mass, self.ns, self.nv
+        w, gk = c.weights, c.gains
+        lay = self.ref_layout
+        x_d = ref[lay.x_d].reshape(ns + 1, 9)
+        sched = self._schedule_terms(ref[lay.contact].reshape(ns, NC))
+        M, Jc = d["M"], d["Jc"]
+        q, v = d["q"], d["v"]
+        bs, js = self.bs, self.js
+        bias = d["Cv"] - d["tau_g"]
+        a = self._a
+        a["bias"] = bias
+        # (3b) floating-base rows: M_b qdd - Jc_b^T F = -bias_b
+        A = a["dyn_A"]
+        A[:, :nv] = M[bs]
+        A[:, nv:] = -Jc[:, bs].T
+        a["dyn_b"] = -bias[bs]
+        # (3c) motor torques: A_m (M_j qdd - Jc_j^T F + bias_j) in [lb, ub]
+        W = self._wb_joint
+        W[:, :nv] = M[js]
+        W[:, nv:] = -Jc[:, js].T
+        np.matmul(self.A_motor, W, out=a["tau_A"])
+        off = self.A_motor @ bias[js]
+        a["tau_lb"] = self.tau_m_lb - off
+        a["tau_ub"] = self.tau_m_ub - off
+        # (3d) stance accelerations. Toe and heel of one foot are one rigid
+        # body: the component of their relative acceleration along the
+        # toe-heel line is fixed by the foot's angular velocity, so requiring
+        # both points to stop along it is infeasible while the foot turns.
+        # The heel rows are taken in a basis [d, n1, n2] of that line and the
+        # d row is left free (``bounded`` in the schedule terms).
+        Js = a["stance_A"]
+        Js[:] = Jc
+        sb = -d["Jc_dot_v"]
         r = d["r"]
         for toe in (0, 2):
-            heel = toe + 1
-            T = _line_basis(r[toe] - r[heel])
-            rows = slice(3 * heel, 3 * heel + 3)
-            Js[rows] = T @ Jc[rows]
-            sb[rows] = T @ sb[rows]
-            free[3 * heel] = True
-        bounded = rows_closed & ~free
-        a["stance_A"] = Js
+            T = _line_basis(r[toe] - r[toe + 1])
+            h = slice(3 * toe + 3, 3 * toe + 6)
+            Js[h] = T @ Jc[h]
+            sb[h] = T @ sb[h]
+        bounded = sched["bounded"]
         a["stance_lb"] = np.where(bounded, sb, -np.inf)
         a["stance_ub"] = np.where(bounded, sb, np.inf)
         # (3e, 3g) force boxes following the schedule
-        fmax, fmin = c.normal_force_max, c.normal_force_min
-        box_ub = np.tile([c.mu * fmax, c.mu * fmax, fmax], (self.ns, NC))  # (ns, 12)
-        box_lb = np.tile([-c.mu * fmax, -c.mu * fmax, fmin], (self.ns, NC))
-        closed = np.repeat(schedule > 0.5, 3, axis=1)
-        box_ub = np.where(closed, box_ub, 0.0)
-        box_lb = np.where(closed, box_lb, 0.0)
-        a["F_lb"], a["F_ub"] = box_lb[0], box_ub[0]
-        a["U_lb"], a["U_ub"] = box_lb[1:].ravel(), box_ub[1:].ravel()
-        # (3h) transition
+        for key in ("F_lb", "F_ub", "U_lb", "U_ub"):
+            a[key] = sched[key]
+        # (3h) transition and (3f) horizon: moment arms about the current CoM
+        # (transition) and the reference CoM of step k (horizon).
         p, l, k = d["com"], d["l"], d["k"]
-        S = _skew_blocks(r - p)  # 3 x 12
-        a["trans_skew"] = -dt * S
-        a["trans_b"] = np.concatenate([p, l + dt * m * self.g, k])
-        # (3f) horizon: moment arms about the reference CoM of step k
-        a["hor_skew"] = [-dt * _skew_blocks(r - x_d[kk, 0:3]) for kk in range(1, self.ns)]
-        # (3a) whole-body cost: 0.5 z^T P z + g^T z on [qdd, F]
-        nwb = len(L.wb)
-        P = np.zeros((nwb, nwb))
-        g = np.zeros(nwb)
-        # base orientation: w_WB = v[0:3] for the floating base, so J = [I 0]
-        R = _quat_to_R(*(q[self.bq : self.bq + 4] / np.linalg.norm(q[self.bq : self.bq + 4])))
-        Rd = _rpy_to_R(base_rpy)
-        E = Rd @ R.T
+        centres = self._centres
+        centres[0] = p
+        centres[1:] = x_d[1:ns, 0:3]
+        S = _skew_stack(r[None, :, :] - centres[:, None, :], self._skew_buf)  # (ns, 3, 12)
+        S *= -dt
+        a["trans_skew"] = S[0]
+        a["hor_skew"] = S[1:]
+        # The QP's CoM positions are relative to the current CoM (p_1 - p is
+        # the variable): absolute positions would put O(Q p) ~ 1e4 into the
+        # linear cost and make OSQP's relative tolerances loose.
+        a["trans_b"] = np.concatenate([np.zeros(3), l + dt * m * self.g, k])
+        a["p_now"] = p
+        # (3a) whole-body cost 0.5 z^T P z + g^T z on [qdd, F]; P is constant
+        # unless a swing-foot task is active.
+        g = a["g_wb"]
+        g[:] = 0.0
+        quat = q[self.bq : self.bq + 4]
+        R = _quat_to_R(*(quat / np.sqrt(quat @ quat)))
+        rpy = tuple(ref[lay.base_rpy])
+        if rpy != self._rpy_cached:
+            self._rpy_cached, self._Rd = rpy, _rpy_to_R(rpy)
+        E = self._Rd @ R.T
         e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-        wv = v[self.bv[:3]]
-        a_rot = gk.base_orientation_kp * e_rot - gk.base_orientation_kd * wv
-        iw = self.bv[:3]
-        P[iw, iw] += 2 * w.base_orientation
-        g[iw] += -2 * w.base_orientation * a_rot
-        # CoM acceleration, by Newton-Euler on F: a_com = sum F / m + g
-        v_com = l / m
-        p_d0, v_d0 = x_d[0, 0:3], x_d[0, 3:6] / m
+        a_rot = gk.base_orientation_kp * e_rot - gk.base_orientation_kd * v[self.ws]
+        g[self.ws] = -2 * w.base_orientation * a_rot
+        # CoM acceleration of the step by Newton-Euler on F: a = sum F / m + g
         a_ff = (x_d[1, 3:6] - x_d[0, 3:6]) / (m * dt)
-        a_com = a_ff + gk.com_kp * (p_d0 - p) + gk.com_kd * (v_d0 - v_com)
-        iF = L.F
-        A_c = self.sumF / m
-        P[np.ix_(iF, iF)] += 2 * w.com * A_c.T @ A_c
-        g[iF] += -2 * w.com * A_c.T @ (a_com - self.g)
-        # swing feet: pose of the sole centre, feet whose contacts are all open
-        for side in (0, 1):
-            if not np.any(closed0[2 * side : 2 * side + 2]) and w.swing_foot > 0:
-                J, Jdv, R_WF, p_WF = self.swing_terms(side)
-                Ef = R_WF.T  # target: a flat foot with the base's yaw (identity here)
-                e_f = 0.5 * np.array([Ef[2, 1] - Ef[1, 2], Ef[0, 2] - Ef[2, 0], Ef[1, 0] - Ef[0, 1]])
-                vf = J @ v
-                e = np.concatenate([e_f, foot_target[side] - p_WF])
-                a_f = gk.swing_foot_kp * e - gk.swing_foot_kd * vf - Jdv
-                P[:nv, :nv] += 2 * w.swing_foot * J.T @ J
-                g[:nv] += -2 * w.swing_foot * J.T @ a_f
-        # joint posture
-        qj, vj = q[self.model.joint_q_index], v[self.jv]
+        a_com = a_ff + gk.com_kp * (x_d[0, 0:3] - p) + gk.com_kd * (x_d[0, 3:6] - l) / m
+        g[nv:] = np.tile((-2 * w.com / m) * (a_com - self.g), NC) + sched["g_force"]
+        qj, vj = q[self.model.joint_q_index], v[js]
         a_post = gk.posture_kp * (self.q_nominal_joints - qj) - gk.posture_kd * vj
-        P[self.jv, self.jv] += 2 * w.posture
-        g[self.jv] += -2 * w.posture * a_post
-        # Force regularization about the static share of the weight, which
-        # pins down the internal (toe-heel, left-right) forces without biasing
-        # the net force.
-        F_ref = np.zeros(3 * NC)
-        F_ref[self.fz_idx] = np.where(closed0, m * GRAVITY / max(closed0.sum(), 1), 0.0)
-        P[iF, iF] += 2 * w.force
-        g[iF] += -2 * w.force * F_ref
-        a["P_wb"], a["g_wb"] = P, g
+        g[js] += -2 * w.posture * a_post
+        if any(sched["swing"]) and w.swing_foot > 0:
+            P = self.P_const.copy()
+            foot_target = ref[lay.foot].reshape(2, 3)
+            for side in (0, 1):
+                if sched["swing"][side]:
+                    J, Jdv, R_WF, p_WF = self.swing_terms(side)
+                    Ef = R_WF.T  # target: a flat foot, yaw zero
+                    e_f = 0.5 * np.array([Ef[2, 1] - Ef[1, 2], Ef[0, 2] - Ef[2, 0], Ef[1, 0] - Ef[0, 1]])
+                    e = np.concatenate([e_f, foot_target[side] - p_WF])
+                    a_f = gk.swing_foot_kp * e - gk.swing_foot_kd * (J @ v) - Jdv
+                    P[:nv, :nv] += 2 * w.swing_foot * J.T @ J
+                    g[:nv] += -2 * w.swing_foot * J.T @ a_f
+            a["P_wb"], a["P_changed"] = P, True
+        else:
+            a["P_changed"] = a["P_wb"] is not self.P_const
+            a["P_wb"] = self.P_const
         # horizon cost: sum ||x_k - x_d,k||_Q^2 -> 0.5 x^T (2Q) x - 2 (Q x_d)^T x
-        a["g_X"] = -2 * self.Q_x * x_d[1:].ravel()
-        a["bias"] = bias
+        xr = x_d[1:].copy()
+        xr[:, 0:3] -= p
+        a["g_X"] = self._minus_2Q * xr.ravel()
         return a
 
     def solve(self, x: np.ndarray, ref: np.ndarray):
@@ -520,7 +603,9 @@ class MhpcQp:
             L = self.L
             qdd, F = z[L.qdd], z[L.F]
             tau = d["M"][self.jv] @ qdd + a["bias"][self.jv] - d["Jc"][:, self.jv].T @ F
-            out.update(qdd=qdd, F=F, tau=tau, X=z[L.X].reshape(self.ns, 9))
+            X = z[L.X].reshape(self.ns, 9).copy()
+            X[:, 0:3] += d["com"]  # back to world positions
+            out.update(qdd=qdd, F=F, tau=tau, X=X)
         else:
             out["ok"] = False
         out["time_total"] = time.perf_counter() - t0
@@ -562,7 +647,7 @@ class _MathProgBackend:
         sid = self.solver.solver_id()
         for key, value in (("eps_abs", o.eps_abs), ("eps_rel", o.eps_rel), ("max_iter", o.max_iter),
                            ("polishing", int(o.polishing)), ("adaptive_rho", int(o.adaptive_rho)),
-                           ("rho", o.rho), ("verbose", 0)):
+                           ("rho", o.rho), ("check_termination", o.check_termination), ("verbose", 0)):
             self.options.SetOption(sid, key, value)
         self.guess = np.zeros(L.n)
         self.nX = len(X)
@@ -616,21 +701,27 @@ class _OsqpBackend:
                            ("boxU", nF * (ns - 1))):
             rows[name] = np.arange(r, r + size)
             r += size
-        self.rows, self.m = rows, r
+        self.rows = {name: slice(int(ix[0]), int(ix[-1]) + 1) for name, ix in rows.items()}
+        self.m = r
         # --- triplets of A: (row, col, slot) blocks
         trip_r, trip_c = [], []
         self.slots = {}
 
-        def block(name, rr, cc):
+        def block(name, rr, cc, mask=None):
             R, C = np.meshgrid(rr, cc, indexing="ij")
+            if mask is None:
+                mask = np.ones(R.shape, bool)
             start = sum(len(x) for x in trip_r)
-            trip_r.append(R.ravel())
-            trip_c.append(C.ravel())
-            self.slots[name] = (start, start + R.size, R.shape)
+            trip_r.append(R[mask])
+            trip_c.append(C[mask])
+            self.slots[name] = (start, start + int(mask.sum()), mask)
 
-        block("dyn", rows["dyn"], L.wb)
-        block("tau", rows["tau"], L.wb)
-        block("stance", rows["stance"], L.qdd)
+        # Blocks whose values change keep their structural pattern (the
+        # kinematic tree's zeros: one leg's joints do not move the other foot).
+        pattern = qp.structural_pattern()
+        block("dyn", rows["dyn"], L.wb, pattern["dyn_A"])
+        block("tau", rows["tau"], L.wb, pattern["tau_A"])
+        block("stance", rows["stance"], L.qdd, pattern["stance_A"])
         fr = qp.friction
         nzr, nzc = np.nonzero(fr)
         trip_r.append(rows["fricF"][nzr]); trip_c.append(L.F[nzc])
@@ -672,8 +763,11 @@ class _OsqpBackend:
         s += len(fr_r)
         self.A_vals[s : s + nF * (ns - 1)] = 1.0
         self.A_csc, self.A_perm = self._pattern(tr, tc, (self.m, L.n))
+        first, last = self.slots["hor_skew0"][0], self.slots[f"hor_skew{ns - 2}"][1]
+        self.hor_skew_slots = slice(first, last)  # the skew blocks, consecutive, row-major
+        self.X_slice = _as_slice(L.X)
         # --- P: upper triangle of the dense whole-body block plus diagonals
-        iu, ju = np.triu_indices(nwb)
+        iu, ju = np.nonzero(np.triu(pattern["P_wb"]))
         self.P_wb_idx = (iu, ju)
         pr = np.concatenate([L.wb[iu], L.X, L.U])
         pc = np.concatenate([L.wb[ju], L.X, L.U])
@@ -689,7 +783,8 @@ class _OsqpBackend:
         o = qp.config.osqp
         self.solver = osqp.OSQP()
         self.settings = dict(eps_abs=o.eps_abs, eps_rel=o.eps_rel, max_iter=o.max_iter, polishing=o.polishing,
-                             adaptive_rho=o.adaptive_rho, rho=o.rho, verbose=False, warm_starting=True)
+                             adaptive_rho=o.adaptive_rho, rho=o.rho, check_termination=o.check_termination,
+                             verbose=False, warm_starting=True)
         self._setup_done = False
         self.solved_status = osqp.SolverStatus.OSQP_SOLVED
 
@@ -710,17 +805,20 @@ class _OsqpBackend:
 
     def update(self, a):
         qp, rows = self.qp, self.rows
-        self._put("dyn", a["dyn_A"])
-        self._put("tau", a["tau_A"])
-        self._put("stance", a["stance_A"])
+        v = self.A_vals
+        for name in ("dyn", "tau", "stance"):
+            s0, s1, mask = self.slots[name]
+            v[s0:s1] = a[name + "_A"][mask]
         self.A_trans[6:9, : 3 * NC] = a["trans_skew"]
-        self._put("trans", self.A_trans)
-        for k, S in enumerate(a["hor_skew"]):
-            self._put(f"hor_skew{k}", S)
-        self.P_vals[: self.nP_wb] = a["P_wb"][self.P_wb_idx]
+        s0, s1, _ = self.slots["trans"]
+        v[s0:s1] = self.A_trans.ravel()
+        v[self.hor_skew_slots] = a["hor_skew"].ravel()
+        P_update = a["P_changed"] or not self._setup_done
+        if P_update:
+            self.P_vals[: self.nP_wb] = a["P_wb"][self.P_wb_idx]
         nwb = len(qp.L.wb)
         self.qvec[:nwb] = a["g_wb"]
-        self.qvec[qp.L.X] = a["g_X"]
+        self.qvec[self.X_slice] = a["g_X"]
         l, u = self.l, self.u
         l[rows["dyn"]] = u[rows["dyn"]] = a["dyn_b"]
         l[rows["tau"]], u[rows["tau"]] = a["tau_lb"], a["tau_ub"]
@@ -728,15 +826,16 @@ class _OsqpBackend:
         l[rows["boxF"]], u[rows["boxF"]] = a["F_lb"], a["F_ub"]
         l[rows["trans"]] = u[rows["trans"]] = a["trans_b"]
         l[rows["boxU"]], u[rows["boxU"]] = a["U_lb"], a["U_ub"]
-        Px = self.P_vals[self.P_perm]
-        Ax = self.A_vals[self.A_perm]
+        Ax = v[self.A_perm]
         if not self._setup_done:
-            P = self.P_csc.copy(); P.data = Px
+            P = self.P_csc.copy(); P.data = self.P_vals[self.P_perm]
             A = self.A_csc.copy(); A.data = Ax
             self.solver.setup(P, self.qvec, A, l, u, **self.settings)
             self._setup_done = True
+        elif P_update:
+            self.solver.update(q=self.qvec, l=l, u=u, Px=self.P_vals[self.P_perm], Ax=Ax)
         else:
-            self.solver.update(q=self.qvec, l=l, u=u, Px=Px, Ax=Ax)
+            self.solver.update(q=self.qvec, l=l, u=u, Ax=Ax)
 
     def solve(self):
         res = self.solver.solve(raise_error=False)

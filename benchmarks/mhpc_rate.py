@@ -1,0 +1,102 @@
+"""Per-tick cost of the MHPC along a simulated push-recovery trajectory.
+
+First a closed-loop push recovery is simulated (SimBruce at 1 ms, MHPC at its
+rate; the wall time of that run gives the closed-loop real-time factor). The
+states and references the controller saw are then replayed through a fresh
+MhpcQp per backend, tick by tick, timing the whole tick (formulation
+included) and its split: dynamics terms (MultibodyPlant calls), assembly
+(numpy blocks), update (writing into the QP), solve (OSQP). Prints figures;
+asserts nothing about timing.
+
+    python benchmarks/mhpc_rate.py [--backend osqp|mathprog|both] [--duration 2.5]
+"""
+
+import argparse
+import platform
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import VectorLogSink
+
+from bruce_drake import ports
+from bruce_drake.config import Sim
+from bruce_drake.models.description import make_bruce_plant
+from bruce_drake.systems.mhpc import DIAG, DIAGNOSTICS, Mhpc, MhpcQp, add_mhpc
+from bruce_drake.systems.pushes import Push
+
+
+def simulate(config: Mhpc, duration: float):
+    from bruce_drake.systems.sim_bruce import SimBruce
+
+    builder = DiagramBuilder()
+    pushes = [Push(time=0.3, duration=0.02, impulse=[0.36, 0, 0]), Push(time=1.3, duration=0.02, impulse=[-0.36, 0, 0])]
+    robot = builder.AddNamedSystem("robot", SimBruce(Sim(), pushes))
+    model = make_bruce_plant("paper")
+    controller, reference = add_mhpc(builder, robot, model, config)
+    period = 1.0 / config.rate_hz
+    state_log = builder.AddNamedSystem("state_log", VectorLogSink(ports.NQ_PLANT + ports.NV_PLANT, period))
+    builder.Connect(robot.GetOutputPort(ports.TRUE_STATE), state_log.get_input_port())
+    ref_log = builder.AddNamedSystem("ref_log", VectorLogSink(controller.ref_layout.size, period))
+    builder.Connect(reference.get_output_port(), ref_log.get_input_port())
+    diag_log = builder.AddNamedSystem("diag_log", VectorLogSink(len(DIAGNOSTICS), period))
+    builder.Connect(controller.GetOutputPort("diagnostics"), diag_log.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    robot.set_standing_state(robot.GetMyMutableContextFromRoot(context))
+    simulator.Initialize()
+    t0 = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - t0
+    X = state_log.FindLog(context).data().T
+    R = ref_log.FindLog(context).data().T
+    D = diag_log.FindLog(context).data()
+    return model, X, R, wall, D
+
+
+def replay(model, config, X, R):
+    qp = MhpcQp(model, config)
+    keys = ("time_total", "time_dynamics", "time_assembly", "time_update", "time_solve")
+    out = {k: [] for k in keys}
+    iters, failures = [], 0
+    for x, r in zip(X, R):
+        s = qp.solve(x, r)
+        for k in keys:
+            out[k].append(s[k])
+        iters.append(s["iterations"])
+        failures += not s["ok"]
+    return qp, {k: 1e3 * np.array(v[5:]) for k, v in out.items()}, np.array(iters[5:]), failures
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backend", default="both", choices=("osqp", "mathprog", "both"))
+    parser.add_argument("--duration", type=float, default=2.5)
+    args = parser.parse_args()
+    config = Mhpc()
+    model, X, R, wall, D = simulate(config, args.duration)
+    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
+    print(f"closed loop: push recovery {args.duration:.1f} s simulated in {wall:.2f} s wall, "
+          f"real-time factor {args.duration / wall:.2f} (plant 1 ms, MHPC {config.rate_hz:.0f} Hz, "
+          f"backend {config.backend}, fallbacks {int(D[DIAG['fallback_count'], -1])})")
+    backends = ("osqp", "mathprog") if args.backend == "both" else (args.backend,)
+    for backend in backends:
+        cfg = Mhpc(backend=backend)
+        qp, t, iters, failures = replay(model, cfg, X, R)
+        L = qp.L
+        print(f"\nbackend {backend}: {len(X)} ticks replayed, {L.n} variables, N_s {cfg.horizon_steps}, "
+              f"dt {cfg.horizon_dt} s, OSQP eps {cfg.osqp.eps_abs:g}, polishing {cfg.osqp.polishing}")
+        tot = t["time_total"]
+        print(f"  tick [ms] (formulation included): median {np.median(tot):.3f}  p90 {np.percentile(tot, 90):.3f}"
+              f"  p99 {np.percentile(tot, 99):.3f}  max {tot.max():.3f}  -> {1e3 / np.median(tot):.0f} Hz median")
+        print(f"  OSQP iterations: median {np.median(iters):.0f}  p99 {np.percentile(iters, 99):.0f}  max {iters.max()}"
+              f"  failures {failures}")
+        split = "  ".join(f"{k[5:]} {np.median(t[k]):.3f}" for k in ("time_dynamics", "time_assembly",
+                                                                     "time_update", "time_solve"))
+        print(f"  split, median [ms]: {split}")
+
+
+if __name__ == "__main__":
+    main()
