@@ -60,6 +60,9 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     summary["max_abs_joint_torque_nm"] = float(np.abs(tau).max())
     if "diagnostics" in logs and hasattr(station.controller, "summarize_diagnostics"):
         summary.update(station.controller.summarize_diagnostics(logs["diagnostics"].data().T))
+    from bruce_drake.evaluation import behaviour_figures
+
+    summary.update(behaviour_figures(station, logs))
     for key, value in list(summary.items()):
         if isinstance(value, float) and not math.isfinite(value):
             raise RuntimeError(f"summary figure '{key}' is not finite ({value})")

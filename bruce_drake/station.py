@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from bruce_drake import ports
-from bruce_drake.config import Damping, Impedance, Scenario, Sim
+from bruce_drake.config import Damping, Impedance, Mhpc, Scenario, Sim
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
@@ -47,7 +47,15 @@ def _damping(builder, scenario, robot, model):
     return controller
 
 
-CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping}
+def _mhpc(builder, scenario, robot, model):
+    from bruce_drake.systems.mhpc import add_mhpc
+
+    # Ground-truth state until the estimator lands (estimator issue).
+    controller, _ = add_mhpc(builder, robot, model, scenario.controller, connect_command=False, name="controller")
+    return controller
+
+
+CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Mhpc: _mhpc}
 
 
 def make_robot_block(scenario: Scenario):

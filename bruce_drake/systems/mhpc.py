@@ -75,7 +75,7 @@ class MhpcWeights:
     posture: float = 0.05
     force: float = 0.1  # ||F - F_static||^2 of the whole-body step
     # Horizon: ||x_k - x_d,k||^2_Q with Q = diag(position, linear, angular)
-    com_position: list[float] = field(default_factory=lambda: [3e4, 3e4, 3e4])
+    com_position: list[float] = field(default_factory=lambda: [3e5, 3e5, 3e5])
     linear_momentum: list[float] = field(default_factory=lambda: [3e2, 3e2, 3e2])
     angular_momentum: list[float] = field(default_factory=lambda: [1e3, 1e3, 1e3])
     horizon_force: float = 1e-3  # R = horizon_force * I on each u_k
@@ -152,6 +152,30 @@ class Mhpc:
     gains: MhpcGains = field(default_factory=MhpcGains)
     osqp: OsqpSettings = field(default_factory=OsqpSettings)
     reference: MhpcReferenceConfig = field(default_factory=MhpcReferenceConfig)
+
+    def validate(self) -> None:
+        """Raises ValueError('key: why') for the first bad value."""
+        positive = {"rate_hz": self.rate_hz, "horizon_dt": self.horizon_dt, "mu": self.mu,
+                    "normal_force_max": self.normal_force_max, "motor_torque_limit": self.motor_torque_limit,
+                    "osqp.eps_abs": self.osqp.eps_abs, "osqp.max_iter": self.osqp.max_iter,
+                    "osqp.check_termination": self.osqp.check_termination}
+        for key, value in positive.items():
+            if not value > 0:
+                raise ValueError(f"{key}: must be > 0, got {value}")
+        if self.horizon_steps < 2:
+            raise ValueError(f"horizon_steps: must be >= 2, got {self.horizon_steps}")
+        if not 0 <= self.normal_force_min <= self.normal_force_max:
+            raise ValueError("normal_force_min: must be in [0, normal_force_max]")
+        if self.backend not in ("osqp", "mathprog"):
+            raise ValueError(f"backend: expected 'osqp' or 'mathprog', got '{self.backend}'")
+        w = self.weights
+        for key in ("com_position", "linear_momentum", "angular_momentum"):
+            if len(getattr(w, key)) != 3:
+                raise ValueError(f"weights.{key}: expected 3 values")
+        if self.reference.sway_axis not in (0, 1, 2):
+            raise ValueError("reference.sway_axis: expected 0, 1 or 2")
+        if len(self.reference.com_offset) != 3:
+            raise ValueError("reference.com_offset: expected 3 values")
 
 
 # ---------------------------------------------------------------- layouts
@@ -869,9 +893,12 @@ class MhpcController(LeafSystem):
     the command and the counters live in the context).
     """
 
+    name = "mhpc"
+
     def __init__(self, model: BruceModel, config: Mhpc | None = None, transmission: Transmission | None = None):
         super().__init__()
         self.config = config = config or Mhpc()
+        self.reference_source = None  # set by add_mhpc
         self.model = model
         self.qp = MhpcQp(model, config, transmission)
         self.period = 1.0 / config.rate_hz
@@ -929,6 +956,95 @@ class MhpcController(LeafSystem):
         discrete_state.get_mutable_vector(self._diag_index).SetFromVector(diag)
 
 
+    def summarize_diagnostics(self, diag: np.ndarray) -> dict:
+        """Figures for summary.json from the logged diagnostics (n, len(DIAGNOSTICS)).
+
+        The log samples the diagnostics at the log period, so these are
+        statistics over the logged ticks, not over every tick."""
+        def col(name):
+            return diag[:, DIAG[name]]
+        ran = col("tick_time") > 0
+        tick, solve, iters = 1e3 * col("tick_time")[ran], 1e3 * col("solve_time")[ran], col("iterations")[ran]
+        if not ran.any():
+            return {"mhpc_ticks_logged": 0}
+        return {
+            "mhpc_backend": self.config.backend,
+            "mhpc_rate_hz": self.config.rate_hz,
+            "mhpc_ticks_logged": int(ran.sum()),
+            "mhpc_tick_ms_median": float(np.median(tick)),
+            "mhpc_tick_ms_p99": float(np.percentile(tick, 99)),
+            "mhpc_tick_ms_max": float(tick.max()),
+            "mhpc_solve_ms_median": float(np.median(solve)),
+            "mhpc_iterations_median": float(np.median(iters)),
+            "mhpc_iterations_max": int(iters.max()),
+            "mhpc_fallback_count": int(col("fallback_count")[-1]),
+        }
+
+    def save_plots(self, logs, out) -> list[str]:
+        """Paper-style plots: CoM deviation and linear momentum per axis (Fig. 8),
+        CoM against its reference (Fig. 9, reference dashed), solver figures."""
+        import matplotlib.pyplot as plt
+
+        written = []
+        com = logs[ports.TRUE_COM]
+        t, c = com.sample_times(), com.data().T
+        m = self.qp.mass
+        fig, axes = plt.subplots(2, 3, sharex=True, figsize=(11, 5))
+        for i, axis in enumerate("xyz"):
+            axes[0, i].plot(t, 1e3 * (c[:, i] - c[0, i]))
+            axes[0, i].set_title(f"CoM {axis}")
+            axes[1, i].plot(t, m * c[:, 3 + i])
+            axes[1, i].set_xlabel("time [s]")
+        axes[0, 0].set_ylabel("deviation [mm]")
+        axes[1, 0].set_ylabel("linear momentum [N s]")
+        for ax in axes.ravel():
+            ax.grid(True)
+        fig.suptitle("MHPC: CoM deviation and linear momentum")
+        fig.tight_layout()
+        fig.savefig(out / "mhpc_momentum.png", dpi=100)
+        plt.close(fig)
+        written.append("mhpc_momentum.png")
+        if self.reference_source is not None:
+            p_ref, _ = self.reference_source.com(t)
+            fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+            for i, axis in enumerate("xyz"):
+                axes[i].plot(t, 1e3 * c[:, i], label="CoM")
+                axes[i].plot(t, 1e3 * p_ref[:, i], "--", label="reference")
+                axes[i].set_ylabel(f"{axis} [mm]")
+                axes[i].grid(True)
+            axes[0].legend(loc="upper right")
+            axes[2].set_xlabel("time [s]")
+            fig.suptitle("MHPC: CoM tracking")
+            fig.tight_layout()
+            fig.savefig(out / "mhpc_tracking.png", dpi=100)
+            plt.close(fig)
+            written.append("mhpc_tracking.png")
+        if "diagnostics" in logs:
+            d = logs["diagnostics"]
+            td, D = d.sample_times(), d.data().T
+            fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+            axes[0].plot(td, 1e3 * D[:, DIAG["tick_time"]], label="tick")
+            axes[0].plot(td, 1e3 * D[:, DIAG["solve_time"]], label="solve")
+            axes[0].set_ylabel("time [ms]")
+            axes[0].legend(loc="upper right")
+            axes[1].plot(td, D[:, DIAG["iterations"]])
+            axes[1].set_ylabel("OSQP iterations")
+            F = D[:, DIAG["F_r_toe_x"] : DIAG["F_r_toe_x"] + 3 * NC]
+            for i, name in enumerate(("r_toe", "r_heel", "l_toe", "l_heel")):
+                axes[2].plot(td, F[:, 3 * i + 2], label=name)
+            axes[2].set_ylabel("planned normal force [N]")
+            axes[2].legend(loc="upper right", fontsize=7, ncol=4)
+            axes[2].set_xlabel("time [s]")
+            for ax in axes:
+                ax.grid(True)
+            fig.suptitle("MHPC: solver")
+            fig.tight_layout()
+            fig.savefig(out / "mhpc_solver.png", dpi=100)
+            plt.close(fig)
+            written.append("mhpc_solver.png")
+        return written
+
+
 class CentroidalReference(LeafSystem):
     """Behaviour block for standing, push recovery and CoM tracking.
 
@@ -972,14 +1088,18 @@ class CentroidalReference(LeafSystem):
         output.SetFromVector(self.layout.pack(x_d, self._contact, (0.0, 0.0, 0.0), self.feet))
 
 
-def add_mhpc(builder, robot, model: BruceModel, config: Mhpc, state_port=None):
+def add_mhpc(builder, robot, model: BruceModel, config: Mhpc, state_port=None, connect_command: bool = True,
+             name: str = "mhpc"):
     """Adds the MHPC and its reference to ``builder`` and connects them to the
     robot block by port name. ``state_port`` is the estimated-state output to
     read; by default the robot block's ground truth ``true_state`` (until the
-    estimator lands). Returns (controller, reference)."""
-    controller = builder.AddNamedSystem("mhpc", MhpcController(model, config))
-    reference = builder.AddNamedSystem("mhpc_reference", CentroidalReference(model, config))
+    estimator lands). Returns (controller, reference); the controller keeps
+    the reference source as ``controller.reference_source``."""
+    controller = builder.AddNamedSystem(name, MhpcController(model, config))
+    reference = builder.AddNamedSystem(f"{name}_reference", CentroidalReference(model, config))
+    controller.reference_source = reference
     builder.Connect(reference.get_output_port(), controller.GetInputPort("reference"))
     builder.Connect(state_port or robot.GetOutputPort(ports.TRUE_STATE), controller.GetInputPort("estimated_state"))
-    builder.Connect(controller.GetOutputPort(ports.COMMAND), robot.GetInputPort(ports.COMMAND))
+    if connect_command:
+        builder.Connect(controller.GetOutputPort(ports.COMMAND), robot.GetInputPort(ports.COMMAND))
     return controller, reference

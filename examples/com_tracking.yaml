@@ -1,0 +1,9 @@
+# CoM tracking (paper Fig. 9): the MHPC's CoM reference is a 0.5 Hz sinusoid
+# in y of 2 cm amplitude. summary.json reports the RMS tracking error (goal
+# <= 3 mm) and the phase lag at 0.5 Hz (the horizon sees the reference ahead).
+name: com_tracking
+robot: !Sim
+  model: {params: paper}
+controller: !Mhpc
+  reference: {sway_amplitude: 0.02, sway_frequency: 0.5, sway_axis: 1, sway_start: 0.5}
+duration: 8.5
