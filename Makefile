@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/bruce-drake run examples/stand.yaml --out $(OUT)
+	$(VENV)/bin/bruce-drake run examples/push_recovery.yaml --out $(OUT)
 
 test: $(STAMP)
 	$(PY) -m pytest -q

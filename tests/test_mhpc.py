@@ -177,3 +177,16 @@ def test_infeasible_problem_gives_fallback(model, reference):
         assert diag[DIAG["status"]] == STATUS_NOT_SOLVED
         assert diag[DIAG["fallback"]] == 1 and diag[DIAG["fallback_count"]] == expected_count
         assert np.all(np.isfinite(cmd))
+
+
+def test_scenario_selects_mhpc_by_tag():
+    from bruce_drake.config import ConfigError, loads_scenario
+
+    s = loads_scenario("controller: !Mhpc {horizon_steps: 4, weights: {posture: 0.1}}\n")
+    assert isinstance(s.controller, Mhpc)
+    assert s.controller.horizon_steps == 4 and s.controller.weights.posture == 0.1
+    for text, key in (("controller: !Mhpc {horizon_steps: 1}", "controller.horizon_steps"),
+                      ("controller: !Mhpc {backend: cvx}", "controller.backend"),
+                      ("controller: !Mhpc {osqp: {polish: true}}", "controller.osqp.polish")):
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+            loads_scenario(text)
