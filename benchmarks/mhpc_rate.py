@@ -81,6 +81,9 @@ def main():
     print(f"closed loop: push recovery {args.duration:.1f} s simulated in {wall:.2f} s wall, "
           f"real-time factor {args.duration / wall:.2f} (plant 1 ms, MHPC {config.rate_hz:.0f} Hz, "
           f"backend {config.backend}, fallbacks {int(D[DIAG['fallback_count'], -1])})")
+    tick = 1e3 * D[DIAG["tick_time"], 5:]
+    print(f"  in the loop (controller's own diagnostics, includes port evaluation; caches cold between ticks): "
+          f"tick median {np.median(tick):.3f}  p99 {np.percentile(tick, 99):.3f}  max {tick.max():.3f} ms")
     backends = ("osqp", "mathprog") if args.backend == "both" else (args.backend,)
     for backend in backends:
         cfg = Mhpc(backend=backend)

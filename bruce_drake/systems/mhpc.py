@@ -44,6 +44,7 @@ the structure. Two backends solve the same QP:
   and dual). Same problem, less overhead; see ``benchmarks/mhpc_rate.py``.
 """
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -59,6 +60,7 @@ from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 
 GRAVITY = 9.81
+OSQP_INFTY = 1e30  # OSQP treats bounds beyond this as infinite
 N = NUM_JOINTS
 NC = NUM_CONTACTS
 
@@ -265,17 +267,18 @@ class QpLayout:
 
 
 def _line_basis(d: np.ndarray) -> np.ndarray:
-    """Orthonormal rows [d, n1, n2] with d along the given vector (written out:
-    np.cross is slow on 3-vectors)."""
-    d = d / np.sqrt(d @ d)
-    # n1 = d x e_z, or d x e_x when d is near vertical
-    if abs(d[2]) < 0.9:
-        n1 = np.array([d[1], -d[0], 0.0])
+    """Orthonormal rows [d, n1, n2] with d along the given vector; n1 = d x e_z
+    (d x e_x when d is near vertical). Plain floats: numpy is slow on 3-vectors."""
+    x, y, z = float(d[0]), float(d[1]), float(d[2])
+    s = 1.0 / math.sqrt(x * x + y * y + z * z)
+    x, y, z = x * s, y * s, z * s
+    if abs(z) < 0.9:
+        a, b, c = y, -x, 0.0
     else:
-        n1 = np.array([0.0, d[2], -d[1]])
-    n1 /= np.sqrt(n1 @ n1)
-    n2 = np.array([d[1] * n1[2] - d[2] * n1[1], d[2] * n1[0] - d[0] * n1[2], d[0] * n1[1] - d[1] * n1[0]])
-    return np.array([d, n1, n2])
+        a, b, c = 0.0, z, -y
+    s = 1.0 / math.sqrt(a * a + b * b + c * c)
+    a, b, c = a * s, b * s, c * s
+    return np.array([[x, y, z], [a, b, c], [y * c - z * b, z * a - x * c, x * b - y * a]])
 
 
 def _skew_stack(d: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -413,33 +416,33 @@ class MhpcQp:
         self._centres = np.zeros((ns, 3))
         self._skew_buf = np.zeros((ns, 3, NC, 3))
         self._wb_joint = np.zeros((N, nwb))
+        self._dyn = {}
         self._a = {"dyn_A": np.zeros((6, nwb)), "tau_A": np.zeros((N, nwb)), "stance_A": np.zeros((3 * NC, self.nv)),
                    "g_wb": np.zeros(nwb), "P_wb": None}
 
     # -- per tick ----------------------------------------------------------
     def dynamics(self, x: np.ndarray):
         """Evaluates every plant term the QP needs at the state x = [q, v]."""
-        plant, ctx = self.plant, self.context
-        q, v = x[: self.nq], x[self.nq :]
+        plant, ctx, world = self.plant, self.context, self.world
         plant.SetPositionsAndVelocities(ctx, x)
-        d = {}
-        d["q"], d["v"] = q, v
+        d = self._dyn
+        d["q"], d["v"] = x[: self.nq], x[self.nq :]
         d["M"] = plant.CalcMassMatrix(ctx)
         d["Cv"] = plant.CalcBiasTerm(ctx)
         d["tau_g"] = plant.CalcGravityGeneralizedForces(ctx)
-        Jc, Jdv, r, Jf, Jfdv, pf = [], [], [], [], [], []
+        # Contact order r_toe, r_heel, l_toe, l_heel; toe and heel of a foot
+        # share one call.
+        Jc, Jdv, r = np.empty((3 * NC, self.nv)), np.empty(3 * NC), np.empty((NC, 3))
         kV = JacobianWrtVariable.kV
-        for frame, pts in zip(self.feet, self.p_FC):
-            Jc.append(plant.CalcJacobianTranslationalVelocity(ctx, kV, frame, pts, self.world, self.world))
-            Jdv.append(plant.CalcBiasTranslationalAcceleration(ctx, kV, frame, pts, self.world, self.world))
-            r.append(plant.CalcPointsPositions(ctx, frame, pts, self.world))
-        d["Jc"] = np.vstack(Jc)  # 12 x nv, contact order r_toe, r_heel, l_toe, l_heel
-        d["Jc_dot_v"] = np.concatenate([b.T.ravel() for b in Jdv])  # 12
-        d["r"] = np.vstack([p.T for p in r])  # 4 x 3
-        d["com"] = plant.CalcCenterOfMassPositionInWorld(ctx)
-        h = plant.CalcSpatialMomentumInWorldAboutPoint(ctx, d["com"])
+        for i, (frame, pts) in enumerate(zip(self.feet, self.p_FC)):
+            Jc[6 * i : 6 * i + 6] = plant.CalcJacobianTranslationalVelocity(ctx, kV, frame, pts, world, world)
+            Jdv[6 * i : 6 * i + 6] = plant.CalcBiasTranslationalAcceleration(ctx, kV, frame, pts, world, world).T.ravel()
+            r[2 * i : 2 * i + 2] = plant.CalcPointsPositions(ctx, frame, pts, world).T
+        d["Jc"], d["Jc_dot_v"], d["r"] = Jc, Jdv, r
+        d["com"] = com = plant.CalcCenterOfMassPositionInWorld(ctx)
+        h = plant.CalcSpatialMomentumInWorldAboutPoint(ctx, com)
         d["l"], d["k"] = h.translational(), h.rotational()
-        return d
+        return dict(d)
 
     def structural_pattern(self):
         """Structural nonzeros of the changing QP blocks: the union of the
@@ -584,7 +587,8 @@ class MhpcQp:
         # CoM acceleration of the step by Newton-Euler on F: a = sum F / m + g
         a_ff = (x_d[1, 3:6] - x_d[0, 3:6]) / (m * dt)
         a_com = a_ff + gk.com_kp * (x_d[0, 0:3] - p) + gk.com_kd * (x_d[0, 3:6] - l) / m
-        g[nv:] = np.tile((-2 * w.com / m) * (a_com - self.g), NC) + sched["g_force"]
+        g[nv:].reshape(NC, 3)[:] = (-2 * w.com / m) * (a_com - self.g)
+        g[nv:] += sched["g_force"]
         qj, vj = q[self.model.joint_q_index], v[js]
         a_post = gk.posture_kp * (self.q_nominal_joints - qj) - gk.posture_kd * vj
         g[js] += -2 * w.posture * a_post
@@ -626,7 +630,8 @@ class MhpcQp:
         if ok and np.all(np.isfinite(z)):
             L = self.L
             qdd, F = z[L.qdd], z[L.F]
-            tau = d["M"][self.jv] @ qdd + a["bias"][self.jv] - d["Jc"][:, self.jv].T @ F
+            js = self.js
+            tau = d["M"][js] @ qdd + a["bias"][js] - d["Jc"][:, js].T @ F
             X = z[L.X].reshape(self.ns, 9).copy()
             X[:, 0:3] += d["com"]  # back to world positions
             out.update(qdd=qdd, F=F, tau=tau, X=X)
@@ -801,8 +806,8 @@ class _OsqpBackend:
         self.qvec = np.zeros(L.n)
         self.l = np.zeros(self.m)
         self.u = np.zeros(self.m)
-        self.l[rows["fricF"]] = -np.inf
-        self.l[rows["fricU"]] = -np.inf
+        self.l[rows["fricF"]] = -OSQP_INFTY
+        self.l[rows["fricU"]] = -OSQP_INFTY
         self.l[rows["hor"]] = self.u[rows["hor"]] = qp.b_hor
         o = qp.config.osqp
         self.solver = osqp.OSQP()
@@ -810,6 +815,7 @@ class _OsqpBackend:
                              adaptive_rho=o.adaptive_rho, rho=o.rho, check_termination=o.check_termination,
                              verbose=False, warm_starting=True)
         self._setup_done = False
+        self._ws = None
         self.solved_status = osqp.SolverStatus.OSQP_SOLVED
 
     @staticmethod
@@ -846,7 +852,8 @@ class _OsqpBackend:
         l, u = self.l, self.u
         l[rows["dyn"]] = u[rows["dyn"]] = a["dyn_b"]
         l[rows["tau"]], u[rows["tau"]] = a["tau_lb"], a["tau_ub"]
-        l[rows["stance"]], u[rows["stance"]] = a["stance_lb"], a["stance_ub"]
+        np.maximum(a["stance_lb"], -OSQP_INFTY, out=l[rows["stance"]])
+        np.minimum(a["stance_ub"], OSQP_INFTY, out=u[rows["stance"]])
         l[rows["boxF"]], u[rows["boxF"]] = a["F_lb"], a["F_ub"]
         l[rows["trans"]] = u[rows["trans"]] = a["trans_b"]
         l[rows["boxU"]], u[rows["boxU"]] = a["U_lb"], a["U_ub"]
@@ -856,15 +863,31 @@ class _OsqpBackend:
             A = self.A_csc.copy(); A.data = Ax
             self.solver.setup(P, self.qvec, A, l, u, **self.settings)
             self._setup_done = True
+            # The workspace's own update/solve calls: osqp's Python wrapper
+            # adds about 40 us per tick (bound clipping, derivative caches,
+            # copying the info). Bounds here are already within OSQP_INFTY.
+            self._ws = getattr(self.solver, "_solver", None)
+        elif self._ws is not None:
+            self._ws.update_data_vec(q=self.qvec, l=l, u=u)
+            self._ws.update_data_mat(P_x=self.P_vals[self.P_perm] if P_update else None, P_i=None, A_x=Ax, A_i=None)
         elif P_update:
             self.solver.update(q=self.qvec, l=l, u=u, Px=self.P_vals[self.P_perm], Ax=Ax)
         else:
             self.solver.update(q=self.qvec, l=l, u=u, Ax=Ax)
 
     def solve(self):
+        if self._ws is not None:
+            self._ws.solve()
+            info = self._ws.info
+            return (info.status_val == self.solved_status, np.array(self._ws.solution.x), int(info.iter),
+                    float(info.obj_val))
         res = self.solver.solve(raise_error=False)
         ok = res.info.status_val == self.solved_status
         return ok, res.x, int(res.info.iter), float(res.info.obj_val)
+
+    def status(self) -> str:
+        """OSQP's status text of the last solve."""
+        return str(self._ws.info.status if self._ws is not None else "")
 
 
 # ---------------------------------------------------------------- the system
