@@ -190,3 +190,18 @@ def test_scenario_selects_mhpc_by_tag():
                       ("controller: !Mhpc {osqp: {polish: true}}", "controller.osqp.polish")):
         with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
             loads_scenario(text)
+
+
+def test_reference_samples_the_horizon(model):
+    cfg = Mhpc()
+    cfg.reference.sway_amplitude, cfg.reference.sway_start = 0.02, 0.1
+    source = CentroidalReference(model, cfg)
+    ctx = source.CreateDefaultContext()
+    ctx.SetTime(0.37)
+    x_d, contact, rpy, feet = source.layout.unpack(source.get_output_port().Eval(ctx))
+    p, v = source.com(0.37 + cfg.horizon_dt * np.arange(cfg.horizon_steps + 1))
+    np.testing.assert_allclose(x_d[:, 0:3], p)
+    np.testing.assert_allclose(x_d[:, 3:6], model.mass * v)
+    np.testing.assert_array_equal(x_d[:, 6:9], 0.0)
+    assert np.all(contact == 1.0) and np.all(rpy == 0.0)
+    np.testing.assert_allclose(feet[:, 2], 0.0, atol=1e-9)

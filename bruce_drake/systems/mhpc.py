@@ -932,6 +932,9 @@ class MhpcController(LeafSystem):
         self._fallback_command = ports.pack_command(model.q_nominal_joints, 0.0, 0.0, config.fallback_kp,
                                                     config.fallback_kd)
         self._cmd_index = self.DeclareDiscreteState(self._fallback_command.copy())
+        self._jq = model.joint_q_index.copy()
+        self._jv = self.qp.nq + model.joint_v_index
+        self._cmd_buffer = ports.pack_command(0.0, 0.0, 0.0, config.kp_motor, config.kd_motor)
         self._diag_index = self.DeclareDiscreteState(np.zeros(len(DIAGNOSTICS)))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
@@ -959,13 +962,13 @@ class MhpcController(LeafSystem):
             for key in ("time_dynamics", "time_assembly", "time_update"):
                 diag[DIAG[key]] = sol[key]
         if status == STATUS_SOLVED:
-            q = x[: self.qp.nq]
-            v = x[self.qp.nq :]
-            qj, vj = q[self.model.joint_q_index], v[self.model.joint_v_index]
-            qddj = sol["qdd"][self.model.joint_v_index]
+            qj, vj = x[self._jq], x[self._jv]
+            qddj = sol["qdd"][self.qp.js]
             h = 0.5 * self.period
-            cmd = ports.pack_command(qj + h * vj, vj + h * qddj, sol["tau"], self.config.kp_motor,
-                                     self.config.kd_motor)
+            cmd = self._cmd_buffer
+            cmd[ports.Q_DES] = qj + h * vj
+            cmd[ports.V_DES] = vj + h * qddj
+            cmd[ports.TAU_FF] = sol["tau"]
             diag[DIAG["F_r_toe_x"] : DIAG["F_r_toe_x"] + 3 * NC] = sol["F"]
         else:
             failures = prev_diag[DIAG["consecutive_failures"]] + 1
@@ -1090,6 +1093,9 @@ class CentroidalReference(LeafSystem):
         r = model.contact_positions(model.q_nominal)
         self.feet = np.array([r[0:2].mean(axis=0), r[2:4].mean(axis=0)])
         self._contact = np.ones((config.horizon_steps, NC))
+        self._k_dt = self.dt * np.arange(config.horizon_steps + 1)
+        self._out = self.layout.pack(np.zeros((config.horizon_steps + 1, 9)), self._contact, (0.0, 0.0, 0.0),
+                                     self.feet)
         self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
 
     def com(self, t):
@@ -1105,10 +1111,20 @@ class CentroidalReference(LeafSystem):
         return p, v
 
     def _calc(self, context, output: BasicVector):
-        t = context.get_time() + self.dt * np.arange(self.config.horizon_steps + 1)
-        p, v = self.com(t)
-        x_d = np.hstack([p, self.mass * v, np.zeros_like(p)])
-        output.SetFromVector(self.layout.pack(x_d, self._contact, (0.0, 0.0, 0.0), self.feet))
+        # Only the CoM rows change with time; the rest of the vector is fixed.
+        c = self.config.reference
+        out = self._out
+        x_d = out[self.layout.x_d].reshape(-1, 9)
+        x_d[:, 0:3] = self.com0
+        x_d[:, 3:6] = 0.0
+        if c.sway_amplitude != 0.0:
+            t = context.get_time() + self._k_dt
+            w = 2 * np.pi * c.sway_frequency
+            tau = np.maximum(t - c.sway_start, 0.0)
+            x_d[:, c.sway_axis] += c.sway_amplitude * np.sin(w * tau)
+            x_d[:, 3 + c.sway_axis] = np.where(t > c.sway_start, self.mass * c.sway_amplitude * w * np.cos(w * tau),
+                                               0.0)
+        output.SetFromVector(out)
 
 
 def add_mhpc(builder, robot, model: BruceModel, config: Mhpc, state_port=None, connect_command: bool = True,
