@@ -205,3 +205,23 @@ def test_reference_samples_the_horizon(model):
     np.testing.assert_array_equal(x_d[:, 6:9], 0.0)
     assert np.all(contact == 1.0) and np.all(rpy == 0.0)
     np.testing.assert_allclose(feet[:, 2], 0.0, atol=1e-9)
+
+
+def test_open_foot_carries_no_force_and_swings_to_its_target(model, config, reference):
+    qp = MhpcQp(model, config)
+    lay = qp.ref_layout
+    x_d, _, rpy, feet = lay.unpack(reference.copy())
+    contact = np.tile([0.0, 0.0, 1.0, 1.0], (config.horizon_steps, 1))  # right foot lifted
+    target = feet.copy()
+    target[0, 2] += 0.03
+    ref = lay.pack(x_d, contact, rpy, target)
+    sol = qp.solve(standing_state(model), ref)
+    assert sol["ok"]
+    F = sol["F"].reshape(4, 3)
+    np.testing.assert_allclose(F[:2], 0.0, atol=TOL_FORCE)
+    U = sol["z"][qp.L.U].reshape(-1, 4, 3)
+    np.testing.assert_allclose(U[:, :2], 0.0, atol=TOL_FORCE)
+    J, Jdv, _, _ = qp.swing_terms(0)
+    a_foot = J @ sol["qdd"] + Jdv  # [angular; translational] at the sole centre
+    assert a_foot[5] > 1.0  # m/s^2 upward, toward the target
+    check_constraints(qp, sol)
