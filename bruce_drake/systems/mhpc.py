@@ -10,8 +10,8 @@ Decision variables, in this order (``QpLayout``)::
 
 with x_k = [p_k (CoM position, relative to the current CoM inside the QP);
 l_k (linear momentum); k_k (angular momentum about the CoM)] the centroidal
-state at t + k dt, F the contact forces of the
-whole-body step and u_k the contact forces applied over [t + k dt, t + (k+1) dt].
+state at t + k dt, F the contact forces of the whole-body step and u_k the
+contact forces applied over [t + k dt, t + (k+1) dt].
 
 Constraints:
 
@@ -310,7 +310,11 @@ class MhpcQp:
 
     Kept apart from the LeafSystem so the benchmark and the tests can drive
     it tick by tick. :meth:`solve` takes the plant state and a reference
-    vector and returns a :class:`MhpcSolution`-like dict.
+    vector and returns a dict: ``ok``, ``iterations``, ``cost``, the times of
+    the split (``time_dynamics``, ``time_assembly``, ``time_update``,
+    ``time_solve``, ``time_total``), ``z``, and when ``ok`` also ``qdd``,
+    ``F`` (12), ``tau`` (joint torques, stack order) and ``X`` (N_s x 9, world
+    CoM positions).
     """
 
     def __init__(self, model: BruceModel, config: Mhpc, transmission: Transmission | None = None):
@@ -380,8 +384,8 @@ class MhpcQp:
             A[r + 6 : r + 9, xk + 6 : xk + 9] = -I3
         self.A_hor, self.b_hor = A, b
         self.hor_skew_cols = [nX + 3 * NC * (k - 1) for k in range(1, ns)]
-        # Transition rows (9) on [F, x_1]:
-        #   p_1 - dt/m l_1 = p;  l_1 - dt sum F = l + dt m g;  k_1 - dt sum [r-p]x F = k
+        # Transition rows (9) on [F, x_1], CoM positions relative to the current p:
+        #   p_1 - dt/m l_1 = 0;  l_1 - dt sum F = l + dt m g;  k_1 - dt sum [r-p]x F = k
         At = np.zeros((9, 3 * NC + 9))
         At[0:3, 3 * NC : 3 * NC + 3] = I3
         At[0:3, 3 * NC + 3 : 3 * NC + 6] = -dt / m * I3
@@ -396,9 +400,6 @@ class MhpcQp:
             raise ValueError("Mhpc.weights: com_position, linear_momentum, angular_momentum need 3 values each")
         self.Q_x = np.tile(qdiag, ns)  # diagonal, 9 N_s
         self.R_u = np.full(nU, w.horizon_force)
-        # Posture selection (joints of qdd).
-        self.S_joint = np.zeros((N, self.nv))
-        self.S_joint[np.arange(N), self.jv] = 1.0
         self.fz_idx = 3 * np.arange(NC) + 2
         self.bs, self.js = _as_slice(self.bv), _as_slice(self.jv)
         self.ws = _as_slice(self.bv[:3])  # w_WB: the base's angular velocity in world
