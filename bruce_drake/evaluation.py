@@ -5,7 +5,8 @@ Controller-independent: the baseline and the MHPC are judged the same way.
 * Push recovery (paper Fig. 8): for each push, the CoM position just before
   it, the peak CoM speed it caused, and whether within ``window`` seconds of
   its end the CoM is back within ``position_tolerance`` of that position and
-  slower than ``speed_tolerance``, staying so until the window closes.
+  slower than ``speed_tolerance``, staying so until the window closes
+  (``recovered`` is None when the run ends before the window does).
 * CoM tracking (paper Fig. 9): RMS tracking error per axis against the
   controller's reference, and the amplitude ratio and phase lag at the sway
   frequency (a least-squares fit of a sinusoid; lag > 0 means behind).
@@ -34,7 +35,8 @@ def push_recovery(t, com, pushes, window=PUSH_WINDOW_S, position_tolerance=POSIT
         after = sel & (t >= t_end)
         idx = np.nonzero(after)[0]
         recovery_time = None
-        if len(idx) and t[idx[-1]] >= t_end + window - 0.05:  # the log covers the window
+        covered = bool(len(idx)) and t[idx[-1]] >= t_end + window - 0.05  # the log covers the window
+        if covered:
             bad = idx[~ok[idx]]
             if len(bad) == 0:
                 recovery_time = 0.0
@@ -50,7 +52,8 @@ def push_recovery(t, com, pushes, window=PUSH_WINDOW_S, position_tolerance=POSIT
             "com_deviation_at_window_end_m": float(dev[idx[-1]]) if len(idx) else None,
             "com_speed_at_window_end_m_s": float(speed[idx[-1]]) if len(idx) else None,
             "recovery_time_s": recovery_time,
-            "recovered": recovery_time is not None and recovery_time <= window,
+            # None when the run ended before the window did
+            "recovered": (recovery_time is not None and recovery_time <= window) if covered else None,
         })
     return out
 
@@ -90,8 +93,8 @@ def behaviour_figures(station, logs) -> dict:
     if scenario.pushes:
         results = push_recovery(t, com, scenario.pushes)
         out["pushes"] = results
-        out["pushes_recovered"] = int(sum(r["recovered"] for r in results))
-        out["all_pushes_recovered"] = all(r["recovered"] for r in results)
+        out["pushes_recovered"] = int(sum(r["recovered"] is True for r in results))
+        out["all_pushes_recovered"] = all(r["recovered"] is True for r in results)
     source = getattr(station.controller, "reference_source", None)
     if source is not None:
         p_ref, _ = source.com(t)

@@ -20,7 +20,11 @@ def test_push_recovery_figures():
     # a CoM that stays away is not recovered
     com[after, 0] = 0.01
     (fig,) = push_recovery(t, com, [Push(time=1.0, duration=0.02, impulse=[0.3, 0, 0])])
-    assert not fig["recovered"] and fig["recovery_time_s"] is None
+    assert fig["recovered"] is False and fig["recovery_time_s"] is None
+    # a run that ends inside the window does not say
+    short = t < 2.5
+    (fig,) = push_recovery(t[short], com[short], [Push(time=1.0, duration=0.02, impulse=[0.3, 0, 0])])
+    assert fig["recovered"] is None
 
 
 def test_tracking_phase_and_rms():
