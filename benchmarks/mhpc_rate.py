@@ -8,7 +8,7 @@ included) and its split: dynamics terms (MultibodyPlant calls), assembly
 (numpy blocks), update (writing into the QP), solve (OSQP). Prints figures;
 asserts nothing about timing.
 
-    python benchmarks/mhpc_rate.py [--backend osqp|mathprog|both] [--duration 2.5]
+    python benchmarks/mhpc_rate.py [--backend osqp|mathprog|both] [--duration 2.5] [--no-rtf]
 """
 
 import argparse
@@ -56,6 +56,35 @@ def simulate(config: Mhpc, duration: float):
     return model, X, R, wall, D
 
 
+def realtime_factors(duration=2.0):
+    """Wall-clock and CPU-time real-time factors of standing closed loops: a
+    constant command (the robot block alone), the MHPC at 500 and 250 Hz.
+    CPU time is this process's, so other load on the machine drops out."""
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from bruce_drake.systems.sim_bruce import SimBruce
+
+    out = {}
+    for label, rate in (("robot block alone (constant command)", None), ("MHPC 500 Hz", 500.0),
+                        ("MHPC 250 Hz", 250.0)):
+        builder = DiagramBuilder()
+        robot = builder.AddNamedSystem("robot", SimBruce(Sim(), []))
+        if rate is None:
+            src = builder.AddSystem(ConstantVectorSource(ports.pack_command(robot.model.q_nominal_joints, 0, 0,
+                                                                            20.0, 0.5)))
+            builder.Connect(src.get_output_port(), robot.GetInputPort(ports.COMMAND))
+        else:
+            add_mhpc(builder, robot, make_bruce_plant("paper"), Mhpc(rate_hz=rate))
+        simulator = Simulator(builder.Build())
+        context = simulator.get_mutable_context()
+        robot.set_standing_state(robot.GetMyMutableContextFromRoot(context))
+        simulator.Initialize()
+        w0, c0 = time.perf_counter(), time.process_time()
+        simulator.AdvanceTo(duration)
+        out[label] = (duration / (time.perf_counter() - w0), duration / (time.process_time() - c0))
+    return out
+
+
 def replay(model, config, X, R):
     qp = MhpcQp(model, config)
     keys = ("time_total", "time_dynamics", "time_assembly", "time_update", "time_solve")
@@ -74,6 +103,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backend", default="both", choices=("osqp", "mathprog", "both"))
     parser.add_argument("--duration", type=float, default=2.5)
+    parser.add_argument("--no-rtf", action="store_true", help="skip the real-time-factor runs")
     args = parser.parse_args()
     config = Mhpc()
     model, X, R, wall, D = simulate(config, args.duration)
@@ -84,6 +114,9 @@ def main():
     tick = 1e3 * D[DIAG["tick_time"], 5:]
     print(f"  in the loop (controller's own diagnostics, includes port evaluation; caches cold between ticks): "
           f"tick median {np.median(tick):.3f}  p99 {np.percentile(tick, 99):.3f}  max {tick.max():.3f} ms")
+    if not args.no_rtf:
+        for label, (wall_rtf, cpu_rtf) in realtime_factors().items():
+            print(f"  standing, {label}: real-time factor {wall_rtf:.2f} wall clock, {cpu_rtf:.2f} CPU time")
     backends = ("osqp", "mathprog") if args.backend == "both" else (args.backend,)
     for backend in backends:
         cfg = Mhpc(backend=backend)
