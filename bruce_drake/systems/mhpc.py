@@ -20,8 +20,9 @@ Constraints:
   bounded as motor torques through the transmission's polytope;
 * stance-point accelerations J_c qdd + Jdot_c v = 0 (3d) for the contacts
   the schedule says are closed, free (infinite bounds) for the others;
-* friction pyramids and normal-force bounds on F and on every u_k (3e, 3g),
-  an open contact has its force bounded to zero;
+* friction pyramids and normal-force bounds on F and on every u_k (3e, 3g);
+  an open contact has its normal force bounded to zero, which the pyramid
+  turns into a zero force;
 * the transition (3h): l_1 = l + dt (sum F + m g), k_1 = k + dt sum (r_i - p) x F_i,
   p_1 = p + dt l_1 / m -- Newton-Euler of the whole-body step's forces, which is
   exact because the floating-base rows above are those same equations;
@@ -503,7 +504,10 @@ class MhpcQp:
         F_ref = np.zeros(3 * NC)
         F_ref[self.fz_idx] = np.where(closed0, m * GRAVITY / max(closed0.sum(), 1), 0.0)
         swing = [not np.any(closed0[2 * s : 2 * s + 2]) for s in (0, 1)]
-        terms = dict(F_lb=lb[0].copy(), F_ub=ub[0].copy(), U_lb=lb[1:].ravel(), U_ub=ub[1:].ravel(),
+        # Only the normal components are bounded: the pyramid bounds the
+        # tangential ones (and zeroes them with the normal force).
+        terms = dict(Fz_lb=lb[0, 2::3].copy(), Fz_ub=ub[0, 2::3].copy(), Uz_lb=lb[1:, 2::3].ravel(),
+                     Uz_ub=ub[1:, 2::3].ravel(),
                      bounded=bounded, g_force=-2 * self.config.weights.force * F_ref, swing=swing)
         if len(self._schedule_cache) < 64:
             self._schedule_cache[key] = terms
@@ -555,7 +559,7 @@ class MhpcQp:
         a["stance_lb"] = np.where(bounded, sb, -np.inf)
         a["stance_ub"] = np.where(bounded, sb, np.inf)
         # (3e, 3g) force boxes following the schedule
-        for key in ("F_lb", "F_ub", "U_lb", "U_ub"):
+        for key in ("Fz_lb", "Fz_ub", "Uz_lb", "Uz_ub"):
             a[key] = sched[key]
         # (3h) transition and (3f) horizon: moment arms about the current CoM
         # (transition) and the reference CoM of step k (horizon).
@@ -658,7 +662,7 @@ class _MathProgBackend:
         self.c_stance = prog.AddLinearConstraint(np.zeros((3 * NC, qp.nv)), np.zeros(3 * NC), np.zeros(3 * NC),
                                                  qdd).evaluator()
         prog.AddLinearConstraint(qp.friction, np.full(4 * NC, -np.inf), np.zeros(4 * NC), F)
-        self.c_F = prog.AddBoundingBoxConstraint(np.zeros(3 * NC), np.zeros(3 * NC), F).evaluator()
+        self.c_F = prog.AddBoundingBoxConstraint(np.zeros(NC), np.zeros(NC), F[2::3]).evaluator()
         trans_vars = np.concatenate([F, z[L.x(1)]])
         self.A_trans = qp.A_trans.copy()
         self.c_trans = prog.AddLinearEqualityConstraint(self.A_trans, np.zeros(9), trans_vars).evaluator()
@@ -666,7 +670,7 @@ class _MathProgBackend:
         self.c_hor = prog.AddLinearEqualityConstraint(self.A_hor, qp.b_hor, np.concatenate([X, U])).evaluator()
         fricU = np.kron(np.eye(ns - 1), qp.friction)
         prog.AddLinearConstraint(fricU, np.full(fricU.shape[0], -np.inf), np.zeros(fricU.shape[0]), U)
-        self.c_U = prog.AddBoundingBoxConstraint(np.zeros(len(U)), np.zeros(len(U)), U).evaluator()
+        self.c_U = prog.AddBoundingBoxConstraint(np.zeros(len(U) // 3), np.zeros(len(U) // 3), U[2::3]).evaluator()
         self.cost_wb = prog.AddQuadraticCost(np.eye(nwb), np.zeros(nwb), wb, is_convex=True).evaluator()
         self.Q_X = np.diag(2 * qp.Q_x)
         self.cost_X = prog.AddQuadraticCost(self.Q_X, np.zeros(len(X)), X, is_convex=True).evaluator()
@@ -687,8 +691,8 @@ class _MathProgBackend:
         self.c_dyn.UpdateCoefficients(a["dyn_A"], a["dyn_b"])
         self.c_tau.UpdateCoefficients(a["tau_A"], a["tau_lb"], a["tau_ub"])
         self.c_stance.UpdateCoefficients(a["stance_A"], a["stance_lb"], a["stance_ub"])
-        self.c_F.set_bounds(a["F_lb"], a["F_ub"])
-        self.c_U.set_bounds(a["U_lb"], a["U_ub"])
+        self.c_F.set_bounds(a["Fz_lb"], a["Fz_ub"])
+        self.c_U.set_bounds(a["Uz_lb"], a["Uz_ub"])
         self.A_trans[6:9, : 3 * NC] = a["trans_skew"]
         self.c_trans.UpdateCoefficients(self.A_trans, a["trans_b"])
         for k, (col, S) in enumerate(zip(qp.hor_skew_cols, a["hor_skew"])):
@@ -726,9 +730,9 @@ class _OsqpBackend:
         # --- constraint rows, in order
         rows = {}
         r = 0
-        for name, size in (("dyn", 6), ("tau", N), ("stance", 3 * NC), ("fricF", 4 * NC), ("boxF", nF),
+        for name, size in (("dyn", 6), ("tau", N), ("stance", 3 * NC), ("fricF", 4 * NC), ("boxF", NC),
                            ("trans", 9), ("hor", 9 * (ns - 1)), ("fricU", 4 * NC * (ns - 1)),
-                           ("boxU", nF * (ns - 1))):
+                           ("boxU", NC * (ns - 1))):
             rows[name] = np.arange(r, r + size)
             r += size
         self.rows = {name: slice(int(ix[0]), int(ix[-1]) + 1) for name, ix in rows.items()}
@@ -755,7 +759,7 @@ class _OsqpBackend:
         fr = qp.friction
         nzr, nzc = np.nonzero(fr)
         trip_r.append(rows["fricF"][nzr]); trip_c.append(L.F[nzc])
-        trip_r.append(rows["boxF"]); trip_c.append(L.F)
+        trip_r.append(rows["boxF"]); trip_c.append(L.F[2::3])
         x1 = L.x(1)
         block("trans", rows["trans"], np.concatenate([L.F, x1]))
         XU = np.concatenate([L.X, L.U])
@@ -775,7 +779,7 @@ class _OsqpBackend:
         fU = np.kron(np.eye(ns - 1), fr)
         fr_r, fr_c = np.nonzero(fU)
         trip_r.append(rows["fricU"][fr_r]); trip_c.append(L.U[fr_c])
-        trip_r.append(rows["boxU"]); trip_c.append(L.U)
+        trip_r.append(rows["boxU"]); trip_c.append(L.U[2::3])
         tr, tc = np.concatenate(trip_r), np.concatenate(trip_c)
         self.nnzA = len(tr)
         self.A_vals = np.zeros(self.nnzA)
@@ -783,7 +787,7 @@ class _OsqpBackend:
         s = sum(len(x) for x in trip_r[:3])  # after dyn, tau, stance blocks
         self.A_vals[s : s + len(nzr)] = fr[nzr, nzc]
         s += len(nzr)
-        self.A_vals[s : s + nF] = 1.0
+        self.A_vals[s : s + NC] = 1.0
         s0, s1, _ = self.slots["trans"]
         self.A_trans = qp.A_trans.copy()
         h0, h1, _ = self.slots["hor_const"]
@@ -791,7 +795,7 @@ class _OsqpBackend:
         s = self.slots[f"hor_skew{ns - 2}"][1]
         self.A_vals[s : s + len(fr_r)] = fU[fr_r, fr_c]
         s += len(fr_r)
-        self.A_vals[s : s + nF * (ns - 1)] = 1.0
+        self.A_vals[s : s + NC * (ns - 1)] = 1.0
         self.A_csc, self.A_perm = self._pattern(tr, tc, (self.m, L.n))
         first, last = self.slots["hor_skew0"][0], self.slots[f"hor_skew{ns - 2}"][1]
         self.hor_skew_slots = slice(first, last)  # the skew blocks, consecutive, row-major
@@ -855,9 +859,9 @@ class _OsqpBackend:
         l[rows["tau"]], u[rows["tau"]] = a["tau_lb"], a["tau_ub"]
         np.maximum(a["stance_lb"], -OSQP_INFTY, out=l[rows["stance"]])
         np.minimum(a["stance_ub"], OSQP_INFTY, out=u[rows["stance"]])
-        l[rows["boxF"]], u[rows["boxF"]] = a["F_lb"], a["F_ub"]
+        l[rows["boxF"]], u[rows["boxF"]] = a["Fz_lb"], a["Fz_ub"]
         l[rows["trans"]] = u[rows["trans"]] = a["trans_b"]
-        l[rows["boxU"]], u[rows["boxU"]] = a["U_lb"], a["U_ub"]
+        l[rows["boxU"]], u[rows["boxU"]] = a["Uz_lb"], a["Uz_ub"]
         Ax = v[self.A_perm]
         if not self._setup_done:
             P = self.P_csc.copy(); P.data = self.P_vals[self.P_perm]
