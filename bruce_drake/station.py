@@ -51,6 +51,9 @@ def _mhpc(builder, scenario, robot, model):
     from bruce_drake.systems.mhpc import add_mhpc
 
     # Ground-truth state until the estimator lands (estimator issue).
+    if not robot.HasOutputPort(ports.TRUE_STATE):
+        raise NotImplementedError("controller: !Mhpc needs an estimated state; on this robot block that is the "
+                                  "estimator's, which is not wired yet (estimator issue)")
     controller, _ = add_mhpc(builder, robot, model, scenario.controller, connect_command=False, name="controller")
     return controller
 
