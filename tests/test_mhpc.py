@@ -160,7 +160,7 @@ def test_fallback_on_non_finite_state(model, reference):
     np.testing.assert_allclose(damped[ports.Q_DES], model.q_nominal_joints)
     assert np.all(damped[ports.KD] > 0)
     state_port.FixValue(ctx, standing_state(model))  # recovers on the next good tick
-    again, diag = _tick(ctrl, ctx)
+    _, diag = _tick(ctrl, ctx)
     assert diag[DIAG["status"]] == STATUS_SOLVED and diag[DIAG["consecutive_failures"]] == 0
     assert diag[DIAG["fallback_count"]] == 2
 

@@ -725,8 +725,7 @@ class _OsqpBackend:
 
         self.osqp = osqp
         self.qp = qp
-        L, ns, nv = qp.L, qp.ns, qp.nv
-        nwb, nF = len(L.wb), 3 * NC
+        L, ns = qp.L, qp.ns
         # --- constraint rows, in order
         rows = {}
         r = 0
@@ -763,7 +762,6 @@ class _OsqpBackend:
         x1 = L.x(1)
         block("trans", rows["trans"], np.concatenate([L.F, x1]))
         XU = np.concatenate([L.X, L.U])
-        hnz_r, hnz_c = np.nonzero(qp.A_hor)
         # horizon: constant nonzeros plus the structurally dense skew blocks
         skew_mask = np.zeros_like(qp.A_hor, dtype=bool)
         for k, col in enumerate(qp.hor_skew_cols):
@@ -788,7 +786,6 @@ class _OsqpBackend:
         self.A_vals[s : s + len(nzr)] = fr[nzr, nzc]
         s += len(nzr)
         self.A_vals[s : s + NC] = 1.0
-        s0, s1, _ = self.slots["trans"]
         self.A_trans = qp.A_trans.copy()
         h0, h1, _ = self.slots["hor_const"]
         self.A_vals[h0:h1] = self.hor_const_vals
