@@ -4,6 +4,7 @@
 name: push_recovery_heavy
 robot: !Sim
   model: {params: paper, body_mass_scale: 1.2}
+controller_model: {params: paper}  # the nominal robot: the model error is the point
 controller: !Mhpc {}
 duration: 6.0
 pushes:
