@@ -123,12 +123,20 @@ def test_transition_matches_plant_momentum(model, qp, reference):
 def test_backends_agree(model, config, qp, reference):
     mp = MhpcQp(model, Mhpc(backend="mathprog"))
     x = standing_state(model, base_velocity=(0.05, 0.0, 0.0))
-    a, b = qp.solve(x, reference), mp.solve(x, reference)
-    assert a["ok"] and b["ok"]
-    # The toe/heel split is weakly determined; the totals are not.
-    np.testing.assert_allclose(a["F"], b["F"], atol=0.2)
-    np.testing.assert_allclose(a["F"].reshape(4, 3).sum(axis=0), b["F"].reshape(4, 3).sum(axis=0), atol=0.02)
-    np.testing.assert_allclose(a["tau"], b["tau"], atol=0.02)
+    lay = qp.ref_layout
+    x_d, _, rpy, feet = lay.unpack(reference.copy())
+    left_lifted = lay.pack(x_d, np.tile([1.0, 1.0, 0.0, 0.0], (config.horizon_steps, 1)), rpy, feet)
+    for ref in (reference, left_lifted, reference):  # a contact change moves bounds only
+        a, b = qp.solve(x, ref), mp.solve(x, ref)
+        assert a["ok"] and b["ok"]
+        # Internal forces (toe against heel, foot against foot) cancel in the
+        # net wrench and are only pinned by the small force regularization:
+        # within OSQP's tolerance (eps 1e-4) they differ by about 0.1 N, which
+        # moves the hip roll torques by a few hundredths of a newton metre.
+        np.testing.assert_allclose(a["F"], b["F"], atol=0.2)
+        np.testing.assert_allclose(a["F"].reshape(4, 3).sum(axis=0), b["F"].reshape(4, 3).sum(axis=0), atol=0.02)
+        np.testing.assert_allclose(a["tau"], b["tau"], atol=0.1)
+        np.testing.assert_allclose(a["qdd"], b["qdd"], atol=0.05)
 
 
 def _tick(system, context):
