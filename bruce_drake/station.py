@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from bruce_drake import ports
-from bruce_drake.config import Damping, Impedance, Scenario, Sim, Walk
+from bruce_drake.config import Damping, Hardware, Impedance, Mhpc, Scenario, Sim, Walk, controller_model_config
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
@@ -47,6 +47,17 @@ def _damping(builder, scenario, robot, model):
     return controller
 
 
+def _mhpc(builder, scenario, robot, model):
+    from bruce_drake.systems.mhpc import add_mhpc
+
+    # Ground-truth state until the estimator lands (estimator issue).
+    if not robot.HasOutputPort(ports.TRUE_STATE):
+        raise NotImplementedError("controller: !Mhpc needs an estimated state; on this robot block that is the "
+                                  "estimator's, which is not wired yet (estimator issue)")
+    controller, _ = add_mhpc(builder, robot, model, scenario.controller, connect_command=False, name="controller")
+    return controller
+
+
 def _walk(builder, scenario, robot, model):
     from bruce_drake.systems.walking.factory import make_walking_controller
 
@@ -55,13 +66,19 @@ def _walk(builder, scenario, robot, model):
     return controller
 
 
-CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Walk: _walk}
+CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Mhpc: _mhpc, Walk: _walk}
 
 
 def make_robot_block(scenario: Scenario):
     if isinstance(scenario.robot, Sim):
         return SimBruce(scenario.robot, scenario.pushes)
-    raise NotImplementedError("robot: !Hardware is not available yet (hardware interface issue)")
+    if isinstance(scenario.robot, Hardware):
+        # The real robot over BRUCE-CAN (or its emulator): the same contract
+        # ports, no ground truth. Pushes act on the emulated robot only.
+        from bruce_drake.hardware.bruce_hardware import BruceHardware
+
+        return BruceHardware(scenario.robot, pushes=scenario.pushes)
+    raise NotImplementedError(f"no robot block for {type(scenario.robot).__name__}")
 
 
 def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool = True) -> Station:
@@ -69,7 +86,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     added (recording is started by the runner)."""
     builder = DiagramBuilder()
     robot = builder.AddNamedSystem("robot", make_robot_block(scenario))
-    model = make_bruce_plant(resolve_params(scenario.controller_model))
+    model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
     factory = CONTROLLER_FACTORIES.get(type(scenario.controller))
     if factory is None:
         raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")
