@@ -228,6 +228,8 @@ class Walk:
     kp: float = 80.0
     kd: float = 1.0
     feedforward: bool = True  # planned contact forces as joint torques
+    # closed_loop: the MHPC that tracks the plan (its reference is the plan's).
+    mhpc: Mhpc = field(default_factory=Mhpc)
 
     def validate(self) -> None:
         if self.mode not in ("open_loop", "closed_loop"):

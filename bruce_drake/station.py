@@ -61,6 +61,16 @@ def _mhpc(builder, scenario, robot, model):
 def _walk(builder, scenario, robot, model):
     from bruce_drake.systems.walking.factory import make_walking_controller
 
+    if scenario.controller.mode == "closed_loop":
+        from bruce_drake.systems.walking.closed_loop import add_closed_loop_walk
+        from bruce_drake.systems.walking.controller import WalkingController
+        from bruce_drake.systems.walking.factory import walking_params
+
+        if not robot.HasOutputPort(ports.TRUE_STATE):
+            raise NotImplementedError("controller: !Walk mode closed_loop needs an estimated state (estimator issue)")
+        walker = WalkingController(model, walking_params(scenario.controller))
+        return add_closed_loop_walk(builder, robot, model, walker, scenario.controller.mhpc,
+                                    scenario.outputs.log_period)
     controller = builder.AddNamedSystem("controller", make_walking_controller(scenario.controller, model))
     builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
     return controller
@@ -104,6 +114,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         loggers[ports.COMMAND] = LogVectorOutput(controller.GetOutputPort(ports.COMMAND), builder, period)
         if controller.HasOutputPort("diagnostics"):
             loggers["diagnostics"] = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, period)
+        loggers.update(getattr(controller, "extra_loggers", {}))  # a factory's own, e.g. closed-loop walking
 
     visualizer = None
     if meshcat is not None and isinstance(robot, SimBruce):

@@ -68,15 +68,39 @@ def test_controller_outputs_and_initial_command(paper_model):
     assert pose[2] == pytest.approx(c.params.swing_apex)
 
 
-def test_walk_config_checks_and_closed_loop_not_yet(tmp_path):
+def test_walk_config_checks():
     with pytest.raises(ConfigError, match="controller.mode"):
         load_scenario("examples/walk.yaml", ["controller.mode=bogus"])
     with pytest.raises(ConfigError, match="controller.velocity"):
         load_scenario("examples/walk.yaml", ["controller.velocity=[0.1]"])
+    assert isinstance(load_scenario("examples/walk.yaml").controller, Walk)
+
+
+def test_closed_loop_reference_follows_the_plan(paper_model):
+    from bruce_drake.systems.mhpc import Mhpc
+    from bruce_drake.systems.walking.closed_loop import MhpcWalkingReference
+
+    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    config = Mhpc()
+    adapter = MhpcWalkingReference(walker, config)
+    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
+    step = plan.gait.steps[0]
+    ref = adapter.reference(plan, step.t_liftoff - 0.05)
+    x_d, contact, rpy, foot = adapter.layout.unpack(ref)
+    c, cd, _, _ = plan.com(step.t_liftoff - 0.05)
+    np.testing.assert_allclose(x_d[0, :3], c)
+    np.testing.assert_allclose(x_d[0, 3:6], adapter.mass * cd)
+    np.testing.assert_allclose(contact[0], 1.0)  # still in double support
+    swing_cols = [0, 1] if step.side == "r" else [2, 3]
+    np.testing.assert_allclose(contact[1, swing_cols], 0.0)  # 0.1 s later the foot is up
+    assert foot.shape == (2, 3)
+
+
+def test_closed_loop_walk_builds(tmp_path):
     scenario = load_scenario("examples/walk.yaml", ["controller.mode=closed_loop"])
-    with pytest.raises(NotImplementedError, match="MHPC"):
-        build_station(scenario, log=False)
-    assert isinstance(scenario.controller, Walk)
+    station = build_station(scenario)
+    assert "walk_diagnostics" in station.loggers
+    assert station.controller.HasInputPort("reference")
 
 
 def test_com_state_input_replans_from_the_estimate(paper_model):

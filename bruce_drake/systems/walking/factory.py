@@ -17,8 +17,8 @@ def walking_params(c) -> WalkingParams:
 
 
 def make_walking_controller(c, model: BruceModel) -> WalkingController:
-    if c.mode == "closed_loop":
-        raise NotImplementedError(
-            "controller.mode 'closed_loop' needs the MHPC (issue 3); connect WalkingController's 'reference' "
-            "and 'plan' outputs to it. Use mode 'open_loop' meanwhile.")
+    """The open-loop controller; closed loop is assembled by
+    :func:`bruce_drake.systems.walking.closed_loop.add_closed_loop_walk`."""
+    if c.mode != "open_loop":
+        raise ValueError(f"make_walking_controller: mode '{c.mode}' is built by add_closed_loop_walk")
     return WalkingController(model, walking_params(c))

@@ -1,0 +1,90 @@
+"""Closed-loop walking: the MHPC tracks the walking plan.
+
+:class:`MhpcWalkingReference` turns the WalkingController's ``plan`` into
+the MHPC's ``reference`` vector (:class:`bruce_drake.systems.mhpc.ReferenceLayout`):
+per horizon step k = 0 .. N_s the planned CoM and linear momentum m c' at
+t + k dt (angular momentum zero), the planned contact schedule at t + k dt,
+the base upright at the planned yaw, and the planned sole-centre positions
+of both feet (the MHPC's swing-foot task uses the swinging one).
+
+@system{ MhpcWalkingReference, @input_port{plan}, @output_port{reference} }
+
+:func:`add_closed_loop_walk` wires WalkingController -> MhpcWalkingReference
+-> MhpcController; the MHPC's command drives the robot. The state the MHPC
+reads is the robot block's ground truth until the estimator lands (as for
+``controller: !Mhpc``).
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from bruce_drake import ports
+from bruce_drake.models.description import BruceModel
+from bruce_drake.models.joints import NUM_CONTACTS
+from bruce_drake.systems.mhpc import Mhpc, MhpcController, ReferenceLayout
+from bruce_drake.systems.walking.controller import WalkingController
+
+
+class MhpcWalkingReference(LeafSystem):
+    """See the module docstring."""
+
+    def __init__(self, controller: WalkingController, config: Mhpc):
+        super().__init__()
+        self.layout = ReferenceLayout(config.horizon_steps)
+        self.ns, self.dt = config.horizon_steps, config.horizon_dt
+        m = controller._model
+        self.mass = m.plant.CalcTotalMass(m.plant.CreateDefaultContext())
+        p = m.params
+        self._centre_x = 0.5 * (p.toe[0] + p.heel[0])  # sole centre ahead of the sole point
+        plan0 = controller.GetOutputPort("plan").Allocate().get_value()
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
+
+    def reference(self, plan, t: float) -> np.ndarray:
+        x_d = np.zeros((self.ns + 1, 9))
+        contact = np.zeros((self.ns, NUM_CONTACTS))
+        for k in range(self.ns + 1):
+            c, cd, _, _ = plan.com(t + k * self.dt)
+            x_d[k, 0:3], x_d[k, 3:6] = c, self.mass * cd
+            if k < self.ns:
+                f = plan.contacts(t + k * self.dt)
+                contact[k] = [f["r"], f["r"], f["l"], f["l"]]
+        yaw, _ = plan.base_yaw(t)
+        feet = []
+        for side in ("r", "l"):
+            pose, _ = plan.foot(side, t)
+            feet.append(pose[:3] + self._centre_x * np.array([np.cos(pose[3]), np.sin(pose[3]), 0.0]))
+        return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(feet))
+
+    def _calc(self, context, output: BasicVector):
+        output.SetFromVector(self.reference(self._plan.Eval(context), context.get_time()))
+
+
+def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingController, config: Mhpc,
+                         log_period: float = 0.004):
+    """Adds the walking plan source, the reference adapter and the MHPC;
+    returns the MHPC (whose ``command`` the caller connects to the robot)."""
+    walker = builder.AddNamedSystem("walking_plan", walker)
+    builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), walker.GetInputPort(ports.JOINT_STATE))
+    adapter = builder.AddNamedSystem("walking_reference", MhpcWalkingReference(walker, config))
+    builder.Connect(walker.GetOutputPort("plan"), adapter.GetInputPort("plan"))
+    mhpc = builder.AddNamedSystem("controller", MhpcController(model, config))
+    builder.Connect(adapter.get_output_port(), mhpc.GetInputPort("reference"))
+    builder.Connect(robot.GetOutputPort(ports.TRUE_STATE), mhpc.GetInputPort("estimated_state"))
+    # The run's logs: the plan's diagnostics as well, so that the walk is
+    # judged as in open loop (the MHPC's own diagnostics stay 'diagnostics').
+    mhpc.walker = walker
+    mhpc.extra_loggers = {"walk_diagnostics": LogVectorOutput(walker.GetOutputPort("diagnostics"), builder,
+                                                              log_period)}
+    mhpc_plots = mhpc.save_plots
+
+    def summarize_run(logs, robot_model):
+        return walker.summarize_run({**logs, "diagnostics": logs["walk_diagnostics"]}, robot_model)
+
+    def save_plots(logs, out):
+        return mhpc_plots(logs, out) + walker.save_plots({**logs, "diagnostics": logs["walk_diagnostics"]}, out)
+
+    mhpc.summarize_run, mhpc.save_plots = summarize_run, save_plots
+    return mhpc
