@@ -20,7 +20,7 @@ from typing import Optional, Union
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from bruce_drake.systems.mhpc import Mhpc
+from bruce_drake.systems.mhpc import Mhpc, MhpcWeights
 from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
 
@@ -228,8 +228,10 @@ class Walk:
     kp: float = 80.0
     kd: float = 1.0
     feedforward: bool = True  # planned contact forces as joint torques
-    # closed_loop: the MHPC that tracks the plan (its reference is the plan's).
-    mhpc: Mhpc = field(default_factory=Mhpc)
+    # closed_loop: the MHPC that tracks the plan (its reference is the plan's);
+    # the swing-foot task weighs more than when standing (10): the MHPC's
+    # swing task has no velocity reference, so a light one lags the swing.
+    mhpc: Mhpc = field(default_factory=lambda: Mhpc(weights=MhpcWeights(swing_foot=100.0)))
 
     def validate(self) -> None:
         if self.mode not in ("open_loop", "closed_loop"):

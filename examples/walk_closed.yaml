@@ -1,0 +1,16 @@
+# BRUCE (paper prototype) walks 2 m forward at 0.1 m/s, closed loop: the
+# walking pattern generator (footsteps from the velocity command, LIPM CoM
+# MPC, cycloidal swing) makes the plan; the convex MHPC tracks its CoM plan,
+# contact schedule and swing feet, reading the ground-truth state until the
+# estimator is wired. The open-loop mode is examples/walk.yaml.
+name: walk_closed
+robot: !Sim
+  time_step: 0.0005
+  model: {params: paper}
+controller: !Walk
+  mode: closed_loop
+  velocity: [0.1, 0.0, 0.0]
+  walk_duration: 20.0
+duration: 22.0
+outputs:
+  recording_fps: 16.0
