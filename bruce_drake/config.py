@@ -246,6 +246,10 @@ class Walk:
             raise ConfigError("controller.min_step_width: must be > 0 and below max_step_width")
         if self.walk_duration < 0 or self.start_time < 0:
             raise ConfigError("controller.walk_duration and controller.start_time: must be >= 0")
+        try:
+            self.mhpc.validate()
+        except ValueError as e:
+            raise ConfigError(f"controller.mhpc.{e}") from None
 
 
 @dataclass

@@ -137,3 +137,8 @@ def test_planned_contact_forces_carry_the_weight_at_the_planned_cop(paper_model)
     # The joint torques are finite and within the motor limits.
     tau = ff.torques(paper_model.q_nominal_joints, 0.0, feet, {"r": True, "l": True}, [centre, 0.0], [0.0, 0.0])
     assert np.all(np.isfinite(tau)) and np.abs(tau).max() < 21.0
+
+
+def test_walk_mhpc_config_is_checked():
+    with pytest.raises(ConfigError, match="controller.mhpc.horizon_steps"):
+        load_scenario("examples/walk_closed.yaml", ["controller.mhpc.horizon_steps=1"])
