@@ -30,7 +30,7 @@ from bruce_drake.systems.walking.controller import WalkingController
 class MhpcWalkingReference(LeafSystem):
     """See the module docstring."""
 
-    def __init__(self, controller: WalkingController, config: Mhpc):
+    def __init__(self, controller: WalkingController, config: Mhpc, swing_lead: float | None = None):
         super().__init__()
         self.layout = ReferenceLayout(config.horizon_steps)
         self.ns, self.dt = config.horizon_steps, config.horizon_dt
@@ -38,6 +38,11 @@ class MhpcWalkingReference(LeafSystem):
         self.mass = m.plant.CalcTotalMass(m.plant.CreateDefaultContext())
         p = m.params
         self._centre_x = 0.5 * (p.toe[0] + p.heel[0])  # sole centre ahead of the sole point
+        # The MHPC's swing task is a PD on position only; on a target moving at
+        # v it lags by (kd / kp) v. Giving it the target that far ahead in
+        # time cancels that lag (the target still ends on the footstep).
+        g = config.gains
+        self.swing_lead = g.swing_foot_kd / g.swing_foot_kp if swing_lead is None else swing_lead
         plan0 = controller.GetOutputPort("plan").Allocate().get_value()
         self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
         self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
@@ -54,7 +59,7 @@ class MhpcWalkingReference(LeafSystem):
         yaw, _ = plan.base_yaw(t)
         feet = []
         for side in ("r", "l"):
-            pose, _ = plan.foot(side, t)
+            pose, _ = plan.foot(side, t + self.swing_lead)
             feet.append(pose[:3] + self._centre_x * np.array([np.cos(pose[3]), np.sin(pose[3]), 0.0]))
         return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(feet))
 
