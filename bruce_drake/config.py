@@ -232,6 +232,9 @@ class Walk:
     # the swing-foot task weighs more than when standing (10): the MHPC's
     # swing task has no velocity reference, so a light one lags the swing.
     mhpc: Mhpc = field(default_factory=lambda: Mhpc(weights=MhpcWeights(swing_foot=100.0)))
+    # closed_loop: a swinging leg follows the walking IK's joint targets with
+    # the joint PD (kp, kd above) instead of the MHPC's torques.
+    swing_leg_pd: bool = True
 
     def validate(self) -> None:
         if self.mode not in ("open_loop", "closed_loop"):

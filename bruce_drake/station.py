@@ -70,7 +70,7 @@ def _walk(builder, scenario, robot, model):
             raise NotImplementedError("controller: !Walk mode closed_loop needs an estimated state (estimator issue)")
         walker = WalkingController(model, walking_params(scenario.controller))
         return add_closed_loop_walk(builder, robot, model, walker, scenario.controller.mhpc,
-                                    scenario.outputs.log_period)
+                                    scenario.outputs.log_period, scenario.controller.swing_leg_pd)
     controller = builder.AddNamedSystem("controller", make_walking_controller(scenario.controller, model))
     builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
     return controller
@@ -101,7 +101,9 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     if factory is None:
         raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")
     controller = factory(builder, scenario, robot, model)
-    builder.Connect(controller.GetOutputPort(ports.COMMAND), robot.GetInputPort(ports.COMMAND))
+    # A factory may put a system after its controller (closed-loop walking does).
+    command_source = getattr(controller, "command_source", controller)
+    builder.Connect(command_source.GetOutputPort(ports.COMMAND), robot.GetInputPort(ports.COMMAND))
 
     loggers = {}
     if log:
@@ -111,7 +113,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
             names += list(ports.GROUND_TRUTH_OUTPUTS)
         for name in names:
             loggers[name] = LogVectorOutput(robot.GetOutputPort(name), builder, period)
-        loggers[ports.COMMAND] = LogVectorOutput(controller.GetOutputPort(ports.COMMAND), builder, period)
+        loggers[ports.COMMAND] = LogVectorOutput(command_source.GetOutputPort(ports.COMMAND), builder, period)
         if controller.HasOutputPort("diagnostics"):
             loggers["diagnostics"] = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, period)
         loggers.update(getattr(controller, "extra_loggers", {}))  # a factory's own, e.g. closed-loop walking

@@ -10,7 +10,10 @@ of both feet (the MHPC's swing-foot task uses the swinging one).
 @system{ MhpcWalkingReference, @input_port{plan}, @output_port{reference} }
 
 :func:`add_closed_loop_walk` wires WalkingController -> MhpcWalkingReference
--> MhpcController; the MHPC's command drives the robot. The state the MHPC
+-> MhpcController; the MHPC's command drives the robot, except for a leg in
+swing, which by default (``swing_leg_pd``) follows the open-loop mode's
+joint targets (:class:`SwingLegJointPd`): the MHPC's own swing-foot task
+(a position PD without velocity reference) let the feet land 2-3 cm off. The state the MHPC
 reads is the robot block's ground truth until the estimator lands (as for
 ``controller: !Mhpc``).
 """
@@ -67,8 +70,41 @@ class MhpcWalkingReference(LeafSystem):
         output.SetFromVector(self.reference(self._plan.Eval(context), context.get_time()))
 
 
+class SwingLegJointPd(LeafSystem):
+    """The MHPC's command, with each leg the plan says is swinging handed to
+    the open-loop mode's command for that leg instead: its leg-IK joint
+    targets (relative to the planned base), PD gains and feed-forward -- a
+    joint-space swing-foot task. (IK relative to the measured base pose was
+    tried and made the paper robot fall: its light body follows the swing
+    leg's reaction, and the loop through the base destabilizes.)
+
+    @system{ SwingLegJointPd, @input_port{mhpc_command} @input_port{walk_command}
+        @input_port{plan}, @output_port{command} }
+    """
+
+    def __init__(self, walker: WalkingController):
+        super().__init__()
+        n = ports.N
+        self._mhpc = self.DeclareVectorInputPort("mhpc_command", 5 * n)
+        self._walk = self.DeclareVectorInputPort("walk_command", 5 * n)
+        plan0 = walker.GetOutputPort("plan").Allocate().get_value()
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        self._legs = {"r": np.arange(0, 5), "l": np.arange(5, 10)}
+        self.DeclareVectorOutputPort(ports.COMMAND, 5 * n, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        cmd = self._mhpc.Eval(context).copy()
+        walk = self._walk.Eval(context)
+        contact = self._plan.Eval(context).contacts(context.get_time())
+        for side in ("r", "l"):
+            if not contact[side]:
+                idx = np.concatenate([self._legs[side] + j * ports.N for j in range(5)])
+                cmd[idx] = walk[idx]
+        output.SetFromVector(cmd)
+
+
 def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingController, config: Mhpc,
-                         log_period: float = 0.004):
+                         log_period: float = 0.004, swing_leg_pd: bool = True):
     """Adds the walking plan source, the reference adapter and the MHPC;
     returns the MHPC (whose ``command`` the caller connects to the robot)."""
     walker = builder.AddNamedSystem("walking_plan", walker)
@@ -81,6 +117,12 @@ def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingContr
     # The run's logs: the plan's diagnostics as well, so that the walk is
     # judged as in open loop (the MHPC's own diagnostics stay 'diagnostics').
     mhpc.walker = walker
+    if swing_leg_pd:
+        blend = builder.AddNamedSystem("swing_leg_pd", SwingLegJointPd(walker))
+        builder.Connect(mhpc.GetOutputPort(ports.COMMAND), blend.GetInputPort("mhpc_command"))
+        builder.Connect(walker.GetOutputPort(ports.COMMAND), blend.GetInputPort("walk_command"))
+        builder.Connect(walker.GetOutputPort("plan"), blend.GetInputPort("plan"))
+        mhpc.command_source = blend
     mhpc.extra_loggers = {"walk_diagnostics": LogVectorOutput(walker.GetOutputPort("diagnostics"), builder,
                                                               log_period)}
     mhpc_plots = mhpc.save_plots
