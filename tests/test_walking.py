@@ -142,3 +142,26 @@ def test_planned_contact_forces_carry_the_weight_at_the_planned_cop(paper_model)
 def test_walk_mhpc_config_is_checked():
     with pytest.raises(ConfigError, match="controller.mhpc.horizon_steps"):
         load_scenario("examples/walk_closed.yaml", ["controller.mhpc.horizon_steps=1"])
+
+
+def test_swing_leg_takes_the_walking_command(paper_model):
+    from bruce_drake.systems.walking.closed_loop import SwingLegJointPd
+
+    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    blend = SwingLegJointPd(walker)
+    ctx = blend.CreateDefaultContext()
+    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
+    step = plan.gait.steps[0]
+    mhpc_cmd, walk_cmd = np.zeros(50), np.arange(50.0)
+    blend.GetInputPort("mhpc_command").FixValue(ctx, mhpc_cmd)
+    blend.GetInputPort("walk_command").FixValue(ctx, walk_cmd)
+    blend.GetInputPort("plan").FixValue(ctx, plan)
+    ctx.SetTime(0.5 * (step.t_liftoff + step.t_touchdown))
+    out = blend.get_output_port().Eval(ctx)
+    swing = np.arange(0, 5) if step.side == "r" else np.arange(5, 10)
+    stance = np.setdiff1d(np.arange(10), swing)
+    for j in range(5):  # q_des, v_des, tau_ff, kp, kd
+        np.testing.assert_allclose(out[swing + 10 * j], walk_cmd[swing + 10 * j])
+        np.testing.assert_allclose(out[stance + 10 * j], 0.0)
+    ctx.SetTime(0.0)  # double support: the MHPC's command throughout
+    np.testing.assert_allclose(blend.get_output_port().Eval(ctx), 0.0)
