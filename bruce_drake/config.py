@@ -233,8 +233,10 @@ class Walk:
     # swing task has no velocity reference, so a light one lags the swing.
     mhpc: Mhpc = field(default_factory=lambda: Mhpc(weights=MhpcWeights(swing_foot=100.0)))
     # closed_loop: a swinging leg follows the walking IK's joint targets with
-    # the joint PD (kp, kd above) instead of the MHPC's torques.
-    swing_leg_pd: bool = True
+    # the joint PD (kp, kd above) instead of the MHPC's torques. Off: over
+    # 4 s it halved the placement error, over the 2 m walk it doubled the CoM
+    # tracking error and tilted the body by 10 deg (see the closing note).
+    swing_leg_pd: bool = False
 
     def validate(self) -> None:
         if self.mode not in ("open_loop", "closed_loop"):

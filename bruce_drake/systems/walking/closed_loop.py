@@ -10,10 +10,12 @@ of both feet (the MHPC's swing-foot task uses the swinging one).
 @system{ MhpcWalkingReference, @input_port{plan}, @output_port{reference} }
 
 :func:`add_closed_loop_walk` wires WalkingController -> MhpcWalkingReference
--> MhpcController; the MHPC's command drives the robot, except for a leg in
-swing, which by default (``swing_leg_pd``) follows the open-loop mode's
-joint targets (:class:`SwingLegJointPd`): the MHPC's own swing-foot task
-(a position PD without velocity reference) let the feet land 2-3 cm off. The state the MHPC
+-> MhpcController; the MHPC's command drives the robot. Optionally
+(``swing_leg_pd``, off by default) a leg in swing follows the open-loop
+mode's joint targets instead (:class:`SwingLegJointPd`): the MHPC's own
+swing-foot task (a position PD without velocity reference) lets the feet
+land 2-3 cm off, but handing the swing leg to the joint PD made the 2 m
+walk worse overall (CoM tracking 2 cm RMS, body tilt up to 10 deg). The state the MHPC
 reads is the robot block's ground truth until the estimator lands (as for
 ``controller: !Mhpc``).
 """
@@ -104,7 +106,7 @@ class SwingLegJointPd(LeafSystem):
 
 
 def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingController, config: Mhpc,
-                         log_period: float = 0.004, swing_leg_pd: bool = True):
+                         log_period: float = 0.004, swing_leg_pd: bool = False):
     """Adds the walking plan source, the reference adapter and the MHPC;
     returns the MHPC (whose ``command`` the caller connects to the robot)."""
     walker = builder.AddNamedSystem("walking_plan", walker)
