@@ -73,6 +73,8 @@ Outputs (held in discrete state, updated at ``rate_hz``):
   flags of :data:`HEALTH_FLAGS`, 1.0 raised.
 """
 
+import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -176,53 +178,58 @@ class EstimatorConfig:
                 raise ValueError(f"{prefix}.{key}: expected {n} values, got {len(getattr(self, key))}")
 
 
-# --- SO(3) helpers (small, allocation-light) ------------------------------
+# --- SO(3) helpers (scalar arithmetic: cheaper than numpy calls on 3-vectors) ---
 
 def skew(w) -> np.ndarray:
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
 def so3_exp(phi) -> np.ndarray:
-    theta2 = phi @ phi
-    K = skew(phi)
-    if theta2 < 1e-12:
-        return np.eye(3) + K + 0.5 * (K @ K)
-    theta = np.sqrt(theta2)
-    return np.eye(3) + (np.sin(theta) / theta) * K + ((1.0 - np.cos(theta)) / theta2) * (K @ K)
-
-
-def quaternion_wxyz(R) -> np.ndarray:
-    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = np.array([(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s])
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = np.array([(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s])
+    """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
+    x, y, z = phi[0], phi[1], phi[2]
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-12:
+        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
     else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = np.array([(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s])
-    if q[0] < 0:
-        q = -q
-    return q / np.linalg.norm(q)
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    return np.array([
+        [1.0 + b * (x * x - t2), -a * z + b * x * y, a * y + b * x * z],
+        [a * z + b * x * y, 1.0 + b * (y * y - t2), -a * x + b * y * z],
+        [-a * y + b * x * z, a * x + b * y * z, 1.0 + b * (z * z - t2)],
+    ])
+
+
+def quaternion_wxyz(R) -> list[float]:
+    """Unit quaternion [w, x, y, z], w >= 0, of a rotation matrix (Shepperd)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    tr = r00 + r11 + r22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s]
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = [(r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s]
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        q = [(r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        q = [(r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s]
+    n = math.sqrt(sum(c * c for c in q)) * (1.0 if q[0] >= 0 else -1.0)
+    return [c / n for c in q]
 
 
 def rotation_from_gravity(f_I, yaw: float) -> np.ndarray:
-    """R_WI whose tilt puts the measured specific force f_I (standing: -g seen
-    in I, i.e. pointing up) along world +z, with the given yaw."""
-    z = f_I / np.linalg.norm(f_I)  # world z expressed in I
+    """R_WI whose tilt puts ``f_I`` (world up seen in I: the specific force of
+    a resting IMU) along world +z, with the given yaw."""
+    z = np.asarray(f_I, float) / np.linalg.norm(f_I)  # world z expressed in I
     x = np.array([1.0, 0.0, 0.0]) - z[0] * z  # world x: the IMU's x, levelled
     if np.linalg.norm(x) < 1e-6:
         x = np.array([0.0, 1.0, 0.0]) - z[1] * z
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R_IW = np.column_stack([x, y, z])  # columns: world axes in I (zero yaw)
-    R_WI = R_IW.T
-    c, s = np.cos(yaw), np.sin(yaw)
+    R_WI = np.vstack([x, np.cross(z, x), z])  # rows: world axes in I
+    c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_WI
 
 
@@ -236,33 +243,35 @@ class _Layout:
             self.size += n
 
 
-_FILTER = _Layout([
-    ("p", 3), ("v", 3), ("R", 9), ("d", 3 * NUM_CONTACTS), ("ba", 3), ("bg", 3),
-    ("P", NX * NX),
-    ("closed", NUM_CONTACTS), ("debounce", NUM_CONTACTS),  # debounced switches, disagreeing ticks
-    ("used", NUM_CONTACTS),  # contacts used last tick (touchdown detection)
-    ("suspect_closed", NUM_CONTACTS), ("suspect_open", NUM_CONTACTS), ("rejects", NUM_CONTACTS),
-    ("stuck_closed", NUM_CONTACTS), ("stuck_open", NUM_CONTACTS),
-    ("c_prev", 3 * NUM_CONTACTS), ("c_speed", NUM_CONTACTS),  # foot points in world, filtered speed
-    ("imu_prev", 6), ("frozen", 1), ("no_contact", 1),
-    ("joints", 2 * NUM_JOINTS),  # last valid joint state
-    ("initialized", 1), ("init_sum", 3), ("init_count", 1),
-])
+# The filter's discrete state. ``nominal`` is [p (3), v (3), R_WI (9, row
+# major), footholds (12), b_a (3), b_g (3)]; ``misc`` holds the per-contact
+# bookkeeping, 4 entries each, then four scalars (indices below).
+_FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("c_prev", 3 * NUM_CONTACTS), ("imu_prev", 6),
+                   ("joints", 2 * NUM_JOINTS), ("init_sum", 3), ("misc", 40)])
+_CLOSED, _DEBOUNCE, _USED, _SUS_C, _SUS_O, _REJ, _STUCK_C, _STUCK_O, _CSPEED = (4 * k for k in range(9))
+_FROZEN, _NO_CONTACT, _INITIALIZED, _INIT_COUNT = 36, 37, 38, 39
+_VEC_ERR = np.r_[0:6, 9:27]  # error-state entries added to the nominal state ...
+_VEC_NOM = np.r_[0:6, 15:33]  # ... at these entries (all but the orientation)
+_NFLAGS = len(HEALTH_FLAGS)
 
 
 class ContactSwitchEstimator(LeafSystem):
     """Bloesch-style EKF on IMU, leg kinematics and debounced foot switches.
 
-    See the module docstring for the filter, its observability and its
-    fault handling, and for the port layouts.
+    See the module docstring for the filter, its observability, its fault
+    handling and the port layouts.
 
     @system{ ContactSwitchEstimator,
         @input_port{joint_state} @input_port{imu} @input_port{contacts},
         @output_port{estimated_state} @output_port{contact_state} @output_port{health} }
 
     ``model``: the estimator's own BruceModel (built from ``config.params`` if
-    not given); it is never the simulation's plant. Set ``record_tick_times``
-    to True to collect the wall time of each update in ``tick_times`` (s).
+    not given); never the simulation's plant. Set ``record_tick_times`` to
+    True to collect the wall time of each update in ``tick_times`` (s).
+
+    The update is written for speed (fixed-pattern arrays filled in place,
+    per-contact logic on Python floats): numpy calls on tiny arrays cost about
+    a microsecond each here, so their number is what the tick time is.
     """
 
     def __init__(self, config: EstimatorConfig | None = None, model: BruceModel | None = None):
@@ -271,7 +280,7 @@ class ContactSwitchEstimator(LeafSystem):
         config.validate()
         self.model = model or make_bruce_plant(config.params)
         m = self.model
-        self._dt = 1.0 / config.rate_hz
+        self._dt = dt = 1.0 / config.rate_hz
         self._plant = m.plant
         self._ctx = m.plant.CreateDefaultContext()
         self._q = m.q_nominal.copy()  # kinematics context: base at identity, joints varied
@@ -280,25 +289,63 @@ class ContactSwitchEstimator(LeafSystem):
         X_BI = m.imu_frame.CalcPoseInBodyFrame(self._ctx)
         self._R_BI = X_BI.rotation().matrix()
         self._p_BI = X_BI.translation().copy()
-        self._sides = ("r", "l")
-        self._foot_points = {s: np.column_stack([c.p_FC for c in m.contacts if c.name[0] == s]) for s in self._sides}
+        self._feet = [(m.foot_frames[s], np.column_stack([c.p_FC for c in m.contacts if c.name[0] == s]))
+                      for s in ("r", "l")]
+        if [c.name for c in m.contacts] != list(CONTACT_NAMES):
+            raise ValueError("contact order of the model must be CONTACT_NAMES")
         self._base_frame = m.base_frame
-        self._joint_lo = m.lower - config.joint_limit_margin
-        self._joint_hi = m.upper + config.joint_limit_margin
+        lo, hi = m.lower - config.joint_limit_margin, m.upper + config.joint_limit_margin
+        self._joint_mid = np.concatenate([0.5 * (lo + hi), np.zeros(NUM_JOINTS)])
+        self._joint_half = np.concatenate([0.5 * (hi - lo), np.full(NUM_JOINTS, config.joint_speed_limit)])
         self._g = np.array([0.0, 0.0, -GRAVITY])
-        dt = self._dt
-        self._Q_nominal = np.zeros(NX)
-        self._Q_nominal[EV] = (config.accel_noise_std * dt) ** 2
-        self._Q_nominal[ETH] = (config.gyro_noise_std * dt) ** 2
-        self._Q_nominal[EBA] = config.accel_bias_walk**2 * dt
-        self._Q_nominal[EBG] = config.gyro_bias_walk**2 * dt
-        self._Q_degraded = self._Q_nominal.copy()
-        self._Q_degraded[EV] = (config.degraded_accel_std * dt) ** 2
-        self._Q_degraded[ETH] = (config.degraded_gyro_std * dt) ** 2
-        self._q_foothold = config.foothold_walk**2 * dt
+
+        # Process noise per tick, by the contacts used last tick (footholds in
+        # contact random-walk) and by whether the IMU is used.
+        q_nom = np.zeros(NX)
+        q_nom[EV] = (config.accel_noise_std * dt) ** 2
+        q_nom[ETH] = (config.gyro_noise_std * dt) ** 2
+        q_nom[EBA] = config.accel_bias_walk**2 * dt
+        q_nom[EBG] = config.gyro_bias_walk**2 * dt
+        q_deg = q_nom.copy()
+        q_deg[EV] = (config.degraded_accel_std * dt) ** 2
+        q_deg[ETH] = (config.degraded_gyro_std * dt) ** 2
+        self._Q = {}
+        for mask in range(16):
+            foot = np.zeros(NX)
+            for i in range(NUM_CONTACTS):
+                if mask >> i & 1:
+                    foot[9 + 3 * i : 12 + 3 * i] = config.foothold_walk**2 * dt
+            self._Q[True, mask] = q_nom + foot
+            self._Q[False, mask] = q_deg + foot
+
+        # Fixed-pattern Jacobians, filled in place each tick.
+        self._F = np.eye(NX)
+        self._F[EP, EV] = dt * np.eye(3)
+        self._H = np.zeros((4 * NUM_CONTACTS, NX))  # 12 kinematic rows, then 4 ground rows
+        self._H4 = self._H[:12].reshape(NUM_CONTACTS, 3, NX)
+        for i in range(NUM_CONTACTS):
+            self._H[12 + i, 9 + 3 * i + 2] = 1.0
+        r, c = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+        self._hd_rows = np.concatenate([3 * i + r.ravel() for i in range(NUM_CONTACTS)])
+        self._hd_cols = np.concatenate([9 + 3 * i + c.ravel() for i in range(NUM_CONTACTS)])
+        self._tile9 = np.tile(np.arange(9), NUM_CONTACTS)
+        self._sk = np.zeros((NUM_CONTACTS, 3, 3))
+        self._sk_r, self._sk_c = np.array([0, 0, 1, 1, 2, 2]), np.array([1, 2, 0, 2, 0, 1])
+        self._sk_comp, self._sk_sign = np.array([2, 1, 2, 0, 1, 0]), np.array([-1.0, 1, 1, -1, -1, 1])
+        # Rows, measurement noise and per-contact row groups for each contact mask.
+        ground = config.ground_std_m > 0
+        self._rows, self._rdiag, self._groups = {}, {}, {}
+        for mask in range(16):
+            idx = [i for i in range(NUM_CONTACTS) if mask >> i & 1]
+            rows = [3 * i + k for i in idx for k in range(3)] + ([12 + i for i in idx] if ground else [])
+            self._rows[mask] = np.array(rows, int)
+            self._rdiag[mask] = np.array([config.kinematic_std_m**2] * (3 * len(idx))
+                                         + [config.ground_std_m**2] * (len(idx) if ground else 0))
+            G = np.zeros((NUM_CONTACTS, len(rows)))
+            for j, i in enumerate(idx):
+                G[i, 3 * j : 3 * j + 3] = 1.0
+            self._groups[mask] = G
         self._r_kin = config.kinematic_std_m**2
-        self._r_ground = config.ground_std_m**2
-        self._eye = np.eye(NX)
         self.record_tick_times = False
         self.tick_times: list[float] = []
 
@@ -307,37 +354,38 @@ class ContactSwitchEstimator(LeafSystem):
         self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, NUM_CONTACTS)
 
         x0 = np.zeros(_FILTER.size)
-        x0[_FILTER.R] = np.eye(3).ravel()
+        x0[_FILTER.nominal][6:15] = np.eye(3).ravel()
         x0[_FILTER.joints] = np.concatenate([m.q_nominal_joints, np.zeros(NUM_JOINTS)])
         self._filter_index = self.DeclareDiscreteState(x0)
         self._default_estimate = np.concatenate([m.q_nominal, np.zeros(m.plant.num_velocities())])
+        nq = m.plant.num_positions()
+        self._est_joint_q = m.joint_q_index
+        self._est_joint_v = nq + m.joint_v_index
+        self._est_base_q = slice(m.base_q_start, m.base_q_start + 7)
+        self._est_base_v = slice(nq + m.base_v_start, nq + m.base_v_start + 6)
         self._estimate_index = self.DeclareDiscreteState(self._default_estimate)
         self._contact_index = self.DeclareDiscreteState(NUM_CONTACTS)
         h0 = np.zeros(HEALTH_SIZE)
         h0[NX + FLAG["initializing"]] = 1.0
         self._health_index = self.DeclareDiscreteState(h0)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclareStateOutputPort("estimated_state", self._estimate_index)
-        self.DeclareStateOutputPort("contact_state", self._contact_index)
-        self.DeclareStateOutputPort("health", self._health_index)
+        self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
+        self.estimated_state_port = self.DeclareStateOutputPort("estimated_state", self._estimate_index)
+        self.contact_state_port = self.DeclareStateOutputPort("contact_state", self._contact_index)
+        self.health_port = self.DeclareStateOutputPort("health", self._health_index)
 
     # --- kinematics -------------------------------------------------------
     def foot_points_in_imu(self, q_joints) -> np.ndarray:
-        """Contact points (4 x 3) in the IMU frame, from the joint angles."""
+        """Contact points (4 x 3, contact order) in the IMU frame, from the joint angles."""
         self._q[self.model.joint_q_index] = q_joints
         self._plant.SetPositions(self._ctx, self._q)
-        p_BC = np.vstack([
-            self._plant.CalcPointsPositions(self._ctx, self.model.foot_frames[s], self._foot_points[s],
-                                            self._base_frame).T
-            for s in self._sides
-        ])
-        return (p_BC - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
+        (fr, pr), (fl, pl) = self._feet
+        p_BC = np.hstack([self._plant.CalcPointsPositions(self._ctx, fr, pr, self._base_frame),
+                          self._plant.CalcPointsPositions(self._ctx, fl, pl, self._base_frame)])
+        return (p_BC.T - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
 
     # --- the update -------------------------------------------------------
     def _update(self, context, discrete_state):
         if self.record_tick_times:
-            import time
-
             t0 = time.perf_counter()
             self._tick(context, discrete_state)
             self.tick_times.append(time.perf_counter() - t0)
@@ -345,207 +393,193 @@ class ContactSwitchEstimator(LeafSystem):
             self._tick(context, discrete_state)
 
     def _tick(self, context, discrete_state):
-        cfg, L = self.config, _FILTER
+        cfg, L, dt = self.config, _FILTER, self._dt
         x = context.get_discrete_state(self._filter_index).get_value().copy()
-        flags = np.zeros(len(HEALTH_FLAGS))
+        ms = x[L.misc].tolist()
+        flags = [0.0] * _NFLAGS
         js = self._joint_state.Eval(context)
         imu = self._imu.Eval(context)
-        sw = self._contacts.Eval(context)
+        sw = self._contacts.Eval(context).tolist()
 
-        # Joint state: hold the last valid one.
-        q_j, v_j = js[:NUM_JOINTS], js[NUM_JOINTS:]
-        joints_ok = bool(np.all(np.isfinite(js)) and np.all(q_j >= self._joint_lo) and np.all(q_j <= self._joint_hi)
-                         and np.all(np.abs(v_j) <= cfg.joint_speed_limit))
+        # Joint state (NaN fails the comparison too); hold the last valid one.
+        joints_ok = bool((np.abs(js - self._joint_mid) <= self._joint_half).all())
         if joints_ok:
             x[L.joints] = js
         else:
             flags[FLAG["joint_state_invalid"]] = 1.0
 
-        # IMU: validity, range, frozen.
-        imu_ok = True
-        if not np.all(np.isfinite(imu)):
+        # IMU: finite, in range, not frozen.
+        imu_l = imu.tolist()
+        imu_ok = all(math.isfinite(a) for a in imu_l)
+        if not imu_ok:
             flags[FLAG["imu_invalid"]] = 1.0
-            imu_ok = False
         else:
-            if np.any(np.abs(imu[:3]) >= cfg.accel_range) or np.any(np.abs(imu[3:]) >= cfg.gyro_range):
+            if (max(abs(a) for a in imu_l[:3]) >= cfg.accel_range
+                    or max(abs(a) for a in imu_l[3:]) >= cfg.gyro_range):
                 flags[FLAG["imu_out_of_range"]] = 1.0
                 imu_ok = False
-            x[L.frozen] = x[L.frozen] + 1 if np.array_equal(imu, x[L.imu_prev]) else 0.0
+            ms[_FROZEN] = ms[_FROZEN] + 1.0 if imu_l == x[L.imu_prev].tolist() else 0.0
             x[L.imu_prev] = imu
-            if x[L.frozen][0] >= cfg.frozen_ticks:
+            if ms[_FROZEN] >= cfg.frozen_ticks:
                 flags[FLAG["imu_frozen"]] = 1.0
                 imu_ok = False
 
         # Switches, debounced.
-        if np.all(np.isfinite(sw)):
-            raw = (sw > 0.5).astype(float)
-            closed = x[L.closed]
-            count = np.where(raw != closed, x[L.debounce] + 1.0, 0.0)
-            flip = count >= cfg.debounce_ticks
-            x[L.closed] = np.where(flip, raw, closed)
-            x[L.debounce] = np.where(flip, 0.0, count)
+        if all(math.isfinite(a) for a in sw):
+            for i in range(NUM_CONTACTS):
+                raw = 1.0 if sw[i] > 0.5 else 0.0
+                if raw != ms[_CLOSED + i]:
+                    ms[_DEBOUNCE + i] += 1.0
+                    if ms[_DEBOUNCE + i] >= cfg.debounce_ticks:
+                        ms[_CLOSED + i], ms[_DEBOUNCE + i] = raw, 0.0
+                else:
+                    ms[_DEBOUNCE + i] = 0.0
         else:
             flags[FLAG["contacts_invalid"]] = 1.0
 
         s_I = self.foot_points_in_imu(x[L.joints][:NUM_JOINTS])
 
-        if not x[L.initialized][0]:
-            R0 = self._initial_orientation(x, imu, imu_ok, joints_ok, s_I)
+        if not ms[_INITIALIZED]:
+            R0 = self._initial_orientation(x, ms, imu, imu_ok, joints_ok, s_I)
             if R0 is None:
                 flags[FLAG["initializing"]] = 1.0
-                self._publish(discrete_state, x, flags, None, np.zeros(4), np.zeros(3), initialized=False)
+                x[L.misc] = ms
+                self._publish(discrete_state, x, flags, None, [0.0] * 4, None)
                 return
-            self._initialize(x, R0, s_I)
+            self._initialize(x, ms, R0, s_I)
 
-        p, v = x[L.p].copy(), x[L.v].copy()
-        R = x[L.R].reshape(3, 3).copy()
-        d = x[L.d].reshape(NUM_CONTACTS, 3).copy()
-        ba, bg = x[L.ba].copy(), x[L.bg].copy()
-        P = x[L.P].reshape(NX, NX).copy()
-        dt = self._dt
+        nominal = x[L.nominal]  # views into x, updated in place
+        p, v, d = nominal[0:3], nominal[3:6], nominal[15:27].reshape(NUM_CONTACTS, 3)
+        R = nominal[6:15].reshape(3, 3).copy()
+        P = x[L.P].reshape(NX, NX)
+        used_prev = int(ms[_USED] + 2 * ms[_USED + 1] + 4 * ms[_USED + 2] + 8 * ms[_USED + 3])
 
         # --- predict --------------------------------------------------------
+        F = self._F
         if imu_ok:
-            f_I = imu[:3] - ba
-            w_I = imu[3:] - bg
-            a_W = R @ f_I + self._g
-            Rf = R @ f_I
-            Q = self._Q_nominal.copy()
+            Rf = R @ (imu[:3] - nominal[27:30])
+            a_W = Rf + self._g
+            w_dt = (imu[3:] - nominal[30:33]) * dt
         else:  # no IMU: assume no acceleration, no rotation; kinematics carry the state
-            f_I = R.T @ -self._g
-            w_I = np.zeros(3)
-            a_W = np.zeros(3)
-            Rf = -self._g
-            Q = self._Q_degraded.copy()
-        F = self._eye.copy()
-        F[EP, EV] = dt * np.eye(3)
-        F[EV, ETH] = -dt * skew(Rf)
+            Rf, a_W, w_dt = -self._g, np.zeros(3), np.zeros(3)
+        F[EV, ETH] = skew(-dt * Rf)
         F[EV, EBA] = -dt * R
-        F[EP, ETH] = -0.5 * dt * dt * skew(Rf)
-        F[EP, EBA] = -0.5 * dt * dt * R
-        F[ETH, EBG] = -dt * R
-        p = p + v * dt + 0.5 * dt * dt * a_W
-        v = v + a_W * dt
-        R = R @ so3_exp(w_I * dt)
-        R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # re-orthonormalize (one polar step)
-        used_prev = x[L.used] > 0.5
-        Qd = np.zeros(NUM_CONTACTS * 3)
-        Qd[np.repeat(used_prev, 3)] = self._q_foothold
-        Q[ED] += Qd
+        F[ETH, EBG] = F[EV, EBA]
+        p += v * dt + (0.5 * dt * dt) * a_W
+        v += a_W * dt
+        R = R @ so3_exp(w_dt)
         P = F @ P @ F.T
-        P[np.diag_indices(NX)] += Q
+        P.flat[:: NX + 1] += self._Q[imu_ok, used_prev]
 
-        # --- contact decisions ----------------------------------------------
-        c_W = p + s_I @ R.T  # foot points in world (4 x 3)
-        speed = np.linalg.norm(c_W - x[L.c_prev].reshape(NUM_CONTACTS, 3), axis=1) / dt
-        c_speed = x[L.c_speed] + 0.2 * (np.minimum(speed, 10.0) - x[L.c_speed])  # about 10 ms low-pass
+        # --- contacts: switches, checked against the kinematics ------------
+        c_W = p + s_I @ R.T  # foot points in world
+        cl = c_W.tolist()
+        cp = x[L.c_prev].tolist()
         x[L.c_prev] = c_W.ravel()
-        x[L.c_speed] = c_speed
-        height = c_W[:, 2] - np.min(c_W[:, 2])
-        closed = x[L.closed] > 0.5
-        kin_contact = (height < cfg.stuck_open_height_m) & (c_speed < cfg.stuck_open_speed)
-        suspicious_closed = closed & ((height > cfg.stuck_closed_height_m) | (c_speed > cfg.stuck_closed_speed))
-        if not (closed & ~suspicious_closed).any():
-            # Every closed switch looks wrong: the estimate is more likely off than all of them.
-            suspicious_closed[:] = False
-        x[L.suspect_closed] = np.where(suspicious_closed, x[L.suspect_closed] + 1.0, 0.0)
-        x[L.suspect_open] = np.where(~closed & kin_contact, x[L.suspect_open] + 1.0, 0.0)
-        stuck_closed = (x[L.stuck_closed] > 0.5) & closed | (x[L.suspect_closed] >= cfg.stuck_closed_ticks)
-        stuck_open = (x[L.stuck_open] > 0.5) & ~closed | (x[L.suspect_open] >= cfg.stuck_open_ticks)
-        x[L.stuck_closed] = stuck_closed
-        x[L.stuck_open] = stuck_open
-        flags[_STUCK_CLOSED : _STUCK_CLOSED + 4] = stuck_closed
-        flags[_STUCK_OPEN : _STUCK_OPEN + 4] = stuck_open
-        use = np.where(stuck_closed | stuck_open, kin_contact, closed)
-        if not joints_ok:
-            use = np.zeros(NUM_CONTACTS, bool)  # no kinematics to correct with
+        zmin = min(c[2] for c in cl)
+        closed = [ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)]
+        height, kin, sus_c = [], [], []
+        for i, c in enumerate(cl):
+            dx, dy, dz = c[0] - cp[3 * i], c[1] - cp[3 * i + 1], c[2] - cp[3 * i + 2]
+            speed = min(math.sqrt(dx * dx + dy * dy + dz * dz) / dt, 10.0)
+            cs = ms[_CSPEED + i] = ms[_CSPEED + i] + 0.2 * (speed - ms[_CSPEED + i])  # ~10 ms low-pass
+            h = c[2] - zmin
+            kin.append(h < cfg.stuck_open_height_m and cs < cfg.stuck_open_speed)
+            sus_c.append(closed[i] and (h > cfg.stuck_closed_height_m or cs > cfg.stuck_closed_speed))
+        if not any(cl_ and not s for cl_, s in zip(closed, sus_c)):
+            sus_c = [False] * NUM_CONTACTS  # every closed switch looks wrong: more likely the estimate is
+        use = []
+        for i in range(NUM_CONTACTS):
+            ms[_SUS_C + i] = ms[_SUS_C + i] + 1.0 if sus_c[i] else 0.0
+            ms[_SUS_O + i] = ms[_SUS_O + i] + 1.0 if (not closed[i] and kin[i]) else 0.0
+            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= cfg.stuck_closed_ticks
+            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= cfg.stuck_open_ticks
+            ms[_STUCK_C + i], ms[_STUCK_O + i] = float(stuck_c), float(stuck_o)
+            flags[_STUCK_CLOSED + i], flags[_STUCK_OPEN + i] = float(stuck_c), float(stuck_o)
+            use.append(joints_ok and (kin[i] if (stuck_c or stuck_o) else closed[i]))
 
-        # Touchdown (and repeatedly rejected footholds): re-anchor.
-        anchor = use & (~used_prev | (x[L.rejects] >= cfg.reanchor_ticks))
-        if anchor.any():
-            T = self._eye.copy()
+        # Touchdown (and a foothold rejected too often: it slipped): re-anchor.
+        anchor = [i for i in range(NUM_CONTACTS)
+                  if use[i] and (not (used_prev >> i & 1) or ms[_REJ + i] >= cfg.reanchor_ticks)]
+        if anchor:
+            T = np.eye(NX)
             noise = np.zeros(NX)
-            for i in np.flatnonzero(anchor):
+            for i in anchor:
                 rows = slice(9 + 3 * i, 12 + 3 * i)
                 T[rows, :] = 0.0
                 T[rows, EP] = np.eye(3)
                 T[rows, ETH] = -skew(R @ s_I[i])
                 noise[rows] = self._r_kin
                 d[i] = c_W[i]
-                x[L.rejects][i] = 0.0
+                ms[_REJ + i] = 0.0
             P = T @ P @ T.T
-            P[np.diag_indices(NX)] += noise
+            P.flat[:: NX + 1] += noise
 
         # --- correct with the kinematics of the feet in contact -------------
-        idx = np.flatnonzero(use)
-        if idx.size:
-            k = idx.size
+        mask = sum(1 << i for i in range(NUM_CONTACTS) if use[i])
+        if mask:
             RT = R.T
-            H = np.zeros((3 * k, NX))
-            y = np.empty(3 * k)
-            for j, i in enumerate(idx):
-                r = slice(3 * j, 3 * j + 3)
-                H[r, EP] = -RT
-                H[r, 9 + 3 * i : 12 + 3 * i] = RT
-                H[r, ETH] = RT @ skew(d[i] - p)
-                y[r] = s_I[i] - RT @ (d[i] - p)
-            S = H @ P @ H.T
-            S[np.diag_indices(3 * k)] += self._r_kin
-            blocks = np.stack([S[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] for j in range(k)])
-            yk = y.reshape(k, 3)
-            chi2 = np.einsum("ij,ij->i", yk, np.linalg.solve(blocks, yk[..., None])[..., 0])
-            accept = chi2 <= cfg.innovation_gate
-            rejected = idx[~accept]
-            x[L.rejects][idx] = np.where(accept, 0.0, x[L.rejects][idx] + 1.0)
-            flags[_REJECTED + rejected] = 1.0
-            acc = idx[accept]
-            rows = np.concatenate([np.arange(3 * j, 3 * j + 3) for j in np.flatnonzero(accept)]) if acc.size else []
-            H, y = H[rows], y[rows]
-            if acc.size and self._r_ground > 0:
-                Hg = np.zeros((acc.size, NX))
-                Hg[np.arange(acc.size), 9 + 3 * acc + 2] = 1.0
-                H = np.vstack([H, Hg])
-                y = np.concatenate([y, cfg.ground_height_m - d[acc, 2]])
-                r_diag = np.concatenate([np.full(3 * acc.size, self._r_kin), np.full(acc.size, self._r_ground)])
-            else:
-                r_diag = np.full(3 * acc.size, self._r_kin)
-            if acc.size:
-                PHt = P @ H.T
-                S = H @ PHt
-                S[np.diag_indices(len(y))] += r_diag
-                K = np.linalg.solve(S, PHt.T).T
+            H = self._H
+            u = (d - p) @ R  # rows: R^T (d_i - p), the predicted foot points in I
+            self._H4[:, :, EP] = -RT
+            H[self._hd_rows, self._hd_cols] = RT.ravel()[self._tile9]
+            sk = self._sk
+            sk[:, self._sk_r, self._sk_c] = u[:, self._sk_comp] * self._sk_sign
+            self._H4[:, :, ETH] = sk @ RT  # R^T [d - p]x = [R^T (d - p)]x R^T
+            y_all = np.concatenate([(s_I - u).ravel(), cfg.ground_height_m - d[:, 2]])
+            for attempt in range(2):
+                rows = self._rows[mask]
+                Hs, y = H[rows], y_all[rows]
+                PHt = P @ Hs.T
+                S = Hs @ PHt
+                S.flat[:: len(rows) + 1] += self._rdiag[mask]
+                # Gate each contact on its (diagonal-approximated) chi-squared.
+                chi2 = (self._groups[mask] @ (y * y / S.diagonal())).tolist()
+                rejected = [i for i in range(NUM_CONTACTS) if mask >> i & 1 and chi2[i] > cfg.innovation_gate]
+                for i in range(NUM_CONTACTS):
+                    if mask >> i & 1:
+                        ms[_REJ + i] = ms[_REJ + i] + 1.0 if i in rejected else 0.0
+                if not rejected or attempt:
+                    break
+                for i in rejected:
+                    flags[_REJECTED + i] = 1.0
+                    mask &= ~(1 << i)
+                if not mask:
+                    break
+            if mask:
+                K = PHt @ np.linalg.inv(S)
                 dx = K @ y
                 P = P - K @ PHt.T
-                p += dx[EP]
-                v += dx[EV]
+                nominal[_VEC_NOM] += dx[_VEC_ERR]
                 R = so3_exp(dx[ETH]) @ R
-                d += dx[ED].reshape(NUM_CONTACTS, 3)
-                ba += dx[EBA]
-                bg += dx[EBG]
+        R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # stay orthonormal (one polar step)
         P = 0.5 * (P + P.T)
-        x[L.used] = use
-        x[L.no_contact] = 0.0 if use.any() else x[L.no_contact] + 1.0
-        if x[L.no_contact][0] >= cfg.no_contact_ticks:
+        for i in range(NUM_CONTACTS):
+            ms[_USED + i] = float(use[i])
+        ms[_NO_CONTACT] = 0.0 if any(use) else ms[_NO_CONTACT] + 1.0
+        if ms[_NO_CONTACT] >= cfg.no_contact_ticks:
             flags[FLAG["no_contact"]] = 1.0
 
-        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(p)) and np.all(np.isfinite(v))
-                and np.all(np.isfinite(R)) and np.all(np.isfinite(d))):
+        if not math.isfinite(float(P.sum()) + float(nominal.sum()) + float(R.sum())):
             flags[FLAG["filter_reset"]] = 1.0
-            x[L.initialized] = 0.0
-            self._publish(discrete_state, x, flags, None, use, np.zeros(3), initialized=False)
+            ms[_INITIALIZED] = 0.0
+            ms[_INIT_COUNT] = 0.0
+            x[L.misc] = ms
+            self._publish(discrete_state, x, flags, None, use, None)
             return
-        x[L.p], x[L.v], x[L.R], x[L.d], x[L.ba], x[L.bg] = p, v, R.ravel(), d.ravel(), ba, bg
+        nominal[6:15] = R.ravel()
         x[L.P] = P.ravel()
-        w_W = R @ (imu[3:] - bg) if imu_ok else np.zeros(3)
-        self._publish(discrete_state, x, flags, P, use, w_W, initialized=True)
+        x[L.misc] = ms
+        w_W = R @ (imu[3:] - nominal[30:33]) if imu_ok else np.zeros(3)
+        self._publish(discrete_state, x, flags, P, use, w_W)
 
-    def _initial_orientation(self, x, imu, imu_ok, joints_ok, s_I):
+    def _initial_orientation(self, x, ms, imu, imu_ok, joints_ok, s_I):
         """R_WI to start from, or None to wait. With the flat-ground
         measurement on and all four switches closed, the tilt is the sole
         plane's (exact standing flat, whatever the robot is doing); otherwise
         the mean accelerometer reading over ``init_ticks`` quiet samples."""
         cfg, L = self.config, _FILTER
-        if cfg.ground_std_m > 0 and joints_ok and np.all(x[L.closed] > 0.5):
+        if cfg.ground_std_m > 0 and joints_ok and all(ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)):
             centred = s_I - s_I.mean(axis=0)
             n = np.linalg.svd(centred)[2][2]  # sole-plane normal in I
             if n @ s_I.mean(axis=0) > 0:  # point from the feet towards the IMU
@@ -554,27 +588,28 @@ class ContactSwitchEstimator(LeafSystem):
         f = imu[:3] - np.asarray(cfg.accel_bias, float)
         quiet = imu_ok and abs(np.linalg.norm(f) - GRAVITY) < 0.5 and np.linalg.norm(imu[3:]) < 0.2
         if not quiet:
-            x[L.init_count] = 0.0
+            ms[_INIT_COUNT] = 0.0
             return None
-        n = x[L.init_count][0]
+        n = ms[_INIT_COUNT]
         x[L.init_sum] = (x[L.init_sum] * n + f) / (n + 1)  # running mean
-        x[L.init_count] = n + 1
+        ms[_INIT_COUNT] = n + 1
         if n + 1 < cfg.init_ticks:
             return None
         return rotation_from_gravity(x[L.init_sum], cfg.initial_yaw)
 
-    def _initialize(self, x, R, s_I):
+    def _initialize(self, x, ms, R, s_I):
         cfg, L = self.config, _FILTER
         c_rel = s_I @ R.T  # foot points relative to the IMU, world axes
         p = np.zeros(3)
-        p[:2] = cfg.initial_base_xy - (R @ self._R_BI.T @ -self._p_BI)[:2]  # IMU xy from base xy
+        p[:2] = np.asarray(cfg.initial_base_xy) + (R @ self._R_BI.T @ self._p_BI)[:2]  # IMU xy from base xy
         p[2] = cfg.ground_height_m + cfg.initial_height_above_ground_m - np.min(c_rel[:, 2])
-        x[L.p] = p
-        x[L.v] = 0.0
-        x[L.R] = R.ravel()
-        x[L.d] = (p + c_rel).ravel()
-        x[L.ba] = cfg.accel_bias
-        x[L.bg] = cfg.gyro_bias
+        nominal = x[L.nominal]
+        nominal[0:3] = p
+        nominal[3:6] = 0.0
+        nominal[6:15] = R.ravel()
+        nominal[15:27] = (p + c_rel).ravel()
+        nominal[27:30] = cfg.accel_bias
+        nominal[30:33] = cfg.gyro_bias
         P0 = np.zeros(NX)
         P0[EP] = 1e-6
         P0[EV] = cfg.initial_velocity_std**2
@@ -583,32 +618,30 @@ class ContactSwitchEstimator(LeafSystem):
         P0[EBA] = cfg.accel_bias_std**2
         P0[EBG] = cfg.gyro_bias_std**2
         x[L.P] = np.diag(P0).ravel()
-        x[L.used] = 0.0
         x[L.c_prev] = (p + c_rel).ravel()
-        x[L.c_speed] = 0.0
-        x[L.initialized] = 1.0
+        for i in range(NUM_CONTACTS):
+            ms[_USED + i] = ms[_CSPEED + i] = ms[_REJ + i] = 0.0
+        ms[_INITIALIZED] = 1.0
 
-    def _publish(self, discrete_state, x, flags, P, use, w_W, initialized):
-        m, L = self.model, _FILTER
+    def _publish(self, discrete_state, x, flags, P, use, w_W):
         discrete_state.get_mutable_vector(self._filter_index).set_value(x)
-        discrete_state.get_mutable_vector(self._contact_index).set_value(np.asarray(use, float))
+        discrete_state.get_mutable_vector(self._contact_index).set_value([float(u) for u in use])
         health = np.zeros(HEALTH_SIZE)
         if P is not None:
-            health[:NX] = np.diag(P)
+            health[:NX] = P.diagonal()
         health[NX:] = flags
         discrete_state.get_mutable_vector(self._health_index).set_value(health)
         est = self._default_estimate.copy()
-        nq = m.plant.num_positions()
-        est[nq + m.joint_v_index] = x[L.joints][NUM_JOINTS:]
-        est[m.joint_q_index] = x[L.joints][:NUM_JOINTS]
-        if initialized:
-            R_WI = x[L.R].reshape(3, 3)
-            R_WB = R_WI @ self._R_BI.T
-            r_W = R_WB @ self._p_BI  # base origin -> IMU, world axes
-            qb = m.base_q_start
-            est[qb : qb + 4] = quaternion_wxyz(R_WB)
-            est[qb + 4 : qb + 7] = x[L.p] - r_W
-            vb = nq + m.base_v_start
-            est[vb : vb + 3] = w_W
-            est[vb + 3 : vb + 6] = x[L.v] - np.cross(w_W, r_W)
+        joints = x[_FILTER.joints]
+        est[self._est_joint_q] = joints[:NUM_JOINTS]
+        est[self._est_joint_v] = joints[NUM_JOINTS:]
+        if w_W is not None:
+            nominal = x[_FILTER.nominal]
+            R_WB = nominal[6:15].reshape(3, 3) @ self._R_BI.T
+            r = (R_WB @ self._p_BI).tolist()  # base origin -> IMU, world axes
+            w = w_W.tolist()
+            p, v = nominal[0:3].tolist(), nominal[3:6].tolist()
+            wxr = [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
+            est[self._est_base_q] = quaternion_wxyz(R_WB) + [p[k] - r[k] for k in range(3)]
+            est[self._est_base_v] = w + [v[k] - wxr[k] for k in range(3)]
         discrete_state.get_mutable_vector(self._estimate_index).set_value(est)
