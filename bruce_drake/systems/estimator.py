@@ -79,6 +79,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
+from scipy.linalg.lapack import dposv
 
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel, make_bruce_plant
@@ -245,11 +246,11 @@ class _Layout:
 
 # The filter's discrete state. ``nominal`` is [p (3), v (3), R_WI (9, row
 # major), footholds (12), b_a (3), b_g (3)]; ``misc`` holds the per-contact
-# bookkeeping, 4 entries each, then four scalars (indices below).
-_FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("c_prev", 3 * NUM_CONTACTS), ("imu_prev", 6),
-                   ("joints", 2 * NUM_JOINTS), ("init_sum", 3), ("misc", 40)])
+# bookkeeping, 4 entries each, then scalars and short vectors (indices below).
+_FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("joints", 2 * NUM_JOINTS), ("init_sum", 3), ("misc", 59)])
 _CLOSED, _DEBOUNCE, _USED, _SUS_C, _SUS_O, _REJ, _STUCK_C, _STUCK_O, _CSPEED = (4 * k for k in range(9))
-_FROZEN, _NO_CONTACT, _INITIALIZED, _INIT_COUNT = 36, 37, 38, 39
+_FROZEN, _NO_CONTACT, _INITIALIZED, _INIT_COUNT, _TICKS = 36, 37, 38, 39, 40
+_IMU_PREV, _C_PREV = 41, 47  # last IMU sample (6), foot points in world last tick (12)
 _VEC_ERR = np.r_[0:6, 9:27]  # error-state entries added to the nominal state ...
 _VEC_NOM = np.r_[0:6, 15:33]  # ... at these entries (all but the orientation)
 _NFLAGS = len(HEALTH_FLAGS)
@@ -289,6 +290,7 @@ class ContactSwitchEstimator(LeafSystem):
         X_BI = m.imu_frame.CalcPoseInBodyFrame(self._ctx)
         self._R_BI = X_BI.rotation().matrix()
         self._p_BI = X_BI.translation().copy()
+        self._imu_at_base = bool(np.array_equal(self._R_BI, np.eye(3)) and not self._p_BI.any())
         self._feet = [(m.foot_frames[s], np.column_stack([c.p_FC for c in m.contacts if c.name[0] == s]))
                       for s in ("r", "l")]
         if [c.name for c in m.contacts] != list(CONTACT_NAMES):
@@ -324,11 +326,9 @@ class ContactSwitchEstimator(LeafSystem):
         self._H = np.zeros((4 * NUM_CONTACTS, NX))  # 12 kinematic rows, then 4 ground rows
         self._H4 = self._H[:12].reshape(NUM_CONTACTS, 3, NX)
         for i in range(NUM_CONTACTS):
+            self._H4[i, :, EP] = -np.eye(3)
+            self._H4[i, :, 9 + 3 * i : 12 + 3 * i] = np.eye(3)
             self._H[12 + i, 9 + 3 * i + 2] = 1.0
-        r, c = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
-        self._hd_rows = np.concatenate([3 * i + r.ravel() for i in range(NUM_CONTACTS)])
-        self._hd_cols = np.concatenate([9 + 3 * i + c.ravel() for i in range(NUM_CONTACTS)])
-        self._tile9 = np.tile(np.arange(9), NUM_CONTACTS)
         self._sk = np.zeros((NUM_CONTACTS, 3, 3))
         self._sk_r, self._sk_c = np.array([0, 0, 1, 1, 2, 2]), np.array([1, 2, 0, 2, 0, 1])
         self._sk_comp, self._sk_sign = np.array([2, 1, 2, 0, 1, 0]), np.array([-1.0, 1, 1, -1, -1, 1])
@@ -363,6 +363,11 @@ class ContactSwitchEstimator(LeafSystem):
         self._est_joint_v = nq + m.joint_v_index
         self._est_base_q = slice(m.base_q_start, m.base_q_start + 7)
         self._est_base_v = slice(nq + m.base_v_start, nq + m.base_v_start + 6)
+        order = np.concatenate([np.arange(m.base_q_start, m.base_q_start + 7), m.joint_q_index,
+                                nq + np.arange(m.base_v_start, m.base_v_start + 6), nq + m.joint_v_index])
+        perm = np.argsort(order)  # plant entry k comes from entry perm[k] of the stack-ordered vector
+        self._est_perm = None if np.array_equal(perm, np.arange(len(perm))) else perm
+        self._zeros_nx = np.zeros(NX)
         self._estimate_index = self.DeclareDiscreteState(self._default_estimate)
         self._contact_index = self.DeclareDiscreteState(NUM_CONTACTS)
         h0 = np.zeros(HEALTH_SIZE)
@@ -379,9 +384,11 @@ class ContactSwitchEstimator(LeafSystem):
         self._q[self.model.joint_q_index] = q_joints
         self._plant.SetPositions(self._ctx, self._q)
         (fr, pr), (fl, pl) = self._feet
-        p_BC = np.hstack([self._plant.CalcPointsPositions(self._ctx, fr, pr, self._base_frame),
-                          self._plant.CalcPointsPositions(self._ctx, fl, pl, self._base_frame)])
-        return (p_BC.T - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
+        p_BC = np.concatenate([self._plant.CalcPointsPositions(self._ctx, fr, pr, self._base_frame),
+                               self._plant.CalcPointsPositions(self._ctx, fl, pl, self._base_frame)], axis=1).T
+        if self._imu_at_base:
+            return p_BC
+        return (p_BC - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
 
     # --- the update -------------------------------------------------------
     def _update(self, context, discrete_state):
@@ -418,8 +425,8 @@ class ContactSwitchEstimator(LeafSystem):
                     or max(abs(a) for a in imu_l[3:]) >= cfg.gyro_range):
                 flags[FLAG["imu_out_of_range"]] = 1.0
                 imu_ok = False
-            ms[_FROZEN] = ms[_FROZEN] + 1.0 if imu_l == x[L.imu_prev].tolist() else 0.0
-            x[L.imu_prev] = imu
+            ms[_FROZEN] = ms[_FROZEN] + 1.0 if imu_l == ms[_IMU_PREV : _IMU_PREV + 6] else 0.0
+            ms[_IMU_PREV : _IMU_PREV + 6] = imu_l
             if ms[_FROZEN] >= cfg.frozen_ticks:
                 flags[FLAG["imu_frozen"]] = 1.0
                 imu_ok = False
@@ -456,17 +463,19 @@ class ContactSwitchEstimator(LeafSystem):
 
         # --- predict --------------------------------------------------------
         F = self._F
+        nl = nominal.tolist()
         if imu_ok:
-            Rf = R @ (imu[:3] - nominal[27:30])
-            a_W = Rf + self._g
-            w_dt = (imu[3:] - nominal[30:33]) * dt
+            f = [imu_l[k] - nl[27 + k] for k in range(3)]
+            w_dt = [(imu_l[3 + k] - nl[30 + k]) * dt for k in range(3)]
+            Rl = R.tolist()
+            Rf = [Rl[r][0] * f[0] + Rl[r][1] * f[1] + Rl[r][2] * f[2] for r in range(3)]
         else:  # no IMU: assume no acceleration, no rotation; kinematics carry the state
-            Rf, a_W, w_dt = -self._g, np.zeros(3), np.zeros(3)
-        F[EV, ETH] = skew(-dt * Rf)
-        F[EV, EBA] = -dt * R
-        F[ETH, EBG] = F[EV, EBA]
-        p += v * dt + (0.5 * dt * dt) * a_W
-        v += a_W * dt
+            w_dt, Rf = [0.0, 0.0, 0.0], [0.0, 0.0, GRAVITY]
+        a = [Rf[0], Rf[1], Rf[2] - GRAVITY]
+        h = 0.5 * dt * dt
+        nominal[0:6] = [nl[k] + nl[3 + k] * dt + h * a[k] for k in range(3)] + [nl[3 + k] + a[k] * dt for k in range(3)]
+        F[EV, ETH] = [[0.0, dt * Rf[2], -dt * Rf[1]], [-dt * Rf[2], 0.0, dt * Rf[0]], [dt * Rf[1], -dt * Rf[0], 0.0]]
+        F[EV, EBA] = F[ETH, EBG] = -dt * R
         R = R @ so3_exp(w_dt)
         P = F @ P @ F.T
         P.flat[:: NX + 1] += self._Q[imu_ok, used_prev]
@@ -474,8 +483,8 @@ class ContactSwitchEstimator(LeafSystem):
         # --- contacts: switches, checked against the kinematics ------------
         c_W = p + s_I @ R.T  # foot points in world
         cl = c_W.tolist()
-        cp = x[L.c_prev].tolist()
-        x[L.c_prev] = c_W.ravel()
+        cp = ms[_C_PREV : _C_PREV + 12]
+        ms[_C_PREV : _C_PREV + 12] = cl[0] + cl[1] + cl[2] + cl[3]
         zmin = min(c[2] for c in cl)
         closed = [ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)]
         height, kin, sus_c = [], [], []
@@ -518,15 +527,15 @@ class ContactSwitchEstimator(LeafSystem):
         # --- correct with the kinematics of the feet in contact -------------
         mask = sum(1 << i for i in range(NUM_CONTACTS) if use[i])
         if mask:
-            RT = R.T
-            H = self._H
-            u = (d - p) @ R  # rows: R^T (d_i - p), the predicted foot points in I
-            self._H4[:, :, EP] = -RT
-            H[self._hd_rows, self._hd_cols] = RT.ravel()[self._tile9]
+            # The kinematic measurement s_i = R^T (d_i - p) + n, n isotropic, is
+            # used rotated to world: R s_i = d_i - p + R n, the same information
+            # with a Jacobian [-I (p), [d_i - p]x (theta), I (d_i)] that is
+            # constant but for one block.
             sk = self._sk
-            sk[:, self._sk_r, self._sk_c] = u[:, self._sk_comp] * self._sk_sign
-            self._H4[:, :, ETH] = sk @ RT  # R^T [d - p]x = [R^T (d - p)]x R^T
-            y_all = np.concatenate([(s_I - u).ravel(), cfg.ground_height_m - d[:, 2]])
+            sk[:, self._sk_r, self._sk_c] = (d - p)[:, self._sk_comp] * self._sk_sign
+            self._H4[:, :, ETH] = sk
+            y_all = np.concatenate([(c_W - d).ravel(), cfg.ground_height_m - d[:, 2]])
+            H = self._H
             for attempt in range(2):
                 rows = self._rows[mask]
                 Hs, y = H[rows], y_all[rows]
@@ -547,27 +556,31 @@ class ContactSwitchEstimator(LeafSystem):
                 if not mask:
                     break
             if mask:
-                K = PHt @ np.linalg.inv(S)
-                dx = K @ y
-                P = P - K @ PHt.T
+                Kt, info = dposv(S, PHt.T)[1:]  # K^T = S^-1 (P H^T)^T, S by Cholesky
+                if info:
+                    Kt = np.linalg.lstsq(S, PHt.T, rcond=None)[0]
+                dx = y @ Kt
+                P = P - PHt @ Kt
                 nominal[_VEC_NOM] += dx[_VEC_ERR]
                 R = so3_exp(dx[ETH]) @ R
-        R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # stay orthonormal (one polar step)
-        P = 0.5 * (P + P.T)
+        ms[_TICKS] += 1.0
+        if ms[_TICKS] % 64 == 0:  # rounding drift is slow: tidy up now and then
+            R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # one polar step back to orthonormal
+            P = 0.5 * (P + P.T)
         for i in range(NUM_CONTACTS):
             ms[_USED + i] = float(use[i])
         ms[_NO_CONTACT] = 0.0 if any(use) else ms[_NO_CONTACT] + 1.0
         if ms[_NO_CONTACT] >= cfg.no_contact_ticks:
             flags[FLAG["no_contact"]] = 1.0
 
-        if not math.isfinite(float(P.sum()) + float(nominal.sum()) + float(R.sum())):
+        nominal[6:15] = R.ravel()
+        if not math.isfinite(float(P.sum()) + float(nominal.sum())):
             flags[FLAG["filter_reset"]] = 1.0
             ms[_INITIALIZED] = 0.0
             ms[_INIT_COUNT] = 0.0
             x[L.misc] = ms
             self._publish(discrete_state, x, flags, None, use, None)
             return
-        nominal[6:15] = R.ravel()
         x[L.P] = P.ravel()
         x[L.misc] = ms
         w_W = R @ (imu[3:] - nominal[30:33]) if imu_ok else np.zeros(3)
@@ -618,7 +631,7 @@ class ContactSwitchEstimator(LeafSystem):
         P0[EBA] = cfg.accel_bias_std**2
         P0[EBG] = cfg.gyro_bias_std**2
         x[L.P] = np.diag(P0).ravel()
-        x[L.c_prev] = (p + c_rel).ravel()
+        ms[_C_PREV : _C_PREV + 12] = (p + c_rel).ravel().tolist()
         for i in range(NUM_CONTACTS):
             ms[_USED + i] = ms[_CSPEED + i] = ms[_REJ + i] = 0.0
         ms[_INITIALIZED] = 1.0
@@ -626,22 +639,26 @@ class ContactSwitchEstimator(LeafSystem):
     def _publish(self, discrete_state, x, flags, P, use, w_W):
         discrete_state.get_mutable_vector(self._filter_index).set_value(x)
         discrete_state.get_mutable_vector(self._contact_index).set_value([float(u) for u in use])
-        health = np.zeros(HEALTH_SIZE)
-        if P is not None:
-            health[:NX] = P.diagonal()
-        health[NX:] = flags
-        discrete_state.get_mutable_vector(self._health_index).set_value(health)
-        est = self._default_estimate.copy()
+        diag = P.diagonal() if P is not None else self._zeros_nx
+        discrete_state.get_mutable_vector(self._health_index).set_value(np.concatenate([diag, flags]))
         joints = x[_FILTER.joints]
-        est[self._est_joint_q] = joints[:NUM_JOINTS]
-        est[self._est_joint_v] = joints[NUM_JOINTS:]
-        if w_W is not None:
+        if w_W is None:
+            est = self._default_estimate.copy()
+            est[self._est_joint_q] = joints[:NUM_JOINTS]
+            est[self._est_joint_v] = joints[NUM_JOINTS:]
+        else:
             nominal = x[_FILTER.nominal]
-            R_WB = nominal[6:15].reshape(3, 3) @ self._R_BI.T
-            r = (R_WB @ self._p_BI).tolist()  # base origin -> IMU, world axes
+            R_WB = nominal[6:15].reshape(3, 3)
             w = w_W.tolist()
             p, v = nominal[0:3].tolist(), nominal[3:6].tolist()
-            wxr = [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
-            est[self._est_base_q] = quaternion_wxyz(R_WB) + [p[k] - r[k] for k in range(3)]
-            est[self._est_base_v] = w + [v[k] - wxr[k] for k in range(3)]
+            if not self._imu_at_base:
+                R_WB = R_WB @ self._R_BI.T
+                r = (R_WB @ self._p_BI).tolist()  # base origin -> IMU, world axes
+                wxr = [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
+                p = [p[k] - r[k] for k in range(3)]
+                v = [v[k] - wxr[k] for k in range(3)]
+            # [base q (7), joint q, base v (6), joint v], then into the plant's order.
+            est = np.concatenate([quaternion_wxyz(R_WB) + p, joints[:NUM_JOINTS], w + v, joints[NUM_JOINTS:]])
+            if self._est_perm is not None:
+                est = est[self._est_perm]
         discrete_state.get_mutable_vector(self._estimate_index).set_value(est)
