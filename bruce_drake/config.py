@@ -80,7 +80,6 @@ class Damping:
     """Passive: every motor in damping (kd, motor-side N m s/rad); the robot
     sinks to the ground. The safe state, and the first step of bring-up."""
 
-    rate_hz: float = 500.0
     kd: float = 0.5
 
 
@@ -100,7 +99,7 @@ class Outputs:
 
     recording: bool = True  # Meshcat recording as recording.html
     recording_fps: float = 32.0
-    log_period: float = 0.002  # s between logged samples
+    log_period: float = 0.004  # s between logged samples (250 Hz)
     plots: bool = True
 
 
@@ -126,7 +125,6 @@ class Scenario:
                              "robot.penetration_allowance": r.penetration_allowance,
                              "robot.motor_torque_limit": r.motor_torque_limit,
                              "robot.imu.rate_hz": r.imu.rate_hz,
-                             "robot.contact_switch.rate_hz": r.contact_switch.rate_hz,
                              "robot.model.body_mass_scale": r.model.body_mass_scale})
             if r.discrete_contact_approximation not in ("lagged", "sap", "similar"):
                 raise ConfigError("robot.discrete_contact_approximation: expected 'lagged', 'sap' or "
@@ -137,7 +135,8 @@ class Scenario:
                 if len(vec) != 3:
                     raise ConfigError(f"{key}: expected 3 values, got {len(vec)}")
         positive["controller_model.body_mass_scale"] = self.controller_model.body_mass_scale
-        positive["controller.rate_hz"] = self.controller.rate_hz
+        if hasattr(self.controller, "rate_hz"):
+            positive["controller.rate_hz"] = self.controller.rate_hz
         positive["outputs.recording_fps"] = self.outputs.recording_fps
         positive["outputs.log_period"] = self.outputs.log_period
         for key, value in positive.items():
