@@ -39,7 +39,7 @@ Robustness (each flagged in ``health``; the output stays finite):
 
 * IMU sample with NaN/Inf, or beyond the sensor's range (``accel_range``,
   ``gyro_range``): that sample is not used.
-* Frozen IMU: ``frozen_ticks`` identical consecutive samples. A real sensor
+* Frozen IMU: the same sample repeated ``frozen_ticks`` times. A real sensor
   never repeats a sample exactly (noise), the sense board resets it.
 * While the IMU is not used, the filter predicts "no acceleration, no
   rotation" with inflated process noise, and the leg kinematics carry the
@@ -93,7 +93,7 @@ HEALTH_FLAGS = (
     "initializing",  # no valid IMU sample yet; the output is the default posture
     "imu_invalid",  # NaN/Inf in the IMU sample
     "imu_out_of_range",  # a reading beyond the sensor's range
-    "imu_frozen",  # frozen_ticks identical samples
+    "imu_frozen",  # the same sample repeated frozen_ticks times
     "joint_state_invalid",  # NaN/Inf or beyond the joint limits
     "contacts_invalid",  # NaN/Inf in the switch readings
     "no_contact",  # no contact used for no_contact_ticks
@@ -150,11 +150,11 @@ class EstimatorConfig:
     degraded_gyro_std: float = 0.5  # rad/s
     joint_limit_margin: float = 0.2  # rad beyond the model's limits
     joint_speed_limit: float = 60.0  # rad/s
-    innovation_gate: float = 40.0  # chi-squared, 3 dof
+    innovation_gate: float = 16.3  # chi-squared, 3 dof (99.9 %)
     reanchor_ticks: int = 10
     stuck_closed_height_m: float = 0.03  # above the lowest foot point
-    stuck_closed_speed: float = 0.5  # m/s, filtered foot point speed
-    stuck_closed_ticks: int = 25
+    stuck_closed_speed: float = 0.15  # m/s, filtered foot point speed
+    stuck_closed_ticks: int = 10
     stuck_open_height_m: float = 0.004
     stuck_open_speed: float = 0.05
     stuck_open_ticks: int = 250
@@ -374,9 +374,53 @@ class ContactSwitchEstimator(LeafSystem):
         h0[NX + FLAG["initializing"]] = 1.0
         self._health_index = self.DeclareDiscreteState(h0)
         self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
+        self.DeclareForcedDiscreteUpdateEvent(self._update)  # one tick on demand: step()
         self.estimated_state_port = self.DeclareStateOutputPort("estimated_state", self._estimate_index)
         self.contact_state_port = self.DeclareStateOutputPort("contact_state", self._contact_index)
         self.health_port = self.DeclareStateOutputPort("health", self._health_index)
+
+    # --- state access -------------------------------------------------------
+    def step(self, context) -> None:
+        """Runs one filter tick on the inputs as they are now (a forced
+        discrete update written back into ``context``); the Simulator does the
+        same at ``rate_hz``. For tests and offline replay."""
+        values = self.AllocateDiscreteVariables()
+        self.CalcForcedDiscreteVariableUpdate(context, values)
+        context.SetDiscreteState(values)
+        context.SetTime(context.get_time() + self._dt)
+
+    def initialize_state(self, context, R_WB, p_WB, v_WB=(0.0, 0.0, 0.0), q_joints=None) -> None:
+        """Starts the filter from a known base pose (e.g. the simulation's
+        initial state) instead of from the first sensor samples. Footholds are
+        anchored at the kinematics of ``q_joints`` (default: nominal posture)."""
+        cfg, L = self.config, _FILTER
+        x = context.get_discrete_state(self._filter_index).get_value().copy()
+        ms = x[L.misc].tolist()
+        if q_joints is not None:
+            x[L.joints][:NUM_JOINTS] = q_joints
+        R_WI = np.asarray(R_WB, float) @ self._R_BI
+        self._initialize(x, ms, R_WI, self.foot_points_in_imu(x[L.joints][:NUM_JOINTS]))
+        nominal = x[L.nominal]
+        p_I = np.asarray(p_WB, float) + np.asarray(R_WB, float) @ self._p_BI
+        shift = p_I - nominal[0:3]
+        nominal[0:3] = p_I
+        nominal[3:6] = v_WB
+        nominal[15:27] = (nominal[15:27].reshape(NUM_CONTACTS, 3) + shift).ravel()
+        ms[_C_PREV : _C_PREV + 12] = (np.asarray(ms[_C_PREV : _C_PREV + 12]).reshape(NUM_CONTACTS, 3)
+                                      + shift).ravel().tolist()
+        x[L.misc] = ms
+        context.SetDiscreteState(self._filter_index, x)
+
+    def footholds(self, context) -> np.ndarray:
+        """The filter's foothold estimates (4 x 3, world, contact order)."""
+        return context.get_discrete_state(self._filter_index).get_value()[_FILTER.nominal][15:27].reshape(
+            NUM_CONTACTS, 3).copy()
+
+    def accel_bias(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._filter_index).get_value()[_FILTER.nominal][27:30].copy()
+
+    def gyro_bias(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._filter_index).get_value()[_FILTER.nominal][30:33].copy()
 
     # --- kinematics -------------------------------------------------------
     def foot_points_in_imu(self, q_joints) -> np.ndarray:
@@ -509,7 +553,7 @@ class ContactSwitchEstimator(LeafSystem):
 
         # Touchdown (and a foothold rejected too often: it slipped): re-anchor.
         anchor = [i for i in range(NUM_CONTACTS)
-                  if use[i] and (not (used_prev >> i & 1) or ms[_REJ + i] >= cfg.reanchor_ticks)]
+                  if use[i] and (not (used_prev >> i & 1) or (ms[_REJ + i] >= cfg.reanchor_ticks and not sus_c[i]))]
         if anchor:
             T = np.eye(NX)
             noise = np.zeros(NX)

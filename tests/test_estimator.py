@@ -1,0 +1,392 @@
+"""ContactSwitchEstimator on synthetic sensor streams (FixValue, one tick at a time).
+
+The streams are built from the estimator's own model: a robot whose base
+pose and joint angles are known, the IMU reading what a resting or moving
+base gives (with seeded white noise), the switches what the test says.
+"""
+
+import numpy as np
+import pytest
+from pydrake.math import RollPitchYaw, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
+
+from bruce_drake import ports
+from bruce_drake.models.joints import CONTACT_NAMES, NUM_JOINTS, joint_index
+from bruce_drake.systems.estimator import (
+    FLAG, HEALTH_FLAGS, HEALTH_SIZE, NX, ContactSwitchEstimator, EstimatorConfig, quaternion_wxyz, so3_exp)
+
+G = 9.81
+RATE = 500.0
+DT = 1.0 / RATE
+
+
+@pytest.fixture(scope="module")
+def est(paper_model):
+    e = ContactSwitchEstimator(EstimatorConfig(), paper_model)
+    X_BI = paper_model.imu_frame.CalcPoseInBodyFrame(paper_model.plant.CreateDefaultContext())
+    assert np.allclose(X_BI.GetAsMatrix4(), np.eye(4)), "the streams below assume the IMU at the base origin"
+    return e
+
+
+@pytest.fixture(scope="module")
+def est_no_ground(paper_model):
+    return ContactSwitchEstimator(EstimatorConfig(ground_std_m=0.0), paper_model)
+
+
+class Stream:
+    """Feeds one estimator context, tick by tick."""
+
+    def __init__(self, est, seed=0, accel_std=0.05, gyro_std=0.005):
+        self.est, self.m = est, est.model
+        self.ctx = est.CreateDefaultContext()
+        self.rng = np.random.default_rng(seed)
+        self.accel_std, self.gyro_std = accel_std, gyro_std
+        self.q_joints = self.m.q_nominal_joints.copy()
+        self.v_joints = np.zeros(NUM_JOINTS)
+        self.contacts = np.ones(4)
+
+    def imu(self, R_WB=np.eye(3), a_W=np.zeros(3), w_B=np.zeros(3)):
+        f = R_WB.T @ (np.asarray(a_W) + [0.0, 0.0, G])
+        noise = self.rng.standard_normal(6) * np.repeat([self.accel_std, self.gyro_std], 3)
+        return np.concatenate([f, w_B]) + noise
+
+    def tick(self, imu=None, joint_state=None, contacts=None):
+        e, c = self.est, self.ctx
+        js = np.concatenate([self.q_joints, self.v_joints]) if joint_state is None else joint_state
+        e.GetInputPort(ports.JOINT_STATE).FixValue(c, js)
+        e.GetInputPort(ports.IMU).FixValue(c, self.imu() if imu is None else imu)
+        e.GetInputPort(ports.CONTACTS).FixValue(c, self.contacts if contacts is None else contacts)
+        e.step(c)
+
+    def state(self):
+        return self.est.GetOutputPort("estimated_state").Eval(self.ctx)
+
+    def health(self):
+        return self.est.GetOutputPort("health").Eval(self.ctx)
+
+    def flags(self):
+        h = self.health()
+        return {HEALTH_FLAGS[i] for i in np.flatnonzero(h[NX:])}
+
+    def contact_state(self):
+        return self.est.GetOutputPort("contact_state").Eval(self.ctx)
+
+    def R_WB(self):
+        q = self.state()[self.m.base_q_start : self.m.base_q_start + 4]
+        return RotationMatrix(RollPitchYaw(0, 0, 0)).matrix() if q[0] == 0 else _R(q)
+
+    def p_WB(self):
+        return self.state()[self.m.base_q_start + 4 : self.m.base_q_start + 7]
+
+    def v_WB(self):
+        nq = self.m.plant.num_positions()
+        return self.state()[nq + self.m.base_v_start + 3 : nq + self.m.base_v_start + 6]
+
+
+def _R(quat_wxyz):
+    from pydrake.common.eigen_geometry import Quaternion
+
+    return RotationMatrix(Quaternion(np.asarray(quat_wxyz) / np.linalg.norm(quat_wxyz))).matrix()
+
+
+def angle_deg(Ra, Rb):
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def tilt_deg(Ra, Rb):
+    """Angle between the two frames' z axes (roll/pitch error, yaw ignored)."""
+    return np.degrees(np.arccos(np.clip(Ra[:, 2] @ Rb[:, 2], -1.0, 1.0)))
+
+
+# --- helpers -------------------------------------------------------------------
+
+def test_so3_helpers_agree_with_drake():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        phi = rng.normal(size=3)
+        R = so3_exp(phi)
+        angle = np.linalg.norm(phi)
+        from pydrake.common.eigen_geometry import AngleAxis
+
+        assert np.allclose(R, RotationMatrix(AngleAxis(angle, phi / angle)).matrix(), atol=1e-12)
+        assert np.allclose(_R(quaternion_wxyz(R)), R, atol=1e-12)
+    assert np.allclose(so3_exp(np.array([1e-9, 0, 0])), np.eye(3), atol=1e-8)
+
+
+def test_ports_and_sizes(est):
+    assert est.GetInputPort(ports.JOINT_STATE).size() == 20
+    assert est.GetInputPort(ports.IMU).size() == 6
+    assert est.GetInputPort(ports.CONTACTS).size() == 4
+    assert est.GetOutputPort("estimated_state").size() == ports.NQ_PLANT + ports.NV_PLANT
+    assert est.GetOutputPort("contact_state").size() == 4
+    assert est.GetOutputPort("health").size() == HEALTH_SIZE == NX + len(HEALTH_FLAGS)
+
+
+def test_before_the_first_valid_sample_output_is_finite_and_flagged(est):
+    s = Stream(est)
+    s.tick(imu=np.zeros(6), contacts=np.zeros(4))  # a sensor that has not sampled yet
+    assert "initializing" in s.flags()
+    assert np.all(np.isfinite(s.state()))
+
+
+# --- orientation -------------------------------------------------------------
+
+@pytest.mark.parametrize("ground, tolerance_deg", [(True, 0.2), (False, 0.5)])
+def test_static_robot_converges_to_the_true_tilt(est, est_no_ground, ground, tolerance_deg):
+    """Started 2 degrees off in roll and pitch, a resting robot's estimate
+    converges to the true tilt (level, feet flat). Without the flat-ground
+    measurement a resting robot cannot tell tilt from a horizontal
+    accelerometer bias: part of the error stays, taken up by the bias
+    estimate within its prior (0.1 m/s^2, about 0.6 degrees)."""
+    s = Stream(est if ground else est_no_ground)
+    R_wrong = RollPitchYaw(np.radians(2.0), np.radians(-2.0), 0).ToRotationMatrix().matrix()
+    s.est.initialize_state(s.ctx, R_wrong, s.m.q_nominal[4:7])
+    P0 = None
+    for k in range(int(3.0 * RATE)):
+        s.tick()
+        if k == 0:
+            assert tilt_deg(s.R_WB(), np.eye(3)) > 2.0
+            P0 = s.health()[6:8].copy()
+    assert tilt_deg(s.R_WB(), np.eye(3)) < tolerance_deg
+    assert np.all(s.health()[6:8] < P0)  # tilt variance shrank
+    assert not s.flags()
+
+
+def test_tilted_resting_robot_tilt_from_gravity(est_no_ground):
+    """On a 3 degree slope (no flat-ground measurement), the tilt comes from the accelerometer."""
+    s = Stream(est_no_ground, seed=1)
+    R_true = RollPitchYaw(np.radians(3.0), np.radians(1.5), 0).ToRotationMatrix().matrix()
+    for _ in range(int(2.0 * RATE)):
+        s.tick(imu=s.imu(R_true))
+    assert tilt_deg(s.R_WB(), R_true) < 0.2
+
+
+def test_gyro_bias_is_estimated_while_standing(est):
+    s = Stream(est, seed=2)
+    bias = np.array([0.01, -0.008, 0.006])
+    for _ in range(int(4.0 * RATE)):
+        s.tick(imu=s.imu() + np.r_[0, 0, 0, bias])
+    assert np.allclose(est.gyro_bias(s.ctx), bias, atol=2e-3)
+    assert angle_deg(s.R_WB(), np.eye(3)) < 0.3  # yaw held by the footholds too
+
+
+# --- position and velocity ---------------------------------------------------
+
+@pytest.fixture(scope="module")
+def walking_base(paper_model):
+    """Joint angles for a base moving forward at 0.05 m/s for 1 s, the four
+    foot points fixed on the ground (Gauss-Newton IK on the model)."""
+    m = paper_model
+    plant, ctx = m.plant, plant_ctx = (m.plant, m.plant.CreateDefaultContext())
+    v_true = np.array([0.05, 0.0, 0.0])
+    q = m.q_nominal.copy()
+    plant.SetPositions(ctx, q)
+    targets_W = m.contact_positions(q, ctx)
+    p0 = q[4:7].copy()
+    feet = [(m.foot_frames[s], np.column_stack([c.p_FC for c in m.contacts if c.name[0] == s])) for s in "rl"]
+    joints = []
+    for k in range(int(1.0 * RATE) + 1):
+        p_B = p0 + v_true * k * DT
+        q[4:7] = p_B
+        for _ in range(4):
+            plant.SetPositions(ctx, q)
+            err, J = [], []
+            for frame, pts in feet:
+                now = plant.CalcPointsPositions(ctx, frame, pts, m.world_frame)
+                err.append(now.T.ravel())
+                Jf = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, frame, pts,
+                                                             m.world_frame, m.world_frame)
+                J.append(Jf[:, m.joint_v_index])
+            e = targets_W.ravel() - np.concatenate(err)
+            dq = np.linalg.lstsq(np.vstack(J), e, rcond=None)[0]
+            q[m.joint_q_index] += dq
+        assert np.abs(e).max() < 1e-7
+        joints.append(q[m.joint_q_index].copy())
+    joints = np.array(joints)
+    return v_true, p0, joints, np.gradient(joints, DT, axis=0)
+
+
+def test_known_constant_velocity_is_recovered(est, walking_base):
+    v_true, p0, joints, joint_rates = walking_base
+    s = Stream(est, seed=4)
+    s.q_joints = joints[0]
+    est.initialize_state(s.ctx, np.eye(3), p0, q_joints=joints[0])  # starts believing it rests
+    v_est, p_err = [], []
+    for k in range(1, len(joints)):
+        s.q_joints, s.v_joints = joints[k], joint_rates[k]
+        s.tick()
+        v_est.append(s.v_WB().copy())
+        p_err.append(s.p_WB() - (p0 + v_true * k * DT))
+    v_est = np.array(v_est)
+    late = v_est[len(v_est) // 2 :]
+    assert np.allclose(late.mean(axis=0), v_true, atol=3e-3)
+    assert np.sqrt(np.mean(np.sum((late - v_true) ** 2, axis=1))) < 0.01
+    assert np.linalg.norm(p_err[-1]) < 3e-3
+    assert not s.flags()
+
+
+def test_touchdown_reanchors_the_foot(est):
+    """The left foot lifts (switches open), turns 0.15 rad about its hip yaw
+    axis and lands: its footholds move to where it landed, and the base
+    estimate does not jump."""
+    s = Stream(est, seed=5)
+    m = s.m
+    for _ in range(100):
+        s.tick()
+    p_before = s.p_WB().copy()
+    old = est.footholds(s.ctx)
+    s.contacts = np.array([1.0, 1.0, 0.0, 0.0])
+    yaw = joint_index("l_hip_yaw")
+    for k in range(100):
+        s.q_joints[yaw] = 0.15 * min(1.0, k / 50)
+        s.tick()
+    assert list(s.contact_state()) == [1.0, 1.0, 0.0, 0.0]
+    assert np.allclose(est.footholds(s.ctx)[2:], old[2:], atol=1e-4)  # swing: left footholds stay
+    s.contacts = np.ones(4)
+    for _ in range(50):
+        s.tick()
+    assert list(s.contact_state()) == [1.0] * 4
+    q = m.q_nominal.copy()
+    q[m.joint_q_index] = s.q_joints
+    q[4:7] = s.p_WB()
+    q[:4] = s.state()[:4]
+    landed = m.contact_positions(q)
+    new = est.footholds(s.ctx)
+    assert np.linalg.norm(new[2:] - old[2:], axis=1).min() > 3e-3  # they moved ...
+    assert np.allclose(new[2:], landed[2:], atol=1e-3)  # ... to where the foot is
+    assert np.linalg.norm(s.p_WB() - p_before) < 1e-3
+    assert not {f for f in s.flags() if f.startswith("rejected")}
+
+
+# --- faults ----------------------------------------------------------------
+
+def _settled(est, seed=6):
+    s = Stream(est, seed=seed)
+    for _ in range(100):
+        s.tick()
+    return s
+
+
+def _assert_survived(s, p_ref):
+    assert np.all(np.isfinite(s.state()))
+    assert np.all(np.isfinite(s.health()))
+    assert np.linalg.norm(s.p_WB() - p_ref) < 5e-3
+    assert tilt_deg(s.R_WB(), np.eye(3)) < 0.5
+
+
+@pytest.mark.parametrize("bad, flag", [
+    (np.array([np.nan, 0, G, 0, 0, 0]), "imu_invalid"),
+    (np.array([0, 0, np.inf, 0, 0, 0]), "imu_invalid"),
+    (np.array([0, 0, 60.0, 0, 0, 0]), "imu_out_of_range"),
+    (np.array([0, 0, G, 0, 12.0, 0]), "imu_out_of_range"),
+])
+def test_bad_imu_samples_are_flagged_and_survived(est, bad, flag):
+    s = _settled(est)
+    p = s.p_WB().copy()
+    for _ in range(50):
+        s.tick(imu=bad)
+        assert flag in s.flags()
+    _assert_survived(s, p)
+    for _ in range(50):
+        s.tick()
+    assert not s.flags()
+    _assert_survived(s, p)
+
+
+def test_frozen_imu_is_flagged_and_survived(est):
+    s = _settled(est)
+    p = s.p_WB().copy()
+    frozen = s.imu()
+    n = est.config.frozen_ticks
+    for k in range(3 * n):
+        s.tick(imu=frozen)
+        assert ("imu_frozen" in s.flags()) == (k >= n)  # the first is a new sample
+    _assert_survived(s, p)
+    s.tick()
+    assert "imu_frozen" not in s.flags()
+
+
+def test_bad_joint_state_is_flagged_and_held(est):
+    s = _settled(est)
+    p = s.p_WB().copy()
+    js = np.concatenate([s.q_joints, s.v_joints])
+    for bad in (np.full(20, np.nan), np.where(np.arange(20) == 3, 5.0, js)):
+        for _ in range(20):
+            s.tick(joint_state=bad)
+            assert "joint_state_invalid" in s.flags()
+            assert np.allclose(s.state()[s.m.joint_q_index], s.q_joints)
+        _assert_survived(s, p)
+    s.tick()
+    assert not s.flags()
+
+
+def test_bad_switch_readings_are_flagged(est):
+    s = _settled(est)
+    p = s.p_WB().copy()
+    for _ in range(20):
+        s.tick(contacts=np.array([np.nan, 1.0, 1.0, 1.0]))
+        assert "contacts_invalid" in s.flags()
+        assert list(s.contact_state()) == [1.0] * 4  # held
+    _assert_survived(s, p)
+
+
+def test_switch_stuck_open_is_flagged_and_replaced_by_kinematics(est):
+    s = _settled(est)
+    p = s.p_WB().copy()
+    s.contacts = np.array([1.0, 0.0, 1.0, 1.0])  # r_heel reads open, foot flat on the ground
+    for _ in range(est.config.stuck_open_ticks + 10):
+        s.tick()
+    assert "stuck_open_r_heel" in s.flags()
+    assert list(s.contact_state()) == [1.0] * 4
+    _assert_survived(s, p)
+    s.contacts = np.ones(4)  # the switch works again
+    for _ in range(5):
+        s.tick()
+    assert "stuck_open_r_heel" not in s.flags()
+
+
+def test_switch_stuck_closed_is_flagged_when_the_foot_lifts(est):
+    """The left foot lifts 5 cm while its switches stay closed."""
+    s = _settled(est)
+    m = s.m
+    p = s.p_WB().copy()
+    q0 = s.q_joints.copy()
+    lift = np.zeros(NUM_JOINTS)
+    lift[[joint_index("l_hip_pitch"), joint_index("l_knee"), joint_index("l_ankle")]] = [0.45, -0.9, 0.45]
+    for k in range(200):
+        s.q_joints = q0 + lift * min(1.0, k / 100)
+        s.tick()
+    q = m.q_nominal.copy()
+    q[m.joint_q_index] = s.q_joints
+    assert m.contact_positions(q)[2:, 2].min() > 0.04  # the foot really is up
+    flags = s.flags()
+    assert {"stuck_closed_l_toe", "stuck_closed_l_heel"} <= flags
+    assert list(s.contact_state()) == [1.0, 1.0, 0.0, 0.0]
+    _assert_survived(s, p)
+
+
+def test_all_switches_open_for_long_is_flagged(est):
+    s = _settled(est)
+    lift = np.zeros(NUM_JOINTS)  # legs tucked: no kinematic contact either
+    for k in range(est.config.no_contact_ticks + 10):
+        s.tick(contacts=np.zeros(4), imu=s.imu(a_W=[0, 0, -G]))  # free fall
+    assert "no_contact" in s.flags()
+    assert np.all(np.isfinite(s.state()))
+
+
+def test_runs_under_the_simulator_at_its_rate(est):
+    """Periodic update at rate_hz under a Simulator with fixed inputs."""
+    ctx = est.CreateDefaultContext()
+    m = est.model
+    est.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([m.q_nominal_joints, np.zeros(10)]))
+    est.GetInputPort(ports.IMU).FixValue(ctx, np.array([0, 0, G, 0, 0, 0.0]))
+    est.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(4))
+    sim = Simulator(est, ctx)
+    sim.AdvanceTo(0.1)
+    x = est.GetOutputPort("estimated_state").Eval(ctx)
+    assert np.allclose(x[:7], m.q_nominal[:7], atol=1e-5)
+    assert np.allclose(x[17:23], 0.0, atol=1e-5)
+    # A constant input is a frozen IMU: flagged, and the kinematics hold the state.
+    assert "imu_frozen" in {HEALTH_FLAGS[i] for i in np.flatnonzero(est.GetOutputPort("health").Eval(ctx)[NX:])}
