@@ -390,3 +390,21 @@ def test_runs_under_the_simulator_at_its_rate(est):
     assert np.allclose(x[17:23], 0.0, atol=1e-5)
     # A constant input is a frozen IMU: flagged, and the kinematics hold the state.
     assert "imu_frozen" in {HEALTH_FLAGS[i] for i in np.flatnonzero(est.GetOutputPort("health").Eval(ctx)[NX:])}
+
+
+def test_estimation_figures_measure_known_errors(paper_model):
+    from bruce_drake.systems.estimator import estimation_figures
+
+    m = paper_model
+    t = np.arange(0.0, 1.0, 0.01)
+    true = np.tile(np.concatenate([m.q_nominal, np.zeros(16)]), (len(t), 1))
+    est = true.copy()
+    R = RollPitchYaw(np.radians(0.3), 0, np.radians(0.4)).ToRotationMatrix()
+    est[:, :4] = R.ToQuaternion().wxyz()
+    est[:, 4] += 0.002 * t  # 2 mm/s of drift
+    est[:, 17 + 3] += 0.01  # 1 cm/s velocity error
+    f = estimation_figures(t, true, est, m, settle_s=0.0)
+    assert f["estimator_orientation_error_max_deg"] == pytest.approx(0.5, rel=1e-3)
+    assert f["estimator_tilt_error_max_deg"] == pytest.approx(0.3, rel=1e-2)
+    assert f["estimator_velocity_rmse_m_s"] == pytest.approx(0.01)
+    assert f["estimator_position_drift_max_m"] == pytest.approx(0.002 * t[-1])

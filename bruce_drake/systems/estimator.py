@@ -706,3 +706,53 @@ class ContactSwitchEstimator(LeafSystem):
             if self._est_perm is not None:
                 est = est[self._est_perm]
         discrete_state.get_mutable_vector(self._estimate_index).set_value(est)
+
+
+def estimation_figures(t, true_state, estimated_state, model: BruceModel, health=None, settle_s: float = 0.1) -> dict:
+    """Accuracy figures of an estimated trajectory against ground truth.
+
+    ``true_state`` and ``estimated_state``: (N, 33) plant [q, v] samples at
+    times ``t``; samples before ``settle_s`` (initialization) are left out.
+    Orientation error is the full rotation angle between R_WB and its estimate
+    (yaw included); position drift is the change of the position error from
+    the first sample kept (absolute position is a convention at start).
+    ``health``: (N, HEALTH_SIZE) samples; the fraction of samples with each
+    raised flag is reported.
+    """
+    t = np.asarray(t)
+    keep = t >= settle_s
+    X, Y = np.asarray(true_state)[keep], np.asarray(estimated_state)[keep]
+    qs, nq, vs = model.base_q_start, model.plant.num_positions(), model.base_v_start
+    qa, qb = X[:, qs : qs + 4], Y[:, qs : qs + 4]
+    qa = qa / np.linalg.norm(qa, axis=1, keepdims=True)
+    qb = qb / np.linalg.norm(qb, axis=1, keepdims=True)
+    # Relative rotation conj(qa) * qb; its angle from atan2 (arccos of the dot loses small angles).
+    wa, va, wb, vb = qa[:, :1], -qa[:, 1:], qb[:, :1], qb[:, 1:]
+    w_rel = wa[:, 0] * wb[:, 0] - np.sum(va * vb, axis=1)
+    v_rel = wa * vb + wb * va + np.cross(va, vb)
+    angle = np.degrees(2.0 * np.arctan2(np.linalg.norm(v_rel, axis=1), np.abs(w_rel)))
+
+    def z_axis(q):
+        w, x, y, z = q.T
+        return np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+    tilt = np.degrees(np.arccos(np.clip(np.sum(z_axis(qa) * z_axis(qb), axis=1), -1.0, 1.0)))
+    p_err = Y[:, qs + 4 : qs + 7] - X[:, qs + 4 : qs + 7]
+    v_err = Y[:, nq + vs + 3 : nq + vs + 6] - X[:, nq + vs + 3 : nq + vs + 6]
+    w_err = Y[:, nq + vs : nq + vs + 3] - X[:, nq + vs : nq + vs + 3]
+    drift = np.linalg.norm(p_err - p_err[0], axis=1)
+    figures = {
+        "estimator_orientation_error_max_deg": float(angle.max()),
+        "estimator_orientation_error_final_deg": float(angle[-1]),
+        "estimator_tilt_error_max_deg": float(tilt.max()),
+        "estimator_velocity_rmse_m_s": float(np.sqrt(np.mean(np.sum(v_err**2, axis=1)))),
+        "estimator_velocity_error_max_m_s": float(np.linalg.norm(v_err, axis=1).max()),
+        "estimator_angular_velocity_rmse_rad_s": float(np.sqrt(np.mean(np.sum(w_err**2, axis=1)))),
+        "estimator_position_drift_max_m": float(drift.max()),
+        "estimator_position_error_final_m": [float(e) for e in p_err[-1]],
+    }
+    if health is not None:
+        flags = np.asarray(health)[keep][:, NX:] > 0.5
+        figures["estimator_flag_fractions"] = {
+            name: float(flags[:, i].mean()) for i, name in enumerate(HEALTH_FLAGS) if flags[:, i].any()}
+    return figures
