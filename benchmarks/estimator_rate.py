@@ -25,6 +25,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from bruce_drake import ports
 from bruce_drake.config import ModelConfig, Sim
+from bruce_drake.models.description import make_bruce_plant
 from bruce_drake.systems.estimator import ContactSwitchEstimator, EstimatorConfig
 from bruce_drake.systems.sim_bruce import SimBruce
 
@@ -46,7 +47,7 @@ def closed_loop(duration: float, variant: str, config: EstimatorConfig):
     m = robot.model
     hold = builder.AddSystem(ConstantVectorSource(ports.pack_command(m.q_nominal_joints, 0, 0, 40, 0.8)))
     builder.Connect(hold.get_output_port(), robot.GetInputPort(ports.COMMAND))
-    est = builder.AddNamedSystem("estimator", ContactSwitchEstimator(config))
+    est = builder.AddNamedSystem("estimator", ContactSwitchEstimator(config, make_bruce_plant(variant)))
     logs = {}
     for name in INPUTS:
         builder.Connect(robot.GetOutputPort(name), est.GetInputPort(name))
@@ -63,8 +64,8 @@ def closed_loop(duration: float, variant: str, config: EstimatorConfig):
     return np.array(est.tick_times), stream, wall
 
 
-def replay(stream: dict, config: EstimatorConfig, repeats: int):
-    est = ContactSwitchEstimator(config)
+def replay(stream: dict, config: EstimatorConfig, variant: str, repeats: int):
+    est = ContactSwitchEstimator(config, make_bruce_plant(variant))
     times = []
     n = min(len(v) for v in stream.values())
     ports_ = [est.GetInputPort(name) for name in INPUTS]
@@ -92,9 +93,9 @@ def main():
     ap.add_argument("--variant", default="paper")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    config = EstimatorConfig(params=args.variant)
+    config = EstimatorConfig()
     loop_times, stream, wall = closed_loop(args.duration, args.variant, config)
-    report("replay (estimator alone)", replay(stream, config, args.repeats))
+    report("replay (estimator alone)", replay(stream, config, args.variant, args.repeats))
     report("closed loop with SimBruce", loop_times[50:])
     print(f"closed loop: {args.duration:.1f} s simulated in {wall:.1f} s wall "
           f"({args.duration / wall:.2f}x real time), estimator at {config.rate_hz:.0f} Hz")

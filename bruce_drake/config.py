@@ -20,6 +20,7 @@ from typing import Optional, Union
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from bruce_drake.systems.estimator import EstimatorConfig
 from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
 
@@ -103,6 +104,9 @@ class Outputs:
     plots: bool = True
 
 
+STATE_SOURCES = ("estimator", "ground_truth")
+
+
 @dataclass
 class Scenario:
     name: str = "scenario"
@@ -116,6 +120,11 @@ class Scenario:
     initial_state: InitialState = field(default_factory=InitialState)
     pushes: list[Push] = field(default_factory=list)
     outputs: Outputs = field(default_factory=Outputs)
+    # State estimation (issue 4). The estimator always runs and is logged;
+    # state_source says what a controller that needs the floating-base state
+    # reads: 'estimator' (as on hardware) or 'ground_truth' (simulation only).
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    state_source: str = "estimator"
 
     def validate(self) -> None:
         """Raises ConfigError naming the key of the first bad value."""
@@ -144,6 +153,14 @@ class Scenario:
         for key, value in positive.items():
             if not value > 0:
                 raise ConfigError(f"{key}: must be > 0, got {value}")
+        if self.state_source not in STATE_SOURCES:
+            raise ConfigError(f"state_source: expected one of {', '.join(STATE_SOURCES)}, got '{self.state_source}'")
+        if self.state_source == "ground_truth" and not isinstance(self.robot, Sim):
+            raise ConfigError("state_source: 'ground_truth' exists only in simulation (robot: !Sim)")
+        try:
+            self.estimator.validate("estimator")
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         if self.realtime_rate < 0:
             raise ConfigError(f"realtime_rate: must be >= 0, got {self.realtime_rate}")
         if self.initial_state.drop_height < 0:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from bruce_drake import ports
+from bruce_drake import estimator_report, ports
 from bruce_drake.config import Scenario, dump_scenario
 from bruce_drake.station import Station, build_station
 
@@ -58,6 +58,7 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     summary["com_final_m"] = [float(x) for x in com[-1, :3]]
     tau = logs[ports.APPLIED_TORQUE].data().T
     summary["max_abs_joint_torque_nm"] = float(np.abs(tau).max())
+    summary.update(estimator_report.summarize(logs, m))
     if "diagnostics" in logs and hasattr(station.controller, "summarize_diagnostics"):
         summary.update(station.controller.summarize_diagnostics(logs["diagnostics"].data().T))
     for key, value in list(summary.items()):
@@ -134,6 +135,7 @@ def save_plots(station: Station, out: Path) -> list[str]:
     fig.savefig(out / "contact_forces.png", dpi=100)
     plt.close(fig)
     written.append("contact_forces.png")
+    written += estimator_report.save_plots(logs, station.robot.model, out, station.scenario.name)
     if hasattr(station.controller, "save_plots"):
         written += station.controller.save_plots(logs, out)
     return written

@@ -8,6 +8,7 @@ the controller (and whatever it needs, such as a reference source) to the
 builder, connects it, and returns it.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
@@ -18,6 +19,7 @@ from bruce_drake import ports
 from bruce_drake.config import Damping, Impedance, Scenario, Sim, controller_model_config
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
+from bruce_drake.systems.estimator import ContactSwitchEstimator
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
 
 
@@ -31,6 +33,8 @@ class Station:
     loggers: dict = field(default_factory=dict)
     visualizer: object = None
     meshcat: object = None
+    estimator: object = None  # ContactSwitchEstimator
+    state_port: object = None  # what controllers read as the floating-base state (see state_source)
 
 
 def _impedance(builder, scenario, robot, model):
@@ -50,6 +54,33 @@ def _damping(builder, scenario, robot, model):
 CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping}
 
 
+ESTIMATOR_OUTPUTS = ("estimated_state", "contact_state", "health")
+
+
+def add_estimator(builder, scenario: Scenario, robot, model: BruceModel) -> ContactSwitchEstimator:
+    """The state estimator on the robot block's sensor ports, named 'estimator'.
+    In simulation its initial xy is the scenario's base offset (on hardware,
+    the configured convention)."""
+    config = scenario.estimator
+    if isinstance(scenario.robot, Sim):
+        offset = scenario.initial_state.base_offset
+        xy = [config.initial_base_xy[0] + offset[0], config.initial_base_xy[1] + offset[1]]
+        config = dataclasses.replace(config, initial_base_xy=xy)
+    estimator = builder.AddNamedSystem("estimator", ContactSwitchEstimator(config, model))
+    for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
+        builder.Connect(robot.GetOutputPort(name), estimator.GetInputPort(name))
+    return estimator
+
+
+def state_port(builder, scenario: Scenario, robot):
+    """The floating-base state (plant q, v: 33) a controller factory connects
+    to: the estimator's estimate, or with ``state_source: ground_truth`` the
+    simulation's true state."""
+    if scenario.state_source == "ground_truth":
+        return robot.GetOutputPort(ports.TRUE_STATE)
+    return builder.GetSubsystemByName("estimator").GetOutputPort("estimated_state")
+
+
 def make_robot_block(scenario: Scenario):
     if isinstance(scenario.robot, Sim):
         return SimBruce(scenario.robot, scenario.pushes)
@@ -62,6 +93,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     builder = DiagramBuilder()
     robot = builder.AddNamedSystem("robot", make_robot_block(scenario))
     model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
+    estimator = add_estimator(builder, scenario, robot, model)
+    state = state_port(builder, scenario, robot)
     factory = CONTROLLER_FACTORIES.get(type(scenario.controller))
     if factory is None:
         raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")
@@ -77,6 +110,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         for name in names:
             loggers[name] = LogVectorOutput(robot.GetOutputPort(name), builder, period)
         loggers[ports.COMMAND] = LogVectorOutput(controller.GetOutputPort(ports.COMMAND), builder, period)
+        for name in ESTIMATOR_OUTPUTS:
+            loggers[name] = LogVectorOutput(estimator.GetOutputPort(name), builder, period)
         if controller.HasOutputPort("diagnostics"):
             loggers["diagnostics"] = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, period)
 
@@ -87,5 +122,6 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         visualizer = MeshcatVisualizer.AddToBuilder(builder, robot.GetOutputPort("query_object"), meshcat, params)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return Station(scenario, diagram, robot, controller, model, loggers, visualizer, meshcat)
+    return Station(scenario, diagram, robot, controller, model, loggers, visualizer, meshcat,
+                   estimator, state)
 

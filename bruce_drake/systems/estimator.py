@@ -115,7 +115,6 @@ class EstimatorConfig:
     (standard deviations); random walks per sqrt(second)."""
 
     rate_hz: float = 500.0  # the control rate
-    params: str = "paper"  # the estimator's own model (variant or parameter file)
     debounce_ticks: int = 2  # a switch flips after this many ticks disagreeing
     # Process noise.
     accel_noise_std: float = 0.1  # m/s^2
@@ -144,7 +143,7 @@ class EstimatorConfig:
     initial_velocity_std: float = 0.05  # m/s
     # Fault detection.
     accel_range: float = 4 * 9.80665  # ISM330DHCX at +-4 g
-    gyro_range: float = np.deg2rad(500.0)  # +-500 deg/s
+    gyro_range: float = 8.7266  # rad/s: +-500 deg/s
     frozen_ticks: int = 20
     degraded_accel_std: float = 3.0  # m/s^2, prediction noise without the IMU
     degraded_gyro_std: float = 0.5  # rad/s
@@ -266,8 +265,8 @@ class ContactSwitchEstimator(LeafSystem):
         @input_port{joint_state} @input_port{imu} @input_port{contacts},
         @output_port{estimated_state} @output_port{contact_state} @output_port{health} }
 
-    ``model``: the estimator's own BruceModel (built from ``config.params`` if
-    not given); never the simulation's plant. Set ``record_tick_times`` to
+    ``model``: the BruceModel of the controller side (default: the 'paper'
+    variant); never the simulation's. The estimator makes its own context. Set ``record_tick_times`` to
     True to collect the wall time of each update in ``tick_times`` (s).
 
     The update is written for speed (fixed-pattern arrays filled in place,
@@ -279,7 +278,7 @@ class ContactSwitchEstimator(LeafSystem):
         super().__init__()
         self.config = config = config or EstimatorConfig()
         config.validate()
-        self.model = model or make_bruce_plant(config.params)
+        self.model = model or make_bruce_plant("paper")
         m = self.model
         self._dt = dt = 1.0 / config.rate_hz
         self._plant = m.plant
