@@ -9,7 +9,8 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from bruce_drake import ports
 from bruce_drake.config import Sim
-from bruce_drake.systems.estimator import HEALTH_FLAGS, NX, ContactSwitchEstimator, EstimatorConfig, estimation_figures
+from bruce_drake.systems.estimator import ContactSwitchEstimator, EstimatorConfig, estimation_figures
+from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.sim_bruce import SimBruce
 
 
@@ -25,9 +26,9 @@ def noisy_sim() -> Sim:
     return cfg
 
 
-def simulate_standing(duration: float, sim: Sim, estimator: EstimatorConfig | None = None):
+def simulate_standing(duration: float, sim: Sim, estimator: EstimatorConfig | None = None, pushes=None):
     builder = DiagramBuilder()
-    robot = builder.AddNamedSystem("robot", SimBruce(sim))
+    robot = builder.AddNamedSystem("robot", SimBruce(sim, pushes))
     m = robot.model
     hold = builder.AddNamedSystem("hold", ConstantVectorSource(ports.pack_command(m.q_nominal_joints, 0, 0, 40, 0.8)))
     builder.Connect(hold.get_output_port(), robot.GetInputPort(ports.COMMAND))
@@ -64,3 +65,13 @@ def test_standing_with_noise_meets_the_figures(standing):
 
 def test_standing_raises_no_fault_flag(standing):
     assert standing.get("estimator_flag_fractions", {}) == {}
+
+
+def test_push_with_heels_lifting_meets_the_push_figure():
+    """A 0.5 N s push forward on the standing robot (joint PD only): it rocks
+    onto its toes and back, heels lifting and landing (re-anchored). The
+    issue's figure for push recovery is a velocity RMSE <= 0.03 m/s."""
+    f = simulate_standing(2.0, noisy_sim(), pushes=[Push(time=0.5, duration=0.05, impulse=[0.5, 0.0, 0.0])])
+    assert f["estimator_velocity_rmse_m_s"] <= 0.03
+    assert f["estimator_orientation_error_max_deg"] <= 0.5
+    assert f["estimator_position_drift_max_m"] <= 0.005

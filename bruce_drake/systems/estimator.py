@@ -328,9 +328,8 @@ class ContactSwitchEstimator(LeafSystem):
             self._H4[i, :, EP] = -np.eye(3)
             self._H4[i, :, 9 + 3 * i : 12 + 3 * i] = np.eye(3)
             self._H[12 + i, 9 + 3 * i + 2] = 1.0
-        self._sk = np.zeros((NUM_CONTACTS, 3, 3))
-        self._sk_r, self._sk_c = np.array([0, 0, 1, 1, 2, 2]), np.array([1, 2, 0, 2, 0, 1])
-        self._sk_comp, self._sk_sign = np.array([2, 1, 2, 0, 1, 0]), np.array([-1.0, 1, 1, -1, -1, 1])
+        # Row vectors u (k x 3) to their skew matrices, flattened: u @ _to_skew (k x 9).
+        self._to_skew = np.stack([skew(e).ravel() for e in np.eye(3)])
         # Rows, measurement noise and per-contact row groups for each contact mask.
         ground = config.ground_std_m > 0
         self._rows, self._rdiag, self._groups = {}, {}, {}
@@ -574,9 +573,7 @@ class ContactSwitchEstimator(LeafSystem):
             # used rotated to world: R s_i = d_i - p + R n, the same information
             # with a Jacobian [-I (p), [d_i - p]x (theta), I (d_i)] that is
             # constant but for one block.
-            sk = self._sk
-            sk[:, self._sk_r, self._sk_c] = (d - p)[:, self._sk_comp] * self._sk_sign
-            self._H4[:, :, ETH] = sk
+            self._H4[:, :, ETH] = ((d - p) @ self._to_skew).reshape(NUM_CONTACTS, 3, 3)
             y_all = np.concatenate([(c_W - d).ravel(), cfg.ground_height_m - d[:, 2]])
             H = self._H
             for attempt in range(2):
@@ -605,7 +602,7 @@ class ContactSwitchEstimator(LeafSystem):
                 dx = y @ Kt
                 P = P - PHt @ Kt
                 nominal[_VEC_NOM] += dx[_VEC_ERR]
-                R = so3_exp(dx[ETH]) @ R
+                R = so3_exp(dx[6:9].tolist()) @ R
         ms[_TICKS] += 1.0
         if ms[_TICKS] % 64 == 0:  # rounding drift is slow: tidy up now and then
             R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # one polar step back to orthonormal
