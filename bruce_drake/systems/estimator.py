@@ -16,22 +16,24 @@ world, dv (3) IMU velocity in world, dtheta (3) orientation error in world
 (R_true = Exp(dtheta) R), dd (12) footholds r_toe, r_heel, l_toe, l_heel in
 world, dba (3) accelerometer bias, dbg (3) gyro bias (both IMU frame)].
 
-What is observable (Bloesch et al. §IV, and what it means here):
+What is observable (after the observability analysis of Bloesch et al., and
+what it means here):
 
-* Roll and pitch are observable through gravity as soon as the robot moves;
-  standing still, a horizontal accelerometer bias and a tilt explain the same
+* Roll and pitch are observable through gravity once the robot rotates;
+  resting, a horizontal accelerometer bias and a tilt explain the same
   reading. The flat-ground measurement (``ground_std_m > 0``: a foot point in
   contact is at ``ground_height_m``) breaks that tie: it pins the tilt to the
   foothold plane and lets the filter estimate the horizontal bias. Turn it off
-  on uneven or moving ground (the seesaw); standing still the tilt then
-  carries the bias, about ``bias / 9.81`` rad.
+  on uneven or moving ground (the seesaw); resting, the tilt then carries up
+  to ``bias / 9.81`` rad of the bias (the split follows the priors
+  ``initial_tilt_std`` and ``accel_bias_std``).
 * Yaw is not observable without a magnetometer. While footholds stay
   anchored, yaw is held relative to them (the toe-heel and left-right
-  baselines fix it), so standing the yaw does not drift and the gyro's yaw
-  bias is estimated. Each re-anchoring carries the current yaw error into the
-  new foothold, so over many steps yaw random-walks with the gyro noise and
-  the residual bias -- unbounded in principle, a fraction of a degree per
-  minute of walking with the noise figures of the ISM330DHCX.
+  baselines fix it), so standing, the yaw does not drift and the gyro's yaw
+  bias is estimated (10 s standing with a 0.003 rad/s yaw bias: 0.14 deg).
+  Each re-anchoring carries the current yaw error into the new foothold, so
+  over many steps yaw random-walks with the gyro noise and residual bias:
+  unbounded; not yet measured on a gait (no walking behaviour yet).
 * Absolute position is not observable: it drifts with the footholds'
   random-walk (``foothold_walk``) and at each step by the kinematic error.
 
@@ -90,7 +92,7 @@ NX = 27  # error-state dimension
 EP, EV, ETH, ED, EBA, EBG = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 21), slice(21, 24), slice(24, 27))
 
 HEALTH_FLAGS = (
-    "initializing",  # no valid IMU sample yet; the output is the default posture
+    "initializing",  # no starting attitude yet (see _initial_orientation); the output is the default posture
     "imu_invalid",  # NaN/Inf in the IMU sample
     "imu_out_of_range",  # a reading beyond the sensor's range
     "imu_frozen",  # the same sample repeated frozen_ticks times
@@ -131,8 +133,10 @@ class EstimatorConfig:
     gyro_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     accel_bias_std: float = 0.1
     gyro_bias_std: float = 0.01
-    # Initial pose: tilt from the first accelerometer sample, yaw and xy given,
-    # height from the kinematics (the lowest foot point at ground height plus
+    # Initial pose: the tilt from the sole plane once all four switches are
+    # closed (with the flat-ground measurement on), else from init_ticks quiet
+    # accelerometer samples; yaw and xy as given; the height from the
+    # kinematics (the lowest foot point at ground height plus
     # initial_height_above_ground_m).
     initial_yaw: float = 0.0
     initial_base_xy: list[float] = field(default_factory=lambda: [0.0, 0.0])
@@ -298,7 +302,6 @@ class ContactSwitchEstimator(LeafSystem):
         lo, hi = m.lower - config.joint_limit_margin, m.upper + config.joint_limit_margin
         self._joint_mid = np.concatenate([0.5 * (lo + hi), np.zeros(NUM_JOINTS)])
         self._joint_half = np.concatenate([0.5 * (hi - lo), np.full(NUM_JOINTS, config.joint_speed_limit)])
-        self._g = np.array([0.0, 0.0, -GRAVITY])
 
         # Process noise per tick, by the contacts used last tick (footholds in
         # contact random-walk) and by whether the IMU is used.
@@ -359,8 +362,6 @@ class ContactSwitchEstimator(LeafSystem):
         nq = m.plant.num_positions()
         self._est_joint_q = m.joint_q_index
         self._est_joint_v = nq + m.joint_v_index
-        self._est_base_q = slice(m.base_q_start, m.base_q_start + 7)
-        self._est_base_v = slice(nq + m.base_v_start, nq + m.base_v_start + 6)
         order = np.concatenate([np.arange(m.base_q_start, m.base_q_start + 7), m.joint_q_index,
                                 nq + np.arange(m.base_v_start, m.base_v_start + 6), nq + m.joint_v_index])
         perm = np.argsort(order)  # plant entry k comes from entry perm[k] of the stack-ordered vector
@@ -459,12 +460,13 @@ class ContactSwitchEstimator(LeafSystem):
 
         # IMU: finite, in range, not frozen.
         imu_l = imu.tolist()
-        imu_ok = all(math.isfinite(a) for a in imu_l)
+        imu_ok = math.isfinite(sum(imu_l))  # NaN and Inf propagate through the sum
         if not imu_ok:
             flags[FLAG["imu_invalid"]] = 1.0
         else:
-            if (max(abs(a) for a in imu_l[:3]) >= cfg.accel_range
-                    or max(abs(a) for a in imu_l[3:]) >= cfg.gyro_range):
+            a_max, w_max = cfg.accel_range, cfg.gyro_range
+            if (max(imu_l[:3]) >= a_max or min(imu_l[:3]) <= -a_max
+                    or max(imu_l[3:]) >= w_max or min(imu_l[3:]) <= -w_max):
                 flags[FLAG["imu_out_of_range"]] = 1.0
                 imu_ok = False
             ms[_FROZEN] = ms[_FROZEN] + 1.0 if imu_l == ms[_IMU_PREV : _IMU_PREV + 6] else 0.0
@@ -474,7 +476,7 @@ class ContactSwitchEstimator(LeafSystem):
                 imu_ok = False
 
         # Switches, debounced.
-        if all(math.isfinite(a) for a in sw):
+        if math.isfinite(sum(sw)):
             for i in range(NUM_CONTACTS):
                 raw = 1.0 if sw[i] > 0.5 else 0.0
                 if raw != ms[_CLOSED + i]:
