@@ -12,10 +12,14 @@ timed inside the system with ``record_tick_times``):
    evaluating its inputs (the robot block's encoder and sense-board outputs)
    and runs with the caches the plant step leaves behind, so it is slower.
 
-The issue's goal is a median tick <= 100 us on this machine (replay).
+Each is given as wall time and as the thread's CPU time (the part of the
+wall time the thread actually ran: on a shared machine the difference is
+time spent waiting for a core). The issue's goal is a median tick <= 100 us
+on this machine (replay).
 """
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -61,24 +65,26 @@ def closed_loop(duration: float, variant: str, config: EstimatorConfig):
     sim.AdvanceTo(duration)
     wall = time.perf_counter() - t0
     stream = {name: log.FindLog(ctx).data().T for name, log in logs.items()}
-    return np.array(est.tick_times), stream, wall
+    return np.array(est.tick_times), np.array(est.tick_cpu_times), stream, wall
 
 
 def replay(stream: dict, config: EstimatorConfig, variant: str, repeats: int):
     est = ContactSwitchEstimator(config, make_bruce_plant(variant))
-    times = []
+    times, cpu = [], []
     n = min(len(v) for v in stream.values())
     ports_ = [est.GetInputPort(name) for name in INPUTS]
     for _ in range(repeats):
         ctx = est.CreateDefaultContext()
         est.record_tick_times = True
         est.tick_times.clear()
+        est.tick_cpu_times.clear()
         for k in range(n):
             for port, name in zip(ports_, INPUTS):
                 port.FixValue(ctx, stream[name][k])
             est.step(ctx)
         times.append(np.array(est.tick_times[50:]))  # skip initialization
-    return np.concatenate(times)
+        cpu.append(np.array(est.tick_cpu_times[50:]))
+    return np.concatenate(times), np.concatenate(cpu)
 
 
 def report(label: str, t: np.ndarray) -> None:
@@ -94,9 +100,14 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     config = EstimatorConfig()
-    loop_times, stream, wall = closed_loop(args.duration, args.variant, config)
-    report("replay (estimator alone)", replay(stream, config, args.variant, args.repeats))
-    report("closed loop with SimBruce", loop_times[50:])
+    loop_times, loop_cpu, stream, wall = closed_loop(args.duration, args.variant, config)
+    replay_times, replay_cpu = replay(stream, config, args.variant, args.repeats)
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores "
+          "(wall time counts time the thread waited for a core; CPU time does not)")
+    report("replay, wall", replay_times)
+    report("replay, CPU", replay_cpu)
+    report("closed loop with SimBruce, wall", loop_times[50:])
+    report("closed loop with SimBruce, CPU", loop_cpu[50:])
     print(f"closed loop: {args.duration:.1f} s simulated in {wall:.1f} s wall "
           f"({args.duration / wall:.2f}x real time), estimator at {config.rate_hz:.0f} Hz")
 

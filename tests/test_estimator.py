@@ -408,3 +408,29 @@ def test_estimation_figures_measure_known_errors(paper_model):
     assert f["estimator_tilt_error_max_deg"] == pytest.approx(0.3, rel=1e-2)
     assert f["estimator_velocity_rmse_m_s"] == pytest.approx(0.01)
     assert f["estimator_position_drift_max_m"] == pytest.approx(0.002 * t[-1])
+
+
+def test_every_input_nan_at_once_is_survived(est):
+    s = _settled(est)
+    p = s.p_WB().copy()
+    for _ in range(30):
+        s.tick(imu=np.full(6, np.nan), joint_state=np.full(20, np.nan), contacts=np.full(4, np.nan))
+        assert {"imu_invalid", "joint_state_invalid", "contacts_invalid"} <= s.flags()
+        assert np.all(np.isfinite(s.state())) and np.all(np.isfinite(s.health()))
+    for _ in range(20):
+        s.tick()
+    _assert_survived(s, p)
+
+
+def test_a_corrupted_filter_resets_and_restarts(est):
+    s = _settled(est)
+    x = s.ctx.get_discrete_state(0).get_value().copy()
+    x[33:40] = np.nan  # covariance entries
+    s.ctx.SetDiscreteState(0, x)
+    s.tick()
+    assert "filter_reset" in s.flags()
+    assert np.all(np.isfinite(s.state()))
+    for _ in range(5):
+        s.tick()
+    assert not s.flags()
+    assert tilt_deg(s.R_WB(), np.eye(3)) < 0.5  # restarted from the sole plane

@@ -271,7 +271,8 @@ class ContactSwitchEstimator(LeafSystem):
 
     ``model``: the BruceModel of the controller side (default: the 'paper'
     variant); never the simulation's. The estimator makes its own context. Set ``record_tick_times`` to
-    True to collect the wall time of each update in ``tick_times`` (s).
+    True to collect the wall and CPU time of each update in ``tick_times`` and
+    ``tick_cpu_times`` (s).
 
     The update is written for speed (fixed-pattern arrays filled in place,
     per-contact logic on Python floats): numpy calls on tiny arrays cost about
@@ -348,7 +349,8 @@ class ContactSwitchEstimator(LeafSystem):
             self._groups[mask] = G
         self._r_kin = config.kinematic_std_m**2
         self.record_tick_times = False
-        self.tick_times: list[float] = []
+        self.tick_times: list[float] = []  # wall time of each update (s)
+        self.tick_cpu_times: list[float] = []  # CPU time of this thread in each update (s)
 
         self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * NUM_JOINTS)
         self._imu = self.DeclareVectorInputPort(ports.IMU, 6)
@@ -436,9 +438,10 @@ class ContactSwitchEstimator(LeafSystem):
     # --- the update -------------------------------------------------------
     def _update(self, context, discrete_state):
         if self.record_tick_times:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             self._tick(context, discrete_state)
             self.tick_times.append(time.perf_counter() - t0)
+            self.tick_cpu_times.append(time.thread_time() - c0)
         else:
             self._tick(context, discrete_state)
 
