@@ -336,7 +336,7 @@ def test_switch_stuck_open_is_flagged_and_replaced_by_kinematics(est):
     s = _settled(est)
     p = s.p_WB().copy()
     s.contacts = np.array([1.0, 0.0, 1.0, 1.0])  # r_heel reads open, foot flat on the ground
-    for _ in range(est.config.stuck_open_ticks + 10):
+    for _ in range(round(est.config.stuck_open_s * RATE) + 10):
         s.tick()
     assert "stuck_open_r_heel" in s.flags()
     assert list(s.contact_state()) == [1.0] * 4
@@ -370,7 +370,7 @@ def test_switch_stuck_closed_is_flagged_when_the_foot_lifts(est):
 def test_all_switches_open_for_long_is_flagged(est):
     s = _settled(est)
     lift = np.zeros(NUM_JOINTS)  # legs tucked: no kinematic contact either
-    for k in range(est.config.no_contact_ticks + 10):
+    for k in range(round(est.config.no_contact_s * RATE) + 10):
         s.tick(contacts=np.zeros(4), imu=s.imu(a_W=[0, 0, -G]))  # free fall
     assert "no_contact" in s.flags()
     assert np.all(np.isfinite(s.state()))

@@ -51,7 +51,10 @@ Robustness (each flagged in ``health``; the output stays finite):
 * A switch reading closed while its point is high or moving
   (``stuck_closed_*``), or open while its point rests on the ground
   (``stuck_open_*``), for long enough, is flagged; the filter then takes that
-  point's contact from the kinematics until the switch changes state.
+  point's contact from the kinematics until the switch changes state. A point
+  resting on the ground with less load than the switch threshold looks like a
+  switch stuck open (the MHPC unloads a heel so during push recovery: about
+  0.8 s at a time); hence the 2 s default of ``stuck_open_s``.
 * Kinematic corrections whose innovation fails a chi-squared gate are
   rejected (flagged); a foothold rejected ``reanchor_ticks`` in a row is
   re-anchored (the foot slipped).
@@ -98,7 +101,7 @@ HEALTH_FLAGS = (
     "imu_frozen",  # the same sample repeated frozen_ticks times
     "joint_state_invalid",  # NaN/Inf or beyond the joint limits
     "contacts_invalid",  # NaN/Inf in the switch readings
-    "no_contact",  # no contact used for no_contact_ticks
+    "no_contact",  # no contact used for no_contact_s
     "filter_reset",  # covariance or state became non-finite; re-initialized
     *(f"stuck_closed_{n}" for n in CONTACT_NAMES),
     *(f"stuck_open_{n}" for n in CONTACT_NAMES),
@@ -157,11 +160,13 @@ class EstimatorConfig:
     reanchor_ticks: int = 10
     stuck_closed_height_m: float = 0.03  # above the lowest foot point
     stuck_closed_speed: float = 0.15  # m/s, filtered foot point speed
-    stuck_closed_ticks: int = 10
+    stuck_closed_s: float = 0.02  # that long suspicious before flagged
     stuck_open_height_m: float = 0.004
     stuck_open_speed: float = 0.05
-    stuck_open_ticks: int = 250
-    no_contact_ticks: int = 250
+    # A lightly loaded point resting on the ground (below the switch threshold)
+    # looks the same as a switch stuck open; 2 s keeps the flag for the fault.
+    stuck_open_s: float = 2.0
+    no_contact_s: float = 0.5
 
     def validate(self, prefix: str = "estimator") -> None:
         positive = ("rate_hz", "accel_noise_std", "gyro_noise_std", "kinematic_std_m", "accel_bias_std",
@@ -170,8 +175,10 @@ class EstimatorConfig:
         for key in positive:
             if not getattr(self, key) > 0:
                 raise ValueError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
-        for key in ("debounce_ticks", "init_ticks", "frozen_ticks", "reanchor_ticks", "stuck_closed_ticks",
-                    "stuck_open_ticks", "no_contact_ticks"):
+        for key in ("stuck_closed_s", "stuck_open_s", "no_contact_s"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
+        for key in ("debounce_ticks", "init_ticks", "frozen_ticks", "reanchor_ticks"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{prefix}.{key}: must be >= 1, got {getattr(self, key)}")
         for key in ("accel_bias_walk", "gyro_bias_walk", "foothold_walk", "ground_std_m"):
@@ -348,6 +355,9 @@ class ContactSwitchEstimator(LeafSystem):
                 G[i, 3 * j : 3 * j + 3] = 1.0
             self._groups[mask] = G
         self._r_kin = config.kinematic_std_m**2
+        self._stuck_closed_ticks = max(1, round(config.stuck_closed_s * config.rate_hz))
+        self._stuck_open_ticks = max(1, round(config.stuck_open_s * config.rate_hz))
+        self._no_contact_ticks = max(1, round(config.no_contact_s * config.rate_hz))
         self.record_tick_times = False
         self.tick_times: list[float] = []  # wall time of each update (s)
         self.tick_cpu_times: list[float] = []  # CPU time of this thread in each update (s)
@@ -548,8 +558,8 @@ class ContactSwitchEstimator(LeafSystem):
         for i in range(NUM_CONTACTS):
             ms[_SUS_C + i] = ms[_SUS_C + i] + 1.0 if sus_c[i] else 0.0
             ms[_SUS_O + i] = ms[_SUS_O + i] + 1.0 if (not closed[i] and kin[i]) else 0.0
-            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= cfg.stuck_closed_ticks
-            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= cfg.stuck_open_ticks
+            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= self._stuck_closed_ticks
+            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= self._stuck_open_ticks
             ms[_STUCK_C + i], ms[_STUCK_O + i] = float(stuck_c), float(stuck_o)
             flags[_STUCK_CLOSED + i], flags[_STUCK_OPEN + i] = float(stuck_c), float(stuck_o)
             use.append(joints_ok and (kin[i] if (stuck_c or stuck_o) else closed[i]))
@@ -615,7 +625,7 @@ class ContactSwitchEstimator(LeafSystem):
         for i in range(NUM_CONTACTS):
             ms[_USED + i] = float(use[i])
         ms[_NO_CONTACT] = 0.0 if any(use) else ms[_NO_CONTACT] + 1.0
-        if ms[_NO_CONTACT] >= cfg.no_contact_ticks:
+        if ms[_NO_CONTACT] >= self._no_contact_ticks:
             flags[FLAG["no_contact"]] = 1.0
 
         nominal[6:15] = R.ravel()
