@@ -53,8 +53,9 @@ Robustness (each flagged in ``health``; the output stays finite):
   (``stuck_open_*``), for long enough, is flagged; the filter then takes that
   point's contact from the kinematics until the switch changes state. A point
   resting on the ground with less load than the switch threshold looks like a
-  switch stuck open (the MHPC unloads a heel so during push recovery: about
-  0.8 s at a time); hence the 2 s default of ``stuck_open_s``.
+  switch stuck open (under the lean force of the MHPC's push-recovery example
+  both heels rest unloaded for 0.8 s); hence the 2 s default of
+  ``stuck_open_s``.
 * Kinematic corrections whose innovation fails a chi-squared gate are
   rejected (flagged); a foothold rejected ``reanchor_ticks`` in a row is
   re-anchored (the foot slipped).
