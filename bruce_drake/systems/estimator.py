@@ -29,8 +29,10 @@ what it means here):
   ``initial_tilt_std`` and ``accel_bias_std``).
 * Yaw is not observable without a magnetometer. While footholds stay
   anchored, yaw is held relative to them (the toe-heel and left-right
-  baselines fix it), so standing, the yaw does not drift and the gyro's yaw
-  bias is estimated (10 s standing with a 0.003 rad/s yaw bias: 0.14 deg).
+  baselines fix it), so standing, the gyro's yaw bias is estimated and the
+  yaw barely drifts (standing with a 0.003 rad/s yaw bias, which integrated
+  alone drifts 1.7 deg in 10 s: yaw error 0.14 deg after 10 s, 0.20 deg after
+  60 s; the footholds' own random walk lets it creep).
   Each re-anchoring carries the current yaw error into the new foothold, so
   over many steps yaw random-walks with the gyro noise and residual bias:
   unbounded; not yet measured on a gait (no walking behaviour yet).
