@@ -434,3 +434,23 @@ def test_a_corrupted_filter_resets_and_restarts(est):
         s.tick()
     assert not s.flags()
     assert tilt_deg(s.R_WB(), np.eye(3)) < 0.5  # restarted from the sole plane
+
+
+def test_a_kinematic_outlier_is_gated_out(est):
+    """A 3-tick glitch of the left knee encoder (within the joint limits) puts
+    the left foot points centimetres away: those corrections are rejected and
+    the base does not move."""
+    s = _settled(est)
+    p = s.p_WB().copy()
+    knee = joint_index("l_knee")
+    q = s.q_joints.copy()
+    for _ in range(3):
+        s.q_joints = q.copy()
+        s.q_joints[knee] -= 0.3
+        s.tick()
+        assert {"rejected_l_toe", "rejected_l_heel"} <= s.flags()
+    s.q_joints = q
+    for _ in range(5):
+        s.tick()
+    assert not s.flags()
+    assert np.linalg.norm(s.p_WB() - p) < 1e-3

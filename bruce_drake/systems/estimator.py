@@ -547,7 +547,7 @@ class ContactSwitchEstimator(LeafSystem):
         ms[_C_PREV : _C_PREV + 12] = cl[0] + cl[1] + cl[2] + cl[3]
         zmin = min(c[2] for c in cl)
         closed = [ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)]
-        height, kin, sus_c = [], [], []
+        kin, sus_c = [], []
         for i, c in enumerate(cl):
             dx, dy, dz = c[0] - cp[3 * i], c[1] - cp[3 * i + 1], c[2] - cp[3 * i + 2]
             speed = min(math.sqrt(dx * dx + dy * dy + dz * dz) / dt, 10.0)
@@ -594,7 +594,7 @@ class ContactSwitchEstimator(LeafSystem):
             self._H4[:, :, ETH] = ((d - p) @ self._to_skew).reshape(NUM_CONTACTS, 3, 3)
             y_all = np.concatenate([(c_W - d).ravel(), cfg.ground_height_m - d[:, 2]])
             H = self._H
-            for attempt in range(2):
+            while True:  # drop the contacts that fail the gate, then update with the rest
                 rows = self._rows[mask]
                 Hs, y = H[rows], y_all[rows]
                 PHt = P @ Hs.T
@@ -606,7 +606,7 @@ class ContactSwitchEstimator(LeafSystem):
                 for i in range(NUM_CONTACTS):
                     if mask >> i & 1:
                         ms[_REJ + i] = ms[_REJ + i] + 1.0 if i in rejected else 0.0
-                if not rejected or attempt:
+                if not rejected:
                     break
                 for i in rejected:
                     flags[_REJECTED + i] = 1.0
