@@ -296,11 +296,15 @@ def test_bad_imu_samples_are_flagged_and_survived(est, bad, flag):
 
 
 def test_frozen_imu_is_flagged_and_survived(est):
+    """Identical IMU samples while the encoders report motion (the right ankle
+    flickers by one 14-bit count, the robot otherwise still)."""
     s = _settled(est)
     p = s.p_WB().copy()
     frozen = s.imu()
     n = est.config.frozen_ticks
+    ankle = joint_index("r_ankle")
     for k in range(3 * n):
+        s.q_joints[ankle] += (2 * np.pi / 2**14) * (1 if k % 2 else -1)
         s.tick(imu=frozen)
         assert ("imu_frozen" in s.flags()) == (k >= n)  # the first is a new sample
     _assert_survived(s, p)
@@ -388,8 +392,8 @@ def test_runs_under_the_simulator_at_its_rate(est):
     x = est.GetOutputPort("estimated_state").Eval(ctx)
     assert np.allclose(x[:7], m.q_nominal[:7], atol=1e-5)
     assert np.allclose(x[17:23], 0.0, atol=1e-5)
-    # A constant input is a frozen IMU: flagged, and the kinematics hold the state.
-    assert "imu_frozen" in {HEALTH_FLAGS[i] for i in np.flatnonzero(est.GetOutputPort("health").Eval(ctx)[NX:])}
+    # A constant IMU on a robot whose joints stand still is a resting robot, not a fault.
+    assert not np.any(est.GetOutputPort("health").Eval(ctx)[NX:])
 
 
 def test_estimation_figures_measure_known_errors(paper_model):
@@ -454,3 +458,11 @@ def test_a_kinematic_outlier_is_gated_out(est):
         s.tick()
     assert not s.flags()
     assert np.linalg.norm(s.p_WB() - p) < 1e-3
+
+
+def test_a_resting_robot_whose_imu_repeats_is_not_frozen(est):
+    s = _settled(est)
+    sample = s.imu()
+    for _ in range(5 * est.config.frozen_ticks):
+        s.tick(imu=sample)
+    assert "imu_frozen" not in s.flags()

@@ -43,8 +43,11 @@ Robustness (each flagged in ``health``; the output stays finite):
 
 * IMU sample with NaN/Inf, or beyond the sensor's range (``accel_range``,
   ``gyro_range``): that sample is not used.
-* Frozen IMU: the same sample repeated ``frozen_ticks`` times. A real sensor
-  never repeats a sample exactly (noise), the sense board resets it.
+* Frozen IMU: the same sample repeated while the joints move, for
+  ``frozen_ticks`` ticks (the sense board resets such a sensor). Repeats while
+  the encoders stand still do not count: a noise-free, quantized sensor on a
+  resting robot repeats itself (the emulated sense board of the hardware
+  tests does, two samples in three), and the repeated sample is then right.
 * While the IMU is not used, the filter predicts "no acceleration, no
   rotation" with inflated process noise, and the leg kinematics carry the
   state (the orientation too: four footholds fix it).
@@ -101,7 +104,7 @@ HEALTH_FLAGS = (
     "initializing",  # no starting attitude yet (see _initial_orientation); the output is the default posture
     "imu_invalid",  # NaN/Inf in the IMU sample
     "imu_out_of_range",  # a reading beyond the sensor's range
-    "imu_frozen",  # the same sample repeated frozen_ticks times
+    "imu_frozen",  # the same sample repeated for frozen_ticks ticks while the joints move
     "joint_state_invalid",  # NaN/Inf or beyond the joint limits
     "contacts_invalid",  # NaN/Inf in the switch readings
     "no_contact",  # no contact used for no_contact_s
@@ -469,7 +472,9 @@ class ContactSwitchEstimator(LeafSystem):
 
         # Joint state (NaN fails the comparison too); hold the last valid one.
         joints_ok = bool((np.abs(js - self._joint_mid) <= self._joint_half).all())
+        joints_moved = False
         if joints_ok:
+            joints_moved = js[:NUM_JOINTS].tolist() != x[L.joints][:NUM_JOINTS].tolist()
             x[L.joints] = js
         else:
             flags[FLAG["joint_state_invalid"]] = 1.0
@@ -485,7 +490,10 @@ class ContactSwitchEstimator(LeafSystem):
                     or max(imu_l[3:]) >= w_max or min(imu_l[3:]) <= -w_max):
                 flags[FLAG["imu_out_of_range"]] = 1.0
                 imu_ok = False
-            ms[_FROZEN] = ms[_FROZEN] + 1.0 if imu_l == ms[_IMU_PREV : _IMU_PREV + 6] else 0.0
+            if imu_l != ms[_IMU_PREV : _IMU_PREV + 6]:
+                ms[_FROZEN] = 0.0
+            elif joints_moved:  # a resting robot's IMU may repeat itself (quantized, noise-free)
+                ms[_FROZEN] += 1.0
             ms[_IMU_PREV : _IMU_PREV + 6] = imu_l
             if ms[_FROZEN] >= cfg.frozen_ticks:
                 flags[FLAG["imu_frozen"]] = 1.0
