@@ -211,10 +211,10 @@ def so3_exp(phi) -> np.ndarray:
         t = math.sqrt(t2)
         a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
     return np.array([
-        [1.0 + b * (x * x - t2), -a * z + b * x * y, a * y + b * x * z],
-        [a * z + b * x * y, 1.0 + b * (y * y - t2), -a * x + b * y * z],
-        [-a * y + b * x * z, a * x + b * y * z, 1.0 + b * (z * z - t2)],
-    ])
+        1.0 + b * (x * x - t2), -a * z + b * x * y, a * y + b * x * z,
+        a * z + b * x * y, 1.0 + b * (y * y - t2), -a * x + b * y * z,
+        -a * y + b * x * z, a * x + b * y * z, 1.0 + b * (z * z - t2),
+    ]).reshape(3, 3)
 
 
 def quaternion_wxyz(R) -> list[float]:
@@ -610,12 +610,17 @@ class ContactSwitchEstimator(LeafSystem):
                 S.flat[:: len(rows) + 1] += self._rdiag[mask]
                 # Gate each contact on its (diagonal-approximated) chi-squared.
                 chi2 = (self._groups[mask] @ (y * y / S.diagonal())).tolist()
+                if max(chi2) <= cfg.innovation_gate:  # the common case: all agree
+                    for i in range(NUM_CONTACTS):
+                        if mask >> i & 1:
+                            ms[_REJ + i] = 0.0
+                    break
                 rejected = [i for i in range(NUM_CONTACTS) if mask >> i & 1 and chi2[i] > cfg.innovation_gate]
+                if not rejected:  # NaN innovations: the finite check below resets the filter
+                    break
                 for i in range(NUM_CONTACTS):
                     if mask >> i & 1:
                         ms[_REJ + i] = ms[_REJ + i] + 1.0 if i in rejected else 0.0
-                if not rejected:
-                    break
                 for i in rejected:
                     flags[_REJECTED + i] = 1.0
                     mask &= ~(1 << i)
@@ -623,12 +628,16 @@ class ContactSwitchEstimator(LeafSystem):
                     break
             if mask:
                 Kt, info = dposv(S, PHt.T)[1:]  # K^T = S^-1 (P H^T)^T, S by Cholesky
-                if info:
-                    Kt = np.linalg.lstsq(S, PHt.T, rcond=None)[0]
-                dx = y @ Kt
-                P = P - PHt @ Kt
-                nominal[_VEC_NOM] += dx[_VEC_ERR]
-                R = so3_exp(dx[6:9].tolist()) @ R
+                if info:  # S not positive definite: numerically broken; a least-squares gain
+                    try:
+                        Kt = np.linalg.lstsq(S, PHt.T, rcond=None)[0]
+                    except np.linalg.LinAlgError:  # non-finite S: the finite check below resets
+                        Kt = None
+                if Kt is not None:
+                    dx = y @ Kt
+                    P = P - PHt @ Kt
+                    nominal[_VEC_NOM] += dx[_VEC_ERR]
+                    R = so3_exp(dx[6:9].tolist()) @ R
         ms[_TICKS] += 1.0
         if ms[_TICKS] % 64 == 0:  # rounding drift is slow: tidy up now and then
             R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # one polar step back to orthonormal
