@@ -602,7 +602,7 @@ class ContactSwitchEstimator(LeafSystem):
             self._H4[:, :, ETH] = ((d - p) @ self._to_skew).reshape(NUM_CONTACTS, 3, 3)
             y_all = np.concatenate([(c_W - d).ravel(), cfg.ground_height_m - d[:, 2]])
             H = self._H
-            while True:  # drop the contacts that fail the gate, then update with the rest
+            for _ in range(NUM_CONTACTS):  # drop the contacts that fail the gate, then update with the rest
                 rows = self._rows[mask]
                 Hs, y = H[rows], y_all[rows]
                 PHt = P @ Hs.T
