@@ -12,9 +12,9 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 
 from bruce_drake import ports
-from bruce_drake.models.joints import CONTACT_NAMES, NUM_JOINTS, joint_index
+from bruce_drake.models.joints import NUM_JOINTS, joint_index
 from bruce_drake.systems.estimator import (
-    FLAG, HEALTH_FLAGS, HEALTH_SIZE, NX, ContactSwitchEstimator, EstimatorConfig, quaternion_wxyz, so3_exp)
+    HEALTH_FLAGS, HEALTH_SIZE, NX, ContactSwitchEstimator, EstimatorConfig, quaternion_wxyz, so3_exp)
 
 G = 9.81
 RATE = 500.0
@@ -73,8 +73,7 @@ class Stream:
         return self.est.GetOutputPort("contact_state").Eval(self.ctx)
 
     def R_WB(self):
-        q = self.state()[self.m.base_q_start : self.m.base_q_start + 4]
-        return RotationMatrix(RollPitchYaw(0, 0, 0)).matrix() if q[0] == 0 else _R(q)
+        return _R(self.state()[self.m.base_q_start : self.m.base_q_start + 4])
 
     def p_WB(self):
         return self.state()[self.m.base_q_start + 4 : self.m.base_q_start + 7]
@@ -179,7 +178,7 @@ def walking_base(paper_model):
     """Joint angles for a base moving forward at 0.05 m/s for 1 s, the four
     foot points fixed on the ground (Gauss-Newton IK on the model)."""
     m = paper_model
-    plant, ctx = m.plant, plant_ctx = (m.plant, m.plant.CreateDefaultContext())
+    plant, ctx = m.plant, m.plant.CreateDefaultContext()
     v_true = np.array([0.05, 0.0, 0.0])
     q = m.q_nominal.copy()
     plant.SetPositions(ctx, q)
@@ -373,7 +372,6 @@ def test_switch_stuck_closed_is_flagged_when_the_foot_lifts(est):
 
 def test_all_switches_open_for_long_is_flagged(est):
     s = _settled(est)
-    lift = np.zeros(NUM_JOINTS)  # legs tucked: no kinematic contact either
     for k in range(round(est.config.no_contact_s * RATE) + 10):
         s.tick(contacts=np.zeros(4), imu=s.imu(a_W=[0, 0, -G]))  # free fall
     assert "no_contact" in s.flags()

@@ -283,9 +283,9 @@ class ContactSwitchEstimator(LeafSystem):
         @output_port{estimated_state} @output_port{contact_state} @output_port{health} }
 
     ``model``: the BruceModel of the controller side (default: the 'paper'
-    variant); never the simulation's. The estimator makes its own context. Set ``record_tick_times`` to
-    True to collect the wall and CPU time of each update in ``tick_times`` and
-    ``tick_cpu_times`` (s).
+    variant); never the simulation's. The estimator makes its own context.
+    Set ``record_tick_times`` to True to collect the wall and CPU time of each
+    update in ``tick_times`` and ``tick_cpu_times`` (s).
 
     The update is written for speed (fixed-pattern arrays filled in place,
     per-contact logic on Python floats): numpy calls on tiny arrays cost about
