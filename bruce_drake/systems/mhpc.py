@@ -1133,8 +1133,8 @@ def add_mhpc(builder, robot, model: BruceModel, config: Mhpc, state_port=None, c
              name: str = "mhpc"):
     """Adds the MHPC and its reference to ``builder`` and connects them to the
     robot block by port name. ``state_port`` is the estimated-state output to
-    read; by default the robot block's ground truth ``true_state`` (until the
-    estimator lands). Returns (controller, reference); the controller keeps
+    read; by default the robot block's ground truth ``true_state`` (the station
+    passes the estimator's output unless ``state_source: ground_truth``). Returns (controller, reference); the controller keeps
     the reference source as ``controller.reference_source``."""
     controller = builder.AddNamedSystem(name, MhpcController(model, config))
     reference = builder.AddNamedSystem(f"{name}_reference", CentroidalReference(model, config))
