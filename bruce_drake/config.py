@@ -20,6 +20,7 @@ from typing import Optional, Union
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from bruce_drake.systems.jump import Jump
 from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
 
@@ -109,7 +110,7 @@ class Scenario:
     robot: Union[Sim, Hardware] = field(default_factory=Sim)
     # The controller's own model; separate from the simulated plant's.
     controller_model: ModelConfig = field(default_factory=ModelConfig)
-    controller: Union[Impedance, Damping] = field(default_factory=Impedance)
+    controller: Union[Impedance, Damping, Jump] = field(default_factory=Impedance)
     duration: float = 2.0
     realtime_rate: float = 0.0  # 0 runs as fast as possible
     initial_state: InitialState = field(default_factory=InitialState)
@@ -137,6 +138,9 @@ class Scenario:
         positive["controller_model.body_mass_scale"] = self.controller_model.body_mass_scale
         if hasattr(self.controller, "rate_hz"):
             positive["controller.rate_hz"] = self.controller.rate_hz
+        if hasattr(self.controller, "validate"):  # behaviour configs check their own values
+            for key, message in self.controller.validate():
+                raise ConfigError(f"controller.{key}: {message}")
         positive["outputs.recording_fps"] = self.outputs.recording_fps
         positive["outputs.log_period"] = self.outputs.log_period
         for key, value in positive.items():

@@ -60,6 +60,8 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     summary["max_abs_joint_torque_nm"] = float(np.abs(tau).max())
     if "diagnostics" in logs and hasattr(station.controller, "summarize_diagnostics"):
         summary.update(station.controller.summarize_diagnostics(logs["diagnostics"].data().T))
+    if hasattr(station.controller, "summarize_logs"):  # behaviour figures needing ground truth
+        summary.update(station.controller.summarize_logs(logs, m))
     for key, value in list(summary.items()):
         if isinstance(value, float) and not math.isfinite(value):
             raise RuntimeError(f"summary figure '{key}' is not finite ({value})")

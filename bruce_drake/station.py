@@ -18,6 +18,7 @@ from bruce_drake import ports
 from bruce_drake.config import Damping, Impedance, Scenario, Sim
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
+from bruce_drake.systems.jump import Jump, JumpController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
 
 
@@ -47,7 +48,17 @@ def _damping(builder, scenario, robot, model):
     return controller
 
 
-CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping}
+def _jump(builder, scenario, robot, model):
+    if scenario.controller.landing_balance == "mhpc":
+        raise NotImplementedError("controller.landing_balance: 'mhpc' needs the MHPC controller (issue 3); "
+                                  "wire its command into the jump's balance_command input")
+    controller = builder.AddNamedSystem("controller", JumpController(model, scenario.controller))
+    for name in (ports.JOINT_STATE, ports.CONTACTS, ports.IMU):
+        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    return controller
+
+
+CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Jump: _jump}
 
 
 def make_robot_block(scenario: Scenario):

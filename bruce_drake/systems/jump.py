@@ -1,0 +1,384 @@
+"""Vertical jump: a kinematically designed trajectory on the joint PD.
+
+The paper's jump is purely kinematic: the base height over the feet follows
+a designed profile, leg inverse kinematics with the feet flat turns it into
+joint targets, and the actuators' own PD tracks them; the landing is
+softened by the proprioceptive actuators, i.e. by lowering their gains.
+
+The profile, ``dz`` = base height over the ankles minus its standing value
+(m, base frame, body upright):
+
+  stand   dz = 0 for ``stand_time``
+  crouch  0 -> -crouch_depth over ``crouch_time`` (minimum jerk)
+  push    -crouch_depth -> +push_extension over ``push_time``, arriving with
+          the leg-extension rate ``takeoff_velocity`` (a quintic); the
+          feed-forward carries m (g + dz'') on the feet
+  flight  (from the end of the push) legs pulled up by ``tuck_height`` in
+          ``tuck_time``, then out to ``landing_extension`` in ``extend_time``;
+          flight gains; no feed-forward
+  land    from the first switch closing after all four opened: from
+          ``landing_extension`` back to 0 over ``land_time`` on the lowered
+          ``kp_land``/``kd_land`` gains with gravity feed-forward, then the
+          gains ramp back to the stance gains over ``recover_time``
+  stand again
+
+Phases advance on time except two events read from the foot switches:
+liftoff (all four open) and touchdown (any closed after liftoff). If the
+robot never leaves the ground, the landing starts ``no_liftoff_timeout``
+after the push ends (reported as ``liftoff: false``).
+
+The ankles stay at their standing x, y in the base frame shifted along x by
+a precomputed amount that keeps the CoM over the middle of the feet as the
+legs fold (the thighs carry much of the mass).
+
+Landing balance is joint PD here. The MHPC (issue 3) plugs in through the
+optional ``balance_command`` input: when it is connected, the controller
+forwards it instead of its own command from touchdown on (phases land and
+stand-again), so a station can wire an MHPC behind the jump without this
+system changing. The ``phase`` is in the diagnostics for it to read.
+
+@system{ JumpController,
+    @input_port{joint_state} @input_port{contacts} @input_port{imu}
+    @input_port{balance_command (optional)},
+    @output_port{command} @output_port{diagnostics} }
+
+diagnostics (8): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
+5 stand again), dz_des m, dz_des' m/s, feed-forward force scale (1 = weight),
+liftoff time s (-1 before), touchdown time s (-1 before), base pitch
+estimate rad (IMU), base pitch at touchdown rad].
+
+With ``flight_attitude_feedback`` (default) the IMU is used too: a
+complementary filter estimates the base pitch; in flight the feet are
+kept level in the world and under the CoM for that pitch, and from
+touchdown the commanded pitch returns to zero along the landing profile.
+This is what keeps the paper's light prototype from landing on its toes
+after the pitch the push-off gives it; without it the trajectory is the
+purely kinematic one.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from bruce_drake import ports
+from bruce_drake.models.description import BruceModel
+from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, SIDES
+from bruce_drake.models.leg_kinematics import LegKinematics, rot_y
+from bruce_drake.systems.attitude import AttitudeFilter, roll_pitch
+from bruce_drake.systems.baseline import StandingGravityCompensation
+
+N = NUM_JOINTS
+GRAVITY = 9.81
+STAND, CROUCH, PUSH, FLIGHT, LAND, STAND_AGAIN = range(6)
+PHASE_NAMES = ("stand", "crouch", "push", "flight", "land", "stand_again")
+
+
+@dataclass
+class Jump:
+    """Vertical jump controller (see bruce_drake/systems/jump.py). Lengths m,
+    times s; gains motor-side (N m/rad, N m s/rad) as the actuators take them."""
+
+    rate_hz: float = 500.0
+    stand_time: float = 0.5
+    crouch_depth: float = 0.06
+    crouch_time: float = 0.5
+    push_extension: float = 0.035
+    push_time: float = 0.16
+    takeoff_velocity: float = 1.0
+    tuck_height: float = 0.04
+    tuck_time: float = 0.08
+    extend_time: float = 0.1
+    landing_extension: float = 0.0
+    land_time: float = 0.6
+    recover_time: float = 0.5
+    no_liftoff_timeout: float = 0.15
+    kp: float = 40.0
+    kd: float = 0.8
+    kp_push: float = 60.0
+    kd_push: float = 1.0
+    kp_flight: float = 30.0
+    kd_flight: float = 0.6
+    kp_land: float = 10.0
+    kd_land: float = 0.6
+    feedforward: bool = True
+    # In flight, keep the feet level and under the CoM using the base pitch
+    # the IMU sees; after touchdown bring the body back upright in land_time.
+    # False: the purely kinematic jump (feet fixed to the body, as designed).
+    flight_attitude_feedback: bool = True
+    attitude_k_accel: float = 2.0  # 1/s, complementary filter gain
+    # 'joint_pd' (this module) or 'mhpc' (needs issue 3: wire its command
+    # into balance_command).
+    landing_balance: str = "joint_pd"
+
+    def validate(self) -> list[tuple[str, str]]:
+        """(key, message) for every bad value; empty when all is well."""
+        bad = []
+        for key in ("rate_hz", "crouch_time", "push_time", "tuck_time", "extend_time", "land_time",
+                    "recover_time", "no_liftoff_timeout", "kp", "kp_push", "kp_flight", "kp_land"):
+            if not getattr(self, key) > 0:
+                bad.append((key, "must be > 0"))
+        for key in ("stand_time", "crouch_depth", "tuck_height", "kd", "kd_push",
+                    "kd_flight", "kd_land"):
+            if getattr(self, key) < 0:
+                bad.append((key, "must be >= 0"))
+        if self.landing_balance not in ("joint_pd", "mhpc"):
+            bad.append(("landing_balance", f"expected 'joint_pd' or 'mhpc', got '{self.landing_balance}'"))
+        return bad
+
+
+def quintic(p0, v0, a0, p1, v1, a1, T):
+    """Coefficients c (c[k] t^k) of the quintic meeting position, velocity
+    and acceleration at t = 0 and t = T."""
+    c0, c1, c2 = p0, v0, 0.5 * a0
+    A = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
+    b = np.array([p1 - c0 - c1 * T - c2 * T**2, v1 - c1 - 2 * c2 * T, a1 - 2 * c2])
+    return np.concatenate([[c0, c1, c2], np.linalg.solve(A, b)])
+
+
+def eval_poly(c, t):
+    """(p, p', p'') of a polynomial with coefficients c at t."""
+    k = np.arange(len(c))
+    p = float(np.sum(c * t**k))
+    v = float(np.sum(c[1:] * k[1:] * t ** (k[1:] - 1)))
+    a = float(np.sum(c[2:] * k[2:] * (k[2:] - 1) * t ** (k[2:] - 2)))
+    return p, v, a
+
+
+class JumpPlan:
+    """The designed base-height profile dz(t) of one jump (pure function of
+    the config; the controller picks the piece by phase)."""
+
+    def __init__(self, cfg: Jump):
+        self.cfg = cfg
+        self.t_crouch = cfg.stand_time
+        self.t_push = self.t_crouch + cfg.crouch_time
+        self.t_push_end = self.t_push + cfg.push_time
+        self._crouch = quintic(0, 0, 0, -cfg.crouch_depth, 0, 0, cfg.crouch_time)
+        self._push = quintic(-cfg.crouch_depth, 0, 0, cfg.push_extension, cfg.takeoff_velocity, 0, cfg.push_time)
+        self._tuck = quintic(cfg.push_extension, cfg.takeoff_velocity, 0, -cfg.tuck_height, 0, 0, cfg.tuck_time)
+        self._extend = quintic(-cfg.tuck_height, 0, 0, cfg.landing_extension, 0, 0, cfg.extend_time)
+        self._land = quintic(cfg.landing_extension, 0, 0, 0, 0, 0, cfg.land_time)
+        self._land_unit = quintic(0, 0, 0, 1, 0, 0, cfg.land_time)  # 0 -> 1 blend over the landing
+
+    def stance(self, t):
+        """(phase, dz, dz', dz'') before the push ends (t: time since start)."""
+        if t < self.t_crouch:
+            return STAND, 0.0, 0.0, 0.0
+        if t < self.t_push:
+            return (CROUCH, *eval_poly(self._crouch, t - self.t_crouch))
+        return (PUSH, *eval_poly(self._push, min(t, self.t_push_end) - self.t_push))
+
+    def flight(self, tau):
+        """(dz, dz', dz'') at ``tau`` after the push ended."""
+        if tau < self.cfg.tuck_time:
+            return eval_poly(self._tuck, tau)
+        tau -= self.cfg.tuck_time
+        return eval_poly(self._extend, min(tau, self.cfg.extend_time))
+
+    def landing(self, tau):
+        """(dz, dz', dz'') at ``tau`` after touchdown."""
+        return eval_poly(self._land, min(tau, self.cfg.land_time))
+
+    def dz_range(self):
+        return -max(self.cfg.crouch_depth, self.cfg.tuck_height), max(self.cfg.push_extension,
+                                                                        self.cfg.landing_extension)
+
+
+class JumpPosture:
+    """Joint targets for a base height offset ``dz`` and a base pitch: feet
+    flat on level ground and parallel, ankles under the hips, the CoM kept
+    over the middle of the feet by shifting the ankles along x (a table over
+    dz for the upright base; refined on the model when pitched)."""
+
+    def __init__(self, model: BruceModel, dz_min: float, dz_max: float, samples: int = 41):
+        self._legs = LegKinematics(model.params)
+        self._ankle0 = self._legs.ankle_positions(model.q_nominal_joints)
+        # Middle of the feet in the foot frame (the feet are flat).
+        self._mid_F = 0.25 * sum(c.p_FC for c in model.contacts)
+        self._model = model
+        self._dz = np.linspace(dz_min - 0.01, dz_max + 0.01, samples)
+        self._dx = np.array([self._solve_shift(dz, 0.0, 0.0, 4) for dz in self._dz])
+
+    def _targets(self, dz, pitch, dx):
+        """Ankle positions and foot orientations in the base frame."""
+        R_WB = rot_y(pitch)
+        p_BA = {s: R_WB.T @ (p + np.array([dx, 0.0, -dz])) for s, p in self._ankle0.items()}
+        return p_BA, {s: R_WB.T for s in SIDES}
+
+    def _solve_shift(self, dz, pitch, dx, iterations):
+        m = self._model
+        base = RigidTransform(RotationMatrix(rot_y(pitch)), m.base_pose(m.q_nominal).translation())
+        for _ in range(iterations):  # fixed point: the CoM moves a little with the shift
+            p_BA, R_BF = self._targets(dz, pitch, dx)
+            q, _ = self._legs.inverse_both(p_BA, R_BF)
+            com = m.com_position(m.make_q(base, q))
+            mid = np.mean([base.multiply(p_BA[s] + R_BF[s] @ self._mid_F) for s in SIDES], axis=0)
+            dx += com[0] - mid[0]
+        return dx
+
+    def joints(self, dz, pitch=0.0):
+        """(q (10), reach_clipped) for base height offset dz [m] and base pitch [rad]."""
+        dx = float(np.interp(dz, self._dz, self._dx))
+        if pitch != 0.0:
+            dx = self._solve_shift(dz, pitch, dx, 2)
+        return self._legs.inverse_both(*self._targets(dz, pitch, dx))
+
+
+class JumpController(LeafSystem):
+    """See the module docstring for the phases and ports."""
+
+    name = "jump"
+
+    def __init__(self, model: BruceModel, cfg: Jump):
+        super().__init__()
+        self._cfg = cfg
+        self._plan = JumpPlan(cfg)
+        self._posture = JumpPosture(model, *self._plan.dz_range())
+        self._gravity = StandingGravityCompensation(model) if cfg.feedforward else None
+        self._dt = 1.0 / cfg.rate_hz
+        self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
+        self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, NUM_CONTACTS)
+        self._imu = self.DeclareVectorInputPort(ports.IMU, 6)
+        self._attitude = AttitudeFilter(cfg.attitude_k_accel)
+        self._attitude_started = False
+        self._balance = self.DeclareVectorInputPort("balance_command", 5 * N)
+        q0, _ = self._posture.joints(0.0)
+        self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
+        self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0], float))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareStateOutputPort(ports.COMMAND, self._command)
+        self.DeclareStateOutputPort("diagnostics", self._diag)
+
+    # --- one control tick -------------------------------------------------
+    def _update(self, context, discrete_state):
+        cfg, plan = self._cfg, self._plan
+        t = context.get_time()
+        _, _, _, _, t_liftoff, t_touchdown, _, pitch_touchdown = context.get_discrete_state(self._diag).get_value()
+        imu = self._imu.Eval(context)
+        if not self._attitude_started and np.linalg.norm(imu[:3]) > 0.5 * GRAVITY:
+            self._attitude.reset(imu[:3])  # the sense board's first sample is in
+            self._attitude_started = True
+        if self._attitude_started and np.all(np.isfinite(imu)):
+            self._attitude.update(imu[:3], imu[3:], self._dt)
+        _, pitch = roll_pitch(self._attitude.R)
+        closed = self._contacts.Eval(context) > 0.5
+        if t_liftoff < 0 and t > plan.t_push and not closed.any():
+            t_liftoff = t
+        if t_touchdown < 0 and t_liftoff >= 0 and closed.any():
+            t_touchdown, pitch_touchdown = t, pitch
+        if t_touchdown < 0 and t_liftoff < 0 and t > plan.t_push_end + cfg.no_liftoff_timeout:
+            t_touchdown = t  # never left the ground: land where it stands
+
+        kp, kd = cfg.kp, cfg.kd
+        pitch_cmd = 0.0
+        if t_touchdown >= 0:
+            tau = t - t_touchdown
+            dz, dzd, dzdd = plan.landing(tau)
+            if cfg.flight_attitude_feedback:  # upright again along the landing profile
+                pitch_cmd = pitch_touchdown * (1.0 - eval_poly(plan._land_unit, min(tau, cfg.land_time))[0])
+            phase = LAND if tau < cfg.land_time + cfg.recover_time else STAND_AGAIN
+            ramp = np.clip((tau - cfg.land_time) / cfg.recover_time, 0.0, 1.0)
+            kp = cfg.kp_land + ramp * (cfg.kp - cfg.kp_land)
+            kd = cfg.kd_land + ramp * (cfg.kd - cfg.kd_land)
+            force_scale = 1.0
+        elif t >= plan.t_push_end or t_liftoff >= 0:
+            phase = FLIGHT
+            dz, dzd, dzdd = plan.flight(max(0.0, t - plan.t_push_end))
+            kp, kd, force_scale = cfg.kp_flight, cfg.kd_flight, 0.0
+            if cfg.flight_attitude_feedback:
+                pitch_cmd = pitch
+        else:
+            phase, dz, dzd, dzdd = plan.stance(t)
+            if phase == PUSH:
+                kp, kd = cfg.kp_push, cfg.kd_push
+            force_scale = max(0.0, 1.0 + dzdd / GRAVITY)
+
+        q_des, _ = self._posture.joints(dz, pitch_cmd)
+        q_ahead, _ = self._posture.joints(dz + dzd * self._dt, pitch_cmd)
+        v_des = (q_ahead - q_des) / self._dt
+        tau_ff = np.zeros(N)
+        if self._gravity is not None and force_scale > 0:
+            tau_ff = force_scale * self._gravity.torques(q_des)
+        command = ports.pack_command(q_des, v_des, tau_ff, kp, kd)
+        if phase >= LAND and self._balance.HasValue(context):
+            command = self._balance.Eval(context)
+        discrete_state.set_value(self._command, command)
+        discrete_state.set_value(self._diag, np.array([phase, dz, dzd, force_scale, t_liftoff, t_touchdown,
+                                                       pitch, pitch_touchdown if t_touchdown >= 0 else 0.0]))
+
+    # --- reporting (called by the runner) ---------------------------------
+    def summarize_diagnostics(self, diag: np.ndarray) -> dict:
+        liftoff, touchdown = diag[-1, 4], diag[-1, 5]
+        return {
+            "jump_liftoff": bool(liftoff >= 0),
+            "jump_liftoff_time_s": float(liftoff),
+            "jump_touchdown_time_s": float(touchdown),
+            "jump_flight_time_s": float(touchdown - liftoff) if liftoff >= 0 and touchdown >= 0 else 0.0,
+            "jump_final_phase": PHASE_NAMES[int(diag[-1, 0])],
+        }
+
+    def summarize_logs(self, logs: dict, sim_model: BruceModel) -> dict:
+        """Ground-truth figures of the jump (evaluation only): CoM rise,
+        foot clearance (lowest contact point during flight), peak contact
+        force at landing, and whether the robot ended up standing."""
+        from bruce_drake.run import FALL_TILT_DEG, _tilt_deg
+
+        state = logs[ports.TRUE_STATE].data().T
+        com = logs[ports.TRUE_COM].data().T
+        forces = logs[ports.TRUE_CONTACT_FORCES]
+        t = logs[ports.TRUE_STATE].sample_times()
+        nq = sim_model.plant.num_positions()
+        sole_min = np.array([sim_model.contact_positions(x[:nq])[:, 2].min() for x in state])
+        diag = logs["diagnostics"].data().T
+        touchdown = diag[-1, 5]
+        out = {
+            "jump_com_rise_m": float(com[:, 2].max() - com[0, 2]),
+            "jump_foot_clearance_m": float(sole_min.max()),
+            "jump_foot_clearance_time_s": float(t[int(np.argmax(sole_min))]),
+        }
+        f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
+        total = np.linalg.norm(f.sum(axis=1), axis=1)
+        after = forces.sample_times() >= (touchdown if touchdown >= 0 else np.inf)
+        out["jump_landing_peak_force_n"] = float(total[after].max()) if after.any() else 0.0
+        out["jump_landing_peak_force_body_weights"] = out["jump_landing_peak_force_n"] / (sim_model.mass * GRAVITY)
+        quat = state[:, sim_model.base_q_start : sim_model.base_q_start + 4]
+        tilt = _tilt_deg(quat)
+        out["jump_max_tilt_deg"] = float(tilt.max())
+        final_tilt = float(tilt[-1])
+        out["jump_final_tilt_deg"] = final_tilt
+        out["jump_stands_again"] = bool(final_tilt < 10.0 and tilt.max() < FALL_TILT_DEG and
+                                        np.all(f[-1, :, 2] > 0.5))
+        return out
+
+    def save_plots(self, logs: dict, out) -> list[str]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        com = logs[ports.TRUE_COM]
+        diag = logs["diagnostics"]
+        forces = logs[ports.TRUE_CONTACT_FORCES]
+        t = com.sample_times()
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 8))
+        c = com.data().T
+        axes[0].plot(t, 1e3 * (c[:, 2] - c[0, 2]), label="CoM height (true)")
+        axes[0].plot(diag.sample_times(), 1e3 * diag.data()[1], "--", label="dz plan (base over feet)")
+        axes[0].set_ylabel("height change [mm]")
+        f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
+        for i, name in enumerate(CONTACT_NAMES):
+            axes[1].plot(forces.sample_times(), f[:, i, 2], label=name)
+        axes[1].set_ylabel("normal force [N]")
+        axes[2].plot(diag.sample_times(), diag.data()[0], label="phase")
+        axes[2].set_yticks(range(len(PHASE_NAMES)), PHASE_NAMES)
+        axes[2].set_xlabel("time [s]")
+        for ax in axes:
+            ax.grid(True)
+            ax.legend(loc="upper right", fontsize=8)
+        fig.suptitle("jump: height trace, contact forces, phase")
+        fig.tight_layout()
+        fig.savefig(out / "jump_height.png", dpi=100)
+        plt.close(fig)
+        return ["jump_height.png"]

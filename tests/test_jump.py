@@ -1,0 +1,85 @@
+"""Jump: the trajectory generator, the posture map and the controller's phases."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from bruce_drake import ports
+from bruce_drake.models.leg_kinematics import LegKinematics
+from bruce_drake.systems.jump import (CROUCH, FLIGHT, LAND, PUSH, STAND, Jump, JumpController, JumpPlan,
+                                      JumpPosture, eval_poly, quintic)
+
+
+def test_quintic_meets_its_boundary_conditions():
+    c = quintic(0.1, -0.2, 0.3, -0.4, 1.0, -2.0, 0.25)
+    assert eval_poly(c, 0.0) == pytest.approx((0.1, -0.2, 0.3))
+    assert eval_poly(c, 0.25) == pytest.approx((-0.4, 1.0, -2.0))
+
+
+def test_plan_is_continuous_through_its_phases():
+    cfg = Jump()
+    plan = JumpPlan(cfg)
+    assert plan.stance(0.0)[0] == STAND and plan.stance(plan.t_crouch + 0.01)[0] == CROUCH
+    assert plan.stance(plan.t_push + 0.01)[0] == PUSH
+    _, dz, dzd, _ = plan.stance(plan.t_push - 1e-9)
+    assert dz == pytest.approx(-cfg.crouch_depth) and dzd == pytest.approx(0.0, abs=1e-6)
+    _, dz, dzd, _ = plan.stance(plan.t_push_end)
+    assert dz == pytest.approx(cfg.push_extension) and dzd == pytest.approx(cfg.takeoff_velocity)
+    assert plan.flight(0.0)[:2] == pytest.approx((cfg.push_extension, cfg.takeoff_velocity))
+    assert plan.flight(cfg.tuck_time)[0] == pytest.approx(-cfg.tuck_height)
+    assert plan.flight(10.0)[0] == pytest.approx(cfg.landing_extension)
+    assert plan.landing(0.0)[0] == pytest.approx(cfg.landing_extension)
+    assert plan.landing(10.0) == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    # Sampled finely, the profile has no jumps within the stance phases.
+    t = np.linspace(0.0, plan.t_push_end, 2000)
+    dz = np.array([plan.stance(x)[1] for x in t])
+    assert np.abs(np.diff(dz)).max() < 1e-3
+
+
+def test_posture_keeps_feet_flat_and_com_over_the_feet(paper_model):
+    m = paper_model
+    posture = JumpPosture(m, -0.08, 0.02)
+    legs = LegKinematics(m.params)
+    q0, clipped = posture.joints(0.0)
+    assert not clipped
+    np.testing.assert_allclose(q0, m.q_nominal_joints, atol=2e-3)
+    for dz in (-0.07, -0.03, 0.015):
+        q, clipped = posture.joints(dz)
+        assert not clipped
+        for R in legs.foot_rotations(q).values():
+            np.testing.assert_allclose(R, np.eye(3), atol=1e-5)
+        ankles = legs.ankle_positions(q)
+        q0a = legs.ankle_positions(m.q_nominal_joints)
+        assert ankles["r"][2] - q0a["r"][2] == pytest.approx(-dz, abs=1e-9)
+        base = m.base_pose(m.q_nominal)
+        com = m.com_position(m.make_q(base, q))
+        mid = np.mean([base.multiply(ankles[s] + 0.25 * sum(c.p_FC for c in m.contacts)) for s in "rl"], axis=0)
+        assert abs(com[0] - mid[0]) < 1e-3
+
+
+def test_controller_crouches_then_flies_when_the_switches_open(paper_model):
+    cfg = Jump()
+    c = JumpController(paper_model, cfg)
+    ctx = c.CreateDefaultContext()
+    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([paper_model.q_nominal_joints, np.zeros(10)]))
+    c.GetInputPort(ports.IMU).FixValue(ctx, [0, 0, 9.81, 0, 0, 0])
+    contacts = c.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(4))
+    sim = Simulator(c, ctx)
+    sim.AdvanceTo(cfg.stand_time + 0.5 * cfg.crouch_time)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
+    assert diag[0] == CROUCH and -cfg.crouch_depth < diag[1] < 0
+    assert cmd[ports.TAU_FF][3] != 0.0  # feed-forward on the knee
+    sim.AdvanceTo(cfg.stand_time + cfg.crouch_time + 0.5 * cfg.push_time)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_push)
+    contacts.GetMutableData().set_value(np.zeros(4))
+    sim.AdvanceTo(ctx.get_time() + 0.01)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    assert diag[0] == FLIGHT and diag[4] > 0
+    contacts.GetMutableData().set_value(np.ones(4))
+    sim.AdvanceTo(ctx.get_time() + 0.01)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
+    assert diag[0] == LAND and diag[5] > diag[4]
+    np.testing.assert_allclose(cmd[ports.KP], cfg.kp_land, rtol=1e-6)
