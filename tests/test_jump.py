@@ -21,15 +21,15 @@ def test_plan_is_continuous_through_its_phases():
     plan = JumpPlan(cfg)
     assert plan.stance(0.0)[0] == STAND and plan.stance(plan.t_crouch + 0.01)[0] == CROUCH
     assert plan.stance(plan.t_push + 0.01)[0] == PUSH
-    _, dz, dzd, _ = plan.stance(plan.t_push - 1e-9)
-    assert dz == pytest.approx(-cfg.crouch_depth) and dzd == pytest.approx(0.0, abs=1e-6)
-    _, dz, dzd, _ = plan.stance(plan.t_push_end)
+    _, dz, dzd, _, pitch, _ = plan.stance(plan.t_push - 1e-9)
+    assert dz == pytest.approx(-cfg.crouch_depth) and dzd == pytest.approx(0.0, abs=1e-6) and pitch == 0.0
+    _, dz, dzd, _, _, _ = plan.stance(plan.t_push_end)
     assert dz == pytest.approx(cfg.push_extension) and dzd == pytest.approx(cfg.takeoff_velocity)
     assert plan.flight(0.0)[:2] == pytest.approx((cfg.push_extension, cfg.takeoff_velocity))
     assert plan.flight(cfg.tuck_time)[0] == pytest.approx(-cfg.tuck_height)
     assert plan.flight(10.0)[0] == pytest.approx(cfg.landing_extension)
     assert plan.landing(0.0)[0] == pytest.approx(cfg.landing_extension)
-    assert plan.landing(10.0) == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    assert plan.landing(10.0) == pytest.approx((0.0,) * 5, abs=1e-12)
     # Sampled finely, the profile has no jumps within the stance phases.
     t = np.linspace(0.0, plan.t_push_end, 2000)
     dz = np.array([plan.stance(x)[1] for x in t])
@@ -83,3 +83,23 @@ def test_controller_crouches_then_flies_when_the_switches_open(paper_model):
     cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
     assert diag[0] == LAND and diag[5] > diag[4]
     np.testing.assert_allclose(cmd[ports.KP], cfg.kp_land, rtol=1e-6)
+
+
+def test_pitch_profile_reaches_the_takeoff_rate_and_stops_in_flight():
+    cfg = Jump()
+    plan = JumpPlan(cfg, takeoff_pitch_rate=-3.0)
+    *_, pitch, rate = plan.stance(plan.t_push_end)
+    assert rate == pytest.approx(-3.0) and pitch == pytest.approx(plan.takeoff_pitch)
+    assert plan.flight(0.0)[3:] == pytest.approx((plan.takeoff_pitch, -3.0))
+    assert plan.flight(cfg.tuck_time)[3:] == pytest.approx((plan.flight_pitch, 0.0), abs=1e-9)
+    assert plan.landing(10.0)[3] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_takeoff_momentum_of_the_upright_push_is_what_flips_the_prototype(paper_model):
+    """The thighs carry the angular momentum: per m/s of extension rate the
+    feet-fixed push has ~0.1-0.3 N m s about the CoM, and a body pitch rate
+    hardly changes it (the body is light)."""
+    posture = JumpPosture(paper_model, -0.08, 0.02)
+    a, b = posture.angular_momentum_rates(-0.01)
+    assert 0.1 < a < 0.3
+    assert 0.0 < b < 0.05

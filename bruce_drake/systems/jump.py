@@ -6,7 +6,8 @@ joint targets, and the actuators' own PD tracks them; the landing is
 softened by the proprioceptive actuators, i.e. by lowering their gains.
 
 The profile, ``dz`` = base height over the ankles minus its standing value
-(m, base frame, body upright):
+(m, body frame of the plan), and the body pitch relative to the feet
+``pitch`` (rad, + nose down):
 
   stand   dz = 0 for ``stand_time``
   crouch  0 -> -crouch_depth over ``crouch_time`` (minimum jerk)
@@ -16,20 +17,32 @@ The profile, ``dz`` = base height over the ankles minus its standing value
   flight  (from the end of the push) legs pulled up by ``tuck_height`` in
           ``tuck_time``, then out to ``landing_extension`` in ``extend_time``;
           flight gains; no feed-forward
-  land    from the first switch closing after all four opened: from
-          ``landing_extension`` back to 0 over ``land_time`` on the lowered
+  land    from the first switch closing after all four opened: back to
+          dz = 0 and pitch = 0 over ``land_time`` on the lowered
           ``kp_land``/``kd_land`` gains with gravity feed-forward, then the
           gains ramp back to the stance gains over ``recover_time``
   stand again
+
+Why the pitch. Folding and unfolding the legs swings the heavy thighs (on
+the paper's prototype they are 47 % of the mass, the body 9 %): a push-off
+with the body held upright leaves the ground with angular momentum about
+the CoM of about 0.1 N m s per m/s of extension rate, and the light body
+then turns nose-down in flight and the robot flips (as the paper's
+prototype did). With ``zero_takeoff_momentum`` the plan pitches the body
+back in the last ``pitch_time`` of the push at the rate that cancels that
+momentum at takeoff (computed on the controller's model: centroidal
+angular momentum of the feet-fixed motion, for the extension rate and for
+the pitch rate), stops the pitching in flight, and rights the body on the
+ground during the landing.
 
 Phases advance on time except two events read from the foot switches:
 liftoff (all four open) and touchdown (any closed after liftoff). If the
 robot never leaves the ground, the landing starts ``no_liftoff_timeout``
 after the push ends (reported as ``liftoff: false``).
 
-The ankles stay at their standing x, y in the base frame shifted along x by
-a precomputed amount that keeps the CoM over the middle of the feet as the
-legs fold (the thighs carry much of the mass).
+The ankles stay under the hips at their standing y, shifted along x so that
+the CoM stays over the middle of the feet as the legs fold (precomputed
+over dz on the model, refined when pitched).
 
 Landing balance is joint PD here. The MHPC (issue 3) plugs in through the
 optional ``balance_command`` input: when it is connected, the controller
@@ -42,18 +55,13 @@ system changing. The ``phase`` is in the diagnostics for it to read.
     @input_port{balance_command (optional)},
     @output_port{command} @output_port{diagnostics} }
 
+The imu is read only for the diagnostics (base pitch estimate of a
+complementary filter); the trajectory is open loop, as in the paper.
+
 diagnostics (8): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
 5 stand again), dz_des m, dz_des' m/s, feed-forward force scale (1 = weight),
 liftoff time s (-1 before), touchdown time s (-1 before), base pitch
-estimate rad (IMU), base pitch at touchdown rad].
-
-With ``flight_attitude_feedback`` (default) the IMU is used too: a
-complementary filter estimates the base pitch; in flight the feet are
-kept level in the world and under the CoM for that pitch, and from
-touchdown the commanded pitch returns to zero along the landing profile.
-This is what keeps the paper's light prototype from landing on its toes
-after the pitch the push-off gives it; without it the trajectory is the
-purely kinematic one.
+estimate rad (IMU), planned body pitch rad].
 """
 
 from dataclasses import dataclass
@@ -82,11 +90,11 @@ class Jump:
 
     rate_hz: float = 500.0
     stand_time: float = 0.5
-    crouch_depth: float = 0.06
+    crouch_depth: float = 0.07
     crouch_time: float = 0.5
-    push_extension: float = 0.035
-    push_time: float = 0.16
-    takeoff_velocity: float = 1.0
+    push_extension: float = -0.01  # takeoff below the standing height: see the docstring
+    push_time: float = 0.15
+    takeoff_velocity: float = 0.6
     tuck_height: float = 0.04
     tuck_time: float = 0.08
     extend_time: float = 0.1
@@ -103,11 +111,11 @@ class Jump:
     kp_land: float = 10.0
     kd_land: float = 0.6
     feedforward: bool = True
-    # In flight, keep the feet level and under the CoM using the base pitch
-    # the IMU sees; after touchdown bring the body back upright in land_time.
-    # False: the purely kinematic jump (feet fixed to the body, as designed).
-    flight_attitude_feedback: bool = True
-    attitude_k_accel: float = 2.0  # 1/s, complementary filter gain
+    # Pitch the body back at the end of the push so that the robot leaves
+    # the ground without angular momentum (see the module docstring).
+    zero_takeoff_momentum: bool = False
+    pitch_time: float = 0.05
+    attitude_k_accel: float = 2.0  # 1/s, complementary filter gain (diagnostics)
     # 'joint_pd' (this module) or 'mhpc' (needs issue 3: wire its command
     # into balance_command).
     landing_balance: str = "joint_pd"
@@ -115,7 +123,7 @@ class Jump:
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
         bad = []
-        for key in ("rate_hz", "crouch_time", "push_time", "tuck_time", "extend_time", "land_time",
+        for key in ("rate_hz", "crouch_time", "push_time", "pitch_time", "tuck_time", "extend_time", "land_time",
                     "recover_time", "no_liftoff_timeout", "kp", "kp_push", "kp_flight", "kp_land"):
             if not getattr(self, key) > 0:
                 bad.append((key, "must be > 0"))
@@ -147,39 +155,53 @@ def eval_poly(c, t):
 
 
 class JumpPlan:
-    """The designed base-height profile dz(t) of one jump (pure function of
-    the config; the controller picks the piece by phase)."""
+    """The designed profile of one jump: dz(t) and the body pitch (pure
+    function of the config and the takeoff pitch rate; the controller picks
+    the piece by phase). Each piece returns (dz, dz', dz'', pitch, pitch')."""
 
-    def __init__(self, cfg: Jump):
+    def __init__(self, cfg: Jump, takeoff_pitch_rate: float = 0.0):
         self.cfg = cfg
         self.t_crouch = cfg.stand_time
         self.t_push = self.t_crouch + cfg.crouch_time
         self.t_push_end = self.t_push + cfg.push_time
+        self.pitch_time = min(cfg.pitch_time, cfg.push_time)
+        self.t_pitch = self.t_push_end - self.pitch_time
+        w = takeoff_pitch_rate
+        self.takeoff_pitch_rate = w
+        self.takeoff_pitch = 0.5 * w * self.pitch_time  # the rate ramps up over pitch_time
+        self.flight_pitch = self.takeoff_pitch + 0.5 * w * cfg.tuck_time  # and down in the tuck
         self._crouch = quintic(0, 0, 0, -cfg.crouch_depth, 0, 0, cfg.crouch_time)
         self._push = quintic(-cfg.crouch_depth, 0, 0, cfg.push_extension, cfg.takeoff_velocity, 0, cfg.push_time)
+        self._pitch_up = quintic(0, 0, 0, self.takeoff_pitch, w, 0, self.pitch_time)
         self._tuck = quintic(cfg.push_extension, cfg.takeoff_velocity, 0, -cfg.tuck_height, 0, 0, cfg.tuck_time)
+        self._pitch_stop = quintic(self.takeoff_pitch, w, 0, self.flight_pitch, 0, 0, cfg.tuck_time)
         self._extend = quintic(-cfg.tuck_height, 0, 0, cfg.landing_extension, 0, 0, cfg.extend_time)
         self._land = quintic(cfg.landing_extension, 0, 0, 0, 0, 0, cfg.land_time)
-        self._land_unit = quintic(0, 0, 0, 1, 0, 0, cfg.land_time)  # 0 -> 1 blend over the landing
+        self._land_unit = quintic(1, 0, 0, 0, 0, 0, cfg.land_time)
 
     def stance(self, t):
-        """(phase, dz, dz', dz'') before the push ends (t: time since start)."""
+        """(phase, dz, dz', dz'', pitch, pitch') before the push ends (t: time since start)."""
         if t < self.t_crouch:
-            return STAND, 0.0, 0.0, 0.0
+            return STAND, 0.0, 0.0, 0.0, 0.0, 0.0
         if t < self.t_push:
-            return (CROUCH, *eval_poly(self._crouch, t - self.t_crouch))
-        return (PUSH, *eval_poly(self._push, min(t, self.t_push_end) - self.t_push))
+            return (CROUCH, *eval_poly(self._crouch, t - self.t_crouch), 0.0, 0.0)
+        t = min(t, self.t_push_end)
+        pitch = eval_poly(self._pitch_up, t - self.t_pitch)[:2] if t > self.t_pitch else (0.0, 0.0)
+        return (PUSH, *eval_poly(self._push, t - self.t_push), *pitch)
 
     def flight(self, tau):
-        """(dz, dz', dz'') at ``tau`` after the push ended."""
-        if tau < self.cfg.tuck_time:
-            return eval_poly(self._tuck, tau)
-        tau -= self.cfg.tuck_time
-        return eval_poly(self._extend, min(tau, self.cfg.extend_time))
+        """(dz, dz', dz'', pitch, pitch') at ``tau`` after the push ended."""
+        cfg = self.cfg
+        if tau < cfg.tuck_time:
+            return (*eval_poly(self._tuck, tau), *eval_poly(self._pitch_stop, tau)[:2])
+        tau = min(tau - cfg.tuck_time, cfg.extend_time)
+        return (*eval_poly(self._extend, tau), self.flight_pitch, 0.0)
 
     def landing(self, tau):
-        """(dz, dz', dz'') at ``tau`` after touchdown."""
-        return eval_poly(self._land, min(tau, self.cfg.land_time))
+        """(dz, dz', dz'', pitch, pitch') at ``tau`` after touchdown."""
+        tau = min(tau, self.cfg.land_time)
+        blend, blend_rate, _ = eval_poly(self._land_unit, tau)
+        return (*eval_poly(self._land, tau), self.flight_pitch * blend, self.flight_pitch * blend_rate)
 
     def dz_range(self):
         return -max(self.cfg.crouch_depth, self.cfg.tuck_height), max(self.cfg.push_extension,
@@ -198,6 +220,7 @@ class JumpPosture:
         # Middle of the feet in the foot frame (the feet are flat).
         self._mid_F = 0.25 * sum(c.p_FC for c in model.contacts)
         self._model = model
+        self._ctx = model.plant.CreateDefaultContext()
         self._dz = np.linspace(dz_min - 0.01, dz_max + 0.01, samples)
         self._dx = np.array([self._solve_shift(dz, 0.0, 0.0, 4) for dz in self._dz])
 
@@ -218,6 +241,33 @@ class JumpPosture:
             dx += com[0] - mid[0]
         return dx
 
+    def configuration(self, dz, pitch=0.0):
+        """Plant positions for (dz, pitch) with the feet at their standing
+        place in the world (the stance kinematics of the plan)."""
+        m = self._model
+        q, _ = self.joints(dz, pitch)
+        R_WB = rot_y(pitch)
+        ankles = self._legs.ankle_positions(q)
+        p_WA0 = np.mean([m.base_pose(m.q_nominal).multiply(self._ankle0[s]) for s in SIDES], axis=0)
+        p_WB = p_WA0 - np.mean([R_WB @ ankles[s] for s in SIDES], axis=0)
+        return m.make_q(RigidTransform(RotationMatrix(R_WB), p_WB), q)
+
+    def angular_momentum_rates(self, dz, pitch=0.0, eps=1e-5):
+        """Pitch angular momentum about the CoM (N m s) of the feet-fixed
+        motion per unit extension rate dz' (per m/s) and per unit pitch rate
+        (per rad/s): L = a dz' + b pitch'. Returns (a, b)."""
+        m = self._model
+        ctx = self._ctx
+        q = self.configuration(dz, pitch)
+        rates = []
+        for ddz, dpitch in ((eps, 0.0), (0.0, eps)):
+            qdot = (self.configuration(dz + ddz, pitch + dpitch) - self.configuration(dz - ddz, pitch - dpitch)) / (2 * eps)
+            m.plant.SetPositions(ctx, q)
+            m.plant.SetVelocities(ctx, m.plant.MapQDotToVelocity(ctx, qdot))
+            com = m.plant.CalcCenterOfMassPositionInWorld(ctx, [m.instance])
+            rates.append(m.plant.CalcSpatialMomentumInWorldAboutPoint(ctx, [m.instance], com).rotational()[1])
+        return rates[0], rates[1]
+
     def joints(self, dz, pitch=0.0):
         """(q (10), reach_clipped) for base height offset dz [m] and base pitch [rad]."""
         dx = float(np.interp(dz, self._dz, self._dx))
@@ -234,8 +284,12 @@ class JumpController(LeafSystem):
     def __init__(self, model: BruceModel, cfg: Jump):
         super().__init__()
         self._cfg = cfg
-        self._plan = JumpPlan(cfg)
-        self._posture = JumpPosture(model, *self._plan.dz_range())
+        self._posture = JumpPosture(model, *JumpPlan(cfg).dz_range())
+        rate = 0.0
+        if cfg.zero_takeoff_momentum:
+            a, b = self._posture.angular_momentum_rates(cfg.push_extension)
+            rate = -a * cfg.takeoff_velocity / b
+        self._plan = JumpPlan(cfg, rate)
         self._gravity = StandingGravityCompensation(model) if cfg.feedforward else None
         self._dt = 1.0 / cfg.rate_hz
         self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
@@ -255,29 +309,26 @@ class JumpController(LeafSystem):
     def _update(self, context, discrete_state):
         cfg, plan = self._cfg, self._plan
         t = context.get_time()
-        _, _, _, _, t_liftoff, t_touchdown, _, pitch_touchdown = context.get_discrete_state(self._diag).get_value()
+        _, _, _, _, t_liftoff, t_touchdown, _, _ = context.get_discrete_state(self._diag).get_value()
         imu = self._imu.Eval(context)
         if not self._attitude_started and np.linalg.norm(imu[:3]) > 0.5 * GRAVITY:
             self._attitude.reset(imu[:3])  # the sense board's first sample is in
             self._attitude_started = True
         if self._attitude_started and np.all(np.isfinite(imu)):
             self._attitude.update(imu[:3], imu[3:], self._dt)
-        _, pitch = roll_pitch(self._attitude.R)
+        _, pitch_estimate = roll_pitch(self._attitude.R)
         closed = self._contacts.Eval(context) > 0.5
         if t_liftoff < 0 and t > plan.t_push and not closed.any():
             t_liftoff = t
         if t_touchdown < 0 and t_liftoff >= 0 and closed.any():
-            t_touchdown, pitch_touchdown = t, pitch
+            t_touchdown = t
         if t_touchdown < 0 and t_liftoff < 0 and t > plan.t_push_end + cfg.no_liftoff_timeout:
             t_touchdown = t  # never left the ground: land where it stands
 
         kp, kd = cfg.kp, cfg.kd
-        pitch_cmd = 0.0
         if t_touchdown >= 0:
             tau = t - t_touchdown
-            dz, dzd, dzdd = plan.landing(tau)
-            if cfg.flight_attitude_feedback:  # upright again along the landing profile
-                pitch_cmd = pitch_touchdown * (1.0 - eval_poly(plan._land_unit, min(tau, cfg.land_time))[0])
+            dz, dzd, dzdd, pitch, pitchd = plan.landing(tau)
             phase = LAND if tau < cfg.land_time + cfg.recover_time else STAND_AGAIN
             ramp = np.clip((tau - cfg.land_time) / cfg.recover_time, 0.0, 1.0)
             kp = cfg.kp_land + ramp * (cfg.kp - cfg.kp_land)
@@ -285,18 +336,16 @@ class JumpController(LeafSystem):
             force_scale = 1.0
         elif t >= plan.t_push_end or t_liftoff >= 0:
             phase = FLIGHT
-            dz, dzd, dzdd = plan.flight(max(0.0, t - plan.t_push_end))
+            dz, dzd, dzdd, pitch, pitchd = plan.flight(max(0.0, t - plan.t_push_end))
             kp, kd, force_scale = cfg.kp_flight, cfg.kd_flight, 0.0
-            if cfg.flight_attitude_feedback:
-                pitch_cmd = pitch
         else:
-            phase, dz, dzd, dzdd = plan.stance(t)
+            phase, dz, dzd, dzdd, pitch, pitchd = plan.stance(t)
             if phase == PUSH:
                 kp, kd = cfg.kp_push, cfg.kd_push
             force_scale = max(0.0, 1.0 + dzdd / GRAVITY)
 
-        q_des, _ = self._posture.joints(dz, pitch_cmd)
-        q_ahead, _ = self._posture.joints(dz + dzd * self._dt, pitch_cmd)
+        q_des, _ = self._posture.joints(dz, pitch)
+        q_ahead, _ = self._posture.joints(dz + dzd * self._dt, pitch + pitchd * self._dt)
         v_des = (q_ahead - q_des) / self._dt
         tau_ff = np.zeros(N)
         if self._gravity is not None and force_scale > 0:
@@ -306,7 +355,7 @@ class JumpController(LeafSystem):
             command = self._balance.Eval(context)
         discrete_state.set_value(self._command, command)
         discrete_state.set_value(self._diag, np.array([phase, dz, dzd, force_scale, t_liftoff, t_touchdown,
-                                                       pitch, pitch_touchdown if t_touchdown >= 0 else 0.0]))
+                                                       pitch_estimate, pitch]))
 
     # --- reporting (called by the runner) ---------------------------------
     def summarize_diagnostics(self, diag: np.ndarray) -> dict:
