@@ -22,6 +22,8 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from bruce_drake.systems.jump import Jump
 from bruce_drake.systems.pushes import Push
+from bruce_drake.systems.scene import FlatGround, SeesawBoard
+from bruce_drake.systems.seesaw import Seesaw
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
 
 
@@ -52,6 +54,8 @@ class Sim:
     imu: ImuConfig = field(default_factory=ImuConfig)
     contact_switch: ContactSwitchConfig = field(default_factory=ContactSwitchConfig)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    # What the robot stands on: !FlatGround {} or !SeesawBoard {...}.
+    scene: Union[FlatGround, SeesawBoard] = field(default_factory=FlatGround)
 
 
 @dataclass
@@ -110,7 +114,7 @@ class Scenario:
     robot: Union[Sim, Hardware] = field(default_factory=Sim)
     # The controller's own model; separate from the simulated plant's.
     controller_model: ModelConfig = field(default_factory=ModelConfig)
-    controller: Union[Impedance, Damping, Jump] = field(default_factory=Impedance)
+    controller: Union[Impedance, Damping, Jump, Seesaw] = field(default_factory=Impedance)
     duration: float = 2.0
     realtime_rate: float = 0.0  # 0 runs as fast as possible
     initial_state: InitialState = field(default_factory=InitialState)
@@ -132,6 +136,8 @@ class Scenario:
                                   f"'similar', got '{r.discrete_contact_approximation}'")
             if r.contact_switch.debounce_samples < 1:
                 raise ConfigError("robot.contact_switch.debounce_samples: must be >= 1")
+            for key, message in (r.scene.validate() if hasattr(r.scene, "validate") else []):
+                raise ConfigError(f"robot.scene.{key}: {message}")
             for key, vec in (("robot.imu.accel_bias", r.imu.accel_bias), ("robot.imu.gyro_bias", r.imu.gyro_bias)):
                 if len(vec) != 3:
                     raise ConfigError(f"{key}: expected 3 values, got {len(vec)}")

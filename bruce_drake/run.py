@@ -35,7 +35,7 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     """Summary figures from the loggers of a finished simulation."""
     ctx = station.diagram_context
     logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
-    m = station.robot.model
+    m = getattr(station.robot, "state_model", station.robot.model)  # laid out as true_state
     summary = {
         "scenario": station.scenario.name,
         "controller": getattr(station.controller, "name", type(station.controller).__name__),

@@ -19,6 +19,7 @@ from bruce_drake.config import Damping, Impedance, Scenario, Sim
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
 from bruce_drake.systems.jump import Jump, JumpController
+from bruce_drake.systems.seesaw import Seesaw, SeesawController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
 
 
@@ -58,7 +59,14 @@ def _jump(builder, scenario, robot, model):
     return controller
 
 
-CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Jump: _jump}
+def _seesaw(builder, scenario, robot, model):
+    controller = builder.AddNamedSystem("controller", SeesawController(model, scenario.controller))
+    for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
+        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    return controller
+
+
+CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Jump: _jump, Seesaw: _seesaw}
 
 
 def make_robot_block(scenario: Scenario):
@@ -85,6 +93,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         names = list(ports.ROBOT_OUTPUTS)
         if isinstance(scenario.robot, Sim):
             names += list(ports.GROUND_TRUTH_OUTPUTS)
+        if robot.HasOutputPort("true_board"):  # seesaw scene
+            names.append("true_board")
         for name in names:
             loggers[name] = LogVectorOutput(robot.GetOutputPort(name), builder, period)
         loggers[ports.COMMAND] = LogVectorOutput(controller.GetOutputPort(ports.COMMAND), builder, period)

@@ -89,6 +89,20 @@ def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.nd
     return f
 
 
+def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -> np.ndarray:
+    """Normal force [N] (4) on each contact point: the contact force's
+    component along the contact normal, whatever the surface's tilt."""
+    f = np.zeros(NUM_CONTACTS)
+    for k in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(k)
+        pair = info.point_pair()
+        i = geometry_index.get(pair.id_B, geometry_index.get(pair.id_A))
+        if i is not None:
+            # nhat_BA_W points from B into A; the force on B pushes it along -nhat.
+            f[i] += -float(np.dot(info.contact_force(), pair.nhat_BA_W))
+    return f
+
+
 class SenseBoard(LeafSystem):
     """The sense board: IMU and the four foot switches, sampled together.
 
@@ -134,8 +148,9 @@ class SenseBoard(LeafSystem):
                                      prerequisites_of_calc=held)
 
     def normal_forces(self, context) -> np.ndarray:
-        """Normal force [N] on each contact point (the ground is flat, z up)."""
-        return contact_point_forces(self._results.Eval(context), self._geometry_index)[:, 2]
+        """Normal force [N] on each contact point, along the contact normal
+        (so a tilted surface, such as a seesaw board, reads right too)."""
+        return contact_point_normal_forces(self._results.Eval(context), self._geometry_index)
 
     def _next_noise(self):
         if not self._std.any():

@@ -9,9 +9,14 @@ robot-block port contract of :mod:`bruce_drake.ports` plus ground truth.
     @input_port{command},
     @output_port{joint_state} @output_port{imu} @output_port{contacts}
     @output_port{applied_torque} @output_port{true_state} @output_port{true_com}
-    @output_port{true_contact_forces} @output_port{query_object} }
+    @output_port{true_contact_forces} @output_port{query_object}
+    @output_port{true_board (seesaw scene only)} }
 
 query_object is for viewers only; it is not part of the robot-block contract.
+The scene (``Sim.scene``) is flat ground or a seesaw board
+(:mod:`bruce_drake.systems.scene`); with the board, true_board gives its
+angle and rate, and the robot starts on it with the middle of its feet over
+the pivot. true_state is the robot's own state in either case.
 """
 
 import copy
@@ -27,12 +32,13 @@ from pydrake.systems.sensors import Accelerometer, Gyroscope
 from bruce_drake import ports
 from bruce_drake.config import ModelConfig, Sim
 from bruce_drake.models.builder import add_bruce
-from bruce_drake.models.description import BruceModel
+from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.models.joints import CONTACT_NAMES, IMU_FRAME, NUM_JOINTS
 from bruce_drake.models.params import RobotParams, load_params
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators
 from bruce_drake.systems.pushes import Push, PushSchedule
+from bruce_drake.systems.scene import BoardDrive, BoardReader, SeesawBoard, add_seesaw
 from bruce_drake.systems.sensors import ContactForceReader, JointEncoders, SenseBoard
 
 GRAVITY = 9.81
@@ -73,7 +79,9 @@ class SimBruce(Diagram):
     """The simulated robot block (see the module docstring for its ports).
 
     Attributes: ``plant``, ``scene_graph``, ``model`` (a BruceModel over this
-    plant, for initial conditions and evaluation), ``actuators``.
+    plant, for initial conditions and evaluation), ``state_model`` (a
+    BruceModel laid out as true_state is: ``model`` on flat ground, a
+    standalone robot plant with a seesaw), ``actuators``.
     """
 
     def __init__(self, config: Sim, pushes: list[Push] | None = None):
@@ -96,8 +104,14 @@ class SimBruce(Diagram):
         plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(), "ground", ground)
         plant.RegisterVisualGeometry(plant.world_body(), RigidTransform([0, 0, -0.005]), Box(2.0, 2.0, 0.01),
                                      "ground_visual", [0.55, 0.6, 0.55, 1.0])
+        # Scene: a seesaw board, if asked for. Its joint takes plant positions
+        # ahead of the robot's, so true_state (the robot's own state) is laid
+        # out as a standalone robot plant is: ``state_model`` describes it.
+        seesaw = config.scene if isinstance(config.scene, SeesawBoard) else None
+        self.board_joint = add_seesaw(plant, seesaw, config.friction) if seesaw else None
         plant.Finalize()
         self.model = BruceModel(self.params, plant, instance)
+        self.state_model = make_bruce_plant(self.params) if seesaw else self.model
         m = self.model
         nx = plant.num_positions() + plant.num_velocities()
 
@@ -153,11 +167,19 @@ class SimBruce(Diagram):
 
         com = builder.AddNamedSystem("com", ComReader(plant, instance))
         builder.Connect(plant.get_state_output_port(), com.get_input_port())
-        builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
+        builder.ExportOutput(plant.get_state_output_port(instance), ports.TRUE_STATE)
         builder.ExportOutput(com.get_output_port(), ports.TRUE_COM)
         builder.ExportOutput(forces.get_output_port(), ports.TRUE_CONTACT_FORCES)
         # For viewers only (not part of the robot-block contract).
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+
+        if seesaw:
+            drive = builder.AddNamedSystem("board_drive", BoardDrive(plant, self.board_joint, seesaw))
+            builder.Connect(plant.get_state_output_port(), drive.get_input_port())
+            builder.Connect(drive.get_output_port(), plant.get_applied_generalized_force_input_port())
+            board = builder.AddNamedSystem("board_reader", BoardReader(plant, self.board_joint))
+            builder.Connect(plant.get_state_output_port(), board.get_input_port())
+            builder.ExportOutput(board.get_output_port(), "true_board")  # ground truth, seesaw only
 
         if pushes:
             push = builder.AddNamedSystem("pushes", PushSchedule(plant, pushes))
@@ -173,6 +195,11 @@ class SimBruce(Diagram):
         m = self.model
         q = m.q_nominal.copy()
         q[m.base_q_start + 4 : m.base_q_start + 7] += np.asarray(base_offset, float) + [0, 0, drop_height]
+        if self.board_joint is not None:  # on the board, the middle of the feet over the pivot
+            board = self.config.scene
+            q[m.base_q_start + 4] -= m.contact_positions(m.q_nominal)[:, 0].mean()
+            q[m.base_q_start + 6] += board.top_height
+            q[self.board_joint.position_start()] = board.angle(0.0)[0]
         v = m.make_v(np.zeros(3), np.asarray(base_velocity, float), np.zeros(NUM_JOINTS))
         plant_context = self.GetMutableSubsystemContext(self.plant, context)
         self.plant.SetPositions(plant_context, q)

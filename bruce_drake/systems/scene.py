@@ -1,0 +1,140 @@
+"""What the simulated robot stands on: flat ground (the default) or a seesaw.
+
+``robot: !Sim {scene: !SeesawBoard {...}}`` adds a board on a revolute joint
+to the simulated plant (only the simulation: no controller knows about it).
+The pivot axis is the world y axis lifted to ``pivot_height``; the board's
+bottom face passes through it, so its top face is ``pivot_height +
+thickness`` above the ground when level and the robot, facing +x, has its
+toes going down for a positive board angle (rotation about +y). The board
+is either driven -- a stiff PD with feed-forward on the joint tracks
+``amplitude_deg * sin(2 pi frequency_hz t)``, as a motor with a crank would
+-- or free (``driven: false``: only ``damping`` on the pivot).
+
+The board's torque enters as a generalized force on its joint
+(the plant's applied_generalized_force port), so the robot's actuation
+input and its state layout stay as they are on flat ground: the robot's
+q and v come first in the plant and the robot's ports keep their sizes.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Box
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import CoulombFriction
+from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+@dataclass
+class FlatGround:
+    """The default scene: a flat ground at z = 0."""
+
+
+@dataclass
+class SeesawBoard:
+    """A seesaw board under the robot (see bruce_drake/systems/scene.py)."""
+
+    length: float = 0.6  # m, along x
+    width: float = 0.4  # m
+    thickness: float = 0.02  # m
+    mass: float = 3.0  # kg
+    pivot_height: float = 0.15  # m above the ground
+    driven: bool = True
+    amplitude_deg: float = 10.0
+    frequency_hz: float = 0.25
+    kp: float = 3000.0  # N m/rad, the drive's stiffness
+    kd: float = 60.0  # N m s/rad
+    damping: float = 0.05  # N m s/rad on the pivot (also when free)
+
+    def validate(self) -> list[tuple[str, str]]:
+        bad = []
+        for key in ("length", "width", "thickness", "mass", "pivot_height"):
+            if not getattr(self, key) > 0:
+                bad.append((key, "must be > 0"))
+        for key in ("frequency_hz", "kp", "kd", "damping"):
+            if getattr(self, key) < 0:
+                bad.append((key, "must be >= 0"))
+        drop = 0.5 * self.length * np.sin(np.radians(abs(self.amplitude_deg)))
+        if self.driven and drop >= self.pivot_height:
+            bad.append(("amplitude_deg", f"the board's end would hit the ground (drops {drop:.3f} m)"))
+        return bad
+
+    @property
+    def top_height(self) -> float:
+        """Height of the level board's top face above the ground [m]."""
+        return self.pivot_height + self.thickness
+
+    def angle(self, t: float) -> tuple[float, float, float]:
+        """Driven board angle, rate, acceleration at time t (rad, rad/s, rad/s^2)."""
+        if not self.driven:
+            return 0.0, 0.0, 0.0
+        a, w = np.radians(self.amplitude_deg), 2.0 * np.pi * self.frequency_hz
+        return a * np.sin(w * t), a * w * np.cos(w * t), -a * w * w * np.sin(w * t)
+
+
+def add_seesaw(plant, cfg: SeesawBoard, friction: float):
+    """Adds the board (own model instance) to an unfinalized plant; returns
+    its revolute joint."""
+    instance = plant.AddModelInstance("seesaw")
+    L, W, T = cfg.length, cfg.width, cfg.thickness
+    inertia = SpatialInertia(cfg.mass, [0, 0, T / 2], UnitInertia.SolidBox(L, W, T).ShiftFromCenterOfMass([0, 0, -T / 2]))
+    board = plant.AddRigidBody("board", instance, inertia)
+    # The pivot axis: world y through (0, 0, pivot_height); the board frame's
+    # origin on it, at the middle of the board's bottom face.
+    pivot = plant.AddFrame(FixedOffsetFrame("pivot", plant.world_frame(), RigidTransform([0.0, 0.0, cfg.pivot_height])))
+    joint = plant.AddJoint(RevoluteJoint("pivot", pivot, board.body_frame(), [0.0, 1.0, 0.0], cfg.damping))
+    box = Box(L, W, T)
+    X_BG = RigidTransform([0.0, 0.0, T / 2])
+    plant.RegisterCollisionGeometry(board, X_BG, box, "board", CoulombFriction(friction, friction))
+    plant.RegisterVisualGeometry(board, X_BG, box, "board_visual", [0.6, 0.45, 0.3, 1.0])
+    return joint
+
+
+class BoardDrive(LeafSystem):
+    """Torque on the seesaw's pivot: a PD with feed-forward inertia tracking
+    the board's sinusoid (or zero for a free board).
+
+    @system{ BoardDrive, @input_port{state}, @output_port{generalized_force} }
+
+    ``state`` is the plant's full state; the output is a generalized force
+    (plant nv) with the drive torque on the pivot's velocity.
+    """
+
+    def __init__(self, plant, joint, cfg: SeesawBoard):
+        super().__init__()
+        self._cfg = cfg
+        self._nq, self._nv = plant.num_positions(), plant.num_velocities()
+        self._iq, self._iv = joint.position_start(), joint.velocity_start()
+        I = cfg.mass * (cfg.length**2 + 4 * cfg.thickness**2) / 12.0 + cfg.mass * (cfg.thickness / 2) ** 2
+        self._inertia = I
+        self._state = self.DeclareVectorInputPort("state", self._nq + self._nv)
+        self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        tau = np.zeros(self._nv)
+        cfg = self._cfg
+        if cfg.driven:
+            x = self._state.Eval(context)
+            angle, rate, accel = cfg.angle(context.get_time())
+            tau[self._iv] = (self._inertia * accel + cfg.kp * (angle - x[self._iq])
+                             + cfg.kd * (rate - x[self._nq + self._iv]))
+        output.SetFromVector(tau)
+
+
+class BoardReader(LeafSystem):
+    """Ground truth of the board: [angle rad, rate rad/s].
+
+    @system{ BoardReader, @input_port{state}, @output_port{true_board} }
+    """
+
+    def __init__(self, plant, joint):
+        super().__init__()
+        nq = plant.num_positions()
+        self._i = (joint.position_start(), nq + joint.velocity_start())
+        self._state = self.DeclareVectorInputPort("state", nq + plant.num_velocities())
+        self.DeclareVectorOutputPort("true_board", 2, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        x = self._state.Eval(context)
+        output.SetFromVector([x[self._i[0]], x[self._i[1]]])

@@ -1,0 +1,293 @@
+"""Seesaw balancing: ground orientation from IMU and legs, body kept level by IK.
+
+Each tick (``rate_hz``):
+
+1. Base attitude R_WB from the IMU (complementary filter on SO(3),
+   :class:`~bruce_drake.systems.attitude.AttitudeFilter`; a low
+   accelerometer gain, since an IMU 0.4 m above a board that swings reads
+   the swing's accelerations as tilt), started level:
+   the robot is put down upright. (Levelling it on the first accelerometer
+   samples is worse: they carry the settling jolt, and an IMU 0.4 m above
+   the feet of a robot that is starting to tip reads the tipping as tilt.)
+2. Ground orientation. With the feet flat on the board, the board's
+   attitude is the base attitude composed with the leg kinematics:
+   R_WG = R_WB R_BF(q) (both feet averaged on SO(3)). The estimate R^_WG
+   follows it through an integral law on SO(3) (:class:`So3Observer`:
+   proportional ``k_ground`` and integral ``ki_ground`` on e = Log(R^^T R_WG),
+   the integral being the board's rate): it never leaves SO(3) and follows
+   the swinging board with little lag (about 0.5 deg at +-10 deg, 0.25 Hz).
+   The loop closes through the feet: their contact compliance lets them
+   roll a little on the board as the centre of pressure moves, which reads
+   as ground motion and comes back as foot targets; with the joint PD's
+   default damping (kd 0.8) a first-order filter fast enough to follow the
+   board made the robot rock heel-to-toe at ~2 Hz and fall, hence kd 1.5
+   here.
+   It integrates only while all four foot switches are closed: a foot
+   rolling onto its toe or heel breaks the feet-flat assumption, and
+   following it would feed the tipping back into the foot targets.
+3. Body leveling: the tilt error e = Log(tilt(R_WB)) (yaw removed) drives
+   a PID on SO(3); its output is the commanded body attitude
+   R_WB* = Exp(-(kp e + ki integral(e) + kd w_W)), which is identity when the
+   body is level and the integral is empty. The integral is what removes
+   the steady error of the joint PD's sag and of the estimate's lag.
+4. IK: feet flat on the estimated board, base held straight above the
+   middle of the feet at the standing height (world vertical), body at
+   R_WB*: each ankle's position and each foot's orientation in the base
+   frame go through the closed-form leg IK
+   (:class:`~bruce_drake.models.leg_kinematics.LegKinematics`); the
+   actuators' PD tracks the result, gravity compensated.
+
+The MHPC (issue 3) can replace steps 3-4 later: the ground estimate is
+in the diagnostics, and the same optional ``balance_command`` input as
+the jump's lets a station forward its command once it is connected.
+
+@system{ SeesawController,
+    @input_port{joint_state} @input_port{imu} @input_port{contacts}
+    @input_port{balance_command (optional)},
+    @output_port{command} @output_port{diagnostics} }
+
+diagnostics (10): [ground roll, ground pitch (estimate) rad, body roll,
+body pitch (IMU estimate) rad, integral of the roll and pitch error rad s,
+commanded body roll and pitch rad, leg IK clipped (0/1), raw ground pitch
+(R_WB R_BF before the filter) rad].
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from bruce_drake import ports
+from bruce_drake.models.description import BruceModel
+from bruce_drake.models.joints import NUM_JOINTS, SIDES
+from bruce_drake.models.leg_kinematics import LegKinematics
+from bruce_drake.systems.attitude import AttitudeFilter, exp_so3, log_so3, roll_pitch, tilt_only
+from bruce_drake.systems.baseline import StandingGravityCompensation
+
+N = NUM_JOINTS
+GRAVITY = 9.81
+
+
+@dataclass
+class Seesaw:
+    """Seesaw balancing controller (see bruce_drake/systems/seesaw.py).
+    Gains kp/kd are motor-side (N m/rad, N m s/rad); the SO(3) law's gains
+    are in 1/s (k_ground, kp_level), 1/s^2 (ki_level) and 1 (kd_level)."""
+
+    rate_hz: float = 500.0
+    kp: float = 40.0
+    kd: float = 1.5
+    gravity_compensation: bool = True
+    attitude_k_accel: float = 0.3
+    k_ground: float = 16.0
+    ki_ground: float = 64.0  # with k_ground: critically damped, 8 rad/s
+    kp_level: float = 0.0
+    ki_level: float = 4.0
+    kd_level: float = 0.0
+    integral_limit_deg: float = 10.0  # anti-windup: |ki * integral| at most this
+
+    def validate(self) -> list[tuple[str, str]]:
+        bad = []
+        for key in ("rate_hz", "kp", "k_ground", "integral_limit_deg"):
+            if not getattr(self, key) > 0:
+                bad.append((key, "must be > 0"))
+        for key in ("kd", "attitude_k_accel", "ki_ground", "kp_level", "ki_level", "kd_level"):
+            if getattr(self, key) < 0:
+                bad.append((key, "must be >= 0"))
+        return bad
+
+
+def average_rotation(Rs) -> np.ndarray:
+    """Chordal mean of rotation matrices (projection of their sum on SO(3))."""
+    u, _, vt = np.linalg.svd(sum(Rs))
+    d = np.sign(np.linalg.det(u @ vt))
+    return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
+class So3Observer:
+    """Tracks a measured rotation with the integral law on SO(3)
+
+        w <- w + ki dt e,   R <- R Exp((w + kp e) dt),   e = Log(R^T R_measured)
+
+    (a second-order, type-2 loop: a board turning at a constant rate is
+    followed without lag; w is the board's angular velocity estimate, in
+    its own frame). Without a measurement (None) it coasts on w."""
+
+    def __init__(self, kp: float, ki: float, R0=None):
+        self.kp, self.ki = kp, ki
+        self.R = np.eye(3) if R0 is None else np.asarray(R0, float).copy()
+        self.w = np.zeros(3)
+
+    def update(self, R_measured, dt: float) -> np.ndarray:
+        e = np.zeros(3) if R_measured is None else log_so3(self.R.T @ R_measured)
+        self.w += self.ki * dt * e
+        self.R = self.R @ exp_so3((self.w + self.kp * e) * dt)
+        return self.R
+
+
+class So3Pid:
+    """PID on SO(3) for a tilt: from the measured attitude R (yaw ignored)
+    to the commanded attitude Exp(-(kp e + ki z + kd w)), e = Log(tilt(R)),
+    z the integral of e (clamped so |ki z| <= limit)."""
+
+    def __init__(self, kp: float, ki: float, kd: float, limit_rad: float):
+        self.kp, self.ki, self.kd = kp, ki, kd
+        self.limit = limit_rad
+        self.integral = np.zeros(3)
+
+    def update(self, R_WB, w_W, dt: float) -> np.ndarray:
+        e = log_so3(tilt_only(R_WB))
+        e[2] = 0.0  # tilt only: no yaw error
+        self.integral += e * dt
+        if self.ki > 0:
+            norm = np.linalg.norm(self.ki * self.integral)
+            if norm > self.limit:
+                self.integral *= self.limit / norm
+        u = self.kp * e + self.ki * self.integral + self.kd * np.asarray(w_W, float) * [1.0, 1.0, 0.0]
+        return exp_so3(-u)
+
+
+class SeesawPosture:
+    """Joint targets with the feet flat on a ground of attitude R_WG, the base
+    straight above the middle of the feet at the standing height, the body at
+    R_WB (both tilt-only)."""
+
+    def __init__(self, model: BruceModel):
+        self._legs = LegKinematics(model.params)
+        ankles = self._legs.ankle_positions(model.q_nominal_joints)
+        mid = 0.5 * (ankles["r"] + ankles["l"])
+        self._half = {s: ankles[s] - mid for s in SIDES}  # ankle offsets from their middle, level stance
+        self._o = -mid  # base from the middle of the ankles, level stance (base frame = world)
+
+    def joints(self, R_WG, R_WB):
+        """(q (10), reach_clipped)."""
+        p_BA, R_BF = {}, {}
+        for s in SIDES:
+            p_BA[s] = R_WB.T @ (R_WG @ self._half[s] - self._o)
+            R_BF[s] = R_WB.T @ R_WG
+        return self._legs.inverse_both(p_BA, R_BF)
+
+    def foot_rotations(self, q):
+        return self._legs.foot_rotations(q)
+
+
+class SeesawController(LeafSystem):
+    """See the module docstring for the law and the ports."""
+
+    name = "seesaw"
+
+    def __init__(self, model: BruceModel, cfg: Seesaw):
+        super().__init__()
+        self._cfg = cfg
+        self._dt = 1.0 / cfg.rate_hz
+        self._posture = SeesawPosture(model)
+        self._gravity = StandingGravityCompensation(model) if cfg.gravity_compensation else None
+        self._attitude = AttitudeFilter(cfg.attitude_k_accel)
+        self._pid = So3Pid(cfg.kp_level, cfg.ki_level, cfg.kd_level, np.radians(cfg.integral_limit_deg))
+        self._ground = So3Observer(cfg.k_ground, cfg.ki_ground)
+        self._R_WG = np.eye(3)
+        self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
+        self._imu = self.DeclareVectorInputPort(ports.IMU, 6)
+        self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, 4)
+        self._balance = self.DeclareVectorInputPort("balance_command", 5 * N)
+        q0 = model.q_nominal_joints
+        self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
+        self._diag = self.DeclareDiscreteState(10)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareStateOutputPort(ports.COMMAND, self._command)
+        self.DeclareStateOutputPort("diagnostics", self._diag)
+
+    def _update(self, context, discrete_state):
+        cfg, dt = self._cfg, self._dt
+        x = self._joint_state.Eval(context)
+        imu = self._imu.Eval(context)
+        q = x[:N]
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(imu))):
+            return  # hold the last command (a broken reading)
+        if np.linalg.norm(imu[:3]) == 0.0:
+            return  # the sense board's first sample is not in yet
+        R_WB = self._attitude.update(imu[:3], imu[3:], dt)
+        # Ground from IMU and legs: feet flat on the board.
+        feet = self._posture.foot_rotations(q)
+        R_WG_raw = tilt_only(R_WB @ average_rotation([feet[s] for s in SIDES]))
+        flat = bool(np.all(self._contacts.Eval(context) > 0.5))
+        self._ground.update(R_WG_raw if flat else None, dt)
+        self._R_WG = self._ground.R
+        R_WB_cmd = self._pid.update(R_WB, R_WB @ imu[3:], dt)
+        q_des, clipped = self._posture.joints(self._R_WG, R_WB_cmd)
+        tau = self._gravity.torques(q_des) if self._gravity is not None else np.zeros(N)
+        command = ports.pack_command(q_des, 0.0, tau, cfg.kp, cfg.kd)
+        if self._balance.HasValue(context):
+            command = self._balance.Eval(context)
+        discrete_state.set_value(self._command, command)
+        ground, body, cmd = roll_pitch(self._R_WG), roll_pitch(R_WB), roll_pitch(R_WB_cmd)
+        discrete_state.set_value(self._diag, np.array([*ground, *body, *self._pid.integral[:2], *cmd,
+                                                       float(clipped), roll_pitch(R_WG_raw)[1]]))
+
+    # --- reporting (called by the runner) ---------------------------------
+    def summarize_diagnostics(self, diag: np.ndarray) -> dict:
+        return {"seesaw_ik_clipped_fraction": float(diag[:, 8].mean())}
+
+    def summarize_logs(self, logs: dict, sim_model: BruceModel, settle_s: float = 1.0) -> dict:
+        """Ground-truth figures (evaluation only): body pitch and roll error
+        from level after ``settle_s``, board swing, ground-estimate error."""
+        from bruce_drake.systems.attitude import roll_pitch as rp
+        from pydrake.common.eigen_geometry import Quaternion
+        from pydrake.math import RotationMatrix
+
+        state = logs[ports.TRUE_STATE].data().T
+        t = logs[ports.TRUE_STATE].sample_times()
+        q0 = sim_model.base_q_start
+        angles = np.array([rp(RotationMatrix(Quaternion(x[q0 : q0 + 4] / np.linalg.norm(x[q0 : q0 + 4]))).matrix())
+                           for x in state])
+        after = t >= settle_s
+        out = {
+            "seesaw_body_pitch_error_max_deg": float(np.degrees(np.abs(angles[after, 1]).max())),
+            "seesaw_body_pitch_error_rms_deg": float(np.degrees(np.sqrt(np.mean(angles[after, 1] ** 2)))),
+            "seesaw_body_roll_error_max_deg": float(np.degrees(np.abs(angles[after, 0]).max())),
+            "seesaw_body_roll_error_rms_deg": float(np.degrees(np.sqrt(np.mean(angles[after, 0] ** 2)))),
+        }
+        if "true_board" in logs:
+            board = logs["true_board"].data().T[:, 0]
+            out["seesaw_board_swing_deg"] = float(np.degrees(board.max() - board.min()) / 2)
+            diag = logs["diagnostics"]
+            est = np.interp(logs["true_board"].sample_times(), diag.sample_times(), diag.data()[1])
+            sel = logs["true_board"].sample_times() >= settle_s
+            out["seesaw_ground_estimate_error_max_deg"] = float(np.degrees(np.abs(est - board)[sel].max()))
+        return out
+
+    def save_plots(self, logs: dict, out) -> list[str]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from pydrake.common.eigen_geometry import Quaternion
+        from pydrake.math import RotationMatrix
+
+        state = logs[ports.TRUE_STATE]
+        x = state.data().T
+        angles = np.degrees([roll_pitch(RotationMatrix(Quaternion(s[:4] / np.linalg.norm(s[:4]))).matrix())
+                             for s in x])
+        diag = logs["diagnostics"]
+        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+        if "true_board" in logs:
+            axes[0].plot(logs["true_board"].sample_times(), np.degrees(logs["true_board"].data()[0]),
+                         label="board (true)")
+        axes[0].plot(diag.sample_times(), np.degrees(diag.data()[1]), "--", label="board (estimate)")
+        axes[0].plot(state.sample_times(), angles[:, 1], label="body pitch (true)")
+        axes[0].set_ylabel("pitch [deg]")
+        axes[1].plot(state.sample_times(), angles[:, 1], label="body pitch (true)")
+        axes[1].plot(state.sample_times(), angles[:, 0], label="body roll (true)")
+        axes[1].plot(diag.sample_times(), np.degrees(diag.data()[7]), ":", label="commanded body pitch")
+        axes[1].axhline(2.0, color="grey", lw=0.8)
+        axes[1].axhline(-2.0, color="grey", lw=0.8)
+        axes[1].set_ylabel("body angle [deg]")
+        axes[1].set_xlabel("time [s]")
+        for ax in axes:
+            ax.grid(True)
+            ax.legend(loc="upper right", fontsize=8)
+        fig.suptitle("seesaw: board and body angles")
+        fig.tight_layout()
+        fig.savefig(out / "seesaw_angles.png", dpi=100)
+        plt.close(fig)
+        return ["seesaw_angles.png"]

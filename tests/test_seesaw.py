@@ -1,0 +1,145 @@
+"""Seesaw: SO(3) helpers, attitude filter, ground observer, leveling law, IK
+posture, the board scene, and a shortened run asserting the pass condition."""
+
+import numpy as np
+import pytest
+
+from bruce_drake import ports
+from bruce_drake.config import Sim, load_scenario
+from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y, rot_z
+from bruce_drake.run import run_scenario
+from bruce_drake.systems.attitude import AttitudeFilter, exp_so3, log_so3, roll_pitch, tilt_only
+from bruce_drake.systems.scene import SeesawBoard
+from bruce_drake.systems.seesaw import SeesawPosture, So3Observer, So3Pid, average_rotation
+from bruce_drake.systems.sim_bruce import SimBruce
+
+
+def test_exp_log_round_trip_and_tilt():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        w = rng.normal(size=3)
+        w *= rng.uniform(0.0, 3.0) / np.linalg.norm(w)
+        np.testing.assert_allclose(log_so3(exp_so3(w)), w, atol=1e-9)
+    R = rot_z(0.7) @ rot_y(0.1) @ rot_x(-0.05)
+    np.testing.assert_allclose(roll_pitch(tilt_only(R)), (-0.05, 0.1), atol=1e-12)
+    np.testing.assert_allclose(average_rotation([rot_y(0.1), rot_y(0.3)]), rot_y(0.2), atol=1e-12)
+
+
+def test_attitude_filter_levels_on_the_accelerometer_and_coasts_in_free_fall():
+    f = AttitudeFilter(k_accel=2.0, R0=rot_y(0.2))
+    for _ in range(2000):  # 4 s at rest, upright: the specific force points up
+        f.update([0.0, 0.0, 9.81], [0.0, 0.0, 0.0], 0.002)
+    pitch0 = roll_pitch(f.R)[1]
+    assert abs(pitch0) < 1e-3
+    for _ in range(100):  # free fall while turning: gyro only
+        f.update([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], 0.002)
+    assert roll_pitch(f.R)[1] == pytest.approx(pitch0 + 0.2, abs=1e-9)
+
+
+def test_ground_observer_converges_and_follows_a_turning_board_without_lag():
+    obs = So3Observer(16.0, 64.0)
+    for _ in range(1000):
+        obs.update(rot_y(0.15), 0.002)
+    np.testing.assert_allclose(obs.R, rot_y(0.15), atol=1e-6)
+    rate = 0.3
+    for k in range(2000):
+        obs.update(rot_y(0.15 + rate * 0.002 * k), 0.002)
+    assert abs(roll_pitch(obs.R)[1] - (0.15 + rate * 0.002 * 1999)) < 1e-3  # type 2: no ramp lag
+    assert obs.w[1] == pytest.approx(rate, rel=1e-2)
+    R = obs.R.copy()
+    obs.update(None, 0.1)  # no measurement: coasts on the rate
+    assert roll_pitch(obs.R)[1] == pytest.approx(roll_pitch(R)[1] + rate * 0.1, abs=1e-3)
+
+
+def test_integral_law_levels_a_body_whose_posture_sags():
+    """The body's attitude is the command composed with an unknown sag (the
+    joint PD under load, the estimate's error); the integral removes it."""
+    pid = So3Pid(kp=0.0, ki=4.0, kd=0.0, limit_rad=np.radians(10.0))
+    sag = rot_y(np.radians(3.0)) @ rot_x(np.radians(-1.0))
+    R_cmd = np.eye(3)
+    for _ in range(3000):
+        R_body = rot_z(0.4) @ R_cmd @ sag  # yaw is ignored by the law
+        R_cmd = pid.update(R_body, np.zeros(3), 0.002)
+    roll, pitch = roll_pitch(rot_z(0.4) @ R_cmd @ sag)
+    assert abs(roll) < 1e-3 and abs(pitch) < 1e-3
+
+
+def test_integral_is_clamped():
+    pid = So3Pid(kp=0.0, ki=4.0, kd=0.0, limit_rad=np.radians(5.0))
+    for _ in range(5000):
+        R_cmd = pid.update(rot_y(0.5), np.zeros(3), 0.002)
+    assert np.degrees(abs(roll_pitch(R_cmd)[1])) == pytest.approx(5.0, abs=1e-6)
+
+
+def test_posture_puts_feet_flat_on_the_board_and_base_over_them(paper_model):
+    m = paper_model
+    posture = SeesawPosture(m)
+    legs = LegKinematics(m.params)
+    q0 = legs.ankle_positions(m.q_nominal_joints)
+    for board in (-0.17, 0.0, 0.12):
+        R_WG = rot_y(board)
+        q, clipped = posture.joints(R_WG, np.eye(3))
+        assert not clipped
+        for s, R_BF in legs.foot_rotations(q).items():
+            np.testing.assert_allclose(R_BF, R_WG, atol=1e-5)  # body level: world = base frame
+        ankles = legs.ankle_positions(q)
+        mid0, mid = 0.5 * (q0["r"] + q0["l"]), 0.5 * (ankles["r"] + ankles["l"])
+        np.testing.assert_allclose(mid, mid0, atol=1e-9)  # base straight above the middle of the ankles
+        np.testing.assert_allclose(ankles["l"] - ankles["r"], R_WG @ (q0["l"] - q0["r"]), atol=1e-9)
+    # Body commanded pitched: the feet stay on the ground, in world.
+    R_WB = rot_y(np.radians(3.0))
+    q, _ = posture.joints(rot_y(0.1), R_WB)
+    for R_BF in legs.foot_rotations(q).values():
+        np.testing.assert_allclose(R_WB @ R_BF, rot_y(0.1), atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def seesaw_robot():
+    board = SeesawBoard(amplitude_deg=10.0, frequency_hz=0.25)
+    return SimBruce(Sim(scene=board)), board
+
+
+def test_seesaw_scene_keeps_the_robot_ports_and_adds_true_board(seesaw_robot):
+    robot, board = seesaw_robot
+    for name, size in {**ports.ROBOT_OUTPUTS, **ports.GROUND_TRUTH_OUTPUTS}.items():
+        assert robot.GetOutputPort(name).size() == size, name
+    assert robot.GetOutputPort("true_board").size() == 2
+    ctx = robot.CreateDefaultContext()
+    robot.set_standing_state(ctx)
+    x = robot.GetOutputPort(ports.TRUE_STATE).Eval(ctx)
+    sm = robot.state_model
+    assert x[sm.base_q_start + 6] == pytest.approx(robot.model.params.standing_base_height + board.top_height)
+    # Feet on the board, their middle over the pivot.
+    q = robot.plant.GetPositions(robot.GetSubsystemContext(robot.plant, ctx))
+    feet = robot.model.contact_positions(q)
+    np.testing.assert_allclose(feet[:, 2], board.top_height, atol=1e-6)
+    assert abs(feet[:, 0].mean()) < 1e-9
+
+
+def test_board_drive_tracks_its_sinusoid(seesaw_robot):
+    from pydrake.systems.analysis import Simulator
+
+    robot, board = seesaw_robot
+    ctx = robot.CreateDefaultContext()
+    robot.set_standing_state(ctx)
+    m = robot.model
+    robot.GetInputPort(ports.COMMAND).FixValue(ctx, ports.pack_command(m.q_nominal_joints, 0, 0, 40.0, 1.0))
+    sim = Simulator(robot, ctx)
+    sim.AdvanceTo(0.3)  # (a fixed posture falls off soon after: that is the controller's job)
+    angle = robot.GetOutputPort("true_board").Eval(ctx)[0]
+    assert np.degrees(angle) == pytest.approx(10.0 * np.sin(2 * np.pi * 0.25 * 0.3), abs=0.2)
+    # The switches read the normal force on the tilted board.
+    contacts = robot.GetOutputPort(ports.CONTACTS).Eval(ctx)
+    assert contacts.sum() >= 2
+
+
+def test_seesaw_run_keeps_the_body_level(tmp_path):
+    """Shortened examples/seesaw.yaml (3 s of the 0.25 Hz, +-10 deg swing):
+    the pass condition of the issue, body pitch error <= 2 deg."""
+    scenario = load_scenario("examples/seesaw.yaml", ["duration=3.0", "outputs.recording=false"])
+    summary = run_scenario(scenario, tmp_path, progress=False)
+    assert summary["fell"] is False
+    assert summary["seesaw_board_swing_deg"] > 9.0
+    assert summary["seesaw_body_pitch_error_max_deg"] <= 2.0
+    assert summary["seesaw_body_roll_error_max_deg"] <= 2.0
+    assert (tmp_path / "seesaw_angles.png").stat().st_size > 10_000
