@@ -4,8 +4,5 @@
 name: jump
 robot: !Sim
   model: {params: paper}
-controller: !Jump
-  crouch_depth: 0.06
-  push_extension: 0.035
-  takeoff_velocity: 1.0
+controller: !Jump {}
 duration: 3.0

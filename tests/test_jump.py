@@ -5,6 +5,8 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from bruce_drake import ports
+from bruce_drake.config import load_scenario
+from bruce_drake.run import run_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.systems.jump import (CROUCH, FLIGHT, LAND, PUSH, STAND, Jump, JumpController, JumpPlan,
                                       JumpPosture, eval_poly, quintic)
@@ -70,7 +72,7 @@ def test_controller_crouches_then_flies_when_the_switches_open(paper_model):
     cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
     assert diag[0] == CROUCH and -cfg.crouch_depth < diag[1] < 0
     assert cmd[ports.TAU_FF][3] != 0.0  # feed-forward on the knee
-    sim.AdvanceTo(cfg.stand_time + cfg.crouch_time + 0.5 * cfg.push_time)
+    sim.AdvanceTo(cfg.stand_time + cfg.crouch_time + 0.5 * JumpPlan(cfg).push_time)
     assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
     np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_push)
     contacts.GetMutableData().set_value(np.zeros(4))
@@ -78,7 +80,9 @@ def test_controller_crouches_then_flies_when_the_switches_open(paper_model):
     diag = c.GetOutputPort("diagnostics").Eval(ctx)
     assert diag[0] == FLIGHT and diag[4] > 0
     contacts.GetMutableData().set_value(np.ones(4))
-    sim.AdvanceTo(ctx.get_time() + 0.01)
+    sim.AdvanceTo(ctx.get_time() + 0.005)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == FLIGHT  # a bounce, too soon after liftoff
+    sim.AdvanceTo(ctx.get_time() + cfg.min_flight_time)
     diag = c.GetOutputPort("diagnostics").Eval(ctx)
     cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
     assert diag[0] == LAND and diag[5] > diag[4]
@@ -103,3 +107,42 @@ def test_takeoff_momentum_of_the_upright_push_is_what_flips_the_prototype(paper_
     a, b = posture.angular_momentum_rates(-0.01)
     assert 0.1 < a < 0.3
     assert 0.0 < b < 0.05
+
+
+def test_knee_tuck_goes_out_and_back_within_the_flight_profile():
+    cfg = Jump(knee_tuck=0.5, tuck_time=0.03, extend_time=0.04)
+    plan = JumpPlan(cfg)
+    assert plan.knee_offset(0.0) == pytest.approx((0.0, 0.0))
+    assert plan.knee_offset(cfg.tuck_time)[0] == pytest.approx(-0.5)  # flexed (knee negative)
+    assert plan.knee_offset(cfg.tuck_time + cfg.extend_time) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert plan.knee_offset(1.0) == pytest.approx((0.0, 0.0), abs=1e-12)
+
+
+def test_push_accelerates_to_the_takeoff_rate_without_a_hump():
+    cfg = Jump()
+    plan = JumpPlan(cfg)
+    rates = [plan.stance(plan.t_push + x)[2] for x in np.linspace(0, plan.push_time, 50)]
+    assert np.all(np.diff(rates) > 0)  # the feet leave at the planned rate, not at an earlier peak
+    assert rates[-1] == pytest.approx(cfg.takeoff_velocity)
+    assert plan.stance(plan.t_push_end)[1] == pytest.approx(cfg.push_extension)
+
+
+def test_jump_config_rejects_a_push_without_stroke():
+    bad = dict(Jump(crouch_depth=0.02, push_extension=-0.03).validate())
+    assert "push_extension" in bad
+
+
+@pytest.mark.parametrize("variant", ["paper", "bruce_op"])
+def test_jump_run_clears_the_ground_lands_and_stands(tmp_path, variant):
+    """Shortened examples/jump.yaml: the issue's pass condition (both feet
+    leave the ground by >= 2 cm, the robot lands and stands again), for
+    both model variants."""
+    scenario = load_scenario("examples/jump.yaml", [
+        "duration=2.2", "controller.stand_time=0.2", "outputs.recording=false",
+        f"robot.model.params={variant}", f"controller_model.params={variant}"])
+    summary = run_scenario(scenario, tmp_path, progress=False)
+    assert summary["jump_liftoff"] is True
+    assert summary["jump_foot_clearance_m"] >= 0.02
+    assert summary["jump_stands_again"] is True
+    assert summary["fell"] is False
+    assert (tmp_path / "jump_height.png").stat().st_size > 10_000

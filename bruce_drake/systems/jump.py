@@ -11,29 +11,41 @@ The profile, ``dz`` = base height over the ankles minus its standing value
 
   stand   dz = 0 for ``stand_time``
   crouch  0 -> -crouch_depth over ``crouch_time`` (minimum jerk)
-  push    -crouch_depth -> +push_extension over ``push_time``, arriving with
-          the leg-extension rate ``takeoff_velocity`` (a quintic); the
-          feed-forward carries m (g + dz'') on the feet
-  flight  (from the end of the push) legs pulled up by ``tuck_height`` in
-          ``tuck_time``, then out to ``landing_extension`` in ``extend_time``;
-          flight gains; no feed-forward
-  land    from the first switch closing after all four opened: back to
-          dz = 0 and pitch = 0 over ``land_time`` on the lowered
-          ``kp_land``/``kd_land`` gains with gravity feed-forward, then the
-          gains ramp back to the stance gains over ``recover_time``
+  push    -crouch_depth -> push_extension at constant acceleration from
+          rest, arriving with the leg-extension rate ``takeoff_velocity``
+          (so the push lasts 2 stroke / takeoff_velocity, and the rate only
+          grows: the feet leave when the flight profile decelerates the
+          legs, at the planned rate); the feed-forward carries m (g + dz'')
+  flight  (from the end of the push) the extension stops (dz to
+          -tuck_height in ``tuck_time``, then to ``landing_extension`` in
+          ``extend_time``) and the knees flex by ``knee_tuck`` (rad) and
+          straighten again over the same times, the ankles keeping the
+          feet's angle; flight gains; no feed-forward
+  land    from the first switch closing after all four opened (and at
+          least ``min_flight_time`` after): back to dz = 0 and pitch = 0
+          over ``land_time`` on the lowered ``kp_land``/``kd_land`` gains
+          with gravity feed-forward, then the gains ramp back to the
+          stance gains over ``recover_time``
   stand again
 
-Why the pitch. Folding and unfolding the legs swings the heavy thighs (on
-the paper's prototype they are 47 % of the mass, the body 9 %): a push-off
-with the body held upright leaves the ground with angular momentum about
-the CoM of about 0.1 N m s per m/s of extension rate, and the light body
-then turns nose-down in flight and the robot flips (as the paper's
-prototype did). With ``zero_takeoff_momentum`` the plan pitches the body
-back in the last ``pitch_time`` of the push at the rate that cancels that
-momentum at takeoff (computed on the controller's model: centroidal
-angular momentum of the feet-fixed motion, for the extension rate and for
-the pitch rate), stops the pitching in flight, and rights the body on the
-ground during the landing.
+Why a low hop with a knee tuck (the defaults). Extending the legs swings
+the heavy thighs (on the paper's prototype 47 % of the mass, the body
+9 %): with the feet on the ground and the body upright, the push's
+angular momentum about the CoM is a = 0.15-0.3 N m s per m/s of extension
+rate (:meth:`JumpPosture.angular_momentum_rates`; more near full
+extension), which is what the robot leaves the ground with. In flight it
+turns the robot nose-down at a dz'/I (I = 0.053 kg m^2 about the CoM for
+the paper variant), for a flight time that also grows with dz': the
+turn grows with the square of the takeoff rate. Pitching the light body
+back cannot cancel it (per rad/s it carries only ~0.012 N m s), nor can a
+shifted push without a large horizontal CoM velocity. So the defaults take
+off 1 cm below the standing height at 0.5 m/s (CoM 0.35 m/s, ~60 ms of
+flight, ~4 deg of turn) and get the foot clearance from the knee tuck,
+which lifts the light calves and feet without swinging the thighs.
+Taking off at full extension or faster makes the prototype flip over in
+flight, as the paper's did. ``zero_takeoff_momentum`` (off) adds the
+body-pitch profile that would cancel the momentum; it needs tens of
+degrees of body pitch and is kept for study only.
 
 Phases advance on time except two events read from the foot switches:
 liftoff (all four open) and touchdown (any closed after liftoff). If the
@@ -80,6 +92,7 @@ from bruce_drake.systems.baseline import StandingGravityCompensation
 N = NUM_JOINTS
 GRAVITY = 9.81
 STAND, CROUCH, PUSH, FLIGHT, LAND, STAND_AGAIN = range(6)
+KNEE_R, KNEE_L = 3, 8  # stack joint order: knee, then ankle, of each leg
 PHASE_NAMES = ("stand", "crouch", "push", "flight", "land", "stand_again")
 
 
@@ -93,23 +106,27 @@ class Jump:
     crouch_depth: float = 0.07
     crouch_time: float = 0.5
     push_extension: float = -0.01  # takeoff below the standing height: see the docstring
-    push_time: float = 0.15
-    takeoff_velocity: float = 0.6
-    tuck_height: float = 0.04
-    tuck_time: float = 0.08
-    extend_time: float = 0.1
+    takeoff_velocity: float = 0.5
+    tuck_height: float = 0.0
+    tuck_time: float = 0.03
+    extend_time: float = 0.04
+    # Extra knee flexion in flight (rad, >= 0), out in tuck_time and back in
+    # extend_time, the ankle keeping the foot's angle: lifts the light calves
+    # and feet without swinging the heavy thighs (which turns the body).
+    knee_tuck: float = 0.5
     landing_extension: float = 0.0
     land_time: float = 0.6
     recover_time: float = 0.5
     no_liftoff_timeout: float = 0.15
+    min_flight_time: float = 0.03  # touchdown is not looked for sooner after liftoff (switch bounce)
     kp: float = 40.0
     kd: float = 0.8
     kp_push: float = 60.0
     kd_push: float = 1.0
     kp_flight: float = 30.0
     kd_flight: float = 0.6
-    kp_land: float = 10.0
-    kd_land: float = 0.6
+    kp_land: float = 25.0  # lowered from the stance kp: the landing's softness
+    kd_land: float = 0.8
     feedforward: bool = True
     # Pitch the body back at the end of the push so that the robot leaves
     # the ground without angular momentum (see the module docstring).
@@ -123,14 +140,16 @@ class Jump:
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
         bad = []
-        for key in ("rate_hz", "crouch_time", "push_time", "pitch_time", "tuck_time", "extend_time", "land_time",
+        for key in ("rate_hz", "crouch_time", "takeoff_velocity", "min_flight_time", "pitch_time", "tuck_time", "extend_time", "land_time",
                     "recover_time", "no_liftoff_timeout", "kp", "kp_push", "kp_flight", "kp_land"):
             if not getattr(self, key) > 0:
                 bad.append((key, "must be > 0"))
-        for key in ("stand_time", "crouch_depth", "tuck_height", "kd", "kd_push",
+        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push",
                     "kd_flight", "kd_land"):
             if getattr(self, key) < 0:
                 bad.append((key, "must be >= 0"))
+        if not self.push_extension > -self.crouch_depth:
+            bad.append(("push_extension", "must be above -crouch_depth (the push needs a stroke)"))
         if self.landing_balance not in ("joint_pd", "mhpc"):
             bad.append(("landing_balance", f"expected 'joint_pd' or 'mhpc', got '{self.landing_balance}'"))
         return bad
@@ -163,21 +182,32 @@ class JumpPlan:
         self.cfg = cfg
         self.t_crouch = cfg.stand_time
         self.t_push = self.t_crouch + cfg.crouch_time
-        self.t_push_end = self.t_push + cfg.push_time
-        self.pitch_time = min(cfg.pitch_time, cfg.push_time)
+        stroke = cfg.push_extension + cfg.crouch_depth
+        self.push_time = 2.0 * stroke / cfg.takeoff_velocity
+        self.push_acceleration = cfg.takeoff_velocity / self.push_time
+        self.t_push_end = self.t_push + self.push_time
+        self.pitch_time = min(cfg.pitch_time, self.push_time)
         self.t_pitch = self.t_push_end - self.pitch_time
         w = takeoff_pitch_rate
         self.takeoff_pitch_rate = w
         self.takeoff_pitch = 0.5 * w * self.pitch_time  # the rate ramps up over pitch_time
         self.flight_pitch = self.takeoff_pitch + 0.5 * w * cfg.tuck_time  # and down in the tuck
         self._crouch = quintic(0, 0, 0, -cfg.crouch_depth, 0, 0, cfg.crouch_time)
-        self._push = quintic(-cfg.crouch_depth, 0, 0, cfg.push_extension, cfg.takeoff_velocity, 0, cfg.push_time)
+        self._push = np.array([-cfg.crouch_depth, 0.0, 0.5 * self.push_acceleration])
         self._pitch_up = quintic(0, 0, 0, self.takeoff_pitch, w, 0, self.pitch_time)
         self._tuck = quintic(cfg.push_extension, cfg.takeoff_velocity, 0, -cfg.tuck_height, 0, 0, cfg.tuck_time)
         self._pitch_stop = quintic(self.takeoff_pitch, w, 0, self.flight_pitch, 0, 0, cfg.tuck_time)
         self._extend = quintic(-cfg.tuck_height, 0, 0, cfg.landing_extension, 0, 0, cfg.extend_time)
         self._land = quintic(cfg.landing_extension, 0, 0, 0, 0, 0, cfg.land_time)
         self._land_unit = quintic(1, 0, 0, 0, 0, 0, cfg.land_time)
+        self._knee_out = quintic(0, 0, 0, -cfg.knee_tuck, 0, 0, cfg.tuck_time)
+        self._knee_back = quintic(-cfg.knee_tuck, 0, 0, 0, 0, 0, cfg.extend_time)
+
+    def knee_offset(self, tau):
+        """(extra knee angle, its rate) at ``tau`` after the push ended."""
+        if tau < self.cfg.tuck_time:
+            return eval_poly(self._knee_out, max(tau, 0.0))[:2]
+        return eval_poly(self._knee_back, min(tau - self.cfg.tuck_time, self.cfg.extend_time))[:2]
 
     def stance(self, t):
         """(phase, dz, dz', dz'', pitch, pitch') before the push ends (t: time since start)."""
@@ -320,12 +350,13 @@ class JumpController(LeafSystem):
         closed = self._contacts.Eval(context) > 0.5
         if t_liftoff < 0 and t > plan.t_push and not closed.any():
             t_liftoff = t
-        if t_touchdown < 0 and t_liftoff >= 0 and closed.any():
+        if t_touchdown < 0 and t_liftoff >= 0 and t - t_liftoff >= cfg.min_flight_time and closed.any():
             t_touchdown = t
         if t_touchdown < 0 and t_liftoff < 0 and t > plan.t_push_end + cfg.no_liftoff_timeout:
             t_touchdown = t  # never left the ground: land where it stands
 
         kp, kd = cfg.kp, cfg.kd
+        knee, kneed = 0.0, 0.0
         if t_touchdown >= 0:
             tau = t - t_touchdown
             dz, dzd, dzdd, pitch, pitchd = plan.landing(tau)
@@ -337,6 +368,7 @@ class JumpController(LeafSystem):
         elif t >= plan.t_push_end or t_liftoff >= 0:
             phase = FLIGHT
             dz, dzd, dzdd, pitch, pitchd = plan.flight(max(0.0, t - plan.t_push_end))
+            knee, kneed = plan.knee_offset(t - plan.t_push_end)
             kp, kd, force_scale = cfg.kp_flight, cfg.kd_flight, 0.0
         else:
             phase, dz, dzd, dzdd, pitch, pitchd = plan.stance(t)
@@ -347,6 +379,11 @@ class JumpController(LeafSystem):
         q_des, _ = self._posture.joints(dz, pitch)
         q_ahead, _ = self._posture.joints(dz + dzd * self._dt, pitch + pitchd * self._dt)
         v_des = (q_ahead - q_des) / self._dt
+        for i in (KNEE_R, KNEE_L):  # knee tuck: the ankle keeps the foot's angle
+            q_des[i] += knee
+            q_des[i + 1] -= knee
+            v_des[i] += kneed
+            v_des[i + 1] -= kneed
         tau_ff = np.zeros(N)
         if self._gravity is not None and force_scale > 0:
             tau_ff = force_scale * self._gravity.torques(q_des)
@@ -382,8 +419,14 @@ class JumpController(LeafSystem):
         sole_min = np.array([sim_model.contact_positions(x[:nq])[:, 2].min() for x in state])
         diag = logs["diagnostics"].data().T
         touchdown = diag[-1, 5]
+        liftoff = diag[-1, 4]
+        t_com = logs[ports.TRUE_COM].sample_times()
+        z_liftoff = float(np.interp(liftoff, t_com, com[:, 2])) if liftoff >= 0 else float(com[0, 2])
         out = {
-            "jump_com_rise_m": float(com[:, 2].max() - com[0, 2]),
+            "jump_com_rise_m": float(com[:, 2].max() - com[0, 2]),  # above standing
+            "jump_com_rise_above_liftoff_m": float(com[:, 2].max() - z_liftoff),
+            "jump_com_rise_above_crouch_m": float(com[:, 2].max() - com[t_com < liftoff, 2].min()) if liftoff > 0 else 0.0,
+            "jump_com_vz_at_liftoff_mps": float(np.interp(liftoff, t_com, com[:, 5])) if liftoff >= 0 else 0.0,
             "jump_foot_clearance_m": float(sole_min.max()),
             "jump_foot_clearance_time_s": float(t[int(np.argmax(sole_min))]),
         }
