@@ -417,6 +417,7 @@ class JumpController(LeafSystem):
         t = logs[ports.TRUE_STATE].sample_times()
         nq = sim_model.plant.num_positions()
         sole_min = np.array([sim_model.contact_positions(x[:nq])[:, 2].min() for x in state])
+        self._sole_trace = (t, sole_min)  # for save_plots, which the runner calls next
         diag = logs["diagnostics"].data().T
         touchdown = diag[-1, 5]
         liftoff = diag[-1, 4]
@@ -458,6 +459,8 @@ class JumpController(LeafSystem):
         c = com.data().T
         axes[0].plot(t, 1e3 * (c[:, 2] - c[0, 2]), label="CoM height (true)")
         axes[0].plot(diag.sample_times(), 1e3 * diag.data()[1], "--", label="dz plan (base over feet)")
+        if getattr(self, "_sole_trace", None) is not None:
+            axes[0].plot(self._sole_trace[0], 1e3 * self._sole_trace[1], label="lowest sole point (true)")
         axes[0].set_ylabel("height change [mm]")
         f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
         for i, name in enumerate(CONTACT_NAMES):
