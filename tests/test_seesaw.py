@@ -133,13 +133,31 @@ def test_board_drive_tracks_its_sinusoid(seesaw_robot):
     assert contacts.sum() >= 2
 
 
-def test_seesaw_run_keeps_the_body_level(tmp_path):
+@pytest.mark.parametrize("variant", ["paper", "bruce_op"])
+def test_seesaw_run_keeps_the_body_level(tmp_path, variant):
     """Shortened examples/seesaw.yaml (3 s of the 0.25 Hz, +-10 deg swing):
     the pass condition of the issue, body pitch error <= 2 deg."""
-    scenario = load_scenario("examples/seesaw.yaml", ["duration=3.0", "outputs.recording=false"])
+    scenario = load_scenario("examples/seesaw.yaml", ["duration=3.0", "outputs.recording=false",
+                                                       f"robot.model.params={variant}", f"controller_model.params={variant}"])
     summary = run_scenario(scenario, tmp_path, progress=False)
     assert summary["fell"] is False
     assert summary["seesaw_board_swing_deg"] > 9.0
     assert summary["seesaw_body_pitch_error_max_deg"] <= 2.0
     assert summary["seesaw_body_roll_error_max_deg"] <= 2.0
     assert (tmp_path / "seesaw_angles.png").stat().st_size > 10_000
+
+
+def test_ground_from_feet_reads_pitch_from_the_soles_and_roll_from_the_ankle_line(paper_model):
+    posture = SeesawPosture(paper_model)
+    for pitch, roll in ((0.1, 0.0), (-0.15, 0.04), (0.0, -0.06)):
+        R_WG = rot_y(pitch) @ rot_x(roll)
+        q, _ = posture.joints(R_WG, np.eye(3))
+        est_roll, est_pitch = roll_pitch(posture.ground_from_feet(np.eye(3), q))
+        assert est_pitch == pytest.approx(pitch, abs=2e-3)
+        assert est_roll == pytest.approx(roll, abs=1e-6)
+        # Seen from a tilted body the same ground reads the same.
+        R_WB = rot_y(0.05)
+        q, _ = posture.joints(R_WG, R_WB)
+        est_roll, est_pitch = roll_pitch(posture.ground_from_feet(R_WB, q))
+        assert est_pitch == pytest.approx(pitch, abs=2e-3)
+        assert est_roll == pytest.approx(roll, abs=2e-3)

@@ -11,7 +11,11 @@ Each tick (``rate_hz``):
    the feet of a robot that is starting to tip reads the tipping as tilt.)
 2. Ground orientation. With the feet flat on the board, the board's
    attitude is the base attitude composed with the leg kinematics:
-   R_WG = R_WB R_BF(q) (both feet averaged on SO(3)). The estimate R^_WG
+   its pitch from R_WB R_BF(q) (both feet averaged on SO(3)), its roll
+   from the line through the two ankles, R_WB (p_BA_l - p_BA_r) (the feet
+   touch along a line and roll freely about it, so their own roll is not
+   the board's: using it closed a roll loop that rocked the production
+   variant off the board). The estimate R^_WG
    follows it through an integral law on SO(3) (:class:`So3Observer`:
    proportional ``k_ground`` and integral ``ki_ground`` on e = Log(R^^T R_WG),
    the integral being the board's rate): it never leaves SO(3) and follows
@@ -60,7 +64,7 @@ from pydrake.systems.framework import LeafSystem
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS, SIDES
-from bruce_drake.models.leg_kinematics import LegKinematics
+from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y
 from bruce_drake.systems.attitude import AttitudeFilter, exp_so3, log_so3, roll_pitch, tilt_only
 from bruce_drake.systems.baseline import StandingGravityCompensation
 
@@ -167,8 +171,19 @@ class SeesawPosture:
             R_BF[s] = R_WB.T @ R_WG
         return self._legs.inverse_both(p_BA, R_BF)
 
-    def foot_rotations(self, q):
-        return self._legs.foot_rotations(q)
+    def ground_from_feet(self, R_WB, q) -> np.ndarray:
+        """The ground's attitude (tilt only) seen through feet standing flat on
+        it: its pitch from the feet's orientation (toe and heel on the ground
+        fix it), its roll from the line through the two ankles (BRUCE's feet
+        touch along a line and roll freely about it, so their own roll says
+        nothing about the ground's)."""
+        feet = self._legs.foot_rotations(q)
+        _, pitch = roll_pitch(R_WB @ average_rotation([feet[s] for s in SIDES]))
+        ankles = self._legs.ankle_positions(q)
+        d_W = R_WB @ (ankles["l"] - ankles["r"])
+        # The ankle line is the ground's y axis, Ry(pitch) Rx(roll) e_y, whose z is cos(pitch) sin(roll).
+        roll = np.arcsin(np.clip(d_W[2] / np.linalg.norm(d_W) / np.cos(pitch), -1.0, 1.0))
+        return rot_y(pitch) @ rot_x(roll)
 
 
 class SeesawController(LeafSystem):
@@ -208,8 +223,7 @@ class SeesawController(LeafSystem):
             return  # the sense board's first sample is not in yet
         R_WB = self._attitude.update(imu[:3], imu[3:], dt)
         # Ground from IMU and legs: feet flat on the board.
-        feet = self._posture.foot_rotations(q)
-        R_WG_raw = tilt_only(R_WB @ average_rotation([feet[s] for s in SIDES]))
+        R_WG_raw = self._posture.ground_from_feet(R_WB, q)
         flat = bool(np.all(self._contacts.Eval(context) > 0.5))
         self._ground.update(R_WG_raw if flat else None, dt)
         self._R_WG = self._ground.R
