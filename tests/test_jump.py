@@ -146,3 +146,30 @@ def test_jump_run_clears_the_ground_lands_and_stands(tmp_path, variant):
     assert summary["jump_stands_again"] is True
     assert summary["fell"] is False
     assert (tmp_path / "jump_height.png").stat().st_size > 10_000
+
+
+def test_balance_command_takes_over_from_touchdown(paper_model):
+    """The MHPC's plug: a command on balance_command is forwarded once landed."""
+    cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01)
+    c = JumpController(paper_model, cfg)
+    ctx = c.CreateDefaultContext()
+    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([paper_model.q_nominal_joints, np.zeros(10)]))
+    c.GetInputPort(ports.IMU).FixValue(ctx, [0, 0, 9.81, 0, 0, 0])
+    c.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(4))  # never leaves: lands where it stands
+    balance = ports.pack_command(paper_model.q_nominal_joints, 0.0, 0.1, 7.0, 0.7)
+    c.GetInputPort("balance_command").FixValue(ctx, balance)
+    sim = Simulator(c, ctx)
+    sim.AdvanceTo(0.02)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
+    assert c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP][0] == cfg.kp_push  # its own until landed
+    sim.AdvanceTo(JumpPlan(cfg).t_push_end + 0.05)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == LAND
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+
+
+def test_mhpc_landing_is_refused_until_the_mhpc_exists():
+    from bruce_drake.station import build_station
+
+    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc"])
+    with pytest.raises(NotImplementedError, match="issue 3"):
+        build_station(scenario, log=False)

@@ -161,3 +161,17 @@ def test_ground_from_feet_reads_pitch_from_the_soles_and_roll_from_the_ankle_lin
         est_roll, est_pitch = roll_pitch(posture.ground_from_feet(R_WB, q))
         assert est_pitch == pytest.approx(pitch, abs=2e-3)
         assert est_roll == pytest.approx(roll, abs=2e-3)
+
+
+def test_scene_config_is_checked_by_key():
+    from bruce_drake.config import ConfigError, loads_scenario
+
+    text = "robot: !Sim\n  scene: !SeesawBoard {amplitude_deg: 40.0}\ncontroller: !Seesaw {}\n"
+    with pytest.raises(ConfigError, match="robot.scene.amplitude_deg"):
+        loads_scenario(text)
+    with pytest.raises(ConfigError, match="lenght"):
+        loads_scenario("robot: !Sim\n  scene: !SeesawBoard {lenght: 1.0}\n")
+    with pytest.raises(ConfigError, match="controller.k_ground"):
+        loads_scenario("controller: !Seesaw {k_ground: 0.0}\n")
+    flat = loads_scenario("robot: !Sim\n  scene: !FlatGround {}\n")
+    assert type(flat.robot.scene).__name__ == "FlatGround"
