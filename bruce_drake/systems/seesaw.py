@@ -24,8 +24,9 @@ Each tick (``rate_hz``):
    roll a little on the board as the centre of pressure moves, which reads
    as ground motion and comes back as foot targets; with the joint PD's
    default damping (kd 0.8) a first-order filter fast enough to follow the
-   board made the robot rock heel-to-toe at ~2 Hz and fall, hence kd 1.5
-   here.
+   board made the robot rock heel-to-toe at ~2 Hz and fall, hence kd 2.0
+   here (1.5 is enough for the paper variant; the heavier production
+   variant wants 2).
    It integrates only while all four foot switches are closed: a foot
    rolling onto its toe or heel breaks the feet-flat assumption, and
    following it would feed the tipping back into the foot targets.
@@ -80,7 +81,7 @@ class Seesaw:
 
     rate_hz: float = 500.0
     kp: float = 40.0
-    kd: float = 1.5
+    kd: float = 2.0
     gravity_compensation: bool = True
     attitude_k_accel: float = 0.3
     k_ground: float = 16.0
