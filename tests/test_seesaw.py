@@ -175,3 +175,11 @@ def test_scene_config_is_checked_by_key():
         loads_scenario("controller: !Seesaw {k_ground: 0.0}\n")
     flat = loads_scenario("robot: !Sim\n  scene: !FlatGround {}\n")
     assert type(flat.robot.scene).__name__ == "FlatGround"
+
+
+def test_attitude_filter_learns_a_gyro_bias():
+    f = AttitudeFilter(k_accel=0.3, k_bias=0.1)
+    for _ in range(int(40.0 / 0.002)):  # standing still, the gyro off by 0.01 rad/s in pitch
+        f.update([0.0, 0.0, 9.81], [0.0, 0.01, 0.0], 0.002)
+    assert f.gyro_bias[1] == pytest.approx(0.01, rel=0.05)
+    assert abs(np.degrees(roll_pitch(f.R)[1])) < 0.1

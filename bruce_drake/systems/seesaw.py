@@ -84,6 +84,7 @@ class Seesaw:
     kd: float = 2.0
     gravity_compensation: bool = True
     attitude_k_accel: float = 0.3
+    attitude_k_bias: float = 0.1  # gyro-bias integral of the attitude filter (1/s^2)
     k_ground: float = 16.0
     ki_ground: float = 64.0  # with k_ground: critically damped, 8 rad/s
     kp_level: float = 0.0
@@ -96,7 +97,7 @@ class Seesaw:
         for key in ("rate_hz", "kp", "k_ground", "integral_limit_deg"):
             if not getattr(self, key) > 0:
                 bad.append((key, "must be > 0"))
-        for key in ("kd", "attitude_k_accel", "ki_ground", "kp_level", "ki_level", "kd_level"):
+        for key in ("kd", "attitude_k_accel", "attitude_k_bias", "ki_ground", "kp_level", "ki_level", "kd_level"):
             if getattr(self, key) < 0:
                 bad.append((key, "must be >= 0"))
         return bad
@@ -198,7 +199,7 @@ class SeesawController(LeafSystem):
         self._dt = 1.0 / cfg.rate_hz
         self._posture = SeesawPosture(model)
         self._gravity = StandingGravityCompensation(model) if cfg.gravity_compensation else None
-        self._attitude = AttitudeFilter(cfg.attitude_k_accel)
+        self._attitude = AttitudeFilter(cfg.attitude_k_accel, k_bias=cfg.attitude_k_bias)
         self._pid = So3Pid(cfg.kp_level, cfg.ki_level, cfg.kd_level, np.radians(cfg.integral_limit_deg))
         self._ground = So3Observer(cfg.k_ground, cfg.ki_ground)
         self._R_WG = np.eye(3)
