@@ -10,10 +10,13 @@ is either driven -- a stiff PD with feed-forward on the joint tracks
 ``amplitude_deg * sin(2 pi frequency_hz t)``, as a motor with a crank would
 -- or free (``driven: false``: only ``damping`` on the pivot).
 
-The board's torque enters as a generalized force on its joint
-(the plant's applied_generalized_force port), so the robot's actuation
-input and its state layout stay as they are on flat ground: the robot's
-q and v come first in the plant and the robot's ports keep their sizes.
+The board's torque enters as a generalized force on its joint (the
+plant's applied_generalized_force port), so the robot's actuation input
+stays as it is on flat ground. Drake puts the board's joint ahead of the
+robot's floating base in the plant's q and v; SimBruce therefore exports
+true_state from the robot's own model-instance port (the layout of a
+standalone robot plant, ``SimBruce.state_model``), and the robot's ports
+keep their sizes.
 """
 
 from dataclasses import dataclass
