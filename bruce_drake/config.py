@@ -21,8 +21,11 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from bruce_drake.systems.estimator import EstimatorConfig
+from bruce_drake.systems.jump import Jump
 from bruce_drake.systems.mhpc import Mhpc
 from bruce_drake.systems.pushes import Push
+from bruce_drake.systems.scene import FlatGround, SeesawBoard
+from bruce_drake.systems.seesaw import Seesaw
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
 
 
@@ -53,6 +56,8 @@ class Sim:
     imu: ImuConfig = field(default_factory=ImuConfig)
     contact_switch: ContactSwitchConfig = field(default_factory=ContactSwitchConfig)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    # What the robot stands on: !FlatGround {} or !SeesawBoard {...}.
+    scene: Union[FlatGround, SeesawBoard] = field(default_factory=FlatGround)
 
 
 @dataclass
@@ -227,7 +232,7 @@ class Scenario:
     # The controller's own model, separate from the simulated plant's. Unset:
     # the same as the robot's model (no model error); on hardware, 'paper'.
     controller_model: Optional[ModelConfig] = None
-    controller: Union[Impedance, Damping, Mhpc] = field(default_factory=Impedance)
+    controller: Union[Impedance, Damping, Mhpc, Jump, Seesaw] = field(default_factory=Impedance)
     duration: float = 2.0
     realtime_rate: float = 0.0  # 0 runs as fast as possible
     initial_state: InitialState = field(default_factory=InitialState)
@@ -254,6 +259,8 @@ class Scenario:
                                   f"'similar', got '{r.discrete_contact_approximation}'")
             if r.contact_switch.debounce_samples < 1:
                 raise ConfigError("robot.contact_switch.debounce_samples: must be >= 1")
+            for key, message in (r.scene.validate() if hasattr(r.scene, "validate") else []):
+                raise ConfigError(f"robot.scene.{key}: {message}")
             for key, vec in (("robot.imu.accel_bias", r.imu.accel_bias), ("robot.imu.gyro_bias", r.imu.gyro_bias)):
                 if len(vec) != 3:
                     raise ConfigError(f"{key}: expected 3 values, got {len(vec)}")
@@ -263,11 +270,9 @@ class Scenario:
             positive["controller_model.body_mass_scale"] = self.controller_model.body_mass_scale
         if hasattr(self.controller, "rate_hz"):
             positive["controller.rate_hz"] = self.controller.rate_hz
-        if hasattr(self.controller, "validate"):
-            try:
-                self.controller.validate()
-            except ValueError as e:
-                raise ConfigError(f"controller.{e}") from None
+        if hasattr(self.controller, "validate"):  # controller configs check their own values
+            for key, message in self.controller.validate():
+                raise ConfigError(f"controller.{key}: {message}")
         positive["outputs.recording_fps"] = self.outputs.recording_fps
         positive["outputs.log_period"] = self.outputs.log_period
         for key, value in positive.items():

@@ -35,7 +35,7 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     """Summary figures from the loggers of a finished simulation."""
     ctx = station.diagram_context
     logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
-    m = station.robot.model
+    m = getattr(station.robot, "state_model", station.robot.model)  # laid out as true_state
     summary = {
         "scenario": station.scenario.name,
         "controller": getattr(station.controller, "name", type(station.controller).__name__),
@@ -64,6 +64,8 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     from bruce_drake.evaluation import behaviour_figures
 
     summary.update(behaviour_figures(station, logs))
+    if hasattr(station.controller, "summarize_logs"):  # behaviour figures needing ground truth
+        summary.update(station.controller.summarize_logs(logs, m))
     for key, value in list(summary.items()):
         if isinstance(value, float) and not math.isfinite(value):
             raise RuntimeError(f"summary figure '{key}' is not finite ({value})")

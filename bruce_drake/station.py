@@ -20,6 +20,8 @@ from bruce_drake.config import Damping, Hardware, Impedance, Mhpc, Scenario, Sim
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
 from bruce_drake.systems.estimator import ContactSwitchEstimator
+from bruce_drake.systems.jump import Jump, JumpController
+from bruce_drake.systems.seesaw import Seesaw, SeesawController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
 
 
@@ -59,7 +61,24 @@ def _mhpc(builder, scenario, robot, model):
     return controller
 
 
-CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Mhpc: _mhpc}
+def _jump(builder, scenario, robot, model):
+    if scenario.controller.landing_balance == "mhpc":
+        raise NotImplementedError("controller.landing_balance: 'mhpc' needs the MHPC controller (issue 3); "
+                                  "wire its command into the jump's balance_command input")
+    controller = builder.AddNamedSystem("controller", JumpController(model, scenario.controller))
+    for name in (ports.JOINT_STATE, ports.CONTACTS, ports.IMU):
+        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    return controller
+
+
+def _seesaw(builder, scenario, robot, model):
+    controller = builder.AddNamedSystem("controller", SeesawController(model, scenario.controller))
+    for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
+        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    return controller
+
+
+CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Mhpc: _mhpc, Jump: _jump, Seesaw: _seesaw}
 
 
 ESTIMATOR_OUTPUTS = ("estimated_state", "contact_state", "health")
@@ -121,6 +140,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         names = list(ports.ROBOT_OUTPUTS)
         if isinstance(scenario.robot, Sim):
             names += list(ports.GROUND_TRUTH_OUTPUTS)
+        if robot.HasOutputPort("true_board"):  # seesaw scene
+            names.append("true_board")
         for name in names:
             loggers[name] = LogVectorOutput(robot.GetOutputPort(name), builder, period)
         loggers[ports.COMMAND] = LogVectorOutput(controller.GetOutputPort(ports.COMMAND), builder, period)

@@ -156,29 +156,31 @@ class Mhpc:
     osqp: OsqpSettings = field(default_factory=OsqpSettings)
     reference: MhpcReferenceConfig = field(default_factory=MhpcReferenceConfig)
 
-    def validate(self) -> None:
-        """Raises ValueError('key: why') for the first bad value."""
+    def validate(self) -> list[tuple[str, str]]:
+        """(key, message) for every bad value; empty when all is well."""
+        bad = []
         positive = {"rate_hz": self.rate_hz, "horizon_dt": self.horizon_dt, "mu": self.mu,
                     "normal_force_max": self.normal_force_max, "motor_torque_limit": self.motor_torque_limit,
                     "osqp.eps_abs": self.osqp.eps_abs, "osqp.max_iter": self.osqp.max_iter,
                     "osqp.check_termination": self.osqp.check_termination}
         for key, value in positive.items():
             if not value > 0:
-                raise ValueError(f"{key}: must be > 0, got {value}")
+                bad.append((key, f"must be > 0, got {value}"))
         if self.horizon_steps < 2:
-            raise ValueError(f"horizon_steps: must be >= 2, got {self.horizon_steps}")
+            bad.append(("horizon_steps", f"must be >= 2, got {self.horizon_steps}"))
         if not 0 <= self.normal_force_min <= self.normal_force_max:
-            raise ValueError("normal_force_min: must be in [0, normal_force_max]")
+            bad.append(("normal_force_min", "must be in [0, normal_force_max]"))
         if self.backend not in ("osqp", "mathprog"):
-            raise ValueError(f"backend: expected 'osqp' or 'mathprog', got '{self.backend}'")
+            bad.append(("backend", f"expected 'osqp' or 'mathprog', got '{self.backend}'"))
         w = self.weights
         for key in ("com_position", "linear_momentum", "angular_momentum"):
             if len(getattr(w, key)) != 3:
-                raise ValueError(f"weights.{key}: expected 3 values")
+                bad.append((f"weights.{key}", "expected 3 values"))
         if self.reference.sway_axis not in (0, 1, 2):
-            raise ValueError("reference.sway_axis: expected 0, 1 or 2")
+            bad.append(("reference.sway_axis", "expected 0, 1 or 2"))
         if len(self.reference.com_offset) != 3:
-            raise ValueError("reference.com_offset: expected 3 values")
+            bad.append(("reference.com_offset", "expected 3 values"))
+        return bad
 
 
 # ---------------------------------------------------------------- layouts

@@ -1,0 +1,175 @@
+"""Jump: the trajectory generator, the posture map and the controller's phases."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from bruce_drake import ports
+from bruce_drake.config import load_scenario
+from bruce_drake.run import run_scenario
+from bruce_drake.models.leg_kinematics import LegKinematics
+from bruce_drake.systems.jump import (CROUCH, FLIGHT, LAND, PUSH, STAND, Jump, JumpController, JumpPlan,
+                                      JumpPosture, eval_poly, quintic)
+
+
+def test_quintic_meets_its_boundary_conditions():
+    c = quintic(0.1, -0.2, 0.3, -0.4, 1.0, -2.0, 0.25)
+    assert eval_poly(c, 0.0) == pytest.approx((0.1, -0.2, 0.3))
+    assert eval_poly(c, 0.25) == pytest.approx((-0.4, 1.0, -2.0))
+
+
+def test_plan_is_continuous_through_its_phases():
+    cfg = Jump()
+    plan = JumpPlan(cfg)
+    assert plan.stance(0.0)[0] == STAND and plan.stance(plan.t_crouch + 0.01)[0] == CROUCH
+    assert plan.stance(plan.t_push + 0.01)[0] == PUSH
+    _, dz, dzd, _, pitch, _ = plan.stance(plan.t_push - 1e-9)
+    assert dz == pytest.approx(-cfg.crouch_depth) and dzd == pytest.approx(0.0, abs=1e-6) and pitch == 0.0
+    _, dz, dzd, _, _, _ = plan.stance(plan.t_push_end)
+    assert dz == pytest.approx(cfg.push_extension) and dzd == pytest.approx(cfg.takeoff_velocity)
+    assert plan.flight(0.0)[:2] == pytest.approx((cfg.push_extension, cfg.takeoff_velocity))
+    assert plan.flight(cfg.tuck_time)[0] == pytest.approx(-cfg.tuck_height)
+    assert plan.flight(10.0)[0] == pytest.approx(cfg.landing_extension)
+    assert plan.landing(0.0)[0] == pytest.approx(cfg.landing_extension)
+    assert plan.landing(10.0) == pytest.approx((0.0,) * 5, abs=1e-12)
+    # Sampled finely, the profile has no jumps within the stance phases.
+    t = np.linspace(0.0, plan.t_push_end, 2000)
+    dz = np.array([plan.stance(x)[1] for x in t])
+    assert np.abs(np.diff(dz)).max() < 1e-3
+
+
+def test_posture_keeps_feet_flat_and_com_over_the_feet(paper_model):
+    m = paper_model
+    posture = JumpPosture(m, -0.08, 0.02)
+    legs = LegKinematics(m.params)
+    q0, clipped = posture.joints(0.0)
+    assert not clipped
+    np.testing.assert_allclose(q0, m.q_nominal_joints, atol=2e-3)
+    for dz in (-0.07, -0.03, 0.015):
+        q, clipped = posture.joints(dz)
+        assert not clipped
+        for R in legs.foot_rotations(q).values():
+            np.testing.assert_allclose(R, np.eye(3), atol=1e-5)
+        ankles = legs.ankle_positions(q)
+        q0a = legs.ankle_positions(m.q_nominal_joints)
+        assert ankles["r"][2] - q0a["r"][2] == pytest.approx(-dz, abs=1e-9)
+        base = m.base_pose(m.q_nominal)
+        com = m.com_position(m.make_q(base, q))
+        mid = np.mean([base.multiply(ankles[s] + 0.25 * sum(c.p_FC for c in m.contacts)) for s in "rl"], axis=0)
+        assert abs(com[0] - mid[0]) < 1e-3
+
+
+def test_controller_crouches_then_flies_when_the_switches_open(paper_model):
+    cfg = Jump()
+    c = JumpController(paper_model, cfg)
+    ctx = c.CreateDefaultContext()
+    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([paper_model.q_nominal_joints, np.zeros(10)]))
+    c.GetInputPort(ports.IMU).FixValue(ctx, [0, 0, 9.81, 0, 0, 0])
+    contacts = c.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(4))
+    sim = Simulator(c, ctx)
+    sim.AdvanceTo(cfg.stand_time + 0.5 * cfg.crouch_time)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
+    assert diag[0] == CROUCH and -cfg.crouch_depth < diag[1] < 0
+    assert cmd[ports.TAU_FF][3] != 0.0  # feed-forward on the knee
+    sim.AdvanceTo(cfg.stand_time + cfg.crouch_time + 0.5 * JumpPlan(cfg).push_time)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_push)
+    contacts.GetMutableData().set_value(np.zeros(4))
+    sim.AdvanceTo(ctx.get_time() + 0.01)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    assert diag[0] == FLIGHT and diag[4] > 0
+    contacts.GetMutableData().set_value(np.ones(4))
+    sim.AdvanceTo(ctx.get_time() + 0.005)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == FLIGHT  # a bounce, too soon after liftoff
+    sim.AdvanceTo(ctx.get_time() + cfg.min_flight_time)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
+    assert diag[0] == LAND and diag[5] > diag[4]
+    np.testing.assert_allclose(cmd[ports.KP], cfg.kp_land, rtol=1e-6)
+
+
+def test_pitch_profile_reaches_the_takeoff_rate_and_stops_in_flight():
+    cfg = Jump()
+    plan = JumpPlan(cfg, takeoff_pitch_rate=-3.0)
+    *_, pitch, rate = plan.stance(plan.t_push_end)
+    assert rate == pytest.approx(-3.0) and pitch == pytest.approx(plan.takeoff_pitch)
+    assert plan.flight(0.0)[3:] == pytest.approx((plan.takeoff_pitch, -3.0))
+    assert plan.flight(cfg.tuck_time)[3:] == pytest.approx((plan.flight_pitch, 0.0), abs=1e-9)
+    assert plan.landing(10.0)[3] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_takeoff_momentum_of_the_upright_push_is_what_flips_the_prototype(paper_model):
+    """The thighs carry the angular momentum: per m/s of extension rate the
+    feet-fixed push has ~0.1-0.3 N m s about the CoM, and a body pitch rate
+    hardly changes it (the body is light)."""
+    posture = JumpPosture(paper_model, -0.08, 0.02)
+    a, b = posture.angular_momentum_rates(-0.01)
+    assert 0.1 < a < 0.3
+    assert 0.0 < b < 0.05
+
+
+def test_knee_tuck_goes_out_and_back_within_the_flight_profile():
+    cfg = Jump(knee_tuck=0.5, tuck_time=0.03, extend_time=0.04)
+    plan = JumpPlan(cfg)
+    assert plan.knee_offset(0.0) == pytest.approx((0.0, 0.0))
+    assert plan.knee_offset(cfg.tuck_time)[0] == pytest.approx(-0.5)  # flexed (knee negative)
+    assert plan.knee_offset(cfg.tuck_time + cfg.extend_time) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert plan.knee_offset(1.0) == pytest.approx((0.0, 0.0), abs=1e-12)
+
+
+def test_push_accelerates_to_the_takeoff_rate_without_a_hump():
+    cfg = Jump()
+    plan = JumpPlan(cfg)
+    rates = [plan.stance(plan.t_push + x)[2] for x in np.linspace(0, plan.push_time, 50)]
+    assert np.all(np.diff(rates) > 0)  # the feet leave at the planned rate, not at an earlier peak
+    assert rates[-1] == pytest.approx(cfg.takeoff_velocity)
+    assert plan.stance(plan.t_push_end)[1] == pytest.approx(cfg.push_extension)
+
+
+def test_jump_config_rejects_a_push_without_stroke():
+    bad = dict(Jump(crouch_depth=0.02, push_extension=-0.03).validate())
+    assert "push_extension" in bad
+
+
+@pytest.mark.parametrize("variant", ["paper", "bruce_op"])
+def test_jump_run_clears_the_ground_lands_and_stands(tmp_path, variant):
+    """Shortened examples/jump.yaml: the issue's pass condition (both feet
+    leave the ground by >= 2 cm, the robot lands and stands again), for
+    both model variants."""
+    scenario = load_scenario("examples/jump.yaml", [
+        "duration=2.2", "controller.stand_time=0.2", "outputs.recording=false",
+        f"robot.model.params={variant}", f"controller_model.params={variant}"])
+    summary = run_scenario(scenario, tmp_path, progress=False)
+    assert summary["jump_liftoff"] is True
+    assert summary["jump_foot_clearance_m"] >= 0.02
+    assert summary["jump_stands_again"] is True
+    assert summary["fell"] is False
+    assert (tmp_path / "jump_height.png").stat().st_size > 10_000
+
+
+def test_balance_command_takes_over_from_touchdown(paper_model):
+    """The MHPC's plug: a command on balance_command is forwarded once landed."""
+    cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01)
+    c = JumpController(paper_model, cfg)
+    ctx = c.CreateDefaultContext()
+    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([paper_model.q_nominal_joints, np.zeros(10)]))
+    c.GetInputPort(ports.IMU).FixValue(ctx, [0, 0, 9.81, 0, 0, 0])
+    c.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(4))  # never leaves: lands where it stands
+    balance = ports.pack_command(paper_model.q_nominal_joints, 0.0, 0.1, 7.0, 0.7)
+    c.GetInputPort("balance_command").FixValue(ctx, balance)
+    sim = Simulator(c, ctx)
+    sim.AdvanceTo(0.02)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
+    assert c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP][0] == cfg.kp_push  # its own until landed
+    sim.AdvanceTo(JumpPlan(cfg).t_push_end + 0.05)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == LAND
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+
+
+def test_mhpc_landing_is_refused_until_the_mhpc_exists():
+    from bruce_drake.station import build_station
+
+    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc"])
+    with pytest.raises(NotImplementedError, match="issue 3"):
+        build_station(scenario, log=False)
