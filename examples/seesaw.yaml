@@ -9,3 +9,6 @@ robot: !Sim
     frequency_hz: 0.25
 controller: !Seesaw {}
 duration: 8.0
+# The estimator runs beside the controller (it is logged and plotted); the
+# board tilts, so its flat-ground measurement is off.
+estimator: {ground_std_m: 0.0}
