@@ -20,8 +20,12 @@ from typing import Optional, Union
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from bruce_drake.systems.estimator import EstimatorConfig
+from bruce_drake.systems.jump import Jump
 from bruce_drake.systems.mhpc import Mhpc, MhpcWeights
 from bruce_drake.systems.pushes import Push
+from bruce_drake.systems.scene import FlatGround, SeesawBoard
+from bruce_drake.systems.seesaw import Seesaw
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
 
 
@@ -52,6 +56,8 @@ class Sim:
     imu: ImuConfig = field(default_factory=ImuConfig)
     contact_switch: ContactSwitchConfig = field(default_factory=ContactSwitchConfig)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    # What the robot stands on: !FlatGround {} or !SeesawBoard {...}.
+    scene: Union[FlatGround, SeesawBoard] = field(default_factory=FlatGround)
 
 
 @dataclass
@@ -238,23 +244,24 @@ class Walk:
     # tracking error and tilted the body by 10 deg (see the closing note).
     swing_leg_pd: bool = False
 
-    def validate(self) -> None:
+    def validate(self) -> list[tuple[str, str]]:
+        """(key, message) for every bad value; empty when all is well."""
+        bad = []
         if self.mode not in ("open_loop", "closed_loop"):
-            raise ConfigError(f"controller.mode: expected 'open_loop' or 'closed_loop', got '{self.mode}'")
+            bad.append(("mode", f"expected 'open_loop' or 'closed_loop', got '{self.mode}'"))
         if len(self.velocity) != 3:
-            raise ConfigError(f"controller.velocity: expected [vx, vy, yaw_rate], got {self.velocity}")
+            bad.append(("velocity", f"expected [vx, vy, yaw_rate], got {self.velocity}"))
         for key in ("swing_duration", "double_support_duration", "mpc_dt", "mpc_horizon", "swing_apex",
                     "max_step_length", "max_step_width", "kp"):
             if not getattr(self, key) > 0:
-                raise ConfigError(f"controller.{key}: must be > 0, got {getattr(self, key)}")
+                bad.append((key, f"must be > 0, got {getattr(self, key)}"))
         if not 0 < self.min_step_width < self.max_step_width:
-            raise ConfigError("controller.min_step_width: must be > 0 and below max_step_width")
-        if self.walk_duration < 0 or self.start_time < 0:
-            raise ConfigError("controller.walk_duration and controller.start_time: must be >= 0")
-        try:
-            self.mhpc.validate()
-        except ValueError as e:
-            raise ConfigError(f"controller.mhpc.{e}") from None
+            bad.append(("min_step_width", "must be > 0 and below max_step_width"))
+        for key in ("walk_duration", "start_time"):
+            if getattr(self, key) < 0:
+                bad.append((key, f"must be >= 0, got {getattr(self, key)}"))
+        bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]
+        return bad
 
 
 @dataclass
@@ -277,6 +284,9 @@ class Outputs:
     plots: bool = True
 
 
+STATE_SOURCES = ("estimator", "ground_truth")
+
+
 @dataclass
 class Scenario:
     name: str = "scenario"
@@ -284,12 +294,17 @@ class Scenario:
     # The controller's own model, separate from the simulated plant's. Unset:
     # the same as the robot's model (no model error); on hardware, 'paper'.
     controller_model: Optional[ModelConfig] = None
-    controller: Union[Impedance, Damping, Mhpc, Walk] = field(default_factory=Impedance)
+    controller: Union[Impedance, Damping, Mhpc, Jump, Seesaw, Walk] = field(default_factory=Impedance)
     duration: float = 2.0
     realtime_rate: float = 0.0  # 0 runs as fast as possible
     initial_state: InitialState = field(default_factory=InitialState)
     pushes: list[Push] = field(default_factory=list)
     outputs: Outputs = field(default_factory=Outputs)
+    # State estimation (issue 4). The estimator always runs and is logged;
+    # state_source says what a controller that needs the floating-base state
+    # reads: 'estimator' (as on hardware) or 'ground_truth' (simulation only).
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    state_source: str = "estimator"
 
     def validate(self) -> None:
         """Raises ConfigError naming the key of the first bad value."""
@@ -306,6 +321,8 @@ class Scenario:
                                   f"'similar', got '{r.discrete_contact_approximation}'")
             if r.contact_switch.debounce_samples < 1:
                 raise ConfigError("robot.contact_switch.debounce_samples: must be >= 1")
+            for key, message in (r.scene.validate() if hasattr(r.scene, "validate") else []):
+                raise ConfigError(f"robot.scene.{key}: {message}")
             for key, vec in (("robot.imu.accel_bias", r.imu.accel_bias), ("robot.imu.gyro_bias", r.imu.gyro_bias)):
                 if len(vec) != 3:
                     raise ConfigError(f"{key}: expected 3 values, got {len(vec)}")
@@ -315,18 +332,22 @@ class Scenario:
             positive["controller_model.body_mass_scale"] = self.controller_model.body_mass_scale
         if hasattr(self.controller, "rate_hz"):
             positive["controller.rate_hz"] = self.controller.rate_hz
-        if hasattr(self.controller, "validate"):
-            try:
-                self.controller.validate()
-            except ValueError as e:
-                raise ConfigError(f"controller.{e}") from None
+        if hasattr(self.controller, "validate"):  # controller configs check their own values
+            for key, message in self.controller.validate():
+                raise ConfigError(f"controller.{key}: {message}")
         positive["outputs.recording_fps"] = self.outputs.recording_fps
         positive["outputs.log_period"] = self.outputs.log_period
         for key, value in positive.items():
             if not value > 0:
                 raise ConfigError(f"{key}: must be > 0, got {value}")
-        if isinstance(self.controller, Walk):
-            self.controller.validate()
+        if self.state_source not in STATE_SOURCES:
+            raise ConfigError(f"state_source: expected one of {', '.join(STATE_SOURCES)}, got '{self.state_source}'")
+        if self.state_source == "ground_truth" and not isinstance(self.robot, Sim):
+            raise ConfigError("state_source: 'ground_truth' exists only in simulation (robot: !Sim)")
+        try:
+            self.estimator.validate("estimator")
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         if self.realtime_rate < 0:
             raise ConfigError(f"realtime_rate: must be >= 0, got {self.realtime_rate}")
         if self.initial_state.drop_height < 0:

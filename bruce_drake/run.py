@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from bruce_drake import ports
+from bruce_drake import estimator_report, ports
 from bruce_drake.config import Scenario, Sim, dump_scenario
 from bruce_drake.station import Station, build_station
 
@@ -35,7 +35,7 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     """Summary figures from the loggers of a finished simulation."""
     ctx = station.diagram_context
     logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
-    m = station.robot.model
+    m = getattr(station.robot, "state_model", station.robot.model)  # laid out as true_state
     summary = {
         "scenario": station.scenario.name,
         "controller": getattr(station.controller, "name", type(station.controller).__name__),
@@ -58,13 +58,14 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     summary["com_final_m"] = [float(x) for x in com[-1, :3]]
     tau = logs[ports.APPLIED_TORQUE].data().T
     summary["max_abs_joint_torque_nm"] = float(np.abs(tau).max())
+    summary.update(estimator_report.summarize(logs, m))
     if "diagnostics" in logs and hasattr(station.controller, "summarize_diagnostics"):
         summary.update(station.controller.summarize_diagnostics(logs["diagnostics"].data().T))
     from bruce_drake.evaluation import behaviour_figures
 
     summary.update(behaviour_figures(station, logs))
-    if hasattr(station.controller, "summarize_run"):  # figures needing the whole log and the robot's model
-        summary.update(station.controller.summarize_run(logs, m))
+    if hasattr(station.controller, "summarize_logs"):  # behaviour figures needing ground truth
+        summary.update(station.controller.summarize_logs(logs, m))
     for key, value in list(summary.items()):
         if isinstance(value, float) and not math.isfinite(value):
             raise RuntimeError(f"summary figure '{key}' is not finite ({value})")
@@ -139,6 +140,7 @@ def save_plots(station: Station, out: Path) -> list[str]:
     fig.savefig(out / "contact_forces.png", dpi=100)
     plt.close(fig)
     written.append("contact_forces.png")
+    written += estimator_report.save_plots(logs, station.robot.model, out, station.scenario.name)
     if hasattr(station.controller, "save_plots"):
         written += station.controller.save_plots(logs, out)
     return written

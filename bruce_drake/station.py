@@ -8,6 +8,7 @@ the controller (and whatever it needs, such as a reference source) to the
 builder, connects it, and returns it.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
@@ -18,6 +19,9 @@ from bruce_drake import ports
 from bruce_drake.config import Damping, Hardware, Impedance, Mhpc, Scenario, Sim, Walk, controller_model_config
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.systems.baseline import DampingController, ImpedanceController
+from bruce_drake.systems.estimator import ContactSwitchEstimator
+from bruce_drake.systems.jump import Jump, JumpController
+from bruce_drake.systems.seesaw import Seesaw, SeesawController
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
 
 
@@ -31,6 +35,8 @@ class Station:
     loggers: dict = field(default_factory=dict)
     visualizer: object = None
     meshcat: object = None
+    estimator: object = None  # ContactSwitchEstimator
+    state_port: object = None  # what controllers read as the floating-base state (see state_source)
 
 
 def _impedance(builder, scenario, robot, model):
@@ -50,11 +56,8 @@ def _damping(builder, scenario, robot, model):
 def _mhpc(builder, scenario, robot, model):
     from bruce_drake.systems.mhpc import add_mhpc
 
-    # Ground-truth state until the estimator lands (estimator issue).
-    if not robot.HasOutputPort(ports.TRUE_STATE):
-        raise NotImplementedError("controller: !Mhpc needs an estimated state; on this robot block that is the "
-                                  "estimator's, which is not wired yet (estimator issue)")
-    controller, _ = add_mhpc(builder, robot, model, scenario.controller, connect_command=False, name="controller")
+    controller, _ = add_mhpc(builder, robot, model, scenario.controller, state_port=state_port(builder, scenario, robot),
+                             connect_command=False, name="controller")
     return controller
 
 
@@ -66,17 +69,61 @@ def _walk(builder, scenario, robot, model):
         from bruce_drake.systems.walking.controller import WalkingController
         from bruce_drake.systems.walking.factory import walking_params
 
-        if not robot.HasOutputPort(ports.TRUE_STATE):
-            raise NotImplementedError("controller: !Walk mode closed_loop needs an estimated state (estimator issue)")
         walker = WalkingController(model, walking_params(scenario.controller))
         return add_closed_loop_walk(builder, robot, model, walker, scenario.controller.mhpc,
-                                    scenario.outputs.log_period, scenario.controller.swing_leg_pd)
+                                    scenario.outputs.log_period, scenario.controller.swing_leg_pd,
+                                    state_port=state_port(builder, scenario, robot))
     controller = builder.AddNamedSystem("controller", make_walking_controller(scenario.controller, model))
     builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
     return controller
 
 
-CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Mhpc: _mhpc, Walk: _walk}
+def _jump(builder, scenario, robot, model):
+    if scenario.controller.landing_balance == "mhpc":
+        raise NotImplementedError("controller.landing_balance: 'mhpc' needs the MHPC controller (issue 3); "
+                                  "wire its command into the jump's balance_command input")
+    controller = builder.AddNamedSystem("controller", JumpController(model, scenario.controller))
+    for name in (ports.JOINT_STATE, ports.CONTACTS, ports.IMU):
+        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    return controller
+
+
+def _seesaw(builder, scenario, robot, model):
+    controller = builder.AddNamedSystem("controller", SeesawController(model, scenario.controller))
+    for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
+        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    return controller
+
+
+CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Mhpc: _mhpc, Jump: _jump, Seesaw: _seesaw,
+                        Walk: _walk}
+
+
+ESTIMATOR_OUTPUTS = ("estimated_state", "contact_state", "health")
+
+
+def add_estimator(builder, scenario: Scenario, robot, model: BruceModel) -> ContactSwitchEstimator:
+    """The state estimator on the robot block's sensor ports, named 'estimator'.
+    In simulation its initial xy is the scenario's base offset (on hardware,
+    the configured convention)."""
+    config = scenario.estimator
+    if isinstance(scenario.robot, Sim):
+        offset = scenario.initial_state.base_offset
+        xy = [config.initial_base_xy[0] + offset[0], config.initial_base_xy[1] + offset[1]]
+        config = dataclasses.replace(config, initial_base_xy=xy)
+    estimator = builder.AddNamedSystem("estimator", ContactSwitchEstimator(config, model))
+    for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
+        builder.Connect(robot.GetOutputPort(name), estimator.GetInputPort(name))
+    return estimator
+
+
+def state_port(builder, scenario: Scenario, robot):
+    """The floating-base state (plant q, v: 33) a controller factory connects
+    to: the estimator's estimate, or with ``state_source: ground_truth`` the
+    simulation's true state."""
+    if scenario.state_source == "ground_truth":
+        return robot.GetOutputPort(ports.TRUE_STATE)
+    return builder.GetSubsystemByName("estimator").GetOutputPort("estimated_state")
 
 
 def make_robot_block(scenario: Scenario):
@@ -97,6 +144,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     builder = DiagramBuilder()
     robot = builder.AddNamedSystem("robot", make_robot_block(scenario))
     model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
+    estimator = add_estimator(builder, scenario, robot, model)
+    state = state_port(builder, scenario, robot)
     factory = CONTROLLER_FACTORIES.get(type(scenario.controller))
     if factory is None:
         raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")
@@ -111,9 +160,13 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         names = list(ports.ROBOT_OUTPUTS)
         if isinstance(scenario.robot, Sim):
             names += list(ports.GROUND_TRUTH_OUTPUTS)
+        if robot.HasOutputPort("true_board"):  # seesaw scene
+            names.append("true_board")
         for name in names:
             loggers[name] = LogVectorOutput(robot.GetOutputPort(name), builder, period)
         loggers[ports.COMMAND] = LogVectorOutput(command_source.GetOutputPort(ports.COMMAND), builder, period)
+        for name in ESTIMATOR_OUTPUTS:
+            loggers[name] = LogVectorOutput(estimator.GetOutputPort(name), builder, period)
         if controller.HasOutputPort("diagnostics"):
             loggers["diagnostics"] = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, period)
         loggers.update(getattr(controller, "extra_loggers", {}))  # a factory's own, e.g. closed-loop walking
@@ -125,5 +178,6 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         visualizer = MeshcatVisualizer.AddToBuilder(builder, robot.GetOutputPort("query_object"), meshcat, params)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return Station(scenario, diagram, robot, controller, model, loggers, visualizer, meshcat)
+    return Station(scenario, diagram, robot, controller, model, loggers, visualizer, meshcat,
+                   estimator, state)
 

@@ -15,9 +15,10 @@ of both feet (the MHPC's swing-foot task uses the swinging one).
 mode's joint targets instead (:class:`SwingLegJointPd`): the MHPC's own
 swing-foot task (a position PD without velocity reference) lets the feet
 land 2-3 cm off, but handing the swing leg to the joint PD made the 2 m
-walk worse overall (CoM tracking 2 cm RMS, body tilt up to 10 deg). The state the MHPC
-reads is the robot block's ground truth until the estimator lands (as for
-``controller: !Mhpc``).
+walk worse overall (CoM tracking 2 cm RMS, body tilt up to 10 deg). The
+MHPC reads the station's state port (the estimator's estimate by default;
+ground truth with ``state_source: ground_truth``, as examples/walk_closed.yaml
+sets it).
 """
 
 import numpy as np
@@ -106,7 +107,8 @@ class SwingLegJointPd(LeafSystem):
 
 
 def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingController, config: Mhpc,
-                         log_period: float = 0.004, swing_leg_pd: bool = False):
+                         log_period: float = 0.004, swing_leg_pd: bool = False,
+                         state_port=None):
     """Adds the walking plan source, the reference adapter and the MHPC;
     returns the MHPC (whose ``command`` the caller connects to the robot)."""
     walker = builder.AddNamedSystem("walking_plan", walker)
@@ -115,7 +117,7 @@ def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingContr
     builder.Connect(walker.GetOutputPort("plan"), adapter.GetInputPort("plan"))
     mhpc = builder.AddNamedSystem("controller", MhpcController(model, config))
     builder.Connect(adapter.get_output_port(), mhpc.GetInputPort("reference"))
-    builder.Connect(robot.GetOutputPort(ports.TRUE_STATE), mhpc.GetInputPort("estimated_state"))
+    builder.Connect(state_port or robot.GetOutputPort(ports.TRUE_STATE), mhpc.GetInputPort("estimated_state"))
     # The run's logs: the plan's diagnostics as well, so that the walk is
     # judged as in open loop (the MHPC's own diagnostics stay 'diagnostics').
     mhpc.walker = walker
@@ -129,11 +131,11 @@ def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingContr
                                                               log_period)}
     mhpc_plots = mhpc.save_plots
 
-    def summarize_run(logs, robot_model):
-        return walker.summarize_run({**logs, "diagnostics": logs["walk_diagnostics"]}, robot_model)
+    def summarize_logs(logs, robot_model):
+        return walker.summarize_logs({**logs, "diagnostics": logs["walk_diagnostics"]}, robot_model)
 
     def save_plots(logs, out):
         return mhpc_plots(logs, out) + walker.save_plots({**logs, "diagnostics": logs["walk_diagnostics"]}, out)
 
-    mhpc.summarize_run, mhpc.save_plots = summarize_run, save_plots
+    mhpc.summarize_logs, mhpc.save_plots = summarize_logs, save_plots
     return mhpc

@@ -345,7 +345,7 @@ class WalkingController(LeafSystem):
         state.get_mutable_discrete_state(self._diag_index).set_value(diag)
 
     # --- run hooks (bruce_drake.run) ---------------------------------------
-    def summarize_run(self, logs: dict, robot_model: BruceModel) -> dict:
+    def summarize_logs(self, logs: dict, robot_model: BruceModel) -> dict:
         from bruce_drake.systems.walking.evaluation import evaluate_walk
 
         self.last_evaluation = evaluate_walk(self, logs, robot_model)

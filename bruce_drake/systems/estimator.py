@@ -1,0 +1,789 @@
+"""ContactSwitchEstimator: floating-base state from IMU, leg kinematics and foot switches.
+
+The filter follows the structure of Bloesch et al., "State Estimation for
+Legged Robots -- Consistent Fusion of Leg Kinematics and IMU" (RSS 2012): an
+extended Kalman filter whose state holds the IMU's pose and velocity, the
+world positions of the four foot contact points (footholds), and the
+accelerometer and gyro biases. It predicts with the IMU (specific force
+rotated to world, gravity added back; gyro integrated on SO(3)) and corrects
+with the leg kinematics: each foot point in contact must sit, seen from the
+IMU, where the joint encoders put it. A foothold is re-anchored (its state
+reset to where the kinematics put it, its covariance re-derived) at each
+touchdown. Contact comes from the foot switches, debounced here.
+
+Error state (27), the layout of the covariance: [dp (3) IMU position in
+world, dv (3) IMU velocity in world, dtheta (3) orientation error in world
+(R_true = Exp(dtheta) R), dd (12) footholds r_toe, r_heel, l_toe, l_heel in
+world, dba (3) accelerometer bias, dbg (3) gyro bias (both IMU frame)].
+
+What is observable (after the observability analysis of Bloesch et al., and
+what it means here):
+
+* Roll and pitch are observable through gravity once the robot rotates;
+  resting, a horizontal accelerometer bias and a tilt explain the same
+  reading. The flat-ground measurement (``ground_std_m > 0``: a foot point in
+  contact is at ``ground_height_m``) breaks that tie: it pins the tilt to the
+  foothold plane and lets the filter estimate the horizontal bias. Turn it off
+  on uneven or moving ground (the seesaw); resting, the tilt then carries up
+  to ``bias / 9.81`` rad of the bias (the split follows the priors
+  ``initial_tilt_std`` and ``accel_bias_std``).
+* Yaw is not observable without a magnetometer. While footholds stay
+  anchored, yaw is held relative to them (the toe-heel and left-right
+  baselines fix it), so standing, the gyro's yaw bias is estimated and the
+  yaw barely drifts (standing with a 0.003 rad/s yaw bias, which integrated
+  alone drifts 1.7 deg in 10 s: yaw error 0.14 deg after 10 s, 0.20 deg after
+  60 s; the footholds' own random walk lets it creep).
+  Each re-anchoring carries the current yaw error into the new foothold, so
+  over many steps yaw random-walks with the gyro noise and residual bias:
+  unbounded; not yet measured on a gait (no walking behaviour yet).
+* Absolute position is not observable: it drifts with the footholds'
+  random-walk (``foothold_walk``) and at each step by the kinematic error.
+
+Robustness (each flagged in ``health``; the output stays finite):
+
+* IMU sample with NaN/Inf, or beyond the sensor's range (``accel_range``,
+  ``gyro_range``): that sample is not used.
+* Frozen IMU: the same sample repeated while the joints move, for
+  ``frozen_ticks`` ticks (the sense board resets such a sensor). Repeats while
+  the encoders stand still do not count: a noise-free, quantized sensor on a
+  resting robot repeats itself (the emulated sense board of the hardware
+  tests does, two samples in three), and the repeated sample is then right.
+* While the IMU is not used, the filter predicts "no acceleration, no
+  rotation" with inflated process noise, and the leg kinematics carry the
+  state (the orientation too: four footholds fix it).
+* Joint state with NaN/Inf or beyond the joint limits: the last valid joint
+  state is held and no kinematic correction is made.
+* A switch reading closed while its point is high or moving
+  (``stuck_closed_*``), or open while its point rests on the ground
+  (``stuck_open_*``), for long enough, is flagged; the filter then takes that
+  point's contact from the kinematics until the switch changes state. A point
+  resting on the ground with less load than the switch threshold looks like a
+  switch stuck open (under the lean force of the MHPC's push-recovery example
+  both heels rest unloaded for 0.8 s); hence the 2 s default of
+  ``stuck_open_s``.
+* Kinematic corrections whose innovation fails a chi-squared gate are
+  rejected (flagged); a foothold rejected ``reanchor_ticks`` in a row is
+  re-anchored (the foot slipped).
+* A covariance or state that became non-finite resets the filter (flagged).
+
+@system{ ContactSwitchEstimator,
+    @input_port{joint_state} @input_port{imu} @input_port{contacts},
+    @output_port{estimated_state} @output_port{contact_state} @output_port{health} }
+
+Outputs (held in discrete state, updated at ``rate_hz``):
+
+* ``estimated_state`` (33): the plant's [q (17), v (16)]: base quaternion
+  (wxyz, R_WB), base origin position in world, joints; base angular velocity
+  in world, base origin velocity in world, joint velocities (joint entries
+  at the plant's joint indices; see BruceModel).
+* ``contact_state`` (4): the contacts the filter used this tick (1.0 / 0.0),
+  contact order: debounced switches, with flagged switches replaced by the
+  kinematic contact guess.
+* ``health`` (27 + len(HEALTH_FLAGS)): the error-state covariance diagonal in
+  the layout above (m^2, (m/s)^2, rad^2, m^2, (m/s^2)^2, (rad/s)^2), then the
+  flags of :data:`HEALTH_FLAGS`, 1.0 raised.
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+from scipy.linalg.lapack import dposv
+
+from bruce_drake import ports
+from bruce_drake.models.description import BruceModel, make_bruce_plant
+from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS
+
+GRAVITY = 9.81
+NX = 27  # error-state dimension
+EP, EV, ETH, ED, EBA, EBG = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 21), slice(21, 24), slice(24, 27))
+
+HEALTH_FLAGS = (
+    "initializing",  # no starting attitude yet (see _initial_orientation); the output is the default posture
+    "imu_invalid",  # NaN/Inf in the IMU sample
+    "imu_out_of_range",  # a reading beyond the sensor's range
+    "imu_frozen",  # the same sample repeated for frozen_ticks ticks while the joints move
+    "joint_state_invalid",  # NaN/Inf or beyond the joint limits
+    "contacts_invalid",  # NaN/Inf in the switch readings
+    "no_contact",  # no contact used for no_contact_s
+    "filter_reset",  # covariance or state became non-finite; re-initialized
+    *(f"stuck_closed_{n}" for n in CONTACT_NAMES),
+    *(f"stuck_open_{n}" for n in CONTACT_NAMES),
+    *(f"rejected_{n}" for n in CONTACT_NAMES),  # kinematic correction gated out this tick
+)
+FLAG = {name: i for i, name in enumerate(HEALTH_FLAGS)}
+HEALTH_SIZE = NX + len(HEALTH_FLAGS)
+_STUCK_CLOSED = FLAG[f"stuck_closed_{CONTACT_NAMES[0]}"]
+_STUCK_OPEN = FLAG[f"stuck_open_{CONTACT_NAMES[0]}"]
+_REJECTED = FLAG[f"rejected_{CONTACT_NAMES[0]}"]
+
+
+@dataclass
+class EstimatorConfig:
+    """ContactSwitchEstimator settings. Noise figures are per IMU sample
+    (standard deviations); random walks per sqrt(second)."""
+
+    rate_hz: float = 500.0  # the control rate
+    debounce_ticks: int = 2  # a switch flips after this many ticks disagreeing
+    # Process noise.
+    accel_noise_std: float = 0.1  # m/s^2
+    gyro_noise_std: float = 0.01  # rad/s
+    accel_bias_walk: float = 1e-3  # m/s^2 / sqrt(s)
+    gyro_bias_walk: float = 1e-4  # rad/s / sqrt(s)
+    foothold_walk: float = 1e-3  # m / sqrt(s), a foothold in contact (slip)
+    # Measurement noise.
+    kinematic_std_m: float = 0.002  # foot point seen from the IMU (model error, compliance)
+    ground_height_m: float = 0.0
+    ground_std_m: float = 0.002  # flat-ground measurement on footholds; 0 turns it off
+    # Calibrated biases (the sense board stores them) and prior uncertainty.
+    accel_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    gyro_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    accel_bias_std: float = 0.1
+    gyro_bias_std: float = 0.01
+    # Initial pose: the tilt from the sole plane once all four switches are
+    # closed (with the flat-ground measurement on), else from init_ticks quiet
+    # accelerometer samples; yaw and xy as given; the height from the
+    # kinematics (the lowest foot point at ground height plus
+    # initial_height_above_ground_m).
+    initial_yaw: float = 0.0
+    initial_base_xy: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    initial_height_above_ground_m: float = 0.0
+    init_ticks: int = 25  # quiet accelerometer samples averaged for the initial tilt
+    initial_tilt_std: float = 0.05  # rad
+    initial_yaw_std: float = 1e-3  # rad; yaw is a convention at start
+    initial_velocity_std: float = 0.05  # m/s
+    # Fault detection.
+    accel_range: float = 4 * 9.80665  # ISM330DHCX at +-4 g
+    gyro_range: float = 8.7266  # rad/s: +-500 deg/s
+    frozen_ticks: int = 20
+    degraded_accel_std: float = 3.0  # m/s^2, prediction noise without the IMU
+    degraded_gyro_std: float = 0.5  # rad/s
+    joint_limit_margin: float = 0.2  # rad beyond the model's limits
+    joint_speed_limit: float = 60.0  # rad/s
+    innovation_gate: float = 16.3  # chi-squared, 3 dof (99.9 %)
+    reanchor_ticks: int = 10
+    stuck_closed_height_m: float = 0.03  # above the lowest foot point
+    stuck_closed_speed: float = 0.15  # m/s, filtered foot point speed
+    stuck_closed_s: float = 0.02  # that long suspicious before flagged
+    stuck_open_height_m: float = 0.004
+    stuck_open_speed: float = 0.05
+    # A lightly loaded point resting on the ground (below the switch threshold)
+    # looks the same as a switch stuck open; 2 s keeps the flag for the fault.
+    stuck_open_s: float = 2.0
+    no_contact_s: float = 0.5
+
+    def validate(self, prefix: str = "estimator") -> None:
+        positive = ("rate_hz", "accel_noise_std", "gyro_noise_std", "kinematic_std_m", "accel_bias_std",
+                    "gyro_bias_std", "initial_tilt_std", "initial_yaw_std", "initial_velocity_std",
+                    "accel_range", "gyro_range", "innovation_gate", "degraded_accel_std", "degraded_gyro_std")
+        for key in positive:
+            if not getattr(self, key) > 0:
+                raise ValueError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
+        for key in ("stuck_closed_s", "stuck_open_s", "no_contact_s"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
+        for key in ("debounce_ticks", "init_ticks", "frozen_ticks", "reanchor_ticks"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"{prefix}.{key}: must be >= 1, got {getattr(self, key)}")
+        for key in ("accel_bias_walk", "gyro_bias_walk", "foothold_walk", "ground_std_m"):
+            if getattr(self, key) < 0:
+                raise ValueError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
+        for key, n in (("accel_bias", 3), ("gyro_bias", 3), ("initial_base_xy", 2)):
+            if len(getattr(self, key)) != n:
+                raise ValueError(f"{prefix}.{key}: expected {n} values, got {len(getattr(self, key))}")
+
+
+# --- SO(3) helpers (scalar arithmetic: cheaper than numpy calls on 3-vectors) ---
+
+def skew(w) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def so3_exp(phi) -> np.ndarray:
+    """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
+    x, y, z = phi[0], phi[1], phi[2]
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-12:
+        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    return np.array([
+        1.0 + b * (x * x - t2), -a * z + b * x * y, a * y + b * x * z,
+        a * z + b * x * y, 1.0 + b * (y * y - t2), -a * x + b * y * z,
+        -a * y + b * x * z, a * x + b * y * z, 1.0 + b * (z * z - t2),
+    ]).reshape(3, 3)
+
+
+def quaternion_wxyz(R) -> list[float]:
+    """Unit quaternion [w, x, y, z], w >= 0, of a rotation matrix (Shepperd)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    tr = r00 + r11 + r22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s]
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = [(r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s]
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        q = [(r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        q = [(r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s]
+    n = math.sqrt(sum(c * c for c in q)) * (1.0 if q[0] >= 0 else -1.0)
+    return [c / n for c in q]
+
+
+def rotation_from_gravity(f_I, yaw: float) -> np.ndarray:
+    """R_WI whose tilt puts ``f_I`` (world up seen in I: the specific force of
+    a resting IMU) along world +z, with the given yaw."""
+    z = np.asarray(f_I, float) / np.linalg.norm(f_I)  # world z expressed in I
+    x = np.array([1.0, 0.0, 0.0]) - z[0] * z  # world x: the IMU's x, levelled
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array([0.0, 1.0, 0.0]) - z[1] * z
+    x /= np.linalg.norm(x)
+    R_WI = np.vstack([x, np.cross(z, x), z])  # rows: world axes in I
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_WI
+
+
+class _Layout:
+    """Offsets of the named blocks of a flat state vector."""
+
+    def __init__(self, blocks):
+        self.size = 0
+        for name, n in blocks:
+            setattr(self, name, slice(self.size, self.size + n))
+            self.size += n
+
+
+# The filter's discrete state. ``nominal`` is [p (3), v (3), R_WI (9, row
+# major), footholds (12), b_a (3), b_g (3)]; ``misc`` holds the per-contact
+# bookkeeping, 4 entries each, then scalars and short vectors (indices below).
+_FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("joints", 2 * NUM_JOINTS), ("init_sum", 3), ("misc", 59)])
+_CLOSED, _DEBOUNCE, _USED, _SUS_C, _SUS_O, _REJ, _STUCK_C, _STUCK_O, _CSPEED = (4 * k for k in range(9))
+_FROZEN, _NO_CONTACT, _INITIALIZED, _INIT_COUNT, _TICKS = 36, 37, 38, 39, 40
+_IMU_PREV, _C_PREV = 41, 47  # last IMU sample (6), foot points in world last tick (12)
+_VEC_ERR = np.r_[0:6, 9:27]  # error-state entries added to the nominal state ...
+_VEC_NOM = np.r_[0:6, 15:33]  # ... at these entries (all but the orientation)
+_NFLAGS = len(HEALTH_FLAGS)
+
+
+class ContactSwitchEstimator(LeafSystem):
+    """Bloesch-style EKF on IMU, leg kinematics and debounced foot switches.
+
+    See the module docstring for the filter, its observability, its fault
+    handling and the port layouts.
+
+    @system{ ContactSwitchEstimator,
+        @input_port{joint_state} @input_port{imu} @input_port{contacts},
+        @output_port{estimated_state} @output_port{contact_state} @output_port{health} }
+
+    ``model``: the BruceModel of the controller side (default: the 'paper'
+    variant); never the simulation's. The estimator makes its own context.
+    Set ``record_tick_times`` to True to collect the wall and CPU time of each
+    update in ``tick_times`` and ``tick_cpu_times`` (s).
+
+    The update is written for speed (fixed-pattern arrays filled in place,
+    per-contact logic on Python floats): numpy calls on tiny arrays cost about
+    a microsecond each here, so their number is what the tick time is.
+    """
+
+    def __init__(self, config: EstimatorConfig | None = None, model: BruceModel | None = None):
+        super().__init__()
+        self.config = config = config or EstimatorConfig()
+        config.validate()
+        self.model = model or make_bruce_plant("paper")
+        m = self.model
+        self._dt = dt = 1.0 / config.rate_hz
+        self._plant = m.plant
+        self._ctx = m.plant.CreateDefaultContext()
+        self._q = m.q_nominal.copy()  # kinematics context: base at identity, joints varied
+        self._q[m.base_q_start : m.base_q_start + 7] = [1, 0, 0, 0, 0, 0, 0]
+        self._plant.SetPositions(self._ctx, self._q)
+        X_BI = m.imu_frame.CalcPoseInBodyFrame(self._ctx)
+        self._R_BI = X_BI.rotation().matrix()
+        self._p_BI = X_BI.translation().copy()
+        self._imu_at_base = bool(np.array_equal(self._R_BI, np.eye(3)) and not self._p_BI.any())
+        self._feet = [(m.foot_frames[s], np.column_stack([c.p_FC for c in m.contacts if c.name[0] == s]))
+                      for s in ("r", "l")]
+        if [c.name for c in m.contacts] != list(CONTACT_NAMES):
+            raise ValueError("contact order of the model must be CONTACT_NAMES")
+        self._base_frame = m.base_frame
+        lo, hi = m.lower - config.joint_limit_margin, m.upper + config.joint_limit_margin
+        self._joint_mid = np.concatenate([0.5 * (lo + hi), np.zeros(NUM_JOINTS)])
+        self._joint_half = np.concatenate([0.5 * (hi - lo), np.full(NUM_JOINTS, config.joint_speed_limit)])
+
+        # Process noise per tick, by the contacts used last tick (footholds in
+        # contact random-walk) and by whether the IMU is used.
+        q_nom = np.zeros(NX)
+        q_nom[EV] = (config.accel_noise_std * dt) ** 2
+        q_nom[ETH] = (config.gyro_noise_std * dt) ** 2
+        q_nom[EBA] = config.accel_bias_walk**2 * dt
+        q_nom[EBG] = config.gyro_bias_walk**2 * dt
+        q_deg = q_nom.copy()
+        q_deg[EV] = (config.degraded_accel_std * dt) ** 2
+        q_deg[ETH] = (config.degraded_gyro_std * dt) ** 2
+        self._Q = {}
+        for mask in range(16):
+            foot = np.zeros(NX)
+            for i in range(NUM_CONTACTS):
+                if mask >> i & 1:
+                    foot[9 + 3 * i : 12 + 3 * i] = config.foothold_walk**2 * dt
+            self._Q[True, mask] = q_nom + foot
+            self._Q[False, mask] = q_deg + foot
+
+        # Fixed-pattern Jacobians, filled in place each tick.
+        self._F = np.eye(NX)
+        self._F[EP, EV] = dt * np.eye(3)
+        self._H = np.zeros((4 * NUM_CONTACTS, NX))  # 12 kinematic rows, then 4 ground rows
+        self._H4 = self._H[:12].reshape(NUM_CONTACTS, 3, NX)
+        for i in range(NUM_CONTACTS):
+            self._H4[i, :, EP] = -np.eye(3)
+            self._H4[i, :, 9 + 3 * i : 12 + 3 * i] = np.eye(3)
+            self._H[12 + i, 9 + 3 * i + 2] = 1.0
+        # Row vectors u (k x 3) to their skew matrices, flattened: u @ _to_skew (k x 9).
+        self._to_skew = np.stack([skew(e).ravel() for e in np.eye(3)])
+        # Rows, measurement noise and per-contact row groups for each contact mask.
+        ground = config.ground_std_m > 0
+        self._rows, self._rdiag, self._groups = {}, {}, {}
+        for mask in range(16):
+            idx = [i for i in range(NUM_CONTACTS) if mask >> i & 1]
+            rows = [3 * i + k for i in idx for k in range(3)] + ([12 + i for i in idx] if ground else [])
+            self._rows[mask] = np.array(rows, int)
+            self._rdiag[mask] = np.array([config.kinematic_std_m**2] * (3 * len(idx))
+                                         + [config.ground_std_m**2] * (len(idx) if ground else 0))
+            G = np.zeros((NUM_CONTACTS, len(rows)))
+            for j, i in enumerate(idx):
+                G[i, 3 * j : 3 * j + 3] = 1.0
+            self._groups[mask] = G
+        self._r_kin = config.kinematic_std_m**2
+        self._stuck_closed_ticks = max(1, round(config.stuck_closed_s * config.rate_hz))
+        self._stuck_open_ticks = max(1, round(config.stuck_open_s * config.rate_hz))
+        self._no_contact_ticks = max(1, round(config.no_contact_s * config.rate_hz))
+        self.record_tick_times = False
+        self.tick_times: list[float] = []  # wall time of each update (s)
+        self.tick_cpu_times: list[float] = []  # CPU time of this thread in each update (s)
+
+        self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * NUM_JOINTS)
+        self._imu = self.DeclareVectorInputPort(ports.IMU, 6)
+        self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, NUM_CONTACTS)
+
+        x0 = np.zeros(_FILTER.size)
+        x0[_FILTER.nominal][6:15] = np.eye(3).ravel()
+        x0[_FILTER.joints] = np.concatenate([m.q_nominal_joints, np.zeros(NUM_JOINTS)])
+        self._filter_index = self.DeclareDiscreteState(x0)
+        self._default_estimate = np.concatenate([m.q_nominal, np.zeros(m.plant.num_velocities())])
+        nq = m.plant.num_positions()
+        self._est_joint_q = m.joint_q_index
+        self._est_joint_v = nq + m.joint_v_index
+        order = np.concatenate([np.arange(m.base_q_start, m.base_q_start + 7), m.joint_q_index,
+                                nq + np.arange(m.base_v_start, m.base_v_start + 6), nq + m.joint_v_index])
+        perm = np.argsort(order)  # plant entry k comes from entry perm[k] of the stack-ordered vector
+        self._est_perm = None if np.array_equal(perm, np.arange(len(perm))) else perm
+        self._zeros_nx = np.zeros(NX)
+        self._estimate_index = self.DeclareDiscreteState(self._default_estimate)
+        self._contact_index = self.DeclareDiscreteState(NUM_CONTACTS)
+        h0 = np.zeros(HEALTH_SIZE)
+        h0[NX + FLAG["initializing"]] = 1.0
+        self._health_index = self.DeclareDiscreteState(h0)
+        self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
+        self.DeclareForcedDiscreteUpdateEvent(self._update)  # one tick on demand: step()
+        self.estimated_state_port = self.DeclareStateOutputPort("estimated_state", self._estimate_index)
+        self.contact_state_port = self.DeclareStateOutputPort("contact_state", self._contact_index)
+        self.health_port = self.DeclareStateOutputPort("health", self._health_index)
+
+    # --- state access -------------------------------------------------------
+    def step(self, context) -> None:
+        """Runs one filter tick on the inputs as they are now (a forced
+        discrete update written back into ``context``); the Simulator does the
+        same at ``rate_hz``. For tests and offline replay."""
+        values = self.AllocateDiscreteVariables()
+        self.CalcForcedDiscreteVariableUpdate(context, values)
+        context.SetDiscreteState(values)
+        context.SetTime(context.get_time() + self._dt)
+
+    def initialize_state(self, context, R_WB, p_WB, v_WB=(0.0, 0.0, 0.0), q_joints=None) -> None:
+        """Starts the filter from a known base pose (e.g. the simulation's
+        initial state) instead of from the first sensor samples. Footholds are
+        anchored at the kinematics of ``q_joints`` (default: nominal posture)."""
+        cfg, L = self.config, _FILTER
+        x = context.get_discrete_state(self._filter_index).get_value().copy()
+        ms = x[L.misc].tolist()
+        if q_joints is not None:
+            x[L.joints][:NUM_JOINTS] = q_joints
+        R_WI = np.asarray(R_WB, float) @ self._R_BI
+        self._initialize(x, ms, R_WI, self.foot_points_in_imu(x[L.joints][:NUM_JOINTS]))
+        nominal = x[L.nominal]
+        p_I = np.asarray(p_WB, float) + np.asarray(R_WB, float) @ self._p_BI
+        shift = p_I - nominal[0:3]
+        nominal[0:3] = p_I
+        nominal[3:6] = v_WB
+        nominal[15:27] = (nominal[15:27].reshape(NUM_CONTACTS, 3) + shift).ravel()
+        ms[_C_PREV : _C_PREV + 12] = (np.asarray(ms[_C_PREV : _C_PREV + 12]).reshape(NUM_CONTACTS, 3)
+                                      + shift).ravel().tolist()
+        x[L.misc] = ms
+        context.SetDiscreteState(self._filter_index, x)
+
+    def footholds(self, context) -> np.ndarray:
+        """The filter's foothold estimates (4 x 3, world, contact order)."""
+        return context.get_discrete_state(self._filter_index).get_value()[_FILTER.nominal][15:27].reshape(
+            NUM_CONTACTS, 3).copy()
+
+    def accel_bias(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._filter_index).get_value()[_FILTER.nominal][27:30].copy()
+
+    def gyro_bias(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._filter_index).get_value()[_FILTER.nominal][30:33].copy()
+
+    # --- kinematics -------------------------------------------------------
+    def foot_points_in_imu(self, q_joints) -> np.ndarray:
+        """Contact points (4 x 3, contact order) in the IMU frame, from the joint angles."""
+        self._q[self.model.joint_q_index] = q_joints
+        self._plant.SetPositions(self._ctx, self._q)
+        (fr, pr), (fl, pl) = self._feet
+        p_BC = np.concatenate([self._plant.CalcPointsPositions(self._ctx, fr, pr, self._base_frame),
+                               self._plant.CalcPointsPositions(self._ctx, fl, pl, self._base_frame)], axis=1).T
+        if self._imu_at_base:
+            return p_BC
+        return (p_BC - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
+
+    # --- the update -------------------------------------------------------
+    def _update(self, context, discrete_state):
+        if self.record_tick_times:
+            t0, c0 = time.perf_counter(), time.thread_time()
+            self._tick(context, discrete_state)
+            self.tick_times.append(time.perf_counter() - t0)
+            self.tick_cpu_times.append(time.thread_time() - c0)
+        else:
+            self._tick(context, discrete_state)
+
+    def _tick(self, context, discrete_state):
+        cfg, L, dt = self.config, _FILTER, self._dt
+        x = context.get_discrete_state(self._filter_index).get_value().copy()
+        ms = x[L.misc].tolist()
+        flags = [0.0] * _NFLAGS
+        js = self._joint_state.Eval(context)
+        imu = self._imu.Eval(context)
+        sw = self._contacts.Eval(context).tolist()
+
+        # Joint state (NaN fails the comparison too); hold the last valid one.
+        joints_ok = bool((np.abs(js - self._joint_mid) <= self._joint_half).all())
+        joints_moved = False
+        if joints_ok:
+            joints_moved = js[:NUM_JOINTS].tolist() != x[L.joints][:NUM_JOINTS].tolist()
+            x[L.joints] = js
+        else:
+            flags[FLAG["joint_state_invalid"]] = 1.0
+
+        # IMU: finite, in range, not frozen.
+        imu_l = imu.tolist()
+        imu_ok = math.isfinite(sum(imu_l))  # NaN and Inf propagate through the sum
+        if not imu_ok:
+            flags[FLAG["imu_invalid"]] = 1.0
+        else:
+            a_max, w_max = cfg.accel_range, cfg.gyro_range
+            if (max(imu_l[:3]) >= a_max or min(imu_l[:3]) <= -a_max
+                    or max(imu_l[3:]) >= w_max or min(imu_l[3:]) <= -w_max):
+                flags[FLAG["imu_out_of_range"]] = 1.0
+                imu_ok = False
+            if imu_l != ms[_IMU_PREV : _IMU_PREV + 6]:
+                ms[_FROZEN] = 0.0
+            elif joints_moved:  # a resting robot's IMU may repeat itself (quantized, noise-free)
+                ms[_FROZEN] += 1.0
+            ms[_IMU_PREV : _IMU_PREV + 6] = imu_l
+            if ms[_FROZEN] >= cfg.frozen_ticks:
+                flags[FLAG["imu_frozen"]] = 1.0
+                imu_ok = False
+
+        # Switches, debounced.
+        if math.isfinite(sum(sw)):
+            for i in range(NUM_CONTACTS):
+                raw = 1.0 if sw[i] > 0.5 else 0.0
+                if raw != ms[_CLOSED + i]:
+                    ms[_DEBOUNCE + i] += 1.0
+                    if ms[_DEBOUNCE + i] >= cfg.debounce_ticks:
+                        ms[_CLOSED + i], ms[_DEBOUNCE + i] = raw, 0.0
+                else:
+                    ms[_DEBOUNCE + i] = 0.0
+        else:
+            flags[FLAG["contacts_invalid"]] = 1.0
+
+        s_I = self.foot_points_in_imu(x[L.joints][:NUM_JOINTS])
+
+        if not ms[_INITIALIZED]:
+            R0 = self._initial_orientation(x, ms, imu, imu_ok, joints_ok, s_I)
+            if R0 is None:
+                flags[FLAG["initializing"]] = 1.0
+                x[L.misc] = ms
+                self._publish(discrete_state, x, flags, None, [0.0] * 4, None)
+                return
+            self._initialize(x, ms, R0, s_I)
+
+        nominal = x[L.nominal]  # views into x, updated in place
+        p, v, d = nominal[0:3], nominal[3:6], nominal[15:27].reshape(NUM_CONTACTS, 3)
+        R = nominal[6:15].reshape(3, 3).copy()
+        P = x[L.P].reshape(NX, NX)
+        used_prev = int(ms[_USED] + 2 * ms[_USED + 1] + 4 * ms[_USED + 2] + 8 * ms[_USED + 3])
+
+        # --- predict --------------------------------------------------------
+        F = self._F
+        nl = nominal.tolist()
+        if imu_ok:
+            f = [imu_l[k] - nl[27 + k] for k in range(3)]
+            w_dt = [(imu_l[3 + k] - nl[30 + k]) * dt for k in range(3)]
+            Rl = R.tolist()
+            Rf = [Rl[r][0] * f[0] + Rl[r][1] * f[1] + Rl[r][2] * f[2] for r in range(3)]
+        else:  # no IMU: assume no acceleration, no rotation; kinematics carry the state
+            w_dt, Rf = [0.0, 0.0, 0.0], [0.0, 0.0, GRAVITY]
+        a = [Rf[0], Rf[1], Rf[2] - GRAVITY]
+        h = 0.5 * dt * dt
+        nominal[0:6] = [nl[k] + nl[3 + k] * dt + h * a[k] for k in range(3)] + [nl[3 + k] + a[k] * dt for k in range(3)]
+        F[EV, ETH] = [[0.0, dt * Rf[2], -dt * Rf[1]], [-dt * Rf[2], 0.0, dt * Rf[0]], [dt * Rf[1], -dt * Rf[0], 0.0]]
+        F[EV, EBA] = F[ETH, EBG] = -dt * R
+        R = R @ so3_exp(w_dt)
+        P = F @ P @ F.T
+        P.flat[:: NX + 1] += self._Q[imu_ok, used_prev]
+
+        # --- contacts: switches, checked against the kinematics ------------
+        c_W = p + s_I @ R.T  # foot points in world
+        cl = c_W.tolist()
+        cp = ms[_C_PREV : _C_PREV + 12]
+        ms[_C_PREV : _C_PREV + 12] = cl[0] + cl[1] + cl[2] + cl[3]
+        zmin = min(c[2] for c in cl)
+        closed = [ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)]
+        kin, sus_c = [], []
+        for i, c in enumerate(cl):
+            dx, dy, dz = c[0] - cp[3 * i], c[1] - cp[3 * i + 1], c[2] - cp[3 * i + 2]
+            speed = min(math.sqrt(dx * dx + dy * dy + dz * dz) / dt, 10.0)
+            cs = ms[_CSPEED + i] = ms[_CSPEED + i] + 0.2 * (speed - ms[_CSPEED + i])  # ~10 ms low-pass
+            h = c[2] - zmin
+            kin.append(h < cfg.stuck_open_height_m and cs < cfg.stuck_open_speed)
+            sus_c.append(closed[i] and (h > cfg.stuck_closed_height_m or cs > cfg.stuck_closed_speed))
+        if not any(cl_ and not s for cl_, s in zip(closed, sus_c)):
+            sus_c = [False] * NUM_CONTACTS  # every closed switch looks wrong: more likely the estimate is
+        use = []
+        for i in range(NUM_CONTACTS):
+            ms[_SUS_C + i] = ms[_SUS_C + i] + 1.0 if sus_c[i] else 0.0
+            ms[_SUS_O + i] = ms[_SUS_O + i] + 1.0 if (not closed[i] and kin[i]) else 0.0
+            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= self._stuck_closed_ticks
+            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= self._stuck_open_ticks
+            ms[_STUCK_C + i], ms[_STUCK_O + i] = float(stuck_c), float(stuck_o)
+            flags[_STUCK_CLOSED + i], flags[_STUCK_OPEN + i] = float(stuck_c), float(stuck_o)
+            use.append(joints_ok and (kin[i] if (stuck_c or stuck_o) else closed[i]))
+
+        # Touchdown (and a foothold rejected too often: it slipped): re-anchor.
+        anchor = [i for i in range(NUM_CONTACTS)
+                  if use[i] and (not (used_prev >> i & 1) or (ms[_REJ + i] >= cfg.reanchor_ticks and not sus_c[i]))]
+        if anchor:
+            T = np.eye(NX)
+            noise = np.zeros(NX)
+            for i in anchor:
+                rows = slice(9 + 3 * i, 12 + 3 * i)
+                T[rows, :] = 0.0
+                T[rows, EP] = np.eye(3)
+                T[rows, ETH] = -skew(R @ s_I[i])
+                noise[rows] = self._r_kin
+                d[i] = c_W[i]
+                ms[_REJ + i] = 0.0
+            P = T @ P @ T.T
+            P.flat[:: NX + 1] += noise
+
+        # --- correct with the kinematics of the feet in contact -------------
+        mask = sum(1 << i for i in range(NUM_CONTACTS) if use[i])
+        if mask:
+            # The kinematic measurement s_i = R^T (d_i - p) + n, n isotropic, is
+            # used rotated to world: R s_i = d_i - p + R n, the same information
+            # with a Jacobian [-I (p), [d_i - p]x (theta), I (d_i)] that is
+            # constant but for one block.
+            self._H4[:, :, ETH] = ((d - p) @ self._to_skew).reshape(NUM_CONTACTS, 3, 3)
+            y_all = np.concatenate([(c_W - d).ravel(), cfg.ground_height_m - d[:, 2]])
+            H = self._H
+            for _ in range(NUM_CONTACTS):  # drop the contacts that fail the gate, then update with the rest
+                rows = self._rows[mask]
+                Hs, y = H[rows], y_all[rows]
+                PHt = P @ Hs.T
+                S = Hs @ PHt
+                S.flat[:: len(rows) + 1] += self._rdiag[mask]
+                # Gate each contact on its (diagonal-approximated) chi-squared.
+                chi2 = (self._groups[mask] @ (y * y / S.diagonal())).tolist()
+                if max(chi2) <= cfg.innovation_gate:  # the common case: all agree
+                    for i in range(NUM_CONTACTS):
+                        if mask >> i & 1:
+                            ms[_REJ + i] = 0.0
+                    break
+                rejected = [i for i in range(NUM_CONTACTS) if mask >> i & 1 and chi2[i] > cfg.innovation_gate]
+                if not rejected:  # NaN innovations: the finite check below resets the filter
+                    break
+                for i in range(NUM_CONTACTS):
+                    if mask >> i & 1:
+                        ms[_REJ + i] = ms[_REJ + i] + 1.0 if i in rejected else 0.0
+                for i in rejected:
+                    flags[_REJECTED + i] = 1.0
+                    mask &= ~(1 << i)
+                if not mask:
+                    break
+            if mask:
+                Kt, info = dposv(S, PHt.T)[1:]  # K^T = S^-1 (P H^T)^T, S by Cholesky
+                if info:  # S not positive definite: numerically broken; a least-squares gain
+                    try:
+                        Kt = np.linalg.lstsq(S, PHt.T, rcond=None)[0]
+                    except np.linalg.LinAlgError:  # non-finite S: the finite check below resets
+                        Kt = None
+                if Kt is not None:
+                    dx = y @ Kt
+                    P = P - PHt @ Kt
+                    nominal[_VEC_NOM] += dx[_VEC_ERR]
+                    R = so3_exp(dx[6:9].tolist()) @ R
+        ms[_TICKS] += 1.0
+        if ms[_TICKS] % 64 == 0:  # rounding drift is slow: tidy up now and then
+            R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # one polar step back to orthonormal
+            P = 0.5 * (P + P.T)
+        for i in range(NUM_CONTACTS):
+            ms[_USED + i] = float(use[i])
+        ms[_NO_CONTACT] = 0.0 if any(use) else ms[_NO_CONTACT] + 1.0
+        if ms[_NO_CONTACT] >= self._no_contact_ticks:
+            flags[FLAG["no_contact"]] = 1.0
+
+        nominal[6:15] = R.ravel()
+        if not math.isfinite(float(P.sum()) + float(nominal.sum())):
+            flags[FLAG["filter_reset"]] = 1.0
+            ms[_INITIALIZED] = 0.0
+            ms[_INIT_COUNT] = 0.0
+            x[L.misc] = ms
+            self._publish(discrete_state, x, flags, None, use, None)
+            return
+        x[L.P] = P.ravel()
+        x[L.misc] = ms
+        w_W = R @ (imu[3:] - nominal[30:33]) if imu_ok else np.zeros(3)
+        self._publish(discrete_state, x, flags, P, use, w_W)
+
+    def _initial_orientation(self, x, ms, imu, imu_ok, joints_ok, s_I):
+        """R_WI to start from, or None to wait. With the flat-ground
+        measurement on and all four switches closed, the tilt is the sole
+        plane's (exact standing flat, whatever the robot is doing); otherwise
+        the mean accelerometer reading over ``init_ticks`` quiet samples."""
+        cfg, L = self.config, _FILTER
+        if cfg.ground_std_m > 0 and joints_ok and all(ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)):
+            centred = s_I - s_I.mean(axis=0)
+            n = np.linalg.svd(centred)[2][2]  # sole-plane normal in I
+            if n @ s_I.mean(axis=0) > 0:  # point from the feet towards the IMU
+                n = -n
+            return rotation_from_gravity(n, cfg.initial_yaw)
+        f = imu[:3] - np.asarray(cfg.accel_bias, float)
+        quiet = imu_ok and abs(np.linalg.norm(f) - GRAVITY) < 0.5 and np.linalg.norm(imu[3:]) < 0.2
+        if not quiet:
+            ms[_INIT_COUNT] = 0.0
+            return None
+        n = ms[_INIT_COUNT]
+        x[L.init_sum] = (x[L.init_sum] * n + f) / (n + 1)  # running mean
+        ms[_INIT_COUNT] = n + 1
+        if n + 1 < cfg.init_ticks:
+            return None
+        return rotation_from_gravity(x[L.init_sum], cfg.initial_yaw)
+
+    def _initialize(self, x, ms, R, s_I):
+        cfg, L = self.config, _FILTER
+        c_rel = s_I @ R.T  # foot points relative to the IMU, world axes
+        p = np.zeros(3)
+        p[:2] = np.asarray(cfg.initial_base_xy) + (R @ self._R_BI.T @ self._p_BI)[:2]  # IMU xy from base xy
+        p[2] = cfg.ground_height_m + cfg.initial_height_above_ground_m - np.min(c_rel[:, 2])
+        nominal = x[L.nominal]
+        nominal[0:3] = p
+        nominal[3:6] = 0.0
+        nominal[6:15] = R.ravel()
+        nominal[15:27] = (p + c_rel).ravel()
+        nominal[27:30] = cfg.accel_bias
+        nominal[30:33] = cfg.gyro_bias
+        P0 = np.zeros(NX)
+        P0[EP] = 1e-6
+        P0[EV] = cfg.initial_velocity_std**2
+        P0[ETH] = [cfg.initial_tilt_std**2, cfg.initial_tilt_std**2, cfg.initial_yaw_std**2]
+        P0[ED] = 1.0  # re-anchored before use
+        P0[EBA] = cfg.accel_bias_std**2
+        P0[EBG] = cfg.gyro_bias_std**2
+        x[L.P] = np.diag(P0).ravel()
+        ms[_C_PREV : _C_PREV + 12] = (p + c_rel).ravel().tolist()
+        for i in range(NUM_CONTACTS):
+            ms[_USED + i] = ms[_CSPEED + i] = ms[_REJ + i] = 0.0
+        ms[_INITIALIZED] = 1.0
+
+    def _publish(self, discrete_state, x, flags, P, use, w_W):
+        discrete_state.get_mutable_vector(self._filter_index).set_value(x)
+        discrete_state.get_mutable_vector(self._contact_index).set_value([float(u) for u in use])
+        diag = P.diagonal() if P is not None else self._zeros_nx
+        discrete_state.get_mutable_vector(self._health_index).set_value(np.concatenate([diag, flags]))
+        joints = x[_FILTER.joints]
+        if w_W is None:
+            est = self._default_estimate.copy()
+            est[self._est_joint_q] = joints[:NUM_JOINTS]
+            est[self._est_joint_v] = joints[NUM_JOINTS:]
+        else:
+            nominal = x[_FILTER.nominal]
+            R_WB = nominal[6:15].reshape(3, 3)
+            w = w_W.tolist()
+            p, v = nominal[0:3].tolist(), nominal[3:6].tolist()
+            if not self._imu_at_base:
+                R_WB = R_WB @ self._R_BI.T
+                r = (R_WB @ self._p_BI).tolist()  # base origin -> IMU, world axes
+                wxr = [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
+                p = [p[k] - r[k] for k in range(3)]
+                v = [v[k] - wxr[k] for k in range(3)]
+            # [base q (7), joint q, base v (6), joint v], then into the plant's order.
+            est = np.concatenate([quaternion_wxyz(R_WB) + p, joints[:NUM_JOINTS], w + v, joints[NUM_JOINTS:]])
+            if self._est_perm is not None:
+                est = est[self._est_perm]
+        discrete_state.get_mutable_vector(self._estimate_index).set_value(est)
+
+
+def estimation_figures(t, true_state, estimated_state, model: BruceModel, health=None, settle_s: float = 0.1) -> dict:
+    """Accuracy figures of an estimated trajectory against ground truth.
+
+    ``true_state`` and ``estimated_state``: (N, 33) plant [q, v] samples at
+    times ``t``; samples before ``settle_s`` (initialization) are left out.
+    Orientation error is the full rotation angle between R_WB and its estimate
+    (yaw included); position drift is the change of the position error from
+    the first sample kept (absolute position is a convention at start).
+    ``health``: (N, HEALTH_SIZE) samples; the fraction of samples with each
+    raised flag is reported.
+    """
+    t = np.asarray(t)
+    keep = t >= settle_s
+    X, Y = np.asarray(true_state)[keep], np.asarray(estimated_state)[keep]
+    qs, nq, vs = model.base_q_start, model.plant.num_positions(), model.base_v_start
+    qa, qb = X[:, qs : qs + 4], Y[:, qs : qs + 4]
+    qa = qa / np.linalg.norm(qa, axis=1, keepdims=True)
+    qb = qb / np.linalg.norm(qb, axis=1, keepdims=True)
+    # Relative rotation conj(qa) * qb; its angle from atan2 (arccos of the dot loses small angles).
+    wa, va, wb, vb = qa[:, :1], -qa[:, 1:], qb[:, :1], qb[:, 1:]
+    w_rel = wa[:, 0] * wb[:, 0] - np.sum(va * vb, axis=1)
+    v_rel = wa * vb + wb * va + np.cross(va, vb)
+    angle = np.degrees(2.0 * np.arctan2(np.linalg.norm(v_rel, axis=1), np.abs(w_rel)))
+
+    def z_axis(q):
+        w, x, y, z = q.T
+        return np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+    tilt = np.degrees(np.arccos(np.clip(np.sum(z_axis(qa) * z_axis(qb), axis=1), -1.0, 1.0)))
+    p_err = Y[:, qs + 4 : qs + 7] - X[:, qs + 4 : qs + 7]
+    v_err = Y[:, nq + vs + 3 : nq + vs + 6] - X[:, nq + vs + 3 : nq + vs + 6]
+    w_err = Y[:, nq + vs : nq + vs + 3] - X[:, nq + vs : nq + vs + 3]
+    drift = np.linalg.norm(p_err - p_err[0], axis=1)
+    figures = {
+        "estimator_orientation_error_max_deg": float(angle.max()),
+        "estimator_orientation_error_final_deg": float(angle[-1]),
+        "estimator_tilt_error_max_deg": float(tilt.max()),
+        "estimator_velocity_rmse_m_s": float(np.sqrt(np.mean(np.sum(v_err**2, axis=1)))),
+        "estimator_velocity_error_max_m_s": float(np.linalg.norm(v_err, axis=1).max()),
+        "estimator_angular_velocity_rmse_rad_s": float(np.sqrt(np.mean(np.sum(w_err**2, axis=1)))),
+        "estimator_position_drift_max_m": float(drift.max()),
+        "estimator_position_error_final_m": [float(e) for e in p_err[-1]],
+    }
+    if health is not None:
+        flags = np.asarray(health)[keep][:, NX:] > 0.5
+        figures["estimator_flag_fractions"] = {
+            name: float(flags[:, i].mean()) for i, name in enumerate(HEALTH_FLAGS) if flags[:, i].any()}
+    return figures

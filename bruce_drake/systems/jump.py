@@ -1,0 +1,479 @@
+"""Vertical jump: a kinematically designed trajectory on the joint PD.
+
+The paper's jump is purely kinematic: the base height over the feet follows
+a designed profile, leg inverse kinematics with the feet flat turns it into
+joint targets, and the actuators' own PD tracks them; the landing is
+softened by the proprioceptive actuators, i.e. by lowering their gains.
+
+The profile, ``dz`` = base height over the ankles minus its standing value
+(m, body frame of the plan), and the body pitch relative to the feet
+``pitch`` (rad, + nose down):
+
+  stand   dz = 0 for ``stand_time``
+  crouch  0 -> -crouch_depth over ``crouch_time`` (minimum jerk)
+  push    -crouch_depth -> push_extension at constant acceleration from
+          rest, arriving with the leg-extension rate ``takeoff_velocity``
+          (so the push lasts 2 stroke / takeoff_velocity, and the rate only
+          grows: the feet leave when the flight profile decelerates the
+          legs, at the planned rate); the feed-forward carries m (g + dz'')
+  flight  (from the end of the push) the extension stops (dz to
+          -tuck_height in ``tuck_time``, then to ``landing_extension`` in
+          ``extend_time``) and the knees flex by ``knee_tuck`` (rad) and
+          straighten again over the same times, the ankles keeping the
+          feet's angle; flight gains; no feed-forward
+  land    from the first switch closing after all four opened (and at
+          least ``min_flight_time`` after): back to dz = 0 and pitch = 0
+          over ``land_time`` on the lowered ``kp_land``/``kd_land`` gains
+          with gravity feed-forward, then the gains ramp back to the
+          stance gains over ``recover_time``
+  stand again
+
+Why a low hop with a knee tuck (the defaults). Extending the legs swings
+the heavy thighs (on the paper's prototype 47 % of the mass, the body
+9 %): with the feet on the ground and the body upright, the push's
+angular momentum about the CoM is a = 0.15-0.3 N m s per m/s of extension
+rate (:meth:`JumpPosture.angular_momentum_rates`; more near full
+extension), which is what the robot leaves the ground with. In flight it
+turns the robot nose-down at a dz'/I (I = 0.053 kg m^2 about the CoM for
+the paper variant), for a flight time that also grows with dz': the
+turn grows with the square of the takeoff rate. Pitching the light body
+back cannot cancel it (per rad/s it carries only ~0.012 N m s), nor can a
+shifted push without a large horizontal CoM velocity. So the defaults take
+off 1 cm below the standing height at 0.5 m/s (CoM 0.35 m/s, ~60 ms of
+flight, ~4 deg of turn) and get the foot clearance from the knee tuck,
+which lifts the light calves and feet without swinging the thighs.
+Taking off at full extension or faster makes the prototype flip over in
+flight, as the paper's did. ``zero_takeoff_momentum`` (off) adds the
+body-pitch profile that would cancel the momentum; it needs tens of
+degrees of body pitch and is kept for study only.
+
+Phases advance on time except two events read from the foot switches:
+liftoff (all four open) and touchdown (any closed after liftoff). If the
+robot never leaves the ground, the landing starts ``no_liftoff_timeout``
+after the push ends (reported as ``liftoff: false``).
+
+The ankles stay under the hips at their standing y, shifted along x so that
+the CoM stays over the middle of the feet as the legs fold (precomputed
+over dz on the model, refined when pitched).
+
+Landing balance is joint PD here. The MHPC (issue 3) plugs in through the
+optional ``balance_command`` input: when it is connected, the controller
+forwards it instead of its own command from touchdown on (phases land and
+stand-again), so a station can wire an MHPC behind the jump without this
+system changing. The ``phase`` is in the diagnostics for it to read.
+
+@system{ JumpController,
+    @input_port{joint_state} @input_port{contacts} @input_port{imu}
+    @input_port{balance_command (optional)},
+    @output_port{command} @output_port{diagnostics} }
+
+The imu is read only for the diagnostics (base pitch estimate of a
+complementary filter); the trajectory is open loop, as in the paper.
+
+diagnostics (8): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
+5 stand again), dz_des m, dz_des' m/s, feed-forward force scale (1 = weight),
+liftoff time s (-1 before), touchdown time s (-1 before), base pitch
+estimate rad (IMU), planned body pitch rad].
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from bruce_drake import ports
+from bruce_drake.models.description import BruceModel
+from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, SIDES
+from bruce_drake.models.leg_kinematics import LegKinematics, rot_y
+from bruce_drake.systems.attitude import AttitudeFilter, roll_pitch
+from bruce_drake.systems.baseline import StandingGravityCompensation
+
+N = NUM_JOINTS
+GRAVITY = 9.81
+STAND, CROUCH, PUSH, FLIGHT, LAND, STAND_AGAIN = range(6)
+KNEE_R, KNEE_L = 3, 8  # stack joint order: knee, then ankle, of each leg
+PHASE_NAMES = ("stand", "crouch", "push", "flight", "land", "stand_again")
+
+
+@dataclass
+class Jump:
+    """Vertical jump controller (see bruce_drake/systems/jump.py). Lengths m,
+    times s; gains motor-side (N m/rad, N m s/rad) as the actuators take them."""
+
+    rate_hz: float = 500.0
+    stand_time: float = 0.5
+    crouch_depth: float = 0.07
+    crouch_time: float = 0.5
+    push_extension: float = -0.01  # takeoff below the standing height: see the docstring
+    takeoff_velocity: float = 0.5
+    tuck_height: float = 0.0
+    tuck_time: float = 0.03
+    extend_time: float = 0.04
+    # Extra knee flexion in flight (rad, >= 0), out in tuck_time and back in
+    # extend_time, the ankle keeping the foot's angle: lifts the light calves
+    # and feet without swinging the heavy thighs (which turns the body).
+    knee_tuck: float = 0.5
+    landing_extension: float = 0.0
+    land_time: float = 0.6
+    recover_time: float = 0.5
+    no_liftoff_timeout: float = 0.15
+    min_flight_time: float = 0.03  # touchdown is not looked for sooner after liftoff (switch bounce)
+    kp: float = 40.0
+    kd: float = 0.8
+    kp_push: float = 60.0
+    kd_push: float = 1.0
+    kp_flight: float = 30.0
+    kd_flight: float = 0.6
+    kp_land: float = 25.0  # lowered from the stance kp: the landing's softness
+    kd_land: float = 0.8
+    feedforward: bool = True
+    # Pitch the body back at the end of the push so that the robot leaves
+    # the ground without angular momentum (see the module docstring).
+    zero_takeoff_momentum: bool = False
+    pitch_time: float = 0.05
+    attitude_k_accel: float = 2.0  # 1/s, complementary filter gain (diagnostics)
+    # 'joint_pd' (this module) or 'mhpc' (needs issue 3: wire its command
+    # into balance_command).
+    landing_balance: str = "joint_pd"
+
+    def validate(self) -> list[tuple[str, str]]:
+        """(key, message) for every bad value; empty when all is well."""
+        bad = []
+        for key in ("rate_hz", "crouch_time", "takeoff_velocity", "min_flight_time", "pitch_time", "tuck_time", "extend_time", "land_time",
+                    "recover_time", "no_liftoff_timeout", "kp", "kp_push", "kp_flight", "kp_land"):
+            if not getattr(self, key) > 0:
+                bad.append((key, "must be > 0"))
+        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push",
+                    "kd_flight", "kd_land"):
+            if getattr(self, key) < 0:
+                bad.append((key, "must be >= 0"))
+        if not self.push_extension > -self.crouch_depth:
+            bad.append(("push_extension", "must be above -crouch_depth (the push needs a stroke)"))
+        if self.landing_balance not in ("joint_pd", "mhpc"):
+            bad.append(("landing_balance", f"expected 'joint_pd' or 'mhpc', got '{self.landing_balance}'"))
+        return bad
+
+
+def quintic(p0, v0, a0, p1, v1, a1, T):
+    """Coefficients c (c[k] t^k) of the quintic meeting position, velocity
+    and acceleration at t = 0 and t = T."""
+    c0, c1, c2 = p0, v0, 0.5 * a0
+    A = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
+    b = np.array([p1 - c0 - c1 * T - c2 * T**2, v1 - c1 - 2 * c2 * T, a1 - 2 * c2])
+    return np.concatenate([[c0, c1, c2], np.linalg.solve(A, b)])
+
+
+def eval_poly(c, t):
+    """(p, p', p'') of a polynomial with coefficients c at t."""
+    k = np.arange(len(c))
+    p = float(np.sum(c * t**k))
+    v = float(np.sum(c[1:] * k[1:] * t ** (k[1:] - 1)))
+    a = float(np.sum(c[2:] * k[2:] * (k[2:] - 1) * t ** (k[2:] - 2)))
+    return p, v, a
+
+
+class JumpPlan:
+    """The designed profile of one jump: dz(t) and the body pitch (pure
+    function of the config and the takeoff pitch rate; the controller picks
+    the piece by phase). Each piece returns (dz, dz', dz'', pitch, pitch')."""
+
+    def __init__(self, cfg: Jump, takeoff_pitch_rate: float = 0.0):
+        self.cfg = cfg
+        self.t_crouch = cfg.stand_time
+        self.t_push = self.t_crouch + cfg.crouch_time
+        stroke = cfg.push_extension + cfg.crouch_depth
+        self.push_time = 2.0 * stroke / cfg.takeoff_velocity
+        self.push_acceleration = cfg.takeoff_velocity / self.push_time
+        self.t_push_end = self.t_push + self.push_time
+        self.pitch_time = min(cfg.pitch_time, self.push_time)
+        self.t_pitch = self.t_push_end - self.pitch_time
+        w = takeoff_pitch_rate
+        self.takeoff_pitch_rate = w
+        self.takeoff_pitch = 0.5 * w * self.pitch_time  # the rate ramps up over pitch_time
+        self.flight_pitch = self.takeoff_pitch + 0.5 * w * cfg.tuck_time  # and down in the tuck
+        self._crouch = quintic(0, 0, 0, -cfg.crouch_depth, 0, 0, cfg.crouch_time)
+        self._push = np.array([-cfg.crouch_depth, 0.0, 0.5 * self.push_acceleration])
+        self._pitch_up = quintic(0, 0, 0, self.takeoff_pitch, w, 0, self.pitch_time)
+        self._tuck = quintic(cfg.push_extension, cfg.takeoff_velocity, 0, -cfg.tuck_height, 0, 0, cfg.tuck_time)
+        self._pitch_stop = quintic(self.takeoff_pitch, w, 0, self.flight_pitch, 0, 0, cfg.tuck_time)
+        self._extend = quintic(-cfg.tuck_height, 0, 0, cfg.landing_extension, 0, 0, cfg.extend_time)
+        self._land = quintic(cfg.landing_extension, 0, 0, 0, 0, 0, cfg.land_time)
+        self._land_unit = quintic(1, 0, 0, 0, 0, 0, cfg.land_time)
+        self._knee_out = quintic(0, 0, 0, -cfg.knee_tuck, 0, 0, cfg.tuck_time)
+        self._knee_back = quintic(-cfg.knee_tuck, 0, 0, 0, 0, 0, cfg.extend_time)
+
+    def knee_offset(self, tau):
+        """(extra knee angle, its rate) at ``tau`` after the push ended."""
+        if tau < self.cfg.tuck_time:
+            return eval_poly(self._knee_out, max(tau, 0.0))[:2]
+        return eval_poly(self._knee_back, min(tau - self.cfg.tuck_time, self.cfg.extend_time))[:2]
+
+    def stance(self, t):
+        """(phase, dz, dz', dz'', pitch, pitch') before the push ends (t: time since start)."""
+        if t < self.t_crouch:
+            return STAND, 0.0, 0.0, 0.0, 0.0, 0.0
+        if t < self.t_push:
+            return (CROUCH, *eval_poly(self._crouch, t - self.t_crouch), 0.0, 0.0)
+        t = min(t, self.t_push_end)
+        pitch = eval_poly(self._pitch_up, t - self.t_pitch)[:2] if t > self.t_pitch else (0.0, 0.0)
+        return (PUSH, *eval_poly(self._push, t - self.t_push), *pitch)
+
+    def flight(self, tau):
+        """(dz, dz', dz'', pitch, pitch') at ``tau`` after the push ended."""
+        cfg = self.cfg
+        if tau < cfg.tuck_time:
+            return (*eval_poly(self._tuck, tau), *eval_poly(self._pitch_stop, tau)[:2])
+        tau = min(tau - cfg.tuck_time, cfg.extend_time)
+        return (*eval_poly(self._extend, tau), self.flight_pitch, 0.0)
+
+    def landing(self, tau):
+        """(dz, dz', dz'', pitch, pitch') at ``tau`` after touchdown."""
+        tau = min(tau, self.cfg.land_time)
+        blend, blend_rate, _ = eval_poly(self._land_unit, tau)
+        return (*eval_poly(self._land, tau), self.flight_pitch * blend, self.flight_pitch * blend_rate)
+
+    def dz_range(self):
+        return -max(self.cfg.crouch_depth, self.cfg.tuck_height), max(self.cfg.push_extension,
+                                                                        self.cfg.landing_extension)
+
+
+class JumpPosture:
+    """Joint targets for a base height offset ``dz`` and a base pitch: feet
+    flat on level ground and parallel, ankles under the hips, the CoM kept
+    over the middle of the feet by shifting the ankles along x (a table over
+    dz for the upright base; refined on the model when pitched)."""
+
+    def __init__(self, model: BruceModel, dz_min: float, dz_max: float, samples: int = 41):
+        self._legs = LegKinematics(model.params)
+        self._ankle0 = self._legs.ankle_positions(model.q_nominal_joints)
+        # Middle of the feet in the foot frame (the feet are flat).
+        self._mid_F = 0.25 * sum(c.p_FC for c in model.contacts)
+        self._model = model
+        self._ctx = model.plant.CreateDefaultContext()
+        self._dz = np.linspace(dz_min - 0.01, dz_max + 0.01, samples)
+        self._dx = np.array([self._solve_shift(dz, 0.0, 0.0, 4) for dz in self._dz])
+
+    def _targets(self, dz, pitch, dx):
+        """Ankle positions and foot orientations in the base frame."""
+        R_WB = rot_y(pitch)
+        p_BA = {s: R_WB.T @ (p + np.array([dx, 0.0, -dz])) for s, p in self._ankle0.items()}
+        return p_BA, {s: R_WB.T for s in SIDES}
+
+    def _solve_shift(self, dz, pitch, dx, iterations):
+        m = self._model
+        base = RigidTransform(RotationMatrix(rot_y(pitch)), m.base_pose(m.q_nominal).translation())
+        for _ in range(iterations):  # fixed point: the CoM moves a little with the shift
+            p_BA, R_BF = self._targets(dz, pitch, dx)
+            q, _ = self._legs.inverse_both(p_BA, R_BF)
+            com = m.com_position(m.make_q(base, q))
+            mid = np.mean([base.multiply(p_BA[s] + R_BF[s] @ self._mid_F) for s in SIDES], axis=0)
+            dx += com[0] - mid[0]
+        return dx
+
+    def configuration(self, dz, pitch=0.0):
+        """Plant positions for (dz, pitch) with the feet at their standing
+        place in the world (the stance kinematics of the plan)."""
+        m = self._model
+        q, _ = self.joints(dz, pitch)
+        R_WB = rot_y(pitch)
+        ankles = self._legs.ankle_positions(q)
+        p_WA0 = np.mean([m.base_pose(m.q_nominal).multiply(self._ankle0[s]) for s in SIDES], axis=0)
+        p_WB = p_WA0 - np.mean([R_WB @ ankles[s] for s in SIDES], axis=0)
+        return m.make_q(RigidTransform(RotationMatrix(R_WB), p_WB), q)
+
+    def angular_momentum_rates(self, dz, pitch=0.0, eps=1e-5):
+        """Pitch angular momentum about the CoM (N m s) of the feet-fixed
+        motion per unit extension rate dz' (per m/s) and per unit pitch rate
+        (per rad/s): L = a dz' + b pitch'. Returns (a, b)."""
+        m = self._model
+        ctx = self._ctx
+        q = self.configuration(dz, pitch)
+        rates = []
+        for ddz, dpitch in ((eps, 0.0), (0.0, eps)):
+            qdot = (self.configuration(dz + ddz, pitch + dpitch) - self.configuration(dz - ddz, pitch - dpitch)) / (2 * eps)
+            m.plant.SetPositions(ctx, q)
+            m.plant.SetVelocities(ctx, m.plant.MapQDotToVelocity(ctx, qdot))
+            com = m.plant.CalcCenterOfMassPositionInWorld(ctx, [m.instance])
+            rates.append(m.plant.CalcSpatialMomentumInWorldAboutPoint(ctx, [m.instance], com).rotational()[1])
+        return rates[0], rates[1]
+
+    def joints(self, dz, pitch=0.0):
+        """(q (10), reach_clipped) for base height offset dz [m] and base pitch [rad]."""
+        dx = float(np.interp(dz, self._dz, self._dx))
+        if pitch != 0.0:
+            dx = self._solve_shift(dz, pitch, dx, 2)
+        return self._legs.inverse_both(*self._targets(dz, pitch, dx))
+
+
+class JumpController(LeafSystem):
+    """See the module docstring for the phases and ports."""
+
+    name = "jump"
+
+    def __init__(self, model: BruceModel, cfg: Jump):
+        super().__init__()
+        self._cfg = cfg
+        self._posture = JumpPosture(model, *JumpPlan(cfg).dz_range())
+        rate = 0.0
+        if cfg.zero_takeoff_momentum:
+            a, b = self._posture.angular_momentum_rates(cfg.push_extension)
+            rate = -a * cfg.takeoff_velocity / b
+        self._plan = JumpPlan(cfg, rate)
+        self._gravity = StandingGravityCompensation(model) if cfg.feedforward else None
+        self._dt = 1.0 / cfg.rate_hz
+        self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
+        self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, NUM_CONTACTS)
+        self._imu = self.DeclareVectorInputPort(ports.IMU, 6)
+        self._attitude = AttitudeFilter(cfg.attitude_k_accel)
+        self._attitude_started = False
+        self._balance = self.DeclareVectorInputPort("balance_command", 5 * N)
+        q0, _ = self._posture.joints(0.0)
+        self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
+        self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0], float))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareStateOutputPort(ports.COMMAND, self._command)
+        self.DeclareStateOutputPort("diagnostics", self._diag)
+
+    # --- one control tick -------------------------------------------------
+    def _update(self, context, discrete_state):
+        cfg, plan = self._cfg, self._plan
+        t = context.get_time()
+        _, _, _, _, t_liftoff, t_touchdown, _, _ = context.get_discrete_state(self._diag).get_value()
+        imu = self._imu.Eval(context)
+        if not self._attitude_started and np.linalg.norm(imu[:3]) > 0.5 * GRAVITY:
+            self._attitude.reset(imu[:3])  # the sense board's first sample is in
+            self._attitude_started = True
+        if self._attitude_started and np.all(np.isfinite(imu)):
+            self._attitude.update(imu[:3], imu[3:], self._dt)
+        _, pitch_estimate = roll_pitch(self._attitude.R)
+        closed = self._contacts.Eval(context) > 0.5
+        if t_liftoff < 0 and t > plan.t_push and not closed.any():
+            t_liftoff = t
+        if t_touchdown < 0 and t_liftoff >= 0 and t - t_liftoff >= cfg.min_flight_time and closed.any():
+            t_touchdown = t
+        if t_touchdown < 0 and t_liftoff < 0 and t > plan.t_push_end + cfg.no_liftoff_timeout:
+            t_touchdown = t  # never left the ground: land where it stands
+
+        kp, kd = cfg.kp, cfg.kd
+        knee, kneed = 0.0, 0.0
+        if t_touchdown >= 0:
+            tau = t - t_touchdown
+            dz, dzd, dzdd, pitch, pitchd = plan.landing(tau)
+            phase = LAND if tau < cfg.land_time + cfg.recover_time else STAND_AGAIN
+            ramp = np.clip((tau - cfg.land_time) / cfg.recover_time, 0.0, 1.0)
+            kp = cfg.kp_land + ramp * (cfg.kp - cfg.kp_land)
+            kd = cfg.kd_land + ramp * (cfg.kd - cfg.kd_land)
+            force_scale = 1.0
+        elif t >= plan.t_push_end or t_liftoff >= 0:
+            phase = FLIGHT
+            dz, dzd, dzdd, pitch, pitchd = plan.flight(max(0.0, t - plan.t_push_end))
+            knee, kneed = plan.knee_offset(t - plan.t_push_end)
+            kp, kd, force_scale = cfg.kp_flight, cfg.kd_flight, 0.0
+        else:
+            phase, dz, dzd, dzdd, pitch, pitchd = plan.stance(t)
+            if phase == PUSH:
+                kp, kd = cfg.kp_push, cfg.kd_push
+            force_scale = max(0.0, 1.0 + dzdd / GRAVITY)
+
+        q_des, _ = self._posture.joints(dz, pitch)
+        q_ahead, _ = self._posture.joints(dz + dzd * self._dt, pitch + pitchd * self._dt)
+        v_des = (q_ahead - q_des) / self._dt
+        for i in (KNEE_R, KNEE_L):  # knee tuck: the ankle keeps the foot's angle
+            q_des[i] += knee
+            q_des[i + 1] -= knee
+            v_des[i] += kneed
+            v_des[i + 1] -= kneed
+        tau_ff = np.zeros(N)
+        if self._gravity is not None and force_scale > 0:
+            tau_ff = force_scale * self._gravity.torques(q_des)
+        command = ports.pack_command(q_des, v_des, tau_ff, kp, kd)
+        if phase >= LAND and self._balance.HasValue(context):
+            command = self._balance.Eval(context)
+        discrete_state.set_value(self._command, command)
+        discrete_state.set_value(self._diag, np.array([phase, dz, dzd, force_scale, t_liftoff, t_touchdown,
+                                                       pitch_estimate, pitch]))
+
+    # --- reporting (called by the runner) ---------------------------------
+    def summarize_diagnostics(self, diag: np.ndarray) -> dict:
+        liftoff, touchdown = diag[-1, 4], diag[-1, 5]
+        return {
+            "jump_liftoff": bool(liftoff >= 0),
+            "jump_liftoff_time_s": float(liftoff),
+            "jump_touchdown_time_s": float(touchdown),
+            "jump_flight_time_s": float(touchdown - liftoff) if liftoff >= 0 and touchdown >= 0 else 0.0,
+            "jump_final_phase": PHASE_NAMES[int(diag[-1, 0])],
+        }
+
+    def summarize_logs(self, logs: dict, sim_model: BruceModel) -> dict:
+        """Ground-truth figures of the jump (evaluation only): CoM rise,
+        foot clearance (lowest contact point during flight), peak contact
+        force at landing, and whether the robot ended up standing."""
+        from bruce_drake.run import FALL_TILT_DEG, _tilt_deg
+
+        state = logs[ports.TRUE_STATE].data().T
+        com = logs[ports.TRUE_COM].data().T
+        forces = logs[ports.TRUE_CONTACT_FORCES]
+        t = logs[ports.TRUE_STATE].sample_times()
+        nq = sim_model.plant.num_positions()
+        sole_min = np.array([sim_model.contact_positions(x[:nq])[:, 2].min() for x in state])
+        self._sole_trace = (t, sole_min)  # for save_plots, which the runner calls next
+        diag = logs["diagnostics"].data().T
+        touchdown = diag[-1, 5]
+        liftoff = diag[-1, 4]
+        t_com = logs[ports.TRUE_COM].sample_times()
+        z_liftoff = float(np.interp(liftoff, t_com, com[:, 2])) if liftoff >= 0 else float(com[0, 2])
+        out = {
+            "jump_com_rise_m": float(com[:, 2].max() - com[0, 2]),  # above standing
+            "jump_com_rise_above_liftoff_m": float(com[:, 2].max() - z_liftoff),
+            "jump_com_rise_above_crouch_m": float(com[:, 2].max() - com[t_com < liftoff, 2].min()) if liftoff > 0 else 0.0,
+            "jump_com_vz_at_liftoff_mps": float(np.interp(liftoff, t_com, com[:, 5])) if liftoff >= 0 else 0.0,
+            "jump_foot_clearance_m": float(sole_min.max()),
+            "jump_foot_clearance_time_s": float(t[int(np.argmax(sole_min))]),
+        }
+        f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
+        total = np.linalg.norm(f.sum(axis=1), axis=1)
+        after = forces.sample_times() >= (touchdown if touchdown >= 0 else np.inf)
+        out["jump_landing_peak_force_n"] = float(total[after].max()) if after.any() else 0.0
+        out["jump_landing_peak_force_body_weights"] = out["jump_landing_peak_force_n"] / (sim_model.mass * GRAVITY)
+        quat = state[:, sim_model.base_q_start : sim_model.base_q_start + 4]
+        tilt = _tilt_deg(quat)
+        out["jump_max_tilt_deg"] = float(tilt.max())
+        final_tilt = float(tilt[-1])
+        out["jump_final_tilt_deg"] = final_tilt
+        out["jump_stands_again"] = bool(final_tilt < 10.0 and tilt.max() < FALL_TILT_DEG and
+                                        np.all(f[-1, :, 2] > 0.5))
+        return out
+
+    def save_plots(self, logs: dict, out) -> list[str]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        com = logs[ports.TRUE_COM]
+        diag = logs["diagnostics"]
+        forces = logs[ports.TRUE_CONTACT_FORCES]
+        t = com.sample_times()
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 8))
+        c = com.data().T
+        axes[0].plot(t, 1e3 * (c[:, 2] - c[0, 2]), label="CoM height (true)")
+        axes[0].plot(diag.sample_times(), 1e3 * diag.data()[1], "--", label="dz plan (base over feet)")
+        if getattr(self, "_sole_trace", None) is not None:
+            axes[0].plot(self._sole_trace[0], 1e3 * self._sole_trace[1], label="lowest sole point (true)")
+        axes[0].set_ylabel("height change [mm]")
+        f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
+        for i, name in enumerate(CONTACT_NAMES):
+            axes[1].plot(forces.sample_times(), f[:, i, 2], label=name)
+        axes[1].set_ylabel("normal force [N]")
+        axes[2].plot(diag.sample_times(), diag.data()[0], label="phase")
+        axes[2].set_yticks(range(len(PHASE_NAMES)), PHASE_NAMES)
+        axes[2].set_xlabel("time [s]")
+        for ax in axes:
+            ax.grid(True)
+            ax.legend(loc="upper right", fontsize=8)
+        fig.suptitle("jump: height trace, contact forces, phase")
+        fig.tight_layout()
+        fig.savefig(out / "jump_height.png", dpi=100)
+        plt.close(fig)
+        return ["jump_height.png"]
