@@ -5,7 +5,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from bruce_drake.systems.walking.gait import GaitTiming, StepLimits, plan_footsteps, rot2
-from bruce_drake.systems.walking.leg_ik import LegIK, forward_sole
+from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.systems.walking.lipm_mpc import LipmMpc, SoleGeometry
 from bruce_drake.systems.walking.swing import swing_pose
 
@@ -86,8 +86,8 @@ def test_leg_ik_round_trip_against_the_plant(variant, paper_model, op_model):
     m = paper_model if variant == "paper" else op_model
     rng = np.random.default_rng(1)
     ctx = m.plant.CreateDefaultContext()
+    ik = LegKinematics(m.params)
     for side, legs in (("r", slice(0, 5)), ("l", slice(5, 10))):
-        ik = LegIK(m.params, side)
         for _ in range(10):
             q5 = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.25, 0.25), rng.uniform(-0.2, 1.0),
                            rng.uniform(-1.6, -0.25), 0.0])
@@ -98,20 +98,18 @@ def test_leg_ik_round_trip_against_the_plant(variant, paper_model, op_model):
             m.plant.SetPositions(ctx, m.make_q(X_WB, qj))
             X_WF = m.foot_frames[side].CalcPoseInWorld(ctx)
             p_BS = X_WB.inverse().multiply(X_WF.multiply([0, 0, -m.params.foot_height]))
-            sol, ok = ik.solve(p_BS, q5[0])
-            assert ok
-            np.testing.assert_allclose(sol, q5, atol=1e-9)
-            p_fk, _ = forward_sole(m.params, side, sol)
-            np.testing.assert_allclose(p_fk, p_BS, atol=1e-12)
+            sol = ik.inverse_sole(side, p_BS, q5[0])
+            assert not sol.reach_clipped
+            np.testing.assert_allclose(sol.q, q5, atol=1e-9)
+            np.testing.assert_allclose(ik.sole_position(side, sol.q), p_BS, atol=1e-12)
             # The foot's x axis stays horizontal (level in pitch) in the base frame.
             R_BF = X_WB.rotation().inverse().multiply(X_WF.rotation()).matrix()
             assert abs(R_BF[2, 0]) < 1e-9
 
 
 def test_leg_ik_out_of_reach_is_flagged(paper_model):
-    ik = LegIK(paper_model.params, "r")
-    q, ok = ik.solve([0.03, -0.075, -0.6], 0.0)
-    assert not ok and np.all(np.isfinite(q)) and abs(q[3]) < 0.25
+    sol = LegKinematics(paper_model.params).inverse_sole("r", [0.03, -0.075, -0.6], 0.0)
+    assert sol.reach_clipped and np.all(np.isfinite(sol.q)) and abs(sol.q[3]) < 0.25
 
 
 @pytest.mark.parametrize("command", [(0.1, 0, 0), (0.0, 0.0, 0.4), (0.0, 0.05, 0.0)])

@@ -15,6 +15,14 @@ negative), and the ankle sets the foot pitch. With five joints the foot has
 no roll of its own: a requested foot roll that the leg plane does not give
 is not reached (:attr:`LegSolution.foot_roll_residual` reports it).
 
+:meth:`LegKinematics.inverse_sole` is the variant walking uses: it places the
+*sole point* (foot frame (0, 0, -h_f), under the ankle) with the foot's yaw
+given and its pitch zero, and lets the foot roll equal the hip roll. BRUCE's
+foot touches the ground along a line (toe and heel on the sole's centre
+line), and a rotation about that line keeps both points on it. In the frame
+after the yaw joint the sole point is then Rx(roll) (a, 0, b - h_f), with
+(a, b) the ankle in the sagittal plane of the pitch-knee chain.
+
 Written for the stack (behaviours need joint targets at control rate without
 a solver); the plant-based tests check it against MultibodyPlant.
 """
@@ -59,6 +67,7 @@ class LegKinematics:
     def __init__(self, params: RobotParams, max_reach_fraction: float = 0.995):
         self.l1 = params.thigh_length
         self.l2 = params.calf_length
+        self.h_f = params.foot_height
         self.max_reach = max_reach_fraction * (self.l1 + self.l2)
         self.min_reach = abs(self.l1 - self.l2) + 0.02
         hip = np.asarray(params.hip_origin, float)
@@ -86,15 +95,39 @@ class LegKinematics:
         if clipped:
             scale = np.clip(dist, self.min_reach, self.max_reach) / max(dist, 1e-9)
             x, z, dist = x * scale, z * scale, np.clip(dist, self.min_reach, self.max_reach)
-        cos_knee = (dist**2 - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
-        knee = -np.arccos(np.clip(cos_knee, -1.0, 1.0))  # flexed knee is negative
-        pitch = np.arctan2(x, -z) - np.arctan2(self.l2 * np.sin(knee), self.l1 + self.l2 * np.cos(knee))
+        pitch, knee = self._planar(x, z, dist)
         # Foot pitch in the leg plane: R_LF = Ry(-(pitch + knee + ankle)) ideally.
         R_LF = (rot_z(yaw) @ rot_x(roll)).T @ R_BF
         foot_pitch = -np.arctan2(R_LF[0, 2], R_LF[0, 0])
         residual = float(np.arctan2(R_LF[2, 1], R_LF[1, 1]))  # roll the leg plane leaves over
         ankle = foot_pitch - pitch - knee
         return LegSolution(np.array([yaw, roll, pitch, knee, ankle]), bool(clipped), residual)
+
+    def _planar(self, x: float, z: float, dist: float) -> tuple[float, float]:
+        """Hip pitch and knee (flexed, negative) reaching (x, z) in the leg plane."""
+        cos_knee = (dist**2 - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
+        knee = -np.arccos(np.clip(cos_knee, -1.0, 1.0))
+        pitch = np.arctan2(x, -z) - np.arctan2(self.l2 * np.sin(knee), self.l1 + self.l2 * np.cos(knee))
+        return pitch, knee
+
+    def inverse_sole(self, side: str, p_BS, yaw: float = 0.0) -> LegSolution:
+        """Joints putting the sole point at ``p_BS`` (base frame) with the foot
+        yawed by ``yaw`` and level in pitch (see the module docstring)."""
+        r = rot_z(yaw).T @ (np.asarray(p_BS, float) - self.p_BH[side])
+        roll = np.arctan2(r[1], -r[2])
+        x, z = r[0], -np.hypot(r[1], r[2]) + self.h_f  # the ankle in the leg plane
+        dist = np.hypot(x, z)
+        clipped = not (self.min_reach <= dist <= self.max_reach)
+        if clipped:
+            d = np.clip(dist, self.min_reach, self.max_reach)
+            x, z, dist = x * d / max(dist, 1e-9), z * d / max(dist, 1e-9), d
+        pitch, knee = self._planar(x, z, dist)
+        return LegSolution(np.array([yaw, roll, pitch, knee, -(pitch + knee)]), bool(clipped), 0.0)
+
+    def sole_position(self, side: str, q5) -> np.ndarray:
+        """The sole point (foot frame (0, 0, -h_f)) in the base frame."""
+        R_BF, p_BA = self.forward(side, q5)
+        return p_BA + R_BF @ np.array([0.0, 0.0, -self.h_f])
 
     def inverse_both(self, p_BA: dict, R_BF: dict | None = None) -> tuple[np.ndarray, bool]:
         """Ten joint targets (stack order, right leg first) and whether any

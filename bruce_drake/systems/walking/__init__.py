@@ -3,6 +3,6 @@
 gait       footsteps from a velocity command within step limits; contact schedule
 lipm_mpc   the CoM MPC, a QP on the CoP over the footsteps (OSQP)
 swing      cycloidal swing-foot trajectories
-leg_ik     closed-form 5-DoF leg IK (foot level in pitch)
+(leg IK: bruce_drake.models.leg_kinematics.LegKinematics.inverse_sole)
 controller the WalkingController LeafSystem (open-loop mode) and its plan output
 """

@@ -38,7 +38,7 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.walking.gait import SIDES, GaitPlan, GaitTiming, StepLimits, plan_footsteps
-from bruce_drake.systems.walking.leg_ik import LegIK
+from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.systems.walking.lipm_mpc import LipmMpc, MpcSolution, MpcWeights, SoleGeometry
 from bruce_drake.systems.walking.swing import swing_pose
 
@@ -212,7 +212,7 @@ class WalkingController(LeafSystem):
         self._model = m = model
         self.params = p = params or WalkingParams()
         self._ctx = m.plant.CreateDefaultContext()
-        self._ik = {s: LegIK(m.params, s) for s in SIDES}
+        self._ik = LegKinematics(m.params)
         self._legs = {"r": slice(0, 5), "l": slice(5, 10)}
         q0 = m.q_nominal
         self._q0_joints = m.q_nominal_joints.copy()
@@ -268,9 +268,9 @@ class WalkingController(LeafSystem):
         for s in SIDES:
             pose, _ = plan.foot(s, t)
             feet[s] = pose
-            q5, ok = self._ik[s].solve(X_BW.multiply(pose[:3]), pose[3] - yaw)
-            q[self._legs[s]] = q5
-            reachable &= ok
+            sol = self._ik.inverse_sole(s, X_BW.multiply(pose[:3]), pose[3] - yaw)
+            q[self._legs[s]] = sol.q
+            reachable &= not sol.reach_clipped
         return q, feet, reachable
 
     def _replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
