@@ -10,6 +10,7 @@ import numpy as np
 from bruce_drake import ports
 from bruce_drake.models.joints import CONTACT_NAMES
 from bruce_drake.systems.estimator import estimation_figures
+from bruce_drake.plotting import pyplot, save_figure
 
 
 def _aligned(logs, a: str, b: str):
@@ -41,10 +42,7 @@ def save_plots(logs: dict, model, out, title: str) -> list[str]:
     position, estimated (dashed) against true; the contacts the filter used."""
     if ports.TRUE_STATE not in logs or "estimated_state" not in logs:
         return []
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     t, true, est = _aligned(logs, ports.TRUE_STATE, "estimated_state")
     qs, nq, vs = model.base_q_start, model.plant.num_positions(), model.base_v_start
@@ -69,8 +67,5 @@ def save_plots(logs: dict, model, out, title: str) -> list[str]:
         axes[3].set_yticks([1.2 * i + 0.5 for i in range(4)], CONTACT_NAMES)
         axes[3].set_ylabel("contacts used")
     axes[3].set_xlabel("time [s]")
-    fig.suptitle(f"{title}: state estimate (dashed) against ground truth")
-    fig.tight_layout()
-    fig.savefig(out / "estimator.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "estimator.png", f"{title}: state estimate (dashed) against ground truth")
     return ["estimator.png"]

@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from bruce_drake import estimator_report, ports
 from bruce_drake.config import Scenario, Sim, dump_scenario
 from bruce_drake.station import Station, build_station
+from bruce_drake.plotting import pyplot, save_figure
 
 FALL_TILT_DEG = 45.0
 FALL_HEIGHT_FRACTION = 0.5  # of the nominal base height
@@ -83,10 +84,7 @@ def save_log(station: Station, path: Path) -> None:
 
 
 def save_plots(station: Station, out: Path) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from bruce_drake.models.joints import CONTACT_NAMES, JOINT_NAMES
 
@@ -106,10 +104,7 @@ def save_plots(station: Station, out: Path) -> list[str]:
     for ax in axes:
         ax.grid(True)
         ax.legend(loc="upper right")
-    fig.suptitle(f"{station.scenario.name}: centre of mass")
-    fig.tight_layout()
-    fig.savefig(out / "com.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "com.png", f"{station.scenario.name}: centre of mass")
     written.append("com.png")
 
     tau = logs[ports.APPLIED_TORQUE]
@@ -121,10 +116,7 @@ def save_plots(station: Station, out: Path) -> list[str]:
         ax.grid(True)
         ax.legend(loc="upper right", fontsize=7, ncol=5)
     axes[1].set_xlabel("time [s]")
-    fig.suptitle(f"{station.scenario.name}: joint torques applied")
-    fig.tight_layout()
-    fig.savefig(out / "torques.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "torques.png", f"{station.scenario.name}: joint torques applied")
     written.append("torques.png")
 
     f = logs[ports.TRUE_CONTACT_FORCES]
@@ -135,10 +127,7 @@ def save_plots(station: Station, out: Path) -> list[str]:
     ax.set_xlabel("time [s]")
     ax.grid(True)
     ax.legend(loc="upper right")
-    fig.suptitle(f"{station.scenario.name}: contact forces")
-    fig.tight_layout()
-    fig.savefig(out / "contact_forces.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "contact_forces.png", f"{station.scenario.name}: contact forces")
     written.append("contact_forces.png")
     written += estimator_report.save_plots(logs, station.robot.model, out, station.scenario.name)
     if hasattr(station.controller, "save_plots"):

@@ -88,6 +88,7 @@ from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, S
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_y
 from bruce_drake.systems.attitude import AttitudeFilter, roll_pitch
 from bruce_drake.systems.baseline import StandingGravityCompensation
+from bruce_drake.plotting import pyplot, save_figure
 
 N = NUM_JOINTS
 GRAVITY = 9.81
@@ -446,10 +447,7 @@ class JumpController(LeafSystem):
         return out
 
     def save_plots(self, logs: dict, out) -> list[str]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         com = logs[ports.TRUE_COM]
         diag = logs["diagnostics"]
@@ -472,8 +470,5 @@ class JumpController(LeafSystem):
         for ax in axes:
             ax.grid(True)
             ax.legend(loc="upper right", fontsize=8)
-        fig.suptitle("jump: height trace, contact forces, phase")
-        fig.tight_layout()
-        fig.savefig(out / "jump_height.png", dpi=100)
-        plt.close(fig)
+        save_figure(fig, out / "jump_height.png", "jump: height trace, contact forces, phase")
         return ["jump_height.png"]

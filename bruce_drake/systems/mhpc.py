@@ -59,6 +59,7 @@ from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
+from bruce_drake.plotting import pyplot, save_figure
 
 GRAVITY = 9.81
 OSQP_INFTY = 1e30  # OSQP treats bounds beyond this as infinite
@@ -1013,7 +1014,7 @@ class MhpcController(LeafSystem):
     def save_plots(self, logs, out) -> list[str]:
         """Paper-style plots: CoM deviation and linear momentum per axis (Fig. 8),
         CoM against its reference (Fig. 9, reference dashed), solver figures."""
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         written = []
         com = logs[ports.TRUE_COM]
@@ -1029,10 +1030,7 @@ class MhpcController(LeafSystem):
         axes[1, 0].set_ylabel("linear momentum [N s]")
         for ax in axes.ravel():
             ax.grid(True)
-        fig.suptitle("MHPC: CoM deviation and linear momentum")
-        fig.tight_layout()
-        fig.savefig(out / "mhpc_momentum.png", dpi=100)
-        plt.close(fig)
+        save_figure(fig, out / "mhpc_momentum.png", "MHPC: CoM deviation and linear momentum")
         written.append("mhpc_momentum.png")
         if self.reference_source is not None:
             p_ref, _ = self.reference_source.com(t)
@@ -1044,10 +1042,7 @@ class MhpcController(LeafSystem):
                 axes[i].grid(True)
             axes[0].legend(loc="upper right")
             axes[2].set_xlabel("time [s]")
-            fig.suptitle("MHPC: CoM tracking")
-            fig.tight_layout()
-            fig.savefig(out / "mhpc_tracking.png", dpi=100)
-            plt.close(fig)
+            save_figure(fig, out / "mhpc_tracking.png", "MHPC: CoM tracking")
             written.append("mhpc_tracking.png")
         if "diagnostics" in logs:
             d = logs["diagnostics"]
@@ -1067,10 +1062,7 @@ class MhpcController(LeafSystem):
             axes[2].set_xlabel("time [s]")
             for ax in axes:
                 ax.grid(True)
-            fig.suptitle("MHPC: solver")
-            fig.tight_layout()
-            fig.savefig(out / "mhpc_solver.png", dpi=100)
-            plt.close(fig)
+            save_figure(fig, out / "mhpc_solver.png", "MHPC: solver")
             written.append("mhpc_solver.png")
         return written
 

@@ -68,6 +68,7 @@ from bruce_drake.models.joints import NUM_JOINTS, SIDES
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y
 from bruce_drake.systems.attitude import AttitudeFilter, exp_so3, log_so3, roll_pitch, tilt_only
 from bruce_drake.systems.baseline import StandingGravityCompensation
+from bruce_drake.plotting import pyplot, save_figure
 
 N = NUM_JOINTS
 GRAVITY = 9.81
@@ -273,10 +274,7 @@ class SeesawController(LeafSystem):
         return out
 
     def save_plots(self, logs: dict, out) -> list[str]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
         from pydrake.common.eigen_geometry import Quaternion
         from pydrake.math import RotationMatrix
 
@@ -302,8 +300,5 @@ class SeesawController(LeafSystem):
         for ax in axes:
             ax.grid(True)
             ax.legend(loc="upper right", fontsize=8)
-        fig.suptitle("seesaw: board and body angles")
-        fig.tight_layout()
-        fig.savefig(out / "seesaw_angles.png", dpi=100)
-        plt.close(fig)
+        save_figure(fig, out / "seesaw_angles.png", "seesaw: board and body angles")
         return ["seesaw_angles.png"]

@@ -31,6 +31,7 @@ import numpy as np
 from bruce_drake import ports
 from bruce_drake.models.joints import CONTACT_NAMES
 from bruce_drake.systems.walking.gait import rot2, wrap_angle
+from bruce_drake.plotting import pyplot, save_figure
 
 TOUCHDOWN_WINDOW_S = 0.1
 
@@ -209,10 +210,7 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
 
 
 def plot_walk(controller, logs: dict, out) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from bruce_drake.systems.walking.controller import DIAGNOSTIC_FIELDS as D
 
@@ -235,10 +233,7 @@ def plot_walk(controller, logs: dict, out) -> list[str]:
     for ax in axes:
         ax.grid(True)
     axes[0].legend(loc="upper left", fontsize=8)
-    fig.suptitle("walk: CoM vs plan")
-    fig.tight_layout()
-    fig.savefig(out / "com_vs_plan.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "com_vs_plan.png", "walk: CoM vs plan")
     written.append("com_vs_plan.png")
 
     ev = getattr(controller, "last_evaluation", None)
