@@ -85,6 +85,7 @@ Outputs (held in discrete state, updated at ``rate_hz``):
 """
 
 import math
+import operator
 import time
 from dataclasses import dataclass, field
 
@@ -267,8 +268,8 @@ _FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("joints", 2 * NUM_JOINTS), 
 _CLOSED, _DEBOUNCE, _USED, _SUS_C, _SUS_O, _REJ, _STUCK_C, _STUCK_O, _CSPEED = (4 * k for k in range(9))
 _FROZEN, _NO_CONTACT, _INITIALIZED, _INIT_COUNT, _TICKS = 36, 37, 38, 39, 40
 _IMU_PREV, _C_PREV = 41, 47  # last IMU sample (6), foot points in world last tick (12)
-_VEC_ERR = np.r_[0:6, 9:27]  # error-state entries added to the nominal state ...
-_VEC_NOM = np.r_[0:6, 15:33]  # ... at these entries (all but the orientation)
+# The error state is added to the nominal state entry by entry but for the
+# orientation: error entries 0:6 to nominal 0:6 (p, v), 9:27 to 15:33.
 _NFLAGS = len(HEALTH_FLAGS)
 
 
@@ -316,6 +317,7 @@ class ContactSwitchEstimator(LeafSystem):
         lo, hi = m.lower - config.joint_limit_margin, m.upper + config.joint_limit_margin
         self._joint_mid = np.concatenate([0.5 * (lo + hi), np.zeros(NUM_JOINTS)])
         self._joint_half = np.concatenate([0.5 * (hi - lo), np.full(NUM_JOINTS, config.joint_speed_limit)])
+        self._joint_mid_l, self._joint_half_l = self._joint_mid.tolist(), self._joint_half.tolist()
 
         # Process noise per tick, by the contacts used last tick (footholds in
         # contact random-walk) and by whether the IMU is used.
@@ -384,7 +386,6 @@ class ContactSwitchEstimator(LeafSystem):
                                 nq + np.arange(m.base_v_start, m.base_v_start + 6), nq + m.joint_v_index])
         perm = np.argsort(order)  # plant entry k comes from entry perm[k] of the stack-ordered vector
         self._est_perm = None if np.array_equal(perm, np.arange(len(perm))) else perm
-        self._zeros_nx = np.zeros(NX)
         self._estimate_index = self.DeclareDiscreteState(self._default_estimate)
         self._contact_index = self.DeclareDiscreteState(NUM_CONTACTS)
         h0 = np.zeros(HEALTH_SIZE)
@@ -463,7 +464,9 @@ class ContactSwitchEstimator(LeafSystem):
 
     def _tick(self, context, discrete_state):
         cfg, L, dt = self.config, _FILTER, self._dt
-        x = context.get_discrete_state(self._filter_index).get_value().copy()
+        # The filter's group, updated in place: the LeafSystem hands the
+        # update its discrete state preloaded with the context's.
+        x = discrete_state.get_mutable_value(self._filter_index)
         ms = x[L.misc].tolist()
         flags = [0.0] * _NFLAGS
         js = self._joint_state.Eval(context)
@@ -471,10 +474,11 @@ class ContactSwitchEstimator(LeafSystem):
         sw = self._contacts.Eval(context).tolist()
 
         # Joint state (NaN fails the comparison too); hold the last valid one.
-        joints_ok = bool((np.abs(js - self._joint_mid) <= self._joint_half).all())
+        jl = js.tolist()
+        joints_ok = all(map(operator.le, map(abs, map(operator.sub, jl, self._joint_mid_l)), self._joint_half_l))
         joints_moved = False
         if joints_ok:
-            joints_moved = js[:NUM_JOINTS].tolist() != x[L.joints][:NUM_JOINTS].tolist()
+            joints_moved = jl[:NUM_JOINTS] != x[L.joints][:NUM_JOINTS].tolist()
             x[L.joints] = js
         else:
             flags[FLAG["joint_state_invalid"]] = 1.0
@@ -636,7 +640,8 @@ class ContactSwitchEstimator(LeafSystem):
                 if Kt is not None:
                     dx = y @ Kt
                     P = P - PHt @ Kt
-                    nominal[_VEC_NOM] += dx[_VEC_ERR]
+                    nominal[0:6] += dx[0:6]
+                    nominal[15:33] += dx[9:27]
                     R = so3_exp(dx[6:9].tolist()) @ R
         ms[_TICKS] += 1.0
         if ms[_TICKS] % 64 == 0:  # rounding drift is slow: tidy up now and then
@@ -712,10 +717,11 @@ class ContactSwitchEstimator(LeafSystem):
         ms[_INITIALIZED] = 1.0
 
     def _publish(self, discrete_state, x, flags, P, use, w_W):
-        discrete_state.get_mutable_vector(self._filter_index).set_value(x)
-        discrete_state.get_mutable_vector(self._contact_index).set_value([float(u) for u in use])
-        diag = P.diagonal() if P is not None else self._zeros_nx
-        discrete_state.get_mutable_vector(self._health_index).set_value(np.concatenate([diag, flags]))
+        # x is the filter's group itself (updated in place); the other groups are written here.
+        discrete_state.set_value(self._contact_index, [float(u) for u in use])
+        health = discrete_state.get_mutable_value(self._health_index)
+        health[:NX] = P.diagonal() if P is not None else 0.0
+        health[NX:] = flags
         joints = x[_FILTER.joints]
         if w_W is None:
             est = self._default_estimate.copy()
@@ -736,7 +742,7 @@ class ContactSwitchEstimator(LeafSystem):
             est = np.concatenate([quaternion_wxyz(R_WB) + p, joints[:NUM_JOINTS], w + v, joints[NUM_JOINTS:]])
             if self._est_perm is not None:
                 est = est[self._est_perm]
-        discrete_state.get_mutable_vector(self._estimate_index).set_value(est)
+        discrete_state.set_value(self._estimate_index, est)
 
 
 def estimation_figures(t, true_state, estimated_state, model: BruceModel, health=None, settle_s: float = 0.1) -> dict:
