@@ -314,6 +314,10 @@ class ContactSwitchEstimator(LeafSystem):
         if [c.name for c in m.contacts] != list(CONTACT_NAMES):
             raise ValueError("contact order of the model must be CONTACT_NAMES")
         self._base_frame = m.base_frame
+        jq = m.joint_q_index
+        contiguous = np.array_equal(jq, np.arange(jq[0], jq[0] + len(jq)))
+        self._q_joints = slice(int(jq[0]), int(jq[0]) + len(jq)) if contiguous else jq
+        self._s_I_key, self._s_I = None, None  # foot_points_in_imu's last joint angles and result
         lo, hi = m.lower - config.joint_limit_margin, m.upper + config.joint_limit_margin
         self._joint_mid = np.concatenate([0.5 * (lo + hi), np.zeros(NUM_JOINTS)])
         self._joint_half = np.concatenate([0.5 * (hi - lo), np.full(NUM_JOINTS, config.joint_speed_limit)])
@@ -442,15 +446,23 @@ class ContactSwitchEstimator(LeafSystem):
 
     # --- kinematics -------------------------------------------------------
     def foot_points_in_imu(self, q_joints) -> np.ndarray:
-        """Contact points (4 x 3, contact order) in the IMU frame, from the joint angles."""
-        self._q[self.model.joint_q_index] = q_joints
+        """Contact points (4 x 3, contact order) in the IMU frame, from the joint
+        angles. Read-only: the result of the last joint angles is kept and
+        returned again while they repeat (quantized encoders of a robot at
+        rest repeat most samples)."""
+        key = q_joints.tolist()
+        if key == self._s_I_key:
+            return self._s_I
+        self._q[self._q_joints] = q_joints
         self._plant.SetPositions(self._ctx, self._q)
         (fr, pr), (fl, pl) = self._feet
         p_BC = np.concatenate([self._plant.CalcPointsPositions(self._ctx, fr, pr, self._base_frame),
                                self._plant.CalcPointsPositions(self._ctx, fl, pl, self._base_frame)], axis=1).T
-        if self._imu_at_base:
-            return p_BC
-        return (p_BC - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
+        if not self._imu_at_base:
+            p_BC = (p_BC - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
+        p_BC.flags.writeable = False
+        self._s_I_key, self._s_I = key, p_BC
+        return p_BC
 
     # --- the update -------------------------------------------------------
     def _update(self, context, discrete_state):
