@@ -730,7 +730,7 @@ class ContactSwitchEstimator(LeafSystem):
 
     def _publish(self, discrete_state, x, flags, P, use, w_W):
         # x is the filter's group itself (updated in place); the other groups are written here.
-        discrete_state.set_value(self._contact_index, [float(u) for u in use])
+        discrete_state.get_mutable_value(self._contact_index)[:] = use
         health = discrete_state.get_mutable_value(self._health_index)
         health[:NX] = P.diagonal() if P is not None else 0.0
         health[NX:] = flags
@@ -751,9 +751,15 @@ class ContactSwitchEstimator(LeafSystem):
                 p = [p[k] - r[k] for k in range(3)]
                 v = [v[k] - wxr[k] for k in range(3)]
             # [base q (7), joint q, base v (6), joint v], then into the plant's order.
+            if self._est_perm is None:  # the plant's order already: written in place
+                est = discrete_state.get_mutable_value(self._estimate_index)
+                est[0:7] = quaternion_wxyz(R_WB) + p
+                est[7 : 7 + NUM_JOINTS] = joints[:NUM_JOINTS]
+                est[7 + NUM_JOINTS : 13 + NUM_JOINTS] = w + v
+                est[13 + NUM_JOINTS :] = joints[NUM_JOINTS:]
+                return
             est = np.concatenate([quaternion_wxyz(R_WB) + p, joints[:NUM_JOINTS], w + v, joints[NUM_JOINTS:]])
-            if self._est_perm is not None:
-                est = est[self._est_perm]
+            est = est[self._est_perm]
         discrete_state.set_value(self._estimate_index, est)
 
 
