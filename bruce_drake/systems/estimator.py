@@ -355,11 +355,14 @@ class ContactSwitchEstimator(LeafSystem):
         self._to_skew = np.stack([skew(e).ravel() for e in np.eye(3)])
         # Rows, measurement noise and per-contact row groups for each contact mask.
         ground = config.ground_std_m > 0
-        self._rows, self._rdiag, self._groups = {}, {}, {}
+        self._rows, self._nrows, self._rdiag, self._groups = {}, {}, {}, {}
         for mask in range(16):
             idx = [i for i in range(NUM_CONTACTS) if mask >> i & 1]
             rows = [3 * i + k for i in idx for k in range(3)] + ([12 + i for i in idx] if ground else [])
-            self._rows[mask] = np.array(rows, int)
+            # Contiguous rows (all contacts: all rows) by slice: views, no copies.
+            contiguous = rows == list(range(rows[0], rows[0] + len(rows))) if rows else False
+            self._rows[mask] = slice(rows[0], rows[0] + len(rows)) if contiguous else np.array(rows, int)
+            self._nrows[mask] = len(rows)
             self._rdiag[mask] = np.array([config.kinematic_std_m**2] * (3 * len(idx))
                                          + [config.ground_std_m**2] * (len(idx) if ground else 0))
             G = np.zeros((NUM_CONTACTS, len(rows)))
@@ -568,17 +571,21 @@ class ContactSwitchEstimator(LeafSystem):
         c_W = p + s_I @ R.T  # foot points in world
         cl = c_W.tolist()
         cp = ms[_C_PREV : _C_PREV + 12]
-        ms[_C_PREV : _C_PREV + 12] = cl[0] + cl[1] + cl[2] + cl[3]
-        zmin = min(c[2] for c in cl)
+        c0, c1, c2, c3 = cl
+        ms[_C_PREV : _C_PREV + 12] = c0 + c1 + c2 + c3
+        zmin = min(c0[2], c1[2], c2[2], c3[2])
         closed = [ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)]
         kin, sus_c = [], []
-        for i, c in enumerate(cl):
-            dx, dy, dz = c[0] - cp[3 * i], c[1] - cp[3 * i + 1], c[2] - cp[3 * i + 2]
+        so_h, so_v = cfg.stuck_open_height_m, cfg.stuck_open_speed
+        sc_h, sc_v = cfg.stuck_closed_height_m, cfg.stuck_closed_speed
+        for i, (cx, cy, cz) in enumerate(cl):
+            j, k = 3 * i, _CSPEED + i
+            dx, dy, dz = cx - cp[j], cy - cp[j + 1], cz - cp[j + 2]
             speed = min(math.sqrt(dx * dx + dy * dy + dz * dz) / dt, 10.0)
-            cs = ms[_CSPEED + i] = ms[_CSPEED + i] + 0.2 * (speed - ms[_CSPEED + i])  # ~10 ms low-pass
-            h = c[2] - zmin
-            kin.append(h < cfg.stuck_open_height_m and cs < cfg.stuck_open_speed)
-            sus_c.append(closed[i] and (h > cfg.stuck_closed_height_m or cs > cfg.stuck_closed_speed))
+            cs = ms[k] = ms[k] + 0.2 * (speed - ms[k])  # ~10 ms low-pass
+            h = cz - zmin
+            kin.append(h < so_h and cs < so_v)
+            sus_c.append(closed[i] and (h > sc_h or cs > sc_v))
         if not any(cl_ and not s for cl_, s in zip(closed, sus_c)):
             sus_c = [False] * NUM_CONTACTS  # every closed switch looks wrong: more likely the estimate is
         use = []
@@ -623,7 +630,7 @@ class ContactSwitchEstimator(LeafSystem):
                 Hs, y = H[rows], y_all[rows]
                 PHt = P @ Hs.T
                 S = Hs @ PHt
-                S.flat[:: len(rows) + 1] += self._rdiag[mask]
+                S.flat[:: self._nrows[mask] + 1] += self._rdiag[mask]
                 # Gate each contact on its (diagonal-approximated) chi-squared.
                 chi2 = (self._groups[mask] @ (y * y / S.diagonal())).tolist()
                 if max(chi2) <= cfg.innovation_gate:  # the common case: all agree
