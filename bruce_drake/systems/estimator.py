@@ -234,8 +234,9 @@ def quaternion_wxyz(R) -> list[float]:
     else:
         s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
         q = [(r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s]
-    n = math.sqrt(sum(c * c for c in q)) * (1.0 if q[0] >= 0 else -1.0)
-    return [c / n for c in q]
+    q0, q1, q2, q3 = q
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3) * (1.0 if q0 >= 0 else -1.0)
+    return [q0 / n, q1 / n, q2 / n, q3 / n]
 
 
 def rotation_from_gravity(f_I, yaw: float) -> np.ndarray:
@@ -345,6 +346,7 @@ class ContactSwitchEstimator(LeafSystem):
         # Fixed-pattern Jacobians, filled in place each tick.
         self._F = np.eye(NX)
         self._F[EP, EV] = dt * np.eye(3)
+        self._F_vth = self._F[EV, ETH]  # the one block of F filled by element each tick
         self._H = np.zeros((4 * NUM_CONTACTS, NX))  # 12 kinematic rows, then 4 ground rows
         self._H4 = self._H[:12].reshape(NUM_CONTACTS, 3, NX)
         for i in range(NUM_CONTACTS):
@@ -353,6 +355,8 @@ class ContactSwitchEstimator(LeafSystem):
             self._H[12 + i, 9 + 3 * i + 2] = 1.0
         # Row vectors u (k x 3) to their skew matrices, flattened: u @ _to_skew (k x 9).
         self._to_skew = np.stack([skew(e).ravel() for e in np.eye(3)])
+        self._y = np.zeros(4 * NUM_CONTACTS)  # innovations of all rows, filled in place
+        self._y_kin, self._y_ground = self._y[:12].reshape(NUM_CONTACTS, 3), self._y[12:]
         # Rows, measurement noise and per-contact row groups for each contact mask.
         ground = config.ground_std_m > 0
         self._rows, self._nrows, self._rdiag, self._groups = {}, {}, {}, {}
@@ -544,7 +548,7 @@ class ContactSwitchEstimator(LeafSystem):
 
         nominal = x[L.nominal]  # views into x, updated in place
         p, v, d = nominal[0:3], nominal[3:6], nominal[15:27].reshape(NUM_CONTACTS, 3)
-        R = nominal[6:15].reshape(3, 3).copy()
+        R = nominal[6:15].reshape(3, 3)  # read only: each new R is a new array, stored at the end
         P = x[L.P].reshape(NX, NX)
         used_prev = int(ms[_USED] + 2 * ms[_USED + 1] + 4 * ms[_USED + 2] + 8 * ms[_USED + 3])
 
@@ -552,16 +556,20 @@ class ContactSwitchEstimator(LeafSystem):
         F = self._F
         nl = nominal.tolist()
         if imu_ok:
-            f = [imu_l[k] - nl[27 + k] for k in range(3)]
-            w_dt = [(imu_l[3 + k] - nl[30 + k]) * dt for k in range(3)]
-            Rl = R.tolist()
-            Rf = [Rl[r][0] * f[0] + Rl[r][1] * f[1] + Rl[r][2] * f[2] for r in range(3)]
+            f0, f1, f2 = imu_l[0] - nl[27], imu_l[1] - nl[28], imu_l[2] - nl[29]
+            w_dt = [(imu_l[3] - nl[30]) * dt, (imu_l[4] - nl[31]) * dt, (imu_l[5] - nl[32]) * dt]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = nl[6:15]
+            Rf0 = r00 * f0 + r01 * f1 + r02 * f2
+            Rf1 = r10 * f0 + r11 * f1 + r12 * f2
+            Rf2 = r20 * f0 + r21 * f1 + r22 * f2
         else:  # no IMU: assume no acceleration, no rotation; kinematics carry the state
-            w_dt, Rf = [0.0, 0.0, 0.0], [0.0, 0.0, GRAVITY]
-        a = [Rf[0], Rf[1], Rf[2] - GRAVITY]
+            w_dt, Rf0, Rf1, Rf2 = [0.0, 0.0, 0.0], 0.0, 0.0, GRAVITY
+        a0, a1, a2 = Rf0, Rf1, Rf2 - GRAVITY
         h = 0.5 * dt * dt
-        nominal[0:6] = [nl[k] + nl[3 + k] * dt + h * a[k] for k in range(3)] + [nl[3 + k] + a[k] * dt for k in range(3)]
-        F[EV, ETH] = [[0.0, dt * Rf[2], -dt * Rf[1]], [-dt * Rf[2], 0.0, dt * Rf[0]], [dt * Rf[1], -dt * Rf[0], 0.0]]
+        p0, p1, p2, v0, v1, v2 = nl[0:6]
+        nominal[0:6] = [p0 + v0 * dt + h * a0, p1 + v1 * dt + h * a1, p2 + v2 * dt + h * a2,
+                        v0 + a0 * dt, v1 + a1 * dt, v2 + a2 * dt]
+        self._F_vth[...] = [[0.0, dt * Rf2, -dt * Rf1], [-dt * Rf2, 0.0, dt * Rf0], [dt * Rf1, -dt * Rf0, 0.0]]
         F[EV, EBA] = F[ETH, EBG] = -dt * R
         R = R @ so3_exp(w_dt)
         P = F @ P @ F.T
@@ -623,7 +631,9 @@ class ContactSwitchEstimator(LeafSystem):
             # with a Jacobian [-I (p), [d_i - p]x (theta), I (d_i)] that is
             # constant but for one block.
             self._H4[:, :, ETH] = ((d - p) @ self._to_skew).reshape(NUM_CONTACTS, 3, 3)
-            y_all = np.concatenate([(c_W - d).ravel(), cfg.ground_height_m - d[:, 2]])
+            y_all = self._y
+            np.subtract(c_W, d, out=self._y_kin)
+            np.subtract(cfg.ground_height_m, d[:, 2], out=self._y_ground)
             H = self._H
             for _ in range(NUM_CONTACTS):  # drop the contacts that fail the gate, then update with the rest
                 rows = self._rows[mask]
@@ -658,7 +668,7 @@ class ContactSwitchEstimator(LeafSystem):
                         Kt = None
                 if Kt is not None:
                     dx = y @ Kt
-                    P = P - PHt @ Kt
+                    P -= PHt @ Kt  # P is this tick's own array (F P F^T)
                     nominal[0:6] += dx[0:6]
                     nominal[15:33] += dx[9:27]
                     R = so3_exp(dx[6:9].tolist()) @ R
