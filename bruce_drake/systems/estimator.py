@@ -624,7 +624,8 @@ class ContactSwitchEstimator(LeafSystem):
             P.flat[:: NX + 1] += noise
 
         # --- correct with the kinematics of the feet in contact -------------
-        mask = sum(1 << i for i in range(NUM_CONTACTS) if use[i])
+        u0, u1, u2, u3 = use  # bools
+        mask = int(u0) + 2 * int(u1) + 4 * int(u2) + 8 * int(u3)
         if mask:
             # The kinematic measurement s_i = R^T (d_i - p) + n, n isotropic, is
             # used rotated to world: R s_i = d_i - p + R n, the same information
@@ -676,8 +677,7 @@ class ContactSwitchEstimator(LeafSystem):
         if ms[_TICKS] % 64 == 0:  # rounding drift is slow: tidy up now and then
             R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # one polar step back to orthonormal
             P = 0.5 * (P + P.T)
-        for i in range(NUM_CONTACTS):
-            ms[_USED + i] = float(use[i])
+        ms[_USED : _USED + NUM_CONTACTS] = float(u0), float(u1), float(u2), float(u3)
         ms[_NO_CONTACT] = 0.0 if any(use) else ms[_NO_CONTACT] + 1.0
         if ms[_NO_CONTACT] >= self._no_contact_ticks:
             flags[FLAG["no_contact"]] = 1.0
