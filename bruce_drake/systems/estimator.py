@@ -573,7 +573,7 @@ class ContactSwitchEstimator(LeafSystem):
         F[EV, EBA] = F[ETH, EBG] = -dt * R
         R = R @ so3_exp(w_dt)
         P = F @ P @ F.T
-        P.flat[:: NX + 1] += self._Q[imu_ok, used_prev]
+        P.ravel()[:: NX + 1] += self._Q[imu_ok, used_prev]  # the diagonal (P from matmul: C order, ravel is a view)
 
         # --- contacts: switches, checked against the kinematics ------------
         c_W = p + s_I @ R.T  # foot points in world
@@ -621,7 +621,7 @@ class ContactSwitchEstimator(LeafSystem):
                 d[i] = c_W[i]
                 ms[_REJ + i] = 0.0
             P = T @ P @ T.T
-            P.flat[:: NX + 1] += noise
+            P.ravel()[:: NX + 1] += noise
 
         # --- correct with the kinematics of the feet in contact -------------
         u0, u1, u2, u3 = use  # bools
@@ -641,13 +641,16 @@ class ContactSwitchEstimator(LeafSystem):
                 Hs, y = H[rows], y_all[rows]
                 PHt = P @ Hs.T
                 S = Hs @ PHt
-                S.flat[:: self._nrows[mask] + 1] += self._rdiag[mask]
+                S.ravel()[:: self._nrows[mask] + 1] += self._rdiag[mask]  # S from matmul: ravel is a view
                 # Gate each contact on its (diagonal-approximated) chi-squared.
                 chi2 = (self._groups[mask] @ (y * y / S.diagonal())).tolist()
                 if max(chi2) <= cfg.innovation_gate:  # the common case: all agree
-                    for i in range(NUM_CONTACTS):
-                        if mask >> i & 1:
-                            ms[_REJ + i] = 0.0
+                    if mask == 15:
+                        ms[_REJ : _REJ + 4] = 0.0, 0.0, 0.0, 0.0
+                    else:
+                        for i in range(NUM_CONTACTS):
+                            if mask >> i & 1:
+                                ms[_REJ + i] = 0.0
                     break
                 rejected = [i for i in range(NUM_CONTACTS) if mask >> i & 1 and chi2[i] > cfg.innovation_gate]
                 if not rejected:  # NaN innovations: the finite check below resets the filter
