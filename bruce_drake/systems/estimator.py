@@ -291,7 +291,13 @@ class ContactSwitchEstimator(LeafSystem):
 
     The update is written for speed (fixed-pattern arrays filled in place,
     per-contact logic on Python floats): numpy calls on tiny arrays cost about
-    a microsecond each here, so their number is what the tick time is.
+    a microsecond each here, so their number is what the tick time is. The
+    filter's state group is updated in place in the discrete state the update
+    is handed (Drake preloads it with the context's), the output groups are
+    written into theirs, and the foot points are recomputed only when the
+    joint angles change. Every such change keeps the arithmetic as it was: the
+    outputs are bit for bit those of the plainer code (3x3 products stay numpy
+    products; written out in Python they round differently).
     """
 
     def __init__(self, config: EstimatorConfig | None = None, model: BruceModel | None = None):
