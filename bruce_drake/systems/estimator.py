@@ -588,7 +588,8 @@ class ContactSwitchEstimator(LeafSystem):
         c0, c1, c2, c3 = cl
         ms[_C_PREV : _C_PREV + 12] = c0 + c1 + c2 + c3
         zmin = min(c0[2], c1[2], c2[2], c3[2])
-        closed = [ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)]
+        k0, k1, k2, k3 = ms[_CLOSED : _CLOSED + 4]
+        closed = [k0 > 0.5, k1 > 0.5, k2 > 0.5, k3 > 0.5]
         kin, sus_c = [], []
         so_h, so_v = cfg.stuck_open_height_m, cfg.stuck_open_speed
         sc_h, sc_v = cfg.stuck_closed_height_m, cfg.stuck_closed_speed
@@ -600,14 +601,16 @@ class ContactSwitchEstimator(LeafSystem):
             h = cz - zmin
             kin.append(h < so_h and cs < so_v)
             sus_c.append(closed[i] and (h > sc_h or cs > sc_v))
-        if not any(cl_ and not s for cl_, s in zip(closed, sus_c)):
+        if not ((closed[0] and not sus_c[0]) or (closed[1] and not sus_c[1])
+                or (closed[2] and not sus_c[2]) or (closed[3] and not sus_c[3])):
             sus_c = [False] * NUM_CONTACTS  # every closed switch looks wrong: more likely the estimate is
         use = []
+        n_stuck_c, n_stuck_o = self._stuck_closed_ticks, self._stuck_open_ticks
         for i in range(NUM_CONTACTS):
             ms[_SUS_C + i] = ms[_SUS_C + i] + 1.0 if sus_c[i] else 0.0
             ms[_SUS_O + i] = ms[_SUS_O + i] + 1.0 if (not closed[i] and kin[i]) else 0.0
-            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= self._stuck_closed_ticks
-            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= self._stuck_open_ticks
+            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= n_stuck_c
+            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= n_stuck_o
             ms[_STUCK_C + i], ms[_STUCK_O + i] = float(stuck_c), float(stuck_o)
             flags[_STUCK_CLOSED + i], flags[_STUCK_OPEN + i] = float(stuck_c), float(stuck_o)
             use.append(joints_ok and (kin[i] if (stuck_c or stuck_o) else closed[i]))
