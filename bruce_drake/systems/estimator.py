@@ -514,9 +514,8 @@ class ContactSwitchEstimator(LeafSystem):
         if not imu_ok:
             flags[FLAG["imu_invalid"]] = 1.0
         else:
-            a_max, w_max = cfg.accel_range, cfg.gyro_range
-            if (max(imu_l[:3]) >= a_max or min(imu_l[:3]) <= -a_max
-                    or max(imu_l[3:]) >= w_max or min(imu_l[3:]) <= -w_max):
+            f0, f1, f2, g0, g1, g2 = imu_l  # finite here: |x| >= r is x >= r or x <= -r
+            if max(abs(f0), abs(f1), abs(f2)) >= cfg.accel_range or max(abs(g0), abs(g1), abs(g2)) >= cfg.gyro_range:
                 flags[FLAG["imu_out_of_range"]] = 1.0
                 imu_ok = False
             if imu_l != ms[_IMU_PREV : _IMU_PREV + 6]:
