@@ -85,6 +85,7 @@ Outputs (held in discrete state, updated at ``rate_hz``):
 """
 
 import math
+import operator
 import time
 from dataclasses import dataclass, field
 
@@ -233,8 +234,9 @@ def quaternion_wxyz(R) -> list[float]:
     else:
         s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
         q = [(r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s]
-    n = math.sqrt(sum(c * c for c in q)) * (1.0 if q[0] >= 0 else -1.0)
-    return [c / n for c in q]
+    q0, q1, q2, q3 = q
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3) * (1.0 if q0 >= 0 else -1.0)
+    return [q0 / n, q1 / n, q2 / n, q3 / n]
 
 
 def rotation_from_gravity(f_I, yaw: float) -> np.ndarray:
@@ -267,8 +269,8 @@ _FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("joints", 2 * NUM_JOINTS), 
 _CLOSED, _DEBOUNCE, _USED, _SUS_C, _SUS_O, _REJ, _STUCK_C, _STUCK_O, _CSPEED = (4 * k for k in range(9))
 _FROZEN, _NO_CONTACT, _INITIALIZED, _INIT_COUNT, _TICKS = 36, 37, 38, 39, 40
 _IMU_PREV, _C_PREV = 41, 47  # last IMU sample (6), foot points in world last tick (12)
-_VEC_ERR = np.r_[0:6, 9:27]  # error-state entries added to the nominal state ...
-_VEC_NOM = np.r_[0:6, 15:33]  # ... at these entries (all but the orientation)
+# The error state is added to the nominal state entry by entry but for the
+# orientation: error entries 0:6 to nominal 0:6 (p, v), 9:27 to 15:33.
 _NFLAGS = len(HEALTH_FLAGS)
 
 
@@ -289,7 +291,13 @@ class ContactSwitchEstimator(LeafSystem):
 
     The update is written for speed (fixed-pattern arrays filled in place,
     per-contact logic on Python floats): numpy calls on tiny arrays cost about
-    a microsecond each here, so their number is what the tick time is.
+    a microsecond each here, so their number is what the tick time is. The
+    filter's state group is updated in place in the discrete state the update
+    is handed (Drake preloads it with the context's), the output groups are
+    written into theirs, and the foot points are recomputed only when the
+    joint angles change. Every such change keeps the arithmetic as it was: the
+    outputs are bit for bit those of the plainer code (3x3 products stay numpy
+    products; written out in Python they round differently).
     """
 
     def __init__(self, config: EstimatorConfig | None = None, model: BruceModel | None = None):
@@ -313,9 +321,14 @@ class ContactSwitchEstimator(LeafSystem):
         if [c.name for c in m.contacts] != list(CONTACT_NAMES):
             raise ValueError("contact order of the model must be CONTACT_NAMES")
         self._base_frame = m.base_frame
+        jq = m.joint_q_index
+        contiguous = np.array_equal(jq, np.arange(jq[0], jq[0] + len(jq)))
+        self._q_joints = slice(int(jq[0]), int(jq[0]) + len(jq)) if contiguous else jq
+        self._s_I_key, self._s_I = None, None  # foot_points_in_imu's last joint angles and result
         lo, hi = m.lower - config.joint_limit_margin, m.upper + config.joint_limit_margin
         self._joint_mid = np.concatenate([0.5 * (lo + hi), np.zeros(NUM_JOINTS)])
         self._joint_half = np.concatenate([0.5 * (hi - lo), np.full(NUM_JOINTS, config.joint_speed_limit)])
+        self._joint_mid_l, self._joint_half_l = self._joint_mid.tolist(), self._joint_half.tolist()
 
         # Process noise per tick, by the contacts used last tick (footholds in
         # contact random-walk) and by whether the IMU is used.
@@ -339,6 +352,7 @@ class ContactSwitchEstimator(LeafSystem):
         # Fixed-pattern Jacobians, filled in place each tick.
         self._F = np.eye(NX)
         self._F[EP, EV] = dt * np.eye(3)
+        self._F_vth = self._F[EV, ETH]  # the one block of F filled by element each tick
         self._H = np.zeros((4 * NUM_CONTACTS, NX))  # 12 kinematic rows, then 4 ground rows
         self._H4 = self._H[:12].reshape(NUM_CONTACTS, 3, NX)
         for i in range(NUM_CONTACTS):
@@ -347,13 +361,18 @@ class ContactSwitchEstimator(LeafSystem):
             self._H[12 + i, 9 + 3 * i + 2] = 1.0
         # Row vectors u (k x 3) to their skew matrices, flattened: u @ _to_skew (k x 9).
         self._to_skew = np.stack([skew(e).ravel() for e in np.eye(3)])
+        self._y = np.zeros(4 * NUM_CONTACTS)  # innovations of all rows, filled in place
+        self._y_kin, self._y_ground = self._y[:12].reshape(NUM_CONTACTS, 3), self._y[12:]
         # Rows, measurement noise and per-contact row groups for each contact mask.
         ground = config.ground_std_m > 0
-        self._rows, self._rdiag, self._groups = {}, {}, {}
+        self._rows, self._nrows, self._rdiag, self._groups = {}, {}, {}, {}
         for mask in range(16):
             idx = [i for i in range(NUM_CONTACTS) if mask >> i & 1]
             rows = [3 * i + k for i in idx for k in range(3)] + ([12 + i for i in idx] if ground else [])
-            self._rows[mask] = np.array(rows, int)
+            # Contiguous rows (all contacts: all rows) by slice: views, no copies.
+            contiguous = rows == list(range(rows[0], rows[0] + len(rows))) if rows else False
+            self._rows[mask] = slice(rows[0], rows[0] + len(rows)) if contiguous else np.array(rows, int)
+            self._nrows[mask] = len(rows)
             self._rdiag[mask] = np.array([config.kinematic_std_m**2] * (3 * len(idx))
                                          + [config.ground_std_m**2] * (len(idx) if ground else 0))
             G = np.zeros((NUM_CONTACTS, len(rows)))
@@ -384,7 +403,6 @@ class ContactSwitchEstimator(LeafSystem):
                                 nq + np.arange(m.base_v_start, m.base_v_start + 6), nq + m.joint_v_index])
         perm = np.argsort(order)  # plant entry k comes from entry perm[k] of the stack-ordered vector
         self._est_perm = None if np.array_equal(perm, np.arange(len(perm))) else perm
-        self._zeros_nx = np.zeros(NX)
         self._estimate_index = self.DeclareDiscreteState(self._default_estimate)
         self._contact_index = self.DeclareDiscreteState(NUM_CONTACTS)
         h0 = np.zeros(HEALTH_SIZE)
@@ -441,15 +459,23 @@ class ContactSwitchEstimator(LeafSystem):
 
     # --- kinematics -------------------------------------------------------
     def foot_points_in_imu(self, q_joints) -> np.ndarray:
-        """Contact points (4 x 3, contact order) in the IMU frame, from the joint angles."""
-        self._q[self.model.joint_q_index] = q_joints
+        """Contact points (4 x 3, contact order) in the IMU frame, from the joint
+        angles. Read-only: the result of the last joint angles is kept and
+        returned again while they repeat (quantized encoders of a robot at
+        rest repeat most samples)."""
+        key = q_joints.tolist()
+        if key == self._s_I_key:
+            return self._s_I
+        self._q[self._q_joints] = q_joints
         self._plant.SetPositions(self._ctx, self._q)
         (fr, pr), (fl, pl) = self._feet
         p_BC = np.concatenate([self._plant.CalcPointsPositions(self._ctx, fr, pr, self._base_frame),
                                self._plant.CalcPointsPositions(self._ctx, fl, pl, self._base_frame)], axis=1).T
-        if self._imu_at_base:
-            return p_BC
-        return (p_BC - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
+        if not self._imu_at_base:
+            p_BC = (p_BC - self._p_BI) @ self._R_BI  # rows: R_IB (p_BC - p_BI)
+        p_BC.flags.writeable = False
+        self._s_I_key, self._s_I = key, p_BC
+        return p_BC
 
     # --- the update -------------------------------------------------------
     def _update(self, context, discrete_state):
@@ -463,7 +489,9 @@ class ContactSwitchEstimator(LeafSystem):
 
     def _tick(self, context, discrete_state):
         cfg, L, dt = self.config, _FILTER, self._dt
-        x = context.get_discrete_state(self._filter_index).get_value().copy()
+        # The filter's group, updated in place: the LeafSystem hands the
+        # update its discrete state preloaded with the context's.
+        x = discrete_state.get_mutable_value(self._filter_index)
         ms = x[L.misc].tolist()
         flags = [0.0] * _NFLAGS
         js = self._joint_state.Eval(context)
@@ -471,10 +499,11 @@ class ContactSwitchEstimator(LeafSystem):
         sw = self._contacts.Eval(context).tolist()
 
         # Joint state (NaN fails the comparison too); hold the last valid one.
-        joints_ok = bool((np.abs(js - self._joint_mid) <= self._joint_half).all())
+        jl = js.tolist()
+        joints_ok = all(map(operator.le, map(abs, map(operator.sub, jl, self._joint_mid_l)), self._joint_half_l))
         joints_moved = False
         if joints_ok:
-            joints_moved = js[:NUM_JOINTS].tolist() != x[L.joints][:NUM_JOINTS].tolist()
+            joints_moved = jl[:NUM_JOINTS] != x[L.joints][:NUM_JOINTS].tolist()
             x[L.joints] = js
         else:
             flags[FLAG["joint_state_invalid"]] = 1.0
@@ -485,9 +514,8 @@ class ContactSwitchEstimator(LeafSystem):
         if not imu_ok:
             flags[FLAG["imu_invalid"]] = 1.0
         else:
-            a_max, w_max = cfg.accel_range, cfg.gyro_range
-            if (max(imu_l[:3]) >= a_max or min(imu_l[:3]) <= -a_max
-                    or max(imu_l[3:]) >= w_max or min(imu_l[3:]) <= -w_max):
+            f0, f1, f2, g0, g1, g2 = imu_l  # finite here: |x| >= r is x >= r or x <= -r
+            if max(abs(f0), abs(f1), abs(f2)) >= cfg.accel_range or max(abs(g0), abs(g1), abs(g2)) >= cfg.gyro_range:
                 flags[FLAG["imu_out_of_range"]] = 1.0
                 imu_ok = False
             if imu_l != ms[_IMU_PREV : _IMU_PREV + 6]:
@@ -525,7 +553,7 @@ class ContactSwitchEstimator(LeafSystem):
 
         nominal = x[L.nominal]  # views into x, updated in place
         p, v, d = nominal[0:3], nominal[3:6], nominal[15:27].reshape(NUM_CONTACTS, 3)
-        R = nominal[6:15].reshape(3, 3).copy()
+        R = nominal[6:15].reshape(3, 3)  # read only: each new R is a new array, stored at the end
         P = x[L.P].reshape(NX, NX)
         used_prev = int(ms[_USED] + 2 * ms[_USED + 1] + 4 * ms[_USED + 2] + 8 * ms[_USED + 3])
 
@@ -533,44 +561,55 @@ class ContactSwitchEstimator(LeafSystem):
         F = self._F
         nl = nominal.tolist()
         if imu_ok:
-            f = [imu_l[k] - nl[27 + k] for k in range(3)]
-            w_dt = [(imu_l[3 + k] - nl[30 + k]) * dt for k in range(3)]
-            Rl = R.tolist()
-            Rf = [Rl[r][0] * f[0] + Rl[r][1] * f[1] + Rl[r][2] * f[2] for r in range(3)]
+            f0, f1, f2 = imu_l[0] - nl[27], imu_l[1] - nl[28], imu_l[2] - nl[29]
+            w_dt = [(imu_l[3] - nl[30]) * dt, (imu_l[4] - nl[31]) * dt, (imu_l[5] - nl[32]) * dt]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = nl[6:15]
+            Rf0 = r00 * f0 + r01 * f1 + r02 * f2
+            Rf1 = r10 * f0 + r11 * f1 + r12 * f2
+            Rf2 = r20 * f0 + r21 * f1 + r22 * f2
         else:  # no IMU: assume no acceleration, no rotation; kinematics carry the state
-            w_dt, Rf = [0.0, 0.0, 0.0], [0.0, 0.0, GRAVITY]
-        a = [Rf[0], Rf[1], Rf[2] - GRAVITY]
+            w_dt, Rf0, Rf1, Rf2 = [0.0, 0.0, 0.0], 0.0, 0.0, GRAVITY
+        a0, a1, a2 = Rf0, Rf1, Rf2 - GRAVITY
         h = 0.5 * dt * dt
-        nominal[0:6] = [nl[k] + nl[3 + k] * dt + h * a[k] for k in range(3)] + [nl[3 + k] + a[k] * dt for k in range(3)]
-        F[EV, ETH] = [[0.0, dt * Rf[2], -dt * Rf[1]], [-dt * Rf[2], 0.0, dt * Rf[0]], [dt * Rf[1], -dt * Rf[0], 0.0]]
+        p0, p1, p2, v0, v1, v2 = nl[0:6]
+        nominal[0:6] = [p0 + v0 * dt + h * a0, p1 + v1 * dt + h * a1, p2 + v2 * dt + h * a2,
+                        v0 + a0 * dt, v1 + a1 * dt, v2 + a2 * dt]
+        self._F_vth[...] = [[0.0, dt * Rf2, -dt * Rf1], [-dt * Rf2, 0.0, dt * Rf0], [dt * Rf1, -dt * Rf0, 0.0]]
         F[EV, EBA] = F[ETH, EBG] = -dt * R
         R = R @ so3_exp(w_dt)
         P = F @ P @ F.T
-        P.flat[:: NX + 1] += self._Q[imu_ok, used_prev]
+        P.ravel()[:: NX + 1] += self._Q[imu_ok, used_prev]  # the diagonal (P from matmul: C order, ravel is a view)
 
         # --- contacts: switches, checked against the kinematics ------------
         c_W = p + s_I @ R.T  # foot points in world
         cl = c_W.tolist()
         cp = ms[_C_PREV : _C_PREV + 12]
-        ms[_C_PREV : _C_PREV + 12] = cl[0] + cl[1] + cl[2] + cl[3]
-        zmin = min(c[2] for c in cl)
-        closed = [ms[_CLOSED + i] > 0.5 for i in range(NUM_CONTACTS)]
+        c0, c1, c2, c3 = cl
+        ms[_C_PREV : _C_PREV + 12] = c0 + c1 + c2 + c3
+        zmin = min(c0[2], c1[2], c2[2], c3[2])
+        k0, k1, k2, k3 = ms[_CLOSED : _CLOSED + 4]
+        closed = [k0 > 0.5, k1 > 0.5, k2 > 0.5, k3 > 0.5]
         kin, sus_c = [], []
-        for i, c in enumerate(cl):
-            dx, dy, dz = c[0] - cp[3 * i], c[1] - cp[3 * i + 1], c[2] - cp[3 * i + 2]
+        so_h, so_v = cfg.stuck_open_height_m, cfg.stuck_open_speed
+        sc_h, sc_v = cfg.stuck_closed_height_m, cfg.stuck_closed_speed
+        for i, (cx, cy, cz) in enumerate(cl):
+            j, k = 3 * i, _CSPEED + i
+            dx, dy, dz = cx - cp[j], cy - cp[j + 1], cz - cp[j + 2]
             speed = min(math.sqrt(dx * dx + dy * dy + dz * dz) / dt, 10.0)
-            cs = ms[_CSPEED + i] = ms[_CSPEED + i] + 0.2 * (speed - ms[_CSPEED + i])  # ~10 ms low-pass
-            h = c[2] - zmin
-            kin.append(h < cfg.stuck_open_height_m and cs < cfg.stuck_open_speed)
-            sus_c.append(closed[i] and (h > cfg.stuck_closed_height_m or cs > cfg.stuck_closed_speed))
-        if not any(cl_ and not s for cl_, s in zip(closed, sus_c)):
+            cs = ms[k] = ms[k] + 0.2 * (speed - ms[k])  # ~10 ms low-pass
+            h = cz - zmin
+            kin.append(h < so_h and cs < so_v)
+            sus_c.append(closed[i] and (h > sc_h or cs > sc_v))
+        if not ((closed[0] and not sus_c[0]) or (closed[1] and not sus_c[1])
+                or (closed[2] and not sus_c[2]) or (closed[3] and not sus_c[3])):
             sus_c = [False] * NUM_CONTACTS  # every closed switch looks wrong: more likely the estimate is
         use = []
+        n_stuck_c, n_stuck_o = self._stuck_closed_ticks, self._stuck_open_ticks
         for i in range(NUM_CONTACTS):
             ms[_SUS_C + i] = ms[_SUS_C + i] + 1.0 if sus_c[i] else 0.0
             ms[_SUS_O + i] = ms[_SUS_O + i] + 1.0 if (not closed[i] and kin[i]) else 0.0
-            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= self._stuck_closed_ticks
-            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= self._stuck_open_ticks
+            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= n_stuck_c
+            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= n_stuck_o
             ms[_STUCK_C + i], ms[_STUCK_O + i] = float(stuck_c), float(stuck_o)
             flags[_STUCK_CLOSED + i], flags[_STUCK_OPEN + i] = float(stuck_c), float(stuck_o)
             use.append(joints_ok and (kin[i] if (stuck_c or stuck_o) else closed[i]))
@@ -590,30 +629,36 @@ class ContactSwitchEstimator(LeafSystem):
                 d[i] = c_W[i]
                 ms[_REJ + i] = 0.0
             P = T @ P @ T.T
-            P.flat[:: NX + 1] += noise
+            P.ravel()[:: NX + 1] += noise
 
         # --- correct with the kinematics of the feet in contact -------------
-        mask = sum(1 << i for i in range(NUM_CONTACTS) if use[i])
+        u0, u1, u2, u3 = use  # bools
+        mask = int(u0) + 2 * int(u1) + 4 * int(u2) + 8 * int(u3)
         if mask:
             # The kinematic measurement s_i = R^T (d_i - p) + n, n isotropic, is
             # used rotated to world: R s_i = d_i - p + R n, the same information
             # with a Jacobian [-I (p), [d_i - p]x (theta), I (d_i)] that is
             # constant but for one block.
             self._H4[:, :, ETH] = ((d - p) @ self._to_skew).reshape(NUM_CONTACTS, 3, 3)
-            y_all = np.concatenate([(c_W - d).ravel(), cfg.ground_height_m - d[:, 2]])
+            y_all = self._y
+            np.subtract(c_W, d, out=self._y_kin)
+            np.subtract(cfg.ground_height_m, d[:, 2], out=self._y_ground)
             H = self._H
             for _ in range(NUM_CONTACTS):  # drop the contacts that fail the gate, then update with the rest
                 rows = self._rows[mask]
                 Hs, y = H[rows], y_all[rows]
                 PHt = P @ Hs.T
                 S = Hs @ PHt
-                S.flat[:: len(rows) + 1] += self._rdiag[mask]
+                S.ravel()[:: self._nrows[mask] + 1] += self._rdiag[mask]  # S from matmul: ravel is a view
                 # Gate each contact on its (diagonal-approximated) chi-squared.
                 chi2 = (self._groups[mask] @ (y * y / S.diagonal())).tolist()
                 if max(chi2) <= cfg.innovation_gate:  # the common case: all agree
-                    for i in range(NUM_CONTACTS):
-                        if mask >> i & 1:
-                            ms[_REJ + i] = 0.0
+                    if mask == 15:
+                        ms[_REJ : _REJ + 4] = 0.0, 0.0, 0.0, 0.0
+                    else:
+                        for i in range(NUM_CONTACTS):
+                            if mask >> i & 1:
+                                ms[_REJ + i] = 0.0
                     break
                 rejected = [i for i in range(NUM_CONTACTS) if mask >> i & 1 and chi2[i] > cfg.innovation_gate]
                 if not rejected:  # NaN innovations: the finite check below resets the filter
@@ -635,15 +680,15 @@ class ContactSwitchEstimator(LeafSystem):
                         Kt = None
                 if Kt is not None:
                     dx = y @ Kt
-                    P = P - PHt @ Kt
-                    nominal[_VEC_NOM] += dx[_VEC_ERR]
+                    P -= PHt @ Kt  # P is this tick's own array (F P F^T)
+                    nominal[0:6] += dx[0:6]
+                    nominal[15:33] += dx[9:27]
                     R = so3_exp(dx[6:9].tolist()) @ R
         ms[_TICKS] += 1.0
         if ms[_TICKS] % 64 == 0:  # rounding drift is slow: tidy up now and then
             R = 0.5 * R @ (3.0 * np.eye(3) - R.T @ R)  # one polar step back to orthonormal
             P = 0.5 * (P + P.T)
-        for i in range(NUM_CONTACTS):
-            ms[_USED + i] = float(use[i])
+        ms[_USED : _USED + NUM_CONTACTS] = float(u0), float(u1), float(u2), float(u3)
         ms[_NO_CONTACT] = 0.0 if any(use) else ms[_NO_CONTACT] + 1.0
         if ms[_NO_CONTACT] >= self._no_contact_ticks:
             flags[FLAG["no_contact"]] = 1.0
@@ -712,10 +757,11 @@ class ContactSwitchEstimator(LeafSystem):
         ms[_INITIALIZED] = 1.0
 
     def _publish(self, discrete_state, x, flags, P, use, w_W):
-        discrete_state.get_mutable_vector(self._filter_index).set_value(x)
-        discrete_state.get_mutable_vector(self._contact_index).set_value([float(u) for u in use])
-        diag = P.diagonal() if P is not None else self._zeros_nx
-        discrete_state.get_mutable_vector(self._health_index).set_value(np.concatenate([diag, flags]))
+        # x is the filter's group itself (updated in place); the other groups are written here.
+        discrete_state.get_mutable_value(self._contact_index)[:] = use
+        health = discrete_state.get_mutable_value(self._health_index)
+        health[:NX] = P.diagonal() if P is not None else 0.0
+        health[NX:] = flags
         joints = x[_FILTER.joints]
         if w_W is None:
             est = self._default_estimate.copy()
@@ -733,10 +779,16 @@ class ContactSwitchEstimator(LeafSystem):
                 p = [p[k] - r[k] for k in range(3)]
                 v = [v[k] - wxr[k] for k in range(3)]
             # [base q (7), joint q, base v (6), joint v], then into the plant's order.
+            if self._est_perm is None:  # the plant's order already: written in place
+                est = discrete_state.get_mutable_value(self._estimate_index)
+                est[0:7] = quaternion_wxyz(R_WB) + p
+                est[7 : 7 + NUM_JOINTS] = joints[:NUM_JOINTS]
+                est[7 + NUM_JOINTS : 13 + NUM_JOINTS] = w + v
+                est[13 + NUM_JOINTS :] = joints[NUM_JOINTS:]
+                return
             est = np.concatenate([quaternion_wxyz(R_WB) + p, joints[:NUM_JOINTS], w + v, joints[NUM_JOINTS:]])
-            if self._est_perm is not None:
-                est = est[self._est_perm]
-        discrete_state.get_mutable_vector(self._estimate_index).set_value(est)
+            est = est[self._est_perm]
+        discrete_state.set_value(self._estimate_index, est)
 
 
 def estimation_figures(t, true_state, estimated_state, model: BruceModel, health=None, settle_s: float = 0.1) -> dict:
