@@ -53,7 +53,7 @@ import numpy as np
 from bruce_drake import ports
 from bruce_drake.hardware import protocol as P
 from bruce_drake.models.joints import LEG_JOINTS, NUM_JOINTS
-from bruce_drake.models.transmission import Transmission, ankle_range
+from bruce_drake.models.transmission import Transmission, ankle_range_table
 
 N = NUM_JOINTS
 _NODES = P.ACTUATOR_NODES
@@ -161,8 +161,10 @@ class DriverError(RuntimeError):
 JOINT_MOTORS = np.abs(np.linalg.inv(Transmission().M)) > 1e-12
 _DAMP_CMD = P.JointCommand(P.Mode.DAMP, 0, 0.0, 0.0, 0.0, 0.0)
 _MAX_LATE_FRAMES = 64
-_KNEES = [LEG_JOINTS.index("knee"), 5 + LEG_JOINTS.index("knee")]
-_ANKLES = [LEG_JOINTS.index("ankle"), 5 + LEG_JOINTS.index("ankle")]
+_KNEES = np.array([LEG_JOINTS.index("knee"), 5 + LEG_JOINTS.index("knee")])
+_ANKLES = np.array([LEG_JOINTS.index("ankle"), 5 + LEG_JOINTS.index("ankle")])
+# Table III, interpolated as ankle_range does, without its input checks (hot path).
+_KNEE_TABLE, _ANKLE_MIN_TABLE, _ANKLE_MAX_TABLE = ankle_range_table()
 _ZEROS = np.zeros(N)
 _ONES = np.ones(N)
 _ALL_DAMP = [P.Mode.DAMP] * N
@@ -370,29 +372,38 @@ class BruceCanDriver:
                                        np.where(keep, tau_m, 0.0), np.where(keep & ~torque_only, scale, 0.0))
 
     def motor_command(self, command: np.ndarray):
-        """Clamped motor-side (p_des, pd_des, tau_ff, gain_scale) from a port-contract command."""
+        """Clamped motor-side (p_des, pd_des, tau_ff, gain_scale) from a port-contract command.
+
+        ``command`` is finite (``set_command`` refuses anything else). This runs
+        every cycle: np.minimum/np.maximum and one comparison array stand in for
+        np.clip and several np.any calls, which cost more on ten values.
+        """
         s = self.settings
-        q_des = np.clip(command[ports.Q_DES], s.q_min, s.q_max)
+        q_cmd, v_cmd, kp_cmd, kd_cmd = (command[ports.Q_DES], command[ports.V_DES],
+                                        command[ports.KP], command[ports.KD])
+        q_des = np.minimum(np.maximum(q_cmd, s.q_min), s.q_max)
         # The ankle's range depends on the knee (paper Table III, the linkage).
-        lo, hi = ankle_range(q_des[_KNEES])
-        q_des[_ANKLES] = np.clip(q_des[_ANKLES], lo, hi)
-        v_des = np.clip(command[ports.V_DES], -s.max_joint_velocity, s.max_joint_velocity)
-        kp = np.maximum(command[ports.KP], 0.0)
-        kd = np.maximum(command[ports.KD], 0.0)
+        knees = q_des[_KNEES]
+        lo = np.interp(knees, _KNEE_TABLE, _ANKLE_MIN_TABLE)
+        hi = np.interp(knees, _KNEE_TABLE, _ANKLE_MAX_TABLE)
+        q_des[_ANKLES] = np.minimum(np.maximum(q_des[_ANKLES], lo), hi)
+        v_des = np.minimum(np.maximum(v_cmd, -s.max_joint_velocity), s.max_joint_velocity)
+        kp = np.maximum(kp_cmd, 0.0)
+        kd = np.maximum(kd_cmd, 0.0)
         p_des = self._M @ q_des + self.tx.offset
         pd_des = self._M @ v_des
         tau_m = self._Minv_T @ command[ports.TAU_FF]
-        scale = np.clip(np.minimum(kp * self._inv_kp, kd * self._inv_kd), 0.0, 1.0)
+        scale = np.minimum(np.maximum(np.minimum(kp * self._inv_kp, kd * self._inv_kd), 0.0), 1.0)
         scale = np.floor(scale * P.GAIN_SCALE_STEPS) / P.GAIN_SCALE_STEPS  # what the byte carries
         if s.host_residual_gains:
             tau_m = tau_m + (kp - scale * s.kp_register) * (p_des - self._p) \
                 + (kd - scale * s.kd_register) * (pd_des - self._pd)
         lim = s.motor_torque_limit
-        clamped = (np.any(q_des != command[ports.Q_DES]) or np.any(v_des != command[ports.V_DES])
-                   or np.any(np.abs(tau_m) > lim) or np.any(command[ports.KP] < 0) or np.any(command[ports.KD] < 0))
-        if clamped:
+        # Clamped if a limit changed q or v, a gain was negative or a torque saturates.
+        if ((q_des != q_cmd).any() or (v_des != v_cmd).any() or (np.abs(tau_m) > lim).any()
+                or (kp != kp_cmd).any() or (kd != kd_cmd).any()):
             self.counters.clamped += 1
-        return p_des, pd_des, np.clip(tau_m, -lim, lim), scale
+        return p_des, pd_des, np.minimum(np.maximum(tau_m, -lim), lim), scale
 
     def _send_frames(self, frames) -> bool:
         for frame in frames:
@@ -480,16 +491,18 @@ class BruceCanDriver:
 
     def status(self) -> DriverStatus:
         now = self.clock()
-        tx = self.tx
         age = now - self._reply_time
         joint_age = np.where(JOINT_MOTORS, age[None, :], -np.inf).max(axis=1)
+        # The transmission's maps without their input checks (these arrays are ours, finite):
+        # row vectors times (M^-1)^T, exactly as Transmission computes them.
+        M_inv_T = self._Minv_T
         return DriverStatus(
             time=now,
             state=self.state,
             seq=self._seq,
-            q=tx.motor_to_joint_position(self._p),
-            v=tx.motor_to_joint_velocity(self._pd),
-            tau=tx.motor_to_joint_torque(self._tau_m),
+            q=(self._p - self.tx.offset) @ M_inv_T,
+            v=self._pd @ M_inv_T,
+            tau=self._tau_m @ self._M,
             fault=self._fault.copy(),
             reply_age=joint_age,
             imu=np.concatenate([self._accel, self._gyro]),

@@ -368,6 +368,21 @@ def encode_joint_command(node: int, cmd: JointCommand) -> Frame:
     )
 
 
+_CMD_FIELDS = ("q_des", "qd_des", "tau_ff", "gain_scale")
+
+
+def _cmd_scaling():
+    import numpy as np
+
+    scales = np.array([[Q_SCALE], [QD_SCALE], [TAU_SCALE], [1.0 / GAIN_SCALE_STEPS]])
+    lo = np.array([[_I16_MIN], [_I16_MIN], [_I16_MIN], [0]], dtype=float)
+    hi = np.array([[_I16_MAX], [_I16_MAX], [_I16_MAX], [255]], dtype=float)
+    return scales, lo, hi
+
+
+_CMD_SCALES, _CMD_LO, _CMD_HI = _cmd_scaling()
+
+
 def encode_joint_commands(seq: int, modes, q_des, qd_des, tau_ff, gain_scale) -> list[Frame]:
     """JOINT_CMD frames for all actuators 1..10 at once (the driver's hot path).
 
@@ -379,18 +394,22 @@ def encode_joint_commands(seq: int, modes, q_des, qd_des, tau_ff, gain_scale) ->
     import numpy as np
 
     seq_bits = _uint(seq, 15, "seq") << 4
-    raw = []
-    for values, scale, lo, hi, name in ((q_des, Q_SCALE, _I16_MIN, _I16_MAX, "q_des"),
-                                        (qd_des, QD_SCALE, _I16_MIN, _I16_MAX, "qd_des"),
-                                        (tau_ff, TAU_SCALE, _I16_MIN, _I16_MAX, "tau_ff"),
-                                        (gain_scale, 1.0 / GAIN_SCALE_STEPS, 0, 255, "gain_scale")):
-        x = np.asarray(values, dtype=float)
-        if x.shape != (len(ACTUATOR_NODES),):
-            raise FrameError(f"{name} needs {len(ACTUATOR_NODES)} values, got shape {x.shape}")
-        if not np.isfinite(x).all():
-            raise FrameError(f"{name} holds {x[~np.isfinite(x)][0]}; refusing to encode a non-finite value")
-        # Same as _quantize: divide by the scale, saturate, round half to even.
-        raw.append(np.clip(np.rint(x / scale), lo, hi).astype(np.int64).tolist())
+    n = len(ACTUATOR_NODES)
+    try:
+        x = np.array([q_des, qd_des, tau_ff, gain_scale], dtype=float)
+    except ValueError:
+        x = None
+    if x is None or x.shape != (4, n):
+        for name, values in zip(_CMD_FIELDS, (q_des, qd_des, tau_ff, gain_scale)):
+            shape = np.shape(values)
+            if shape != (n,):
+                raise FrameError(f"{name} needs {n} values, got shape {shape}")
+    finite = np.isfinite(x)
+    if not finite.all():
+        row = int(np.argmin(finite.all(axis=1)))
+        raise FrameError(f"{_CMD_FIELDS[row]} holds {x[row][~finite[row]][0]}; refusing to encode a non-finite value")
+    # Same as _quantize: divide by the scale, saturate, round half to even (one pass for all four).
+    raw = np.minimum(np.maximum(np.rint(x / _CMD_SCALES), _CMD_LO), _CMD_HI).astype(np.int64).tolist()
     pack = _JOINT.pack
     return [
         Frame(JOINT_CMD_BASE + node, pack(_mode(m) | seq_bits, q, qd, tau, g))

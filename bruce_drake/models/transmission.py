@@ -243,6 +243,12 @@ def ankle_range(q_knee):
     return lo, hi
 
 
+def ankle_range_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Table III in the URDF convention: (q_knee, ankle_min, ankle_max) [rad],
+    knee ascending; :func:`ankle_range` interpolates it linearly."""
+    return _KNEE_URDF.copy(), _ANKLE_MIN_URDF.copy(), _ANKLE_MAX_URDF.copy()
+
+
 def ankle_within_range(q_knee, q_ankle, tol_rad: float = 0.0):
     """True where ``ankle_min - tol <= q_ankle <= ankle_max + tol`` (URDF, rad)."""
     qa = _check_finite(q_ankle, "q_ankle")
