@@ -3,9 +3,19 @@
 # 0.1 m/s, then a constant lean force in +x that is released.
 # Passes when within 2 s of each push the CoM is back within 5 mm of where it
 # started and slower than 0.01 m/s (summary.json: pushes, all_pushes_recovered).
+# The MHPC reads the state estimator's output, which sees realistic sensors
+# (as on the robot): IMU white noise and biases it does not know, 14-bit
+# encoders.
 name: push_recovery
 robot: !Sim
   model: {params: paper}
+  imu:
+    accel_noise_std: 0.1
+    gyro_noise_std: 0.01
+    accel_bias: [0.08, -0.06, 0.10]
+    gyro_bias: [0.005, -0.004, 0.003]
+  encoder:
+    resolution_rad: 0.000383495  # 2 pi / 2^14
 controller: !Mhpc {}
 duration: 9.0
 pushes:
