@@ -32,18 +32,23 @@ def _tilt_deg(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
 
 
-def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
-    """Summary figures from the loggers of a finished simulation."""
-    ctx = station.diagram_context
-    logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
-    m = getattr(station.robot, "state_model", station.robot.model)  # laid out as true_state
-    summary = {
+def _run_figures(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
+    """What every summary starts with: which run, how long, how fast."""
+    return {
         "scenario": station.scenario.name,
         "controller": getattr(station.controller, "name", type(station.controller).__name__),
         "duration_s": sim_time_s,
         "wall_time_s": wall_time_s,
         "realtime_factor": sim_time_s / wall_time_s if wall_time_s > 0 else float("inf"),
     }
+
+
+def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
+    """Summary figures from the loggers of a finished simulation."""
+    ctx = station.diagram_context
+    logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
+    m = getattr(station.robot, "state_model", station.robot.model)  # laid out as true_state
+    summary = _run_figures(station, wall_time_s, sim_time_s)
     state = logs[ports.TRUE_STATE].data().T
     quat = state[:, m.base_q_start : m.base_q_start + 4]
     base_z = state[:, m.base_q_start + 6]
@@ -159,13 +164,7 @@ def _advance_in_chunks(simulator, context, duration: float, progress: bool) -> N
 def _summarize_hardware(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     """Summary of a ``robot: !Hardware`` run: the driver's figures, and with the
     emulator the emulated robot's final state (there is no logged ground truth)."""
-    summary = {
-        "scenario": station.scenario.name,
-        "controller": getattr(station.controller, "name", type(station.controller).__name__),
-        "duration_s": sim_time_s,
-        "wall_time_s": wall_time_s,
-        "realtime_factor": sim_time_s / wall_time_s if wall_time_s > 0 else float("inf"),
-    }
+    summary = _run_figures(station, wall_time_s, sim_time_s)
     summary.update(station.robot.summary())
     stats = getattr(station, "realtime_stats", None)
     if stats is not None:
