@@ -1,8 +1,11 @@
 """Per-tick cost of the MHPC along a simulated push-recovery trajectory.
 
 First a closed-loop push recovery is simulated (SimBruce at 1 ms, MHPC at its
-rate; the wall time of that run gives the closed-loop real-time factor). The
-states and references the controller saw are then replayed through a fresh
+rate; the wall time of that run gives the closed-loop real-time factor),
+twice: with the controller solving in-process at the sample instant (no
+compute delay), and as the examples run it, solving in its worker process
+while the simulation advances by a 1 ms compute delay (Mhpc.compute_delay,
+worker_process). The states and references the controller saw are then replayed through a fresh
 MhpcQp per backend, tick by tick, timing the whole tick (formulation
 included) and its split: dynamics terms (MultibodyPlant calls), assembly
 (numpy blocks), update (writing into the QP), solve (OSQP). Prints figures;
@@ -25,6 +28,9 @@ from bruce_drake.config import Sim
 from bruce_drake.models.description import make_bruce_plant
 from bruce_drake.systems.mhpc import DIAG, DIAGNOSTICS, Mhpc, MhpcQp, add_mhpc
 from bruce_drake.systems.pushes import Push
+
+
+WORKER = dict(compute_delay=0.002, worker_process=True)  # as examples/push_recovery.yaml runs it
 
 
 def simulate(config: Mhpc, duration: float):
@@ -50,6 +56,7 @@ def simulate(config: Mhpc, duration: float):
     t0 = time.perf_counter()
     simulator.AdvanceTo(duration)
     wall = time.perf_counter() - t0
+    controller.close()
     X = state_log.FindLog(context).data().T
     R = ref_log.FindLog(context).data().T
     D = diag_log.FindLog(context).data()
@@ -65,8 +72,8 @@ def realtime_factors(duration=2.0):
     from bruce_drake.systems.sim_bruce import SimBruce
 
     out = {}
-    for label, rate in (("robot block alone (constant command)", None), ("MHPC 500 Hz", 500.0),
-                        ("MHPC 250 Hz", 250.0)):
+    for label, rate, extra in (("robot block alone (constant command)", None, {}), ("MHPC 500 Hz", 500.0, {}),
+                               ("MHPC 250 Hz", 250.0, {}), ("MHPC 500 Hz, worker, 1 ms delay", 500.0, WORKER)):
         builder = DiagramBuilder()
         robot = builder.AddNamedSystem("robot", SimBruce(Sim(), []))
         if rate is None:
@@ -74,7 +81,7 @@ def realtime_factors(duration=2.0):
                                                                             20.0, 0.5)))
             builder.Connect(src.get_output_port(), robot.GetInputPort(ports.COMMAND))
         else:
-            add_mhpc(builder, robot, make_bruce_plant("paper"), Mhpc(rate_hz=rate))
+            controller, _ = add_mhpc(builder, robot, make_bruce_plant("paper"), Mhpc(rate_hz=rate, **extra))
         simulator = Simulator(builder.Build())
         context = simulator.get_mutable_context()
         robot.set_standing_state(robot.GetMyMutableContextFromRoot(context))
@@ -82,6 +89,8 @@ def realtime_factors(duration=2.0):
         w0, c0 = time.perf_counter(), time.process_time()
         simulator.AdvanceTo(duration)
         out[label] = (duration / (time.perf_counter() - w0), duration / (time.process_time() - c0))
+        if rate is not None:
+            controller.close()
     return out
 
 
@@ -110,13 +119,21 @@ def main():
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
     print(f"closed loop: push recovery {args.duration:.1f} s simulated in {wall:.2f} s wall, "
           f"real-time factor {args.duration / wall:.2f} (plant 1 ms, MHPC {config.rate_hz:.0f} Hz, "
-          f"backend {config.backend}, fallbacks {int(D[DIAG['fallback_count'], -1])})")
+          f"backend {config.backend}, solved in-process at the sample instant, "
+          f"fallbacks {int(D[DIAG['fallback_count'], -1])})")
     tick = 1e3 * D[DIAG["tick_time"], 5:]
     print(f"  in the loop (controller's own diagnostics, includes port evaluation; caches cold between ticks): "
           f"tick median {np.median(tick):.3f}  p99 {np.percentile(tick, 99):.3f}  max {tick.max():.3f} ms")
+    _, _, _, wall_w, D_w = simulate(Mhpc(**WORKER), args.duration)
+    tick = 1e3 * D_w[DIAG["tick_time"], 5:]
+    print(f"closed loop: push recovery, MHPC in its worker process, compute delay "
+          f"{1e3 * WORKER['compute_delay']:.0f} ms: {wall_w:.2f} s wall, real-time factor "
+          f"{args.duration / wall_w:.2f} (fallbacks {int(D_w[DIAG['fallback_count'], -1])}; worker's tick median "
+          f"{np.median(tick):.3f} ms)")
     if not args.no_rtf:
         for label, (wall_rtf, cpu_rtf) in realtime_factors().items():
-            print(f"  standing, {label}: real-time factor {wall_rtf:.2f} wall clock, {cpu_rtf:.2f} CPU time")
+            print(f"  standing, {label}: real-time factor {wall_rtf:.2f} wall clock, {cpu_rtf:.2f} CPU time"
+                  + (" (this process's; the worker's is not counted)" if "worker" in label else ""))
     backends = ("osqp", "mathprog") if args.backend == "both" else (args.backend,)
     for backend in backends:
         cfg = Mhpc(backend=backend)

@@ -6,6 +6,10 @@
 # The MHPC reads the state estimator's output, which sees realistic sensors
 # (as on the robot): IMU white noise and biases it does not know, 14-bit
 # encoders.
+# The controller computes as on the robot, during its period: the QP of the
+# state sampled at t is solved in a worker process while the simulation runs
+# on, and its command applies at the next sample instant t + 2 ms (the
+# one-sample computation delay). compute_delay: 0 solves it in-process at t.
 name: push_recovery
 robot: !Sim
   model: {params: paper}
@@ -16,7 +20,7 @@ robot: !Sim
     gyro_bias: [0.005, -0.004, 0.003]
   encoder:
     resolution_rad: 0.000383495  # 2 pi / 2^14
-controller: !Mhpc {}
+controller: !Mhpc {compute_delay: 0.002, worker_process: true}
 duration: 9.0
 pushes:
   - {time: 1.0, duration: 0.02, impulse: [0.36, 0.0, 0.0]}

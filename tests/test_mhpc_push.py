@@ -17,11 +17,13 @@ PUSH_TIME = 0.2
 
 
 @pytest.mark.slow
-def test_push_recovered():
+@pytest.mark.parametrize("timing", [{}, {"compute_delay": 0.002, "worker_process": True}],
+                         ids=["in-process", "worker, one-period delay"])
+def test_push_recovered(timing):
     builder = DiagramBuilder()
     push = Push(time=PUSH_TIME, duration=0.02, impulse=[0.36, 0.0, 0.0], point=[0.0, 0.0, 0.0])
     robot = builder.AddNamedSystem("robot", SimBruce(Sim(), [push]))
-    controller, _ = add_mhpc(builder, robot, make_bruce_plant("paper"), Mhpc())
+    controller, _ = add_mhpc(builder, robot, make_bruce_plant("paper"), Mhpc(**timing))
     com_log = builder.AddNamedSystem("com_log", VectorLogSink(6, publish_period=0.01))
     builder.Connect(robot.GetOutputPort(ports.TRUE_COM), com_log.get_input_port())
     diag_log = builder.AddNamedSystem("diag_log", VectorLogSink(len(DIAGNOSTICS), publish_period=0.01))
@@ -31,6 +33,7 @@ def test_push_recovered():
     context = simulator.get_mutable_context()
     robot.set_standing_state(robot.GetMyMutableContextFromRoot(context))
     simulator.AdvanceTo(PUSH_TIME + 2.0)
+    controller.close()
     log = com_log.FindLog(context)
     t, com = log.sample_times(), log.data()
     before = com[:3, np.searchsorted(t, PUSH_TIME) - 1]

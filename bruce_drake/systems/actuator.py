@@ -1,5 +1,7 @@
 """Simulated BEAR actuators (force mode) behind the transmission."""
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -15,8 +17,9 @@ class BruceActuators(LeafSystem):
 
     On each motor axis: tau_m = M^-T tau_ff + kp (p_des - p) + kd (pd_des - pd),
     saturated at ``torque_limit`` (N m, per motor or one value), then mapped
-    back to joint torque tau = M^T tau_m. A command holding NaN or Inf is
-    refused as the actuator electronics would refuse it: the motors go to
+    back to joint torque tau = M^T tau_m. A command holding NaN or Inf (or
+    values so large that their sum overflows) is refused as the actuator
+    electronics would refuse it: the motors go to
     damping (tau_m = -damping_gain pd) for that sample, and
     ``num_rejected_commands`` counts it.
 
@@ -34,6 +37,7 @@ class BruceActuators(LeafSystem):
         self._limit = np.broadcast_to(np.asarray(torque_limit, float), (N,)).copy()
         if not np.all(self._limit > 0):
             raise ValueError("torque_limit must be > 0")
+        self._neg_limit = -self._limit
         self._damping = damping_gain
         self.num_rejected_commands = 0
         self.command_port = self.DeclareVectorInputPort(ports.COMMAND, 5 * N)
@@ -41,16 +45,18 @@ class BruceActuators(LeafSystem):
         self.DeclareVectorOutputPort("joint_torque", N, self._calc_torque)
 
     def motor_torque(self, command: np.ndarray, joint_state: np.ndarray) -> np.ndarray:
-        q, v = joint_state[:N], joint_state[N:]
-        pd = self._M @ v
-        if not np.all(np.isfinite(command)):
+        # Runs every plant step: the command's five blocks and the state's two
+        # are taken as rows of reshaped views, and one product maps both
+        # errors to motor space (the map is linear: M q_des - M q = M (q_des - q)).
+        c = command.reshape(5, N)  # q_des, v_des, tau_ff, kp, kd (ports.py order)
+        x = joint_state.reshape(2, N)
+        if not math.isfinite(command.sum()):  # a NaN or Inf anywhere makes the sum non-finite
             self.num_rejected_commands += 1
-            tau_m = -self._damping * pd
+            tau_m = -self._damping * (self._M @ x[1])
         else:
-            e = self._M @ (command[ports.Q_DES] - q)
-            ed = self._M @ command[ports.V_DES] - pd
-            tau_m = self._Minv_T @ command[ports.TAU_FF] + command[ports.KP] * e + command[ports.KD] * ed
-        return np.clip(tau_m, -self._limit, self._limit)
+            e = self._M @ (c[:2] - x).T  # (10, 2): motor position and velocity errors
+            tau_m = self._Minv_T @ c[2] + c[3] * e[:, 0] + c[4] * e[:, 1]
+        return np.minimum(np.maximum(tau_m, self._neg_limit), self._limit)
 
     def _calc_torque(self, context, output: BasicVector):
         tau_m = self.motor_torque(self.command_port.Eval(context), self.joint_state_port.Eval(context))

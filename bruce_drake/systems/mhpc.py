@@ -60,6 +60,7 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.systems.mhpc_worker import SOLUTION_SIZE, MhpcWorker, WorkerLost, pack_solution, unpack_solution
 
 GRAVITY = 9.81
 OSQP_INFTY = 1e30  # OSQP treats bounds beyond this as infinite
@@ -138,6 +139,17 @@ class Mhpc:
     the step's predicted motion; ``fallback_kp``/``fallback_kd`` (motor-side)
     are used when the solver fails twice in a row: joint damping toward the
     nominal posture.
+
+    ``compute_delay`` [s] is the time between sampling the state and applying
+    the command computed from it (0: the same instant; on the robot the
+    solve takes a fraction of a millisecond), at most one period (the
+    classic one-sample delay of a controller that computes during its whole
+    period: each sample instant applies the previous tick's command).
+    With ``worker_process`` the QP is solved in a separate process during
+    that delay, in parallel with the simulation (systems/mhpc_worker.py);
+    the commands are those of the same delay solved in-process. A worker that
+    dies or gives no reply within ``worker_timeout`` [s] is counted as a
+    failed tick (status 3) and the fallback takes over for the rest of the run.
     """
 
     rate_hz: float = 500.0
@@ -156,6 +168,9 @@ class Mhpc:
     gains: MhpcGains = field(default_factory=MhpcGains)
     osqp: OsqpSettings = field(default_factory=OsqpSettings)
     reference: MhpcReferenceConfig = field(default_factory=MhpcReferenceConfig)
+    compute_delay: float = 0.0
+    worker_process: bool = False
+    worker_timeout: float = 5.0
 
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
@@ -181,6 +196,14 @@ class Mhpc:
             bad.append(("reference.sway_axis", "expected 0, 1 or 2"))
         if len(self.reference.com_offset) != 3:
             bad.append(("reference.com_offset", "expected 3 values"))
+        if self.rate_hz > 0 and not 0.0 <= self.compute_delay <= 1.0 / self.rate_hz + 1e-12:
+            bad.append(("compute_delay", f"must be in [0, 1 / rate_hz] = [0, {1.0 / self.rate_hz:g}] s, "
+                                         f"got {self.compute_delay}"))
+        if self.worker_process and not self.compute_delay > 0:
+            bad.append(("worker_process", "needs compute_delay > 0: the worker solves while the simulation "
+                                          "advances by compute_delay"))
+        if not self.worker_timeout > 0:
+            bad.append(("worker_timeout", f"must be > 0, got {self.worker_timeout}"))
         return bad
 
 
@@ -238,6 +261,10 @@ DIAG = {name: i for i, name in enumerate(DIAGNOSTICS)}
 STATUS_SOLVED = 0
 STATUS_NOT_SOLVED = 1  # solver did not report an optimal solution
 STATUS_NON_FINITE = 2  # input or solution not finite
+STATUS_WORKER_LOST = 3  # the worker process died, hung or raised (worker_process: true)
+
+# What the controller's pending sample holds (compute delay > 0).
+_PENDING_NONE, _PENDING_SOLVED, _PENDING_IN_WORKER, _PENDING_NON_FINITE, _PENDING_WORKER_LOST = 0.0, 1.0, 2.0, 3.0, 4.0
 
 
 def _as_slice(index: np.ndarray):
@@ -914,11 +941,18 @@ class MhpcController(LeafSystem):
       1 not solved, 2 non-finite; fallback 1 on ticks that did not use a
       fresh solution; contact forces of the whole-body step, world, N).
 
-    On failure (non-optimal status or non-finite input or solution) the
-    previous command is held for one tick, then the joints are damped toward
-    the nominal posture (``fallback_kp``/``fallback_kd``, no feed-forward);
-    never a NaN. The solver's warm start lives in the QP object (a cache;
-    the command and the counters live in the context).
+    On failure (non-optimal status or non-finite input or solution, or a
+    lost worker process) the previous command is held for one tick, then the
+    joints are damped toward the nominal posture (``fallback_kp``/
+    ``fallback_kd``, no feed-forward); never a NaN. The solver's warm start
+    lives in the QP object (a cache; the command and the counters live in the
+    context).
+
+    With ``compute_delay`` d > 0 a tick samples its inputs at t (its
+    solution, or the fact that the worker has it, held in a pending state)
+    and applies the command at t + d; q_des/v_des are then predicted to the
+    middle of [t + d, t + d + period]. ``tick_time`` is the in-process time
+    of sampling and solving, or the worker's own solve time.
     """
 
     name = "mhpc"
@@ -941,23 +975,81 @@ class MhpcController(LeafSystem):
         self._jv = self.qp.nq + model.joint_v_index
         self._cmd_buffer = ports.pack_command(0.0, 0.0, 0.0, config.kp_motor, config.kd_motor)
         self._diag_index = self.DeclareDiscreteState(np.zeros(len(DIAGNOSTICS)))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        bad = [f"{k}: {m}" for k, m in config.validate() if k in ("compute_delay", "worker_process", "rate_hz")]
+        if bad:
+            raise ValueError("Mhpc." + "; ".join(bad))
+        delay = config.compute_delay
+        # q_des/v_des: the step's motion predicted to the middle of the
+        # interval the command is held for, [t + delay, t + delay + period].
+        self._lead = delay + 0.5 * self.period
+        self._worker = None
+        self._pending_index = None
+        self._pending_size = 2 + nx + SOLUTION_SIZE
+        self._idle_pending = np.full(self._pending_size, np.nan)
+        self._idle_pending[0] = _PENDING_NONE
+        if delay > 0:
+            self._pending_index = self.DeclareDiscreteState(self._idle_pending.copy())
+            if delay < self.period - 1e-12:
+                self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample_event)
+                self.DeclarePeriodicDiscreteUpdateEvent(self.period, delay, self._apply_event)
+            else:  # a whole period: each sample instant applies the last tick's command, then samples
+                self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._apply_and_sample_event)
+            if config.worker_process:
+                self._worker = MhpcWorker(model.params, config, transmission, timeout=config.worker_timeout)
+        else:
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclareStateOutputPort(ports.COMMAND, self._cmd_index)
         self.DeclareStateOutputPort("diagnostics", self._diag_index)
 
-    def _update(self, context, discrete_state):
+    # -- ticks --------------------------------------------------------------
+    # A tick is two halves: _sample reads the inputs and solves (in-process)
+    # or hands the QP to the worker; _apply turns the solution into the
+    # command (or the fallback). Without a compute delay both run in one
+    # event; with one, _sample runs at t and _apply at t + compute_delay, the
+    # sample travelling between them in the ``pending`` state (for the worker,
+    # the solution itself is in the worker until _apply collects it).
+    def _sample(self, context) -> np.ndarray:
         t0 = time.perf_counter()
         x = self._state_port.Eval(context)
         ref = self._ref_port.Eval(context)
+        nx = len(x)
+        pending = np.full(self._pending_size, np.nan)
+        pending[2 : 2 + nx] = x
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(ref))):
+            pending[0] = _PENDING_NON_FINITE
+        elif self._worker is not None:
+            try:
+                self._worker.submit(x, ref)
+                pending[0] = _PENDING_IN_WORKER
+            except WorkerLost:
+                pending[0] = _PENDING_WORKER_LOST
+        else:
+            pending[2 + nx :] = pack_solution(self.qp.solve(x, ref), self.qp.js)
+            pending[0] = _PENDING_SOLVED
+        pending[1] = time.perf_counter() - t0
+        return pending
+
+    def _apply(self, context, pending: np.ndarray):
+        """(command, diagnostics) from a sample, the fallback on failure."""
         prev_cmd = context.get_discrete_state(self._cmd_index).get_value()
         prev_diag = context.get_discrete_state(self._diag_index).get_value()
         diag = np.zeros(len(DIAGNOSTICS))
         diag[DIAG["fallback_count"]] = prev_diag[DIAG["fallback_count"]]
-        status = STATUS_NON_FINITE
-        sol = None
-        if np.all(np.isfinite(x)) and np.all(np.isfinite(ref)):
-            sol = self.qp.solve(x, ref)
+        nx = self.qp.nq + self.qp.nv
+        flag, tick_time, x = pending[0], pending[1], pending[2 : 2 + nx]
+        status, sol = STATUS_NON_FINITE, None
+        if flag == _PENDING_IN_WORKER:
+            try:
+                sol = self._worker.result()
+                tick_time = sol["time_total"]
+            except WorkerLost:
+                status = STATUS_WORKER_LOST
+        elif flag == _PENDING_SOLVED:
+            sol = unpack_solution(pending[2 + nx :])
+        elif flag == _PENDING_WORKER_LOST:
+            status = STATUS_WORKER_LOST
+        if sol is not None:
             status = STATUS_SOLVED if sol["ok"] else STATUS_NOT_SOLVED
             if sol["ok"] and not np.all(np.isfinite(sol["tau"])):
                 status = STATUS_NON_FINITE
@@ -968,11 +1060,10 @@ class MhpcController(LeafSystem):
                 diag[DIAG[key]] = sol[key]
         if status == STATUS_SOLVED:
             qj, vj = x[self._jq], x[self._jv]
-            qddj = sol["qdd"][self.qp.js]
-            h = 0.5 * self.period
+            h = self._lead
             cmd = self._cmd_buffer
             cmd[ports.Q_DES] = qj + h * vj
-            cmd[ports.V_DES] = vj + h * qddj
+            cmd[ports.V_DES] = vj + h * sol["qdd_joints"]
             cmd[ports.TAU_FF] = sol["tau"]
             diag[DIAG["F_r_toe_x"] : DIAG["F_r_toe_x"] + 3 * NC] = sol["F"]
         else:
@@ -982,10 +1073,45 @@ class MhpcController(LeafSystem):
             diag[DIAG["fallback_count"]] += 1
             cmd = prev_cmd if failures <= 1 and np.all(np.isfinite(prev_cmd)) else self._fallback_command
         diag[DIAG["status"]] = status
-        diag[DIAG["tick_time"]] = time.perf_counter() - t0
+        diag[DIAG["tick_time"]] = tick_time
+        return cmd, diag
+
+    def _update(self, context, discrete_state):
+        """Sample and apply at once (no compute delay; also initialization)."""
+        t0 = time.perf_counter()
+        cmd, diag = self._apply(context, self._sample(context))
+        if self._worker is None:
+            diag[DIAG["tick_time"]] = time.perf_counter() - t0
         discrete_state.get_mutable_vector(self._cmd_index).SetFromVector(cmd)
         discrete_state.get_mutable_vector(self._diag_index).SetFromVector(diag)
+        if self._pending_index is not None:
+            discrete_state.get_mutable_vector(self._pending_index).SetFromVector(self._idle_pending)
 
+    def _sample_event(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._pending_index).SetFromVector(self._sample(context))
+
+    def _apply_event(self, context, discrete_state):
+        pending = context.get_discrete_state(self._pending_index).get_value()
+        if pending[0] == _PENDING_NONE:  # nothing sampled yet
+            return
+        cmd, diag = self._apply(context, pending)
+        discrete_state.get_mutable_vector(self._cmd_index).SetFromVector(cmd)
+        discrete_state.get_mutable_vector(self._diag_index).SetFromVector(diag)
+        discrete_state.get_mutable_vector(self._pending_index).SetFromVector(self._idle_pending)
+
+    def _apply_and_sample_event(self, context, discrete_state):
+        self._apply_event(context, discrete_state)  # the previous tick's command (worker: collected first)
+        self._sample_event(context, discrete_state)
+
+    @property
+    def worker(self):
+        """The worker process (``worker_process: true``), else None."""
+        return self._worker
+
+    def close(self):
+        """Ends the worker process, if any (also done at exit)."""
+        if self._worker is not None:
+            self._worker.close()
 
     def summarize_diagnostics(self, diag: np.ndarray) -> dict:
         """Figures for summary.json from the logged diagnostics (n, len(DIAGNOSTICS)).

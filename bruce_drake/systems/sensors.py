@@ -92,15 +92,24 @@ def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.nd
 def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -> np.ndarray:
     """Normal force [N] (4) on each contact point: the contact force's
     component along the contact normal, whatever the surface's tilt."""
-    f = np.zeros(NUM_CONTACTS)
+    # Runs every sense-board sample: one lookup per pair when the foot is A
+    # (as Drake orders a sphere against the ground half space), and the dot
+    # product on Python floats (cheaper than numpy for 3 values).
+    f = [0.0] * NUM_CONTACTS
     for k in range(results.num_point_pair_contacts()):
         info = results.point_pair_contact_info(k)
         pair = info.point_pair()
-        i = geometry_index.get(pair.id_B, geometry_index.get(pair.id_A))
-        if i is not None:
-            # nhat_BA_W points from B into A; the force on B pushes it along -nhat.
-            f[i] += -float(np.dot(info.contact_force(), pair.nhat_BA_W))
-    return f
+        i = geometry_index.get(pair.id_A)
+        if i is None:
+            i = geometry_index.get(pair.id_B)
+            if i is None:
+                continue
+        fx, fy, fz = info.contact_force().tolist()
+        nx, ny, nz = pair.nhat_BA_W.tolist()
+        # nhat_BA_W points from B into A and the force is the one on B, so the
+        # force pressing on either body along the normal is -(f . nhat).
+        f[i] -= fx * nx + fy * ny + fz * nz
+    return np.array(f)
 
 
 class SenseBoard(LeafSystem):
