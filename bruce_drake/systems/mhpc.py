@@ -60,7 +60,7 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.plotting import pyplot, save_figure
-from bruce_drake.systems.mhpc_worker import SOLUTION_SIZE, MhpcWorker, WorkerLost, pack_solution, unpack_solution
+from bruce_drake.systems.mhpc_worker import SOL, SOLUTION_SIZE, MhpcWorker, WorkerLost, pack_solution
 
 GRAVITY = 9.81
 OSQP_INFTY = 1e30  # OSQP treats bounds beyond this as infinite
@@ -1042,30 +1042,32 @@ class MhpcController(LeafSystem):
         if flag == _PENDING_IN_WORKER:
             try:
                 sol = self._worker.result()
-                tick_time = sol["time_total"]
+                tick_time = sol[SOL["time_total"]]
             except WorkerLost:
                 status = STATUS_WORKER_LOST
         elif flag == _PENDING_SOLVED:
-            sol = unpack_solution(pending[2 + nx :])
+            sol = pending[2 + nx :]
         elif flag == _PENDING_WORKER_LOST:
             status = STATUS_WORKER_LOST
-        if sol is not None:
-            status = STATUS_SOLVED if sol["ok"] else STATUS_NOT_SOLVED
-            if sol["ok"] and not np.all(np.isfinite(sol["tau"])):
+        if sol is not None:  # a packed solution (mhpc_worker.SOL)
+            ok = sol[SOL["ok"]] == 1.0
+            status = STATUS_SOLVED if ok else STATUS_NOT_SOLVED
+            if ok and not np.all(np.isfinite(sol[SOL["tau"]])):
                 status = STATUS_NON_FINITE
-            diag[DIAG["solve_time"]] = sol["time_solve"]
-            diag[DIAG["iterations"]] = sol["iterations"]
-            diag[DIAG["cost"]] = sol["cost"] if np.isfinite(sol["cost"]) else 0.0
+            diag[DIAG["solve_time"]] = sol[SOL["time_solve"]]
+            diag[DIAG["iterations"]] = sol[SOL["iterations"]]
+            cost = sol[SOL["cost"]]
+            diag[DIAG["cost"]] = cost if np.isfinite(cost) else 0.0
             for key in ("time_dynamics", "time_assembly", "time_update"):
-                diag[DIAG[key]] = sol[key]
+                diag[DIAG[key]] = sol[SOL[key]]
         if status == STATUS_SOLVED:
             qj, vj = x[self._jq], x[self._jv]
             h = self._lead
             cmd = self._cmd_buffer
             cmd[ports.Q_DES] = qj + h * vj
-            cmd[ports.V_DES] = vj + h * sol["qdd_joints"]
-            cmd[ports.TAU_FF] = sol["tau"]
-            diag[DIAG["F_r_toe_x"] : DIAG["F_r_toe_x"] + 3 * NC] = sol["F"]
+            cmd[ports.V_DES] = vj + h * sol[SOL["qdd_joints"]]
+            cmd[ports.TAU_FF] = sol[SOL["tau"]]
+            diag[DIAG["F_r_toe_x"] : DIAG["F_r_toe_x"] + 3 * NC] = sol[SOL["F"]]
         else:
             failures = prev_diag[DIAG["consecutive_failures"]] + 1
             diag[DIAG["consecutive_failures"]] = failures

@@ -11,31 +11,37 @@ physics there is the world itself). The commands are the same as with the
 delay solved in-process (the worker holds the same QP, built from the same
 parameters, and sees the same sequence of ticks); the tests check it.
 
-Protocol, over a ``multiprocessing.connection.Connection`` (first the pickled
-``(params, config, transmission)``, then bytes of float64 arrays):
+Protocol, over a Unix socket pair: first the pickled ``(params, config,
+transmission)`` (8-byte length, then the bytes), then fixed-size float64
+messages:
 
 * request: ``[seq, x (nq + nv), reference]``;
-* reply: ``[seq] + SOLUTION`` (see :data:`SOLUTION_FIELDS`), or ``b"E"``
-  and the worker's traceback text if building or solving raised (a float64
-  message never starts with that byte: seq is a small integer, whose lowest
-  byte is zero).
+* reply: ``[seq, n, SOLUTION]`` (see :data:`SOLUTION_FIELDS`); seq -1 is
+  the worker's "ready", seq -2 an error whose traceback text (n bytes)
+  follows.
+
+Both ends poll their socket without blocking for a while (yielding the core
+to anything else runnable) before they block: a process that sleeps between
+ticks wakes into cold caches and an idle core, which on a VM doubled the
+solve time and added a wake-up latency to every reply.
 
 The worker is a fresh interpreter (``python -m
-bruce_drake.systems.mhpc_worker FD``, no fork of a process that may hold
+bruce_drake.systems.mhpc_worker FD``: no fork of a process that may hold
 threads such as Meshcat's, and no re-import of the caller's main script as
-multiprocessing's spawn would do) talking over a socket pair; it exits when
-its end closes, and :meth:`MhpcWorker.close` (also run when the owner is
-garbage collected or the interpreter exits) ends it.
+multiprocessing's spawn would do); it exits when its end of the socket
+closes, and :meth:`MhpcWorker.close` (also run when the owner is garbage
+collected or the interpreter exits) ends it.
 """
 
 import os
+import pickle
+import select
 import socket
 import subprocess
 import sys
 import time
 import traceback
 import weakref
-from multiprocessing.connection import Connection
 
 import numpy as np
 
@@ -48,86 +54,110 @@ SOLUTION_FIELDS = (
     ("tau", NUM_JOINTS), ("qdd_joints", NUM_JOINTS), ("F", 3 * NUM_CONTACTS),
 )
 SOLUTION_SIZE = sum(n for _, n in SOLUTION_FIELDS)
+SOL = {}  # name -> index (scalars) or slice (vectors) into a packed solution
+_i = 0
+for _name, _n in SOLUTION_FIELDS:
+    SOL[_name] = _i if _n == 1 else slice(_i, _i + _n)
+    _i += _n
+
+SPIN_S = 0.05  # how long an end polls before it blocks
+_READY, _ERROR = -1.0, -2.0
 
 
 def pack_solution(sol: dict, joint_v: slice) -> np.ndarray:
     """The fields of :data:`SOLUTION_FIELDS` from an ``MhpcQp.solve`` result
-    (``joint_v``: the joints' columns of qdd). Unsolved ticks carry NaN."""
+    (``joint_v``: the joints' columns of qdd). Unsolved ticks carry NaN;
+    read the fields back with the :data:`SOL` indices."""
     out = np.full(SOLUTION_SIZE, np.nan)
     out[0] = 1.0 if sol["ok"] else 0.0
     out[1:8] = [sol["iterations"], sol["cost"], sol["time_dynamics"], sol["time_assembly"], sol["time_update"],
                 sol["time_solve"], sol["time_total"]]
     if sol["ok"]:
-        n = NUM_JOINTS
-        out[8 : 8 + n] = sol["tau"]
-        out[8 + n : 8 + 2 * n] = sol["qdd"][joint_v]
-        out[8 + 2 * n :] = sol["F"]
+        out[SOL["tau"]] = sol["tau"]
+        out[SOL["qdd_joints"]] = sol["qdd"][joint_v]
+        out[SOL["F"]] = sol["F"]
     return out
 
 
-def unpack_solution(v: np.ndarray) -> dict:
-    sol, i = {}, 0
-    for name, n in SOLUTION_FIELDS:
-        sol[name] = v[i] if n == 1 else v[i : i + n]
-        i += n
-    sol["ok"] = bool(sol["ok"] == 1.0)
-    sol["iterations"] = int(sol["iterations"]) if np.isfinite(sol["iterations"]) else 0
-    return sol
-
-
-# Between ticks the worker polls for its next request for up to SPIN_S
-# before it blocks: a process that sleeps between ticks wakes into cold
-# caches and an idle core, which on this VM doubled its solve time and added
-# a wake-up latency to every reply. The owner polls the same way for the reply.
-SPIN_S = 0.05
-
-
-def _await(conn, spin_s: float, timeout: float | None = None) -> bool:
-    """True once ``conn`` has data: polled for ``spin_s``, then waited for
-    (at most ``timeout`` s in all; None: no limit)."""
+def _recv_exact(sock, buf: memoryview, timeout: float | None, spin_s: float = SPIN_S):
+    """Fills ``buf`` from ``sock``: polled without blocking for ``spin_s``,
+    then waited for (at most ``timeout`` s in all; None: no limit). Raises
+    EOFError if the other end closed, TimeoutError past the timeout."""
+    got, size = 0, len(buf)
     start = time.perf_counter()
-    while time.perf_counter() - start < spin_s:
-        if conn.poll(0):
-            return True
-        os.sched_yield()  # on a busy machine, let whatever else is runnable have the core
-    if timeout is None:
-        return conn.poll(None)
-    return conn.poll(max(timeout - (time.perf_counter() - start), 0.0))
+    while got < size:
+        try:
+            n = sock.recv_into(buf[got:], size - got, socket.MSG_DONTWAIT)
+            if n == 0:
+                raise EOFError("the other end closed the socket")
+            got += n
+            continue
+        except BlockingIOError:
+            pass
+        elapsed = time.perf_counter() - start
+        if elapsed < spin_s:
+            os.sched_yield()  # on a busy machine, let whatever else is runnable have the core
+            continue
+        if timeout is not None and elapsed >= timeout:
+            raise TimeoutError(f"no reply within {timeout:g} s")
+        select.select([sock], [], [], None if timeout is None else timeout - elapsed)
 
 
-def _serve(conn):
+def _serve(sock):
     """The worker's loop: build the QP once, then solve every request."""
+    reply = np.zeros(2 + SOLUTION_SIZE)
+
+    def send_error():
+        text = traceback.format_exc().encode()
+        reply[:] = 0.0
+        reply[0], reply[1] = _ERROR, len(text)
+        sock.sendall(reply.tobytes() + text)
+
     try:
-        params, config, transmission = conn.recv()
+        header = bytearray(8)
+        _recv_exact(sock, memoryview(header), None, spin_s=0.0)
+        blob = bytearray(int.from_bytes(header, "little"))
+        _recv_exact(sock, memoryview(blob), None, spin_s=0.0)
+        params, config, transmission = pickle.loads(blob)
         from bruce_drake.models.description import make_bruce_plant
         from bruce_drake.systems.mhpc import MhpcQp
 
         qp = MhpcQp(make_bruce_plant(params), config, transmission)
         nx = qp.nq + qp.nv
-        conn.send_bytes(np.array([-1.0]).tobytes())  # ready
+        request = np.zeros(1 + nx + qp.ref_layout.size)
+        reply[0] = _READY
+        sock.sendall(reply.tobytes())
     except Exception:  # noqa: BLE001 -- reported to the owner, who falls back
-        conn.send_bytes(b"E" + traceback.format_exc().encode())
+        try:
+            send_error()
+        except OSError:
+            pass
         return
+    view = memoryview(request).cast("B")
     while True:
         try:
-            _await(conn, SPIN_S)
-            request = np.frombuffer(conn.recv_bytes(), dtype=float)
+            _recv_exact(sock, view, None)
         except (EOFError, OSError):
-            return  # the owner closed the pipe
+            return  # the owner closed the socket
         try:
-            reply = np.concatenate([request[:1], pack_solution(qp.solve(request[1 : 1 + nx], request[1 + nx :]),
-                                                               qp.js)]).tobytes()
+            reply[2:] = pack_solution(qp.solve(request[1 : 1 + nx], request[1 + nx :]), qp.js)
+            reply[0], reply[1] = request[0], 0.0
+            message = reply.tobytes()
         except Exception:  # noqa: BLE001 -- reported to the owner, who falls back
-            reply = b"E" + traceback.format_exc().encode()
+            try:
+                send_error()
+            except OSError:
+                return
+            continue
         try:
-            conn.send_bytes(reply)
+            sock.sendall(message)
         except OSError:
-            return  # the owner closed the pipe with this tick in flight (the end of a run)
+            return  # the owner closed the socket with this tick in flight (the end of a run)
 
 
-def _shutdown(process, conn):
+def _shutdown(process, sock):
     try:
-        conn.close()
+        sock.close()
     finally:
         try:
             process.wait(timeout=2.0)
@@ -144,28 +174,31 @@ class MhpcWorker:
     """A child process holding an MhpcQp; one request in flight at a time.
 
     ``submit(x, ref)`` sends a tick and returns at once; ``result()`` waits
-    (at most ``timeout`` s) for its reply and returns the solution dict
-    (:func:`unpack_solution`). Any failure raises :class:`WorkerLost`, after
-    which the worker is gone for good (``alive`` is False): the owner falls
-    back to its safe command rather than to a worker in an unknown state.
+    (at most ``timeout`` s) for its reply and returns the packed solution
+    (:func:`pack_solution`; fields by :data:`SOL`). Any failure raises
+    :class:`WorkerLost`, after which the worker is gone for good (``alive``
+    is False): the owner falls back to its safe command rather than to a
+    worker in an unknown state.
     """
 
     def __init__(self, params, config, transmission=None, timeout: float = 5.0, startup_timeout: float = 120.0):
-        parent_sock, child_sock = socket.socketpair()
+        self._sock, child = socket.socketpair()
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")  # small dense algebra: one core
-        fd = child_sock.fileno()
-        self.process = subprocess.Popen([sys.executable, "-m", "bruce_drake.systems.mhpc_worker", str(fd)],
-                                        pass_fds=(fd,), env=env, stdin=subprocess.DEVNULL)
-        child_sock.close()
-        self._conn = Connection(parent_sock.detach())
-        self._conn.send((params, config, transmission))
+        self.process = subprocess.Popen([sys.executable, "-m", "bruce_drake.systems.mhpc_worker",
+                                         str(child.fileno())], pass_fds=(child.fileno(),), env=env,
+                                        stdin=subprocess.DEVNULL)
+        child.close()
+        blob = pickle.dumps((params, config, transmission))
+        self._sock.sendall(len(blob).to_bytes(8, "little") + blob)
         self.timeout, self._startup_timeout = timeout, startup_timeout
+        self._reply = np.zeros(2 + SOLUTION_SIZE)
+        self._reply_view = memoryview(self._reply).cast("B")
         self._ready = False
         self._seq = 0
         self._in_flight = None
         self.alive = True
         self.error = ""
-        self._finalizer = weakref.finalize(self, _shutdown, self.process, self._conn)
+        self._finalizer = weakref.finalize(self, _shutdown, self.process, self._sock)
 
     def _fail(self, why: str):
         self.alive = False
@@ -175,16 +208,16 @@ class MhpcWorker:
 
     def _receive(self, timeout: float) -> np.ndarray:
         try:
-            if not _await(self._conn, min(SPIN_S, timeout), timeout):
-                self._fail(f"MHPC worker gave no reply within {timeout:g} s")
-            message = self._conn.recv_bytes()
+            _recv_exact(self._sock, self._reply_view, timeout, spin_s=min(SPIN_S, timeout))
+            if self._reply[0] == _ERROR:
+                text = bytearray(int(self._reply[1]))
+                _recv_exact(self._sock, memoryview(text), timeout)
+                self._fail("MHPC worker raised:\n" + text.decode(errors="replace"))
+        except TimeoutError:
+            self._fail(f"MHPC worker gave no reply within {timeout:g} s")
         except (EOFError, OSError) as e:
             self._fail(f"MHPC worker lost: {e!r} (exit code {self.process.poll()})")
-        if message[:1] == b"E":
-            self._fail("MHPC worker raised:\n" + message[1:].decode(errors="replace"))
-        if not message or len(message) % 8:
-            self._fail(f"MHPC worker: malformed reply of {len(message)} bytes")
-        return np.frombuffer(message, dtype=float)
+        return self._reply
 
     def submit(self, x: np.ndarray, ref: np.ndarray):
         if not self.alive:
@@ -192,27 +225,26 @@ class MhpcWorker:
         if self._in_flight is not None:
             raise RuntimeError("MhpcWorker.submit: the previous tick's result was not collected")
         if not self._ready:
-            head = self._receive(self._startup_timeout)
-            if head[0] != -1.0:
-                self._fail(f"MHPC worker: unexpected first message {head[:3]}")
+            if self._receive(self._startup_timeout)[0] != _READY:
+                self._fail(f"MHPC worker: unexpected first message {self._reply[:2]}")
             self._ready = True
         self._seq += 1
         try:
-            self._conn.send_bytes(np.concatenate([[float(self._seq)], x, ref]).tobytes())
-        except (EOFError, OSError) as e:
+            self._sock.sendall(np.concatenate([[float(self._seq)], x, ref]).tobytes())
+        except OSError as e:
             self._fail(f"MHPC worker lost: {e!r} (exit code {self.process.poll()})")
         self._in_flight = self._seq
 
-    def result(self) -> dict:
+    def result(self) -> np.ndarray:
         if not self.alive:
             raise WorkerLost(self.error)
         if self._in_flight is None:
             raise RuntimeError("MhpcWorker.result: no tick submitted")
         seq, self._in_flight = self._in_flight, None
         reply = self._receive(self.timeout)
-        if reply[0] != seq or len(reply) != 1 + SOLUTION_SIZE:
+        if reply[0] != seq:
             self._fail(f"MHPC worker: reply out of sequence (got {reply[0]:g}, expected {seq})")
-        return unpack_solution(reply[1:])
+        return reply[2:].copy()
 
     def close(self):
         self.alive = False
@@ -220,4 +252,4 @@ class MhpcWorker:
 
 
 if __name__ == "__main__":
-    _serve(Connection(int(sys.argv[1])))
+    _serve(socket.socket(fileno=int(sys.argv[1])))
