@@ -143,6 +143,7 @@ class SenseBoard(LeafSystem):
         self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
         self._bias = np.concatenate([imu.accel_bias, imu.gyro_bias]).astype(float)
         self._std = np.repeat([imu.accel_noise_std, imu.gyro_noise_std], 3).astype(float)
+        self._noisy = bool(self._std.any())
         self._rng = np.random.default_rng(imu.seed)
         self._noise_block = np.zeros((0, 6))
         self._accel = self.DeclareVectorInputPort("specific_force", 3)
@@ -162,7 +163,7 @@ class SenseBoard(LeafSystem):
         return contact_point_normal_forces(self._results.Eval(context), self._geometry_index)
 
     def _next_noise(self):
-        if not self._std.any():
+        if not self._noisy:
             return 0.0
         if not len(self._noise_block):  # drawn in blocks: one call per sample is slow
             self._noise_block = self._std * self._rng.standard_normal((1000, 6))
@@ -177,7 +178,7 @@ class SenseBoard(LeafSystem):
         out[:3] = self._accel.Eval(context)
         out[3:6] = self._gyro.Eval(context)
         out[:6] += self._bias
-        if self._std.any():
+        if self._noisy:
             out[:6] += self._next_noise()
         normal = self.normal_forces(context)
         threshold, debounce = self._switches.threshold_n, self._switches.debounce_samples
