@@ -73,7 +73,7 @@ def realtime_factors(duration=2.0):
 
     out = {}
     for label, rate, extra in (("robot block alone (constant command)", None, {}), ("MHPC 500 Hz", 500.0, {}),
-                               ("MHPC 250 Hz", 250.0, {}), ("MHPC 500 Hz, worker, 1 ms delay", 500.0, WORKER)):
+                               ("MHPC 250 Hz", 250.0, {}), ("MHPC 500 Hz, worker, one-period (2 ms) delay", 500.0, WORKER)):
         builder = DiagramBuilder()
         robot = builder.AddNamedSystem("robot", SimBruce(Sim(), []))
         if rate is None:
