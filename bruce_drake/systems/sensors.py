@@ -92,15 +92,24 @@ def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.nd
 def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -> np.ndarray:
     """Normal force [N] (4) on each contact point: the contact force's
     component along the contact normal, whatever the surface's tilt."""
-    f = np.zeros(NUM_CONTACTS)
+    # Runs every sense-board sample: one lookup per pair when the foot is A
+    # (as Drake orders a sphere against the ground half space), and the dot
+    # product on Python floats (cheaper than numpy for 3 values).
+    f = [0.0] * NUM_CONTACTS
     for k in range(results.num_point_pair_contacts()):
         info = results.point_pair_contact_info(k)
         pair = info.point_pair()
-        i = geometry_index.get(pair.id_B, geometry_index.get(pair.id_A))
-        if i is not None:
-            # nhat_BA_W points from B into A; the force on B pushes it along -nhat.
-            f[i] += -float(np.dot(info.contact_force(), pair.nhat_BA_W))
-    return f
+        i = geometry_index.get(pair.id_A)
+        if i is None:
+            i = geometry_index.get(pair.id_B)
+            if i is None:
+                continue
+        fx, fy, fz = info.contact_force().tolist()
+        nx, ny, nz = pair.nhat_BA_W.tolist()
+        # nhat_BA_W points from B into A and the force is the one on B, so the
+        # force pressing on either body along the normal is -(f . nhat).
+        f[i] -= fx * nx + fy * ny + fz * nz
+    return np.array(f)
 
 
 class SenseBoard(LeafSystem):
@@ -134,6 +143,7 @@ class SenseBoard(LeafSystem):
         self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
         self._bias = np.concatenate([imu.accel_bias, imu.gyro_bias]).astype(float)
         self._std = np.repeat([imu.accel_noise_std, imu.gyro_noise_std], 3).astype(float)
+        self._noisy = bool(self._std.any())
         self._rng = np.random.default_rng(imu.seed)
         self._noise_block = np.zeros((0, 6))
         self._accel = self.DeclareVectorInputPort("specific_force", 3)
@@ -153,7 +163,7 @@ class SenseBoard(LeafSystem):
         return contact_point_normal_forces(self._results.Eval(context), self._geometry_index)
 
     def _next_noise(self):
-        if not self._std.any():
+        if not self._noisy:
             return 0.0
         if not len(self._noise_block):  # drawn in blocks: one call per sample is slow
             self._noise_block = self._std * self._rng.standard_normal((1000, 6))
@@ -168,7 +178,7 @@ class SenseBoard(LeafSystem):
         out[:3] = self._accel.Eval(context)
         out[3:6] = self._gyro.Eval(context)
         out[:6] += self._bias
-        if self._std.any():
+        if self._noisy:
             out[:6] += self._next_noise()
         normal = self.normal_forces(context)
         threshold, debounce = self._switches.threshold_n, self._switches.debounce_samples
