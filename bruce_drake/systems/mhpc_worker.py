@@ -107,11 +107,16 @@ def _serve(sock):
     """The worker's loop: build the QP once, then solve every request."""
     reply = np.zeros(2 + SOLUTION_SIZE)
 
-    def send_error():
+    def send_error() -> bool:
+        """Reports the exception being handled; False if the owner is gone."""
         text = traceback.format_exc().encode()
         reply[:] = 0.0
         reply[0], reply[1] = _ERROR, len(text)
-        sock.sendall(reply.tobytes() + text)
+        try:
+            sock.sendall(reply.tobytes() + text)
+            return True
+        except OSError:
+            return False
 
     try:
         header = bytearray(8)
@@ -128,10 +133,7 @@ def _serve(sock):
         reply[0] = _READY
         sock.sendall(reply.tobytes())
     except Exception:  # noqa: BLE001 -- reported to the owner, who falls back
-        try:
-            send_error()
-        except OSError:
-            pass
+        send_error()
         return
     view = memoryview(request).cast("B")
     while True:
@@ -144,9 +146,7 @@ def _serve(sock):
             reply[0], reply[1] = request[0], 0.0
             message = reply.tobytes()
         except Exception:  # noqa: BLE001 -- reported to the owner, who falls back
-            try:
-                send_error()
-            except OSError:
+            if not send_error():
                 return
             continue
         try:
