@@ -162,3 +162,21 @@ def test_delay_and_worker_keys_are_checked():
             loads_scenario(text)
     with pytest.raises(ValueError, match="compute_delay"):
         MhpcController(make_bruce_plant("paper"), Mhpc(rate_hz=1000.0, compute_delay=0.0015))
+
+
+def test_worker_that_raises_is_reported(model, reference):
+    """An exception in the worker (here: building a QP from a bad config)
+    comes back as WorkerLost with the worker's traceback, and the worker is
+    gone for good."""
+    from bruce_drake.systems.mhpc_worker import MhpcWorker, WorkerLost
+
+    worker = MhpcWorker(model.params, Mhpc(horizon_steps=1))
+    try:
+        with pytest.raises(WorkerLost, match="horizon_steps must be >= 2"):
+            worker.submit(state(model), reference)
+        assert not worker.alive
+        with pytest.raises(WorkerLost):
+            worker.submit(state(model), reference)
+        assert worker.process.wait(timeout=10) is not None
+    finally:
+        worker.close()
