@@ -79,12 +79,16 @@ def _walk(builder, scenario, robot, model):
 
 
 def _jump(builder, scenario, robot, model):
-    if scenario.controller.landing_balance == "mhpc":
-        raise NotImplementedError("controller.landing_balance: 'mhpc' needs the MHPC controller (issue 3); "
-                                  "wire its command into the jump's balance_command input")
     controller = builder.AddNamedSystem("controller", JumpController(model, scenario.controller))
     for name in (ports.JOINT_STATE, ports.CONTACTS, ports.IMU):
         builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    if scenario.controller.landing_balance == "mhpc":
+        # The MHPC balances the landing: it reads the state port (estimator
+        # or ground truth) and its command goes to balance_command.
+        from bruce_drake.systems.jump_landing import add_jump_mhpc_landing
+
+        add_jump_mhpc_landing(builder, robot, model, controller, scenario.controller,
+                              state_port(builder, scenario, robot), scenario.outputs.log_period)
     return controller
 
 

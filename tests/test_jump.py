@@ -9,7 +9,7 @@ from bruce_drake.config import load_scenario
 from bruce_drake.run import run_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.systems.jump import (CROUCH, FLIGHT, LAND, PUSH, STAND, Jump, JumpController, JumpPlan,
-                                      JumpPosture, eval_poly, quintic)
+                                      JumpPosture, eval_poly, quintic, settle_time)
 
 
 def test_quintic_meets_its_boundary_conditions():
@@ -148,8 +148,10 @@ def test_jump_run_clears_the_ground_lands_and_stands(tmp_path, variant):
     assert (tmp_path / "jump_height.png").stat().st_size > 10_000
 
 
-def test_balance_command_takes_over_from_touchdown(paper_model):
-    """The MHPC's plug: a command on balance_command is forwarded once landed."""
+def test_balance_command_takes_over_the_tick_after_touchdown(paper_model):
+    """The MHPC's plug: a command on balance_command is forwarded once landed,
+    from the tick after touchdown (on the touchdown tick the balance command
+    it sees was computed before touchdown; its own lowered gains go out)."""
     cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01)
     c = JumpController(paper_model, cfg)
     ctx = c.CreateDefaultContext()
@@ -162,14 +164,69 @@ def test_balance_command_takes_over_from_touchdown(paper_model):
     sim.AdvanceTo(0.02)
     assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
     assert c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP][0] == cfg.kp_push  # its own until landed
-    sim.AdvanceTo(JumpPlan(cfg).t_push_end + 0.05)
-    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == LAND
+    dt = 1.0 / cfg.rate_hz
+    while c.GetOutputPort("diagnostics").Eval(ctx)[5] < 0:  # tick by tick up to touchdown
+        sim.AdvanceTo(ctx.get_time() + dt)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    assert diag[0] == LAND and diag[5] == pytest.approx(ctx.get_time())
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_land, rtol=1e-6)
+    sim.AdvanceTo(ctx.get_time() + dt)
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    sim.AdvanceTo(ctx.get_time() + cfg.land_time + cfg.recover_time)  # and on in stand-again
     np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
 
 
-def test_mhpc_landing_is_refused_until_the_mhpc_exists():
+def test_settle_time_is_from_touchdown_to_staying_at_rest():
+    t = np.arange(0.0, 2.0, 0.01)
+    com = np.zeros((len(t), 6))
+    moving = t < 1.3
+    com[moving, 0] = 0.01 * (1.3 - t[moving])  # slowly (10 mm/s) to its final place at 1.3 s
+    com[moving, 3] = -0.01
+    com[t < 0.5, 3] = -0.5  # fast before touchdown at 0.5 s
+    # within 5 mm of the final place from 0.8 s: 0.3 s after touchdown
+    assert settle_time(t, com, touchdown=0.5) == pytest.approx(0.3, abs=0.011)
+    assert settle_time(t, com, touchdown=-1.0) == -1.0
+    com[-1, 3] = 0.1  # still moving at the end: not settled
+    assert settle_time(t, com, touchdown=0.5) == -1.0
+
+
+def _connections(diagram) -> dict:
+    """{(system, input port name): (system, output port name)} of a diagram."""
+    return {(dst.get_name(), dst.get_input_port(i).get_name()): (src.get_name(), src.get_output_port(o).get_name())
+            for (dst, i), (src, o) in diagram.connection_map().items()}
+
+
+def test_mhpc_landing_is_wired_behind_the_jump_controller():
     from bruce_drake.station import build_station
 
-    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc"])
-    with pytest.raises(NotImplementedError, match="issue 3"):
-        build_station(scenario, log=False)
+    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc", "state_source=ground_truth"])
+    station = build_station(scenario, log=True)
+    diagram = station.diagram
+    mhpc = diagram.GetSubsystemByName("landing_mhpc")
+    assert station.controller.landing_mhpc is mhpc
+    assert "mhpc_diagnostics" in station.loggers
+    # The jump controller's balance_command comes from the MHPC's command.
+    connections = _connections(diagram)
+    assert connections[("controller", "balance_command")] == ("landing_mhpc", ports.COMMAND)
+    assert connections[("landing_mhpc", "estimated_state")] == ("robot", ports.TRUE_STATE)
+    assert connections[("landing_reference", "jump_diagnostics")] == ("controller", "diagnostics")
+    # The robot is still driven by the jump controller.
+    assert connections[("robot", ports.COMMAND)] == ("controller", ports.COMMAND)
+
+
+def test_mhpc_landing_reads_the_estimator_by_default():
+    from bruce_drake.station import build_station
+
+    station = build_station(load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc",
+                                                                 "state_source=estimator"]), log=False)
+    connections = _connections(station.diagram)
+    assert connections[("landing_mhpc", "estimated_state")] == ("estimator", "estimated_state")
+
+
+def test_bad_landing_mhpc_value_names_its_key():
+    from bruce_drake.config import ConfigError
+
+    with pytest.raises(ConfigError, match="controller.mhpc.horizon_steps"):
+        load_scenario("examples/jump.yaml", ["controller.mhpc.horizon_steps=1"])
+    with pytest.raises(ConfigError, match="controller.landing_settle_time"):
+        load_scenario("examples/jump.yaml", ["controller.landing_settle_time=0"])

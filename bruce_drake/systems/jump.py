@@ -56,11 +56,15 @@ The ankles stay under the hips at their standing y, shifted along x so that
 the CoM stays over the middle of the feet as the legs fold (precomputed
 over dz on the model, refined when pitched).
 
-Landing balance is joint PD here. The MHPC (issue 3) plugs in through the
-optional ``balance_command`` input: when it is connected, the controller
-forwards it instead of its own command from touchdown on (phases land and
-stand-again), so a station can wire an MHPC behind the jump without this
-system changing. The ``phase`` is in the diagnostics for it to read.
+Landing balance is joint PD here (``landing_balance: joint_pd``). The
+MHPC plugs in through the optional ``balance_command`` input: when it is
+connected, the controller forwards it instead of its own command from the
+tick after touchdown on (phases land and stand-again; on the touchdown tick
+itself its own landing command on the lowered gains goes out, since the
+balance command it sees then was computed before touchdown). With
+``landing_balance: mhpc`` the station wires the MHPC and its landing
+reference (bruce_drake/systems/jump_landing.py); the ``phase`` and liftoff
+time are in the diagnostics for that reference to read.
 
 @system{ JumpController,
     @input_port{joint_state} @input_port{contacts} @input_port{imu}
@@ -76,7 +80,7 @@ liftoff time s (-1 before), touchdown time s (-1 before), base pitch
 estimate rad (IMU), planned body pitch rad].
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -88,6 +92,7 @@ from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, S
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_y
 from bruce_drake.systems.attitude import AttitudeFilter, roll_pitch
 from bruce_drake.systems.baseline import StandingGravityCompensation
+from bruce_drake.systems.mhpc import Mhpc
 from bruce_drake.plotting import pyplot, save_figure
 
 N = NUM_JOINTS
@@ -134,15 +139,22 @@ class Jump:
     zero_takeoff_momentum: bool = False
     pitch_time: float = 0.05
     attitude_k_accel: float = 2.0  # 1/s, complementary filter gain (diagnostics)
-    # 'joint_pd' (this module) or 'mhpc' (needs issue 3: wire its command
-    # into balance_command).
+    # 'joint_pd' (this module) or 'mhpc': from the tick after touchdown the
+    # MHPC below balances the robot (bruce_drake/systems/jump_landing.py).
     landing_balance: str = "joint_pd"
+    # mhpc landing: the CoM reference goes from its touchdown state to rest
+    # at the landed standing CoM over this time (s). 0.4 s rolled the robot
+    # from its toes onto its heels with a harder heel strike.
+    landing_settle_time: float = 0.8
+    # mhpc landing: the MHPC (its kp_motor/kd_motor are the actuator gains
+    # after touchdown).
+    mhpc: Mhpc = field(default_factory=Mhpc)
 
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
         bad = []
         for key in ("rate_hz", "crouch_time", "takeoff_velocity", "min_flight_time", "pitch_time", "tuck_time", "extend_time", "land_time",
-                    "recover_time", "no_liftoff_timeout", "kp", "kp_push", "kp_flight", "kp_land"):
+                    "recover_time", "no_liftoff_timeout", "landing_settle_time", "kp", "kp_push", "kp_flight", "kp_land"):
             if not getattr(self, key) > 0:
                 bad.append((key, "must be > 0"))
         for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push",
@@ -153,6 +165,7 @@ class Jump:
             bad.append(("push_extension", "must be above -crouch_depth (the push needs a stroke)"))
         if self.landing_balance not in ("joint_pd", "mhpc"):
             bad.append(("landing_balance", f"expected 'joint_pd' or 'mhpc', got '{self.landing_balance}'"))
+        bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]
         return bad
 
 
@@ -307,6 +320,25 @@ class JumpPosture:
         return self._legs.inverse_both(*self._targets(dz, pitch, dx))
 
 
+SETTLE_POSITION_M = 0.005
+SETTLE_SPEED_MPS = 0.02
+
+
+def settle_time(t: np.ndarray, com: np.ndarray, touchdown: float) -> float:
+    """Time from touchdown until the CoM (rows [p, v]) stays within
+    SETTLE_POSITION_M of its final position and slower than SETTLE_SPEED_MPS
+    for the rest of the run; -1 if it never does (or has not landed)."""
+    if touchdown < 0:
+        return -1.0
+    ok = (np.linalg.norm(com[:, :3] - com[-1, :3], axis=1) < SETTLE_POSITION_M) & \
+        (np.linalg.norm(com[:, 3:6], axis=1) < SETTLE_SPEED_MPS) & (t >= touchdown)
+    if not ok[-1]:
+        return -1.0
+    bad = np.flatnonzero(~ok)
+    first = bad[-1] + 1 if len(bad) else 0
+    return float(max(t[first] - touchdown, 0.0))
+
+
 class JumpController(LeafSystem):
     """See the module docstring for the phases and ports."""
 
@@ -329,6 +361,7 @@ class JumpController(LeafSystem):
         self._attitude = AttitudeFilter(cfg.attitude_k_accel)
         self._attitude_started = False
         self._balance = self.DeclareVectorInputPort("balance_command", 5 * N)
+        self.landing_mhpc = None  # set by add_jump_mhpc_landing: its figures go in the summary
         q0, _ = self._posture.joints(0.0)
         self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
         self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0], float))
@@ -389,7 +422,10 @@ class JumpController(LeafSystem):
         if self._gravity is not None and force_scale > 0:
             tau_ff = force_scale * self._gravity.torques(q_des)
         command = ports.pack_command(q_des, v_des, tau_ff, kp, kd)
-        if phase >= LAND and self._balance.HasValue(context):
+        # The balance command is a state output of a controller that updated
+        # on the same tick: on the touchdown tick it is still last tick's
+        # (computed before touchdown), so it is taken from the next tick on.
+        if phase >= LAND and t > t_touchdown + 0.5 * self._dt and self._balance.HasValue(context):
             command = self._balance.Eval(context)
         discrete_state.set_value(self._command, command)
         discrete_state.set_value(self._diag, np.array([phase, dz, dzd, force_scale, t_liftoff, t_touchdown,
@@ -434,7 +470,16 @@ class JumpController(LeafSystem):
         }
         f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
         total = np.linalg.norm(f.sum(axis=1), axis=1)
-        after = forces.sample_times() >= (touchdown if touchdown >= 0 else np.inf)
+        # From the first contact after liftoff (the switches report touchdown
+        # a step or two later, after the impact's first and largest step).
+        t_f = forces.sample_times()
+        after = np.zeros(len(t_f), bool)
+        if liftoff >= 0:
+            landed = np.flatnonzero((t_f > liftoff) & (total > 0.5))
+            if len(landed):
+                after[landed[0]:] = True
+        elif touchdown >= 0:
+            after = t_f >= touchdown
         out["jump_landing_peak_force_n"] = float(total[after].max()) if after.any() else 0.0
         out["jump_landing_peak_force_body_weights"] = out["jump_landing_peak_force_n"] / (sim_model.mass * GRAVITY)
         quat = state[:, sim_model.base_q_start : sim_model.base_q_start + 4]
@@ -444,6 +489,22 @@ class JumpController(LeafSystem):
         out["jump_final_tilt_deg"] = final_tilt
         out["jump_stands_again"] = bool(final_tilt < 10.0 and tilt.max() < FALL_TILT_DEG and
                                         np.all(f[-1, :, 2] > 0.5))
+        out["jump_settle_time_s"] = settle_time(t_com, com, touchdown)
+        feet_final = sim_model.contact_positions(state[-1, :nq]).mean(axis=0)
+        out["jump_final_com_to_feet_centre_xy_m"] = float(np.linalg.norm(com[-1, :2] - feet_final[:2]))
+        if self.landing_mhpc is not None and "mhpc_diagnostics" in logs:
+            out.update(self._mhpc_figures(logs["mhpc_diagnostics"], touchdown))
+        return out
+
+    def _mhpc_figures(self, log, touchdown: float) -> dict:
+        from bruce_drake.systems.mhpc import DIAG
+
+        d, td = log.data().T, log.sample_times()
+        out = self.landing_mhpc.summarize_diagnostics(d)
+        count = d[:, DIAG["fallback_count"]]
+        before = count[td < touchdown]
+        out["mhpc_fallback_count_before_touchdown"] = int(before[-1]) if len(before) else 0
+        out["mhpc_fallback_count_after_touchdown"] = int(count[-1]) - out["mhpc_fallback_count_before_touchdown"]
         return out
 
     def save_plots(self, logs: dict, out) -> list[str]:

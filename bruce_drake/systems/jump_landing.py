@@ -1,0 +1,201 @@
+"""The jump's landing on the MHPC (``Jump.landing_balance: mhpc``).
+
+:class:`JumpLandingReference` is the MHPC's behaviour block during a jump:
+it turns the jump controller's phase, the foot switches and the state the
+MHPC reads into the MHPC's ``reference`` vector
+(:class:`bruce_drake.systems.mhpc.ReferenceLayout`).
+
+* Landed (the jump controller's touchdown rule: a switch closed at least
+  ``min_flight_time`` after liftoff, or the jump already in its landing
+  phases): all four contacts closed over the whole horizon; the CoM goes
+  from its position and velocity at touchdown to rest at the landed
+  standing CoM -- over the middle of the four contact points at touchdown,
+  at the controller model's standing CoM height above them -- along a
+  quintic per axis (zero acceleration at both ends) over
+  ``landing_settle_time``; linear momentum m c', angular momentum zero;
+  the base upright at its yaw at touchdown. The touchdown values are
+  latched in the discrete state; on the touchdown tick itself the output
+  computes them from the inputs, so the MHPC's command of that very tick
+  already follows the landing reference.
+* Before touchdown the output is ignored by the jump controller but keeps
+  the QP well posed, so that the MHPC does not fail while the feet are in
+  the air and its warm start is a solution of a nearby problem at the
+  handover: with any switch closed, all contacts closed and the CoM held
+  where it is (zero momentum); with all open (flight), no contact and the
+  CoM on its ballistic path from the current state (which is what the
+  horizon's dynamics give without forces), the feet held where they are.
+
+@system{ JumpLandingReference,
+    @input_port{estimated_state} @input_port{contacts} @input_port{jump_diagnostics},
+    @output_port{reference} }
+
+* ``estimated_state`` (plant q, v: 33): the same state port the MHPC reads
+  (the estimator's estimate, or ground truth per ``state_source``).
+* ``contacts`` (4): the foot switches (1 closed).
+* ``jump_diagnostics`` (8): the JumpController's ``diagnostics`` (phase,
+  liftoff time).
+
+:func:`add_jump_mhpc_landing` adds this block and an MHPC and feeds the
+MHPC's command into the jump controller's ``balance_command``, which the
+jump controller forwards from the tick after touchdown on (see
+bruce_drake/systems/jump.py). The actuator gains after touchdown are the
+MHPC command's (``Jump.mhpc.kp_motor``/``kd_motor``: torque control with a
+little damping, far below the joint-PD landing gains).
+"""
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from bruce_drake import ports
+from bruce_drake.models.description import BruceModel
+from bruce_drake.models.joints import NUM_CONTACTS
+from bruce_drake.systems.jump import LAND, Jump, eval_poly, quintic
+from bruce_drake.systems.mhpc import GRAVITY, MhpcController, ReferenceLayout
+
+NC = NUM_CONTACTS
+# Latched at touchdown: [touchdown time (-1 before), CoM p0 (3), CoM v0 (3), target (3), yaw, feet (6)]
+_T, _P0, _V0, _TARGET, _YAW, _FEET = 0, slice(1, 4), slice(4, 7), slice(7, 10), 10, slice(11, 17)
+_LATCH_SIZE = 17
+
+
+class JumpLandingReference(LeafSystem):
+    """See the module docstring."""
+
+    def __init__(self, model: BruceModel, jump: Jump):
+        super().__init__()
+        config = jump.mhpc
+        self.layout = ReferenceLayout(config.horizon_steps)
+        self.ns, self.dt = config.horizon_steps, config.horizon_dt
+        self.settle_time = jump.landing_settle_time
+        self.min_flight_time = jump.min_flight_time
+        self.model = model
+        plant = model.plant
+        self._ctx = plant.CreateDefaultContext()
+        self.mass = plant.CalcTotalMass(self._ctx)
+        r0 = model.contact_positions(model.q_nominal)
+        # The standing CoM relative to the middle of the four contact points.
+        self.standing_offset = model.com_position(model.q_nominal) - r0.mean(axis=0)
+        p = model.params
+        self._sole_x = 0.5 * (np.asarray(p.toe, float) + np.asarray(p.heel, float))  # sole centre, foot frame
+        nx = plant.num_positions() + plant.num_velocities()
+        self._state = self.DeclareVectorInputPort("estimated_state", nx)
+        self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, NC)
+        self._diag = self.DeclareVectorInputPort("jump_diagnostics", 8)
+        latch = np.zeros(_LATCH_SIZE)
+        latch[_T] = -1.0
+        self._latch = self.DeclareDiscreteState(latch)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / jump.rate_hz, 0.0, self._update)
+        self._k_dt = self.dt * np.arange(self.ns + 1)
+        self._closed = np.ones((self.ns, NC))
+        self._open = np.zeros((self.ns, NC))
+        self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
+
+    # -- pieces --------------------------------------------------------------
+    def _kinematics(self, x):
+        """CoM position, velocity, contact points (4 x 3), sole centres (2 x 3), yaw."""
+        m, plant, ctx = self.model, self.model.plant, self._ctx
+        plant.SetPositionsAndVelocities(ctx, x)
+        com = plant.CalcCenterOfMassPositionInWorld(ctx)
+        vcom = plant.CalcCenterOfMassTranslationalVelocityInWorld(ctx)
+        r = np.array([plant.CalcPointsPositions(ctx, m.foot_frames[c.name[0]], c.p_FC.reshape(3, 1),
+                                                m.world_frame).ravel() for c in m.contacts])
+        soles = np.array([plant.CalcPointsPositions(ctx, m.foot_frames[s], self._sole_x.reshape(3, 1),
+                                                    m.world_frame).ravel() for s in ("r", "l")])
+        w, qx, qy, qz = x[m.base_q_start : m.base_q_start + 4]
+        yaw = float(np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz)))
+        return com, vcom, r, soles, yaw
+
+    def landed(self, context) -> bool:
+        """The jump controller's touchdown rule on this tick's inputs (or its
+        phase says it has landed)."""
+        diag = self._diag.Eval(context)
+        if diag[0] >= LAND:
+            return True
+        t_liftoff = diag[4]
+        return bool(t_liftoff >= 0 and context.get_time() - t_liftoff >= self.min_flight_time
+                    and np.any(self._contacts.Eval(context) > 0.5))
+
+    def _touchdown_latch(self, context):
+        """The latched touchdown values, or those of this tick if it is the
+        touchdown tick; None before touchdown."""
+        latch = context.get_discrete_state(self._latch).get_value()
+        if latch[_T] >= 0:
+            return latch
+        if not self.landed(context):
+            return None
+        x = self._state.Eval(context)
+        if not np.all(np.isfinite(x)):
+            return None
+        com, vcom, r, soles, yaw = self._kinematics(x)
+        out = np.zeros(_LATCH_SIZE)
+        out[_T] = context.get_time()
+        out[_P0], out[_V0] = com, vcom
+        out[_TARGET] = r.mean(axis=0) + self.standing_offset
+        out[_YAW] = yaw
+        out[_FEET] = soles.ravel()
+        return out
+
+    def _update(self, context, discrete_state):
+        if context.get_discrete_state(self._latch).get_value()[_T] < 0:
+            new = self._touchdown_latch(context)
+            if new is not None:
+                discrete_state.set_value(self._latch, new)
+
+    def landing_com(self, latch, t):
+        """Reference CoM positions and velocities (n x 3 each) at times t (n)
+        after the latched touchdown."""
+        tau = np.clip(np.atleast_1d(t) - latch[_T], 0.0, self.settle_time)
+        p = np.zeros((len(tau), 3))
+        v = np.zeros((len(tau), 3))
+        for axis in range(3):
+            c = quintic(latch[_P0][axis], latch[_V0][axis], 0.0, latch[_TARGET][axis], 0.0, 0.0, self.settle_time)
+            for i, s in enumerate(tau):
+                p[i, axis], v[i, axis], _ = eval_poly(c, s)
+        return p, v
+
+    def reference(self, context) -> np.ndarray:
+        t = context.get_time()
+        x_d = np.zeros((self.ns + 1, 9))
+        latch = self._touchdown_latch(context)
+        if latch is not None:
+            p, v = self.landing_com(latch, t + self._k_dt)
+            x_d[:, 0:3], x_d[:, 3:6] = p, self.mass * v
+            return self.layout.pack(x_d, self._closed, (0.0, 0.0, latch[_YAW]), latch[_FEET].reshape(2, 3))
+        x = self._state.Eval(context)
+        if not np.all(np.isfinite(x)):
+            return np.full(self.layout.size, np.nan)  # the MHPC holds, then falls back; never used here
+        com, vcom, _, soles, yaw = self._kinematics(x)
+        if np.any(self._contacts.Eval(context) > 0.5):
+            x_d[:, 0:3] = com
+            return self.layout.pack(x_d, self._closed, (0.0, 0.0, yaw), soles)
+        g = np.array([0.0, 0.0, -GRAVITY])
+        k = self._k_dt[:, None]
+        x_d[:, 0:3] = com + vcom * k + 0.5 * g * k**2
+        x_d[:, 3:6] = self.mass * (vcom + g * k)
+        return self.layout.pack(x_d, self._open, (0.0, 0.0, yaw), soles)
+
+    def _calc(self, context, output: BasicVector):
+        output.SetFromVector(self.reference(context))
+
+
+def add_jump_mhpc_landing(builder, robot, model: BruceModel, jump_controller, jump: Jump, state_port,
+                          log_period: float = 0.004):
+    """Adds the landing reference and the MHPC (named 'landing_mhpc') behind
+    ``jump_controller`` and connects the MHPC's command to its
+    ``balance_command``. Returns the MHPC; the jump controller keeps it as
+    ``landing_mhpc`` (its summary adds the MHPC's figures) and logs its
+    diagnostics as 'mhpc_diagnostics'."""
+    mhpc = builder.AddNamedSystem("landing_mhpc", MhpcController(model, jump.mhpc))
+    reference = builder.AddNamedSystem("landing_reference", JumpLandingReference(model, jump))
+    builder.Connect(state_port, reference.GetInputPort("estimated_state"))
+    builder.Connect(state_port, mhpc.GetInputPort("estimated_state"))
+    builder.Connect(robot.GetOutputPort(ports.CONTACTS), reference.GetInputPort(ports.CONTACTS))
+    builder.Connect(jump_controller.GetOutputPort("diagnostics"), reference.GetInputPort("jump_diagnostics"))
+    builder.Connect(reference.get_output_port(), mhpc.GetInputPort("reference"))
+    builder.Connect(mhpc.GetOutputPort(ports.COMMAND), jump_controller.GetInputPort("balance_command"))
+    jump_controller.landing_mhpc = mhpc
+    jump_controller.landing_reference = reference
+    jump_controller.extra_loggers = {
+        "mhpc_diagnostics": LogVectorOutput(mhpc.GetOutputPort("diagnostics"), builder, log_period)}
+    return mhpc
