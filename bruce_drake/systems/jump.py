@@ -320,6 +320,7 @@ class JumpPosture:
         return self._legs.inverse_both(*self._targets(dz, pitch, dx))
 
 
+IMPACT_WINDOW_S = 0.01  # from the first contact after liftoff
 SETTLE_POSITION_M = 0.005
 SETTLE_SPEED_MPS = 0.02
 
@@ -481,6 +482,17 @@ class JumpController(LeafSystem):
         elif touchdown >= 0:
             after = t_f >= touchdown
         out["jump_landing_peak_force_n"] = float(total[after].max()) if after.any() else 0.0
+        # The first contact step's force is an impulse over one simulation
+        # step (it doubles when the step halves); the impulse over the first
+        # IMPACT_WINDOW_S and the peak after it (the heel strike, settling)
+        # do not depend on the step.
+        first = int(np.argmax(after)) if after.any() else len(t_f)
+        t0 = t_f[first] if first < len(t_f) else np.inf
+        dt_log = float(np.median(np.diff(t_f))) if len(t_f) > 1 else 0.0
+        window = after & (t_f < t0 + IMPACT_WINDOW_S)
+        out["jump_landing_impulse_n_s"] = float(total[window].sum() * dt_log)
+        late = after & (t_f >= t0 + IMPACT_WINDOW_S)
+        out["jump_landing_peak_force_after_impact_n"] = float(total[late].max()) if late.any() else 0.0
         out["jump_landing_peak_force_body_weights"] = out["jump_landing_peak_force_n"] / (sim_model.mass * GRAVITY)
         quat = state[:, sim_model.base_q_start : sim_model.base_q_start + 4]
         tilt = _tilt_deg(quat)
