@@ -1,17 +1,27 @@
 # Vertical jump of the paper's prototype: a kinematically designed
 # crouch -> push-off -> flight -> landing trajectory tracked by the actuator
-# PD, landing on lowered gains (landing_balance: joint_pd, open loop as in
-# the paper). See bruce_drake/systems/jump.py. The same jump landed on the
-# MHPC is examples/jump_mhpc.yaml; it is not the default here: it needs the
-# ground-truth state (on the estimator the paper variant falls after
-# landing) and its heel strike is harder, though it settles sooner and ends
-# with the CoM over the feet (figures in the closing note).
+# PD (open loop, as in the paper), landing with lowered gains and the MHPC
+# for balance: the joint PD on the lowered kp_land/kd_land takes the impact,
+# the convex MHPC takes over once the four foot switches are closed (the
+# feet flat) and brings the CoM to rest over the middle of the feet at the
+# standing height. See bruce_drake/systems/jump.py and jump_landing.py.
+#
+# landing_balance: joint_pd lands on the joint PD alone (the paper's way):
+# the same impact, but the robot rocks on its feet for longer (settles in
+# ~1.3 s instead of ~0.9 s on the paper variant, not within 3 s on bruce_op).
+#
+# The MHPC reads the ground-truth state here (state_source; the joint-PD
+# jump reads no floating-base state at all). On the estimator the paper
+# variant falls over at the handover: the estimate of the base velocity is
+# off by 0.2-0.5 m/s from the push to well after landing. The production
+# variant (bruce_op) lands and stands on the estimator too.
 name: jump
 robot: !Sim
   model: {params: paper}
 controller: !Jump
-  landing_balance: joint_pd
+  landing_balance: mhpc
 duration: 3.0
+state_source: ground_truth
 outputs:
   # Logged every simulation step: the landing's peak contact force is the
   # force of the first contact step, which a coarser log can miss.

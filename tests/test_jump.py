@@ -134,11 +134,12 @@ def test_jump_config_rejects_a_push_without_stroke():
 
 @pytest.mark.parametrize("variant", ["paper", "bruce_op"])
 def test_jump_run_clears_the_ground_lands_and_stands(tmp_path, variant):
-    """Shortened examples/jump.yaml: the issue's pass condition (both feet
-    leave the ground by >= 2 cm, the robot lands and stands again), for
-    both model variants."""
+    """Shortened examples/jump.yaml landed on the joint PD alone: the issue's
+    pass condition (both feet leave the ground by >= 2 cm, the robot lands
+    and stands again), for both model variants. The MHPC landing (the
+    example's default) is tested in test_jump_landing.py."""
     scenario = load_scenario("examples/jump.yaml", [
-        "duration=2.2", "controller.stand_time=0.2", "outputs.recording=false",
+        "duration=2.2", "controller.stand_time=0.2", "outputs.recording=false", "controller.landing_balance=joint_pd",
         f"robot.model.params={variant}", f"controller_model.params={variant}"])
     summary = run_scenario(scenario, tmp_path, progress=False)
     assert summary["jump_liftoff"] is True
@@ -148,32 +149,64 @@ def test_jump_run_clears_the_ground_lands_and_stands(tmp_path, variant):
     assert (tmp_path / "jump_height.png").stat().st_size > 10_000
 
 
-def test_balance_command_takes_over_the_tick_after_touchdown(paper_model):
-    """The MHPC's plug: a command on balance_command is forwarded once landed,
-    from the tick after touchdown (on the touchdown tick the balance command
-    it sees was computed before touchdown; its own lowered gains go out)."""
-    cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01)
-    c = JumpController(paper_model, cfg)
+def _jump_on_fixed_inputs(model, cfg, contacts):
+    c = JumpController(model, cfg)
     ctx = c.CreateDefaultContext()
-    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([paper_model.q_nominal_joints, np.zeros(10)]))
+    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([model.q_nominal_joints, np.zeros(10)]))
     c.GetInputPort(ports.IMU).FixValue(ctx, [0, 0, 9.81, 0, 0, 0])
-    c.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(4))  # never leaves: lands where it stands
-    balance = ports.pack_command(paper_model.q_nominal_joints, 0.0, 0.1, 7.0, 0.7)
+    switches = c.GetInputPort(ports.CONTACTS).FixValue(ctx, contacts)
+    balance = ports.pack_command(model.q_nominal_joints, 0.0, 0.1, 7.0, 0.7)
     c.GetInputPort("balance_command").FixValue(ctx, balance)
-    sim = Simulator(c, ctx)
+    return c, ctx, switches, balance, Simulator(c, ctx)
+
+
+def _tick_until(sim, c, ctx, index, dt):
+    while c.GetOutputPort("diagnostics").Eval(ctx)[index] < 0:
+        sim.AdvanceTo(ctx.get_time() + dt)
+
+
+def test_balance_command_takes_over_two_ticks_after_the_handover(paper_model):
+    """The MHPC's plug: once landed with the feet flat (all four switches),
+    balance_command is forwarded, from two ticks after the handover (the
+    balance controller reads the handover a tick later, and its command is
+    read a tick after that); until then the jump's own lowered gains."""
+    cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01)
+    c, ctx, _, balance, sim = _jump_on_fixed_inputs(paper_model, cfg, np.ones(4))  # never leaves
     sim.AdvanceTo(0.02)
     assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
     assert c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP][0] == cfg.kp_push  # its own until landed
     dt = 1.0 / cfg.rate_hz
-    while c.GetOutputPort("diagnostics").Eval(ctx)[5] < 0:  # tick by tick up to touchdown
-        sim.AdvanceTo(ctx.get_time() + dt)
+    _tick_until(sim, c, ctx, 8, dt)
     diag = c.GetOutputPort("diagnostics").Eval(ctx)
-    assert diag[0] == LAND and diag[5] == pytest.approx(ctx.get_time())
-    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_land, rtol=1e-6)
-    sim.AdvanceTo(ctx.get_time() + dt)
+    # Landed where it stands, feet flat: the handover is the touchdown tick.
+    assert diag[0] == LAND and diag[8] == pytest.approx(ctx.get_time()) and diag[8] == diag[5]
+    for _ in range(2):
+        np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_land, rtol=1e-6)
+        sim.AdvanceTo(ctx.get_time() + dt)
     np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
     sim.AdvanceTo(ctx.get_time() + cfg.land_time + cfg.recover_time)  # and on in stand-again
     np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+
+
+def test_handover_waits_for_the_feet_to_be_flat(paper_model):
+    cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01, mhpc_handover_timeout=0.2)
+    c, ctx, switches, balance, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])  # on toes
+    dt = 1.0 / cfg.rate_hz
+    _tick_until(sim, c, ctx, 5, dt)
+    touchdown = ctx.get_time()
+    sim.AdvanceTo(touchdown + 0.1)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    assert diag[0] == LAND and diag[8] == -1.0  # not flat yet: the joint PD lands
+    assert not np.allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    switches.GetMutableData().set_value(np.ones(4))  # the heels come down
+    sim.AdvanceTo(ctx.get_time() + 3 * dt)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == pytest.approx(touchdown + 0.1 + dt, abs=1.01 * dt)
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    # Never flat: the handover comes at the timeout.
+    c, ctx, _, _, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])
+    _tick_until(sim, c, ctx, 8, dt)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    assert diag[8] - diag[5] == pytest.approx(cfg.mhpc_handover_timeout, abs=1.01 * dt)
 
 
 def test_settle_time_is_from_touchdown_to_staying_at_rest():

@@ -14,8 +14,8 @@ from bruce_drake.systems.jump_landing import JumpLandingReference
 from bruce_drake.systems.mhpc import GRAVITY
 
 
-def _diag(phase, liftoff=-1.0, touchdown=-1.0):
-    return np.array([phase, 0, 0, 0, liftoff, touchdown, 0, 0], float)
+def _diag(phase, liftoff=-1.0, touchdown=-1.0, handover=-1.0):
+    return np.array([phase, 0, 0, 0, liftoff, touchdown, 0, 0, handover], float)
 
 
 @pytest.fixture
@@ -65,21 +65,26 @@ def test_in_flight_no_contact_and_the_com_ballistic(landing):
     np.testing.assert_allclose(feet[:, 2], 0.0, atol=1e-6)
 
 
-def test_a_switch_bounce_right_after_liftoff_is_not_a_landing(landing):
-    ref, ctx, _, _, diag, _, cfg = landing
-    diag.GetMutableData().set_value(_diag(FLIGHT, liftoff=0.0))
-    ctx.SetTime(0.5 * cfg.min_flight_time)
+def test_landed_before_the_handover_the_com_is_held(landing):
+    """Touchdown on the toes (the heels' switches open): the jump's joint PD
+    lands, the reference holds the CoM with the contacts closed."""
+    ref, ctx, _, contacts, diag, com, _ = landing
+    contacts.GetMutableData().set_value([1.0, 0.0, 1.0, 0.0])
+    diag.GetMutableData().set_value(_diag(LAND, liftoff=0.0, touchdown=0.06))
+    ctx.SetTime(0.1)
+    x_d, contact, _, _ = _unpack(ref, ctx)
     assert not ref.landed(ctx)
-    ctx.SetTime(cfg.min_flight_time)
-    assert ref.landed(ctx)
+    assert np.all(contact == 1)
+    np.testing.assert_allclose(x_d[:, 0:3], np.tile(com, (ref.ns + 1, 1)), atol=1e-12)
+    np.testing.assert_allclose(x_d[:, 3:6], 0.0)
 
 
-def test_after_touchdown_all_closed_and_the_com_brought_to_rest_over_the_feet(landing, paper_model):
-    ref, ctx, state, _, diag, com, cfg = landing
-    diag.GetMutableData().set_value(_diag(FLIGHT, liftoff=0.0))
+def test_after_the_handover_all_closed_and_the_com_brought_to_rest_over_the_feet(landing, paper_model):
+    ref, ctx, _, _, diag, com, cfg = landing
     t0 = 0.1
+    diag.GetMutableData().set_value(_diag(LAND, liftoff=0.0, touchdown=0.06, handover=t0 - 0.002))
     ctx.SetTime(t0)
-    x_d, contact, _, _ = _unpack(ref, ctx)  # the touchdown tick: computed from the inputs
+    x_d, contact, _, _ = _unpack(ref, ctx)  # the first tick it sees the handover: computed from the inputs
     assert ref.landed(ctx) and np.all(contact == 1)
     np.testing.assert_allclose(x_d[0, 0:3], com, atol=1e-9)  # starts where the CoM is
     np.testing.assert_allclose(x_d[0, 3:6], ref.mass * np.array([0.05, 0.0, -0.3]), atol=1e-9)
@@ -89,11 +94,11 @@ def test_after_touchdown_all_closed_and_the_com_brought_to_rest_over_the_feet(la
     ctx.SetTime(t0)
     moved = ref.GetInputPort("estimated_state").Eval(ctx).copy()
     moved[paper_model.base_q_start + 4] += 0.01  # base 1 cm forward
-    state.GetMutableData().set_value(moved)
+    ref.GetInputPort("estimated_state").FixValue(ctx, moved)
     x_d_again, _, _, _ = _unpack(ref, ctx)
     np.testing.assert_allclose(x_d_again, x_d, atol=1e-12)
     # At rest after the settle time: over the middle of the four contact
-    # points at touchdown, at the standing CoM height above them.
+    # points, at the standing CoM height above them.
     ctx.SetTime(t0 + cfg.landing_settle_time)
     x_d, contact, _, _ = _unpack(ref, ctx)
     r = paper_model.contact_positions(paper_model.q_nominal)
@@ -103,24 +108,20 @@ def test_after_touchdown_all_closed_and_the_com_brought_to_rest_over_the_feet(la
     assert np.all(contact == 1)
 
 
-def test_the_landing_phase_counts_as_landed_without_a_liftoff(landing):
-    """A jump that never left the ground lands where it stands (no_liftoff_timeout)."""
-    ref, ctx, _, _, diag, _, _ = landing
-    diag.GetMutableData().set_value(_diag(LAND, liftoff=-1.0, touchdown=1.0))
-    assert ref.landed(ctx)
-
-
 def test_jump_landed_on_the_mhpc_clears_the_ground_and_stands(tmp_path):
-    """Shortened jump with ``landing_balance: mhpc`` (paper variant, ground
-    truth as in examples/jump_mhpc.yaml): clears the ground by >= 2 cm, lands,
-    the MHPC never falls back, and the CoM comes to rest over the feet."""
-    scenario = load_scenario("examples/jump_mhpc.yaml", [
+    """Shortened examples/jump.yaml (``landing_balance: mhpc``, paper variant,
+    ground truth): clears the ground by >= 2 cm, lands, the MHPC takes over
+    once the feet are flat and never falls back, and the CoM comes to rest
+    over the feet."""
+    scenario = load_scenario("examples/jump.yaml", [
         "duration=2.0", "controller.stand_time=0.2", "outputs.recording=false", "outputs.plots=false"])
+    assert scenario.controller.landing_balance == "mhpc"
     summary = run_scenario(scenario, tmp_path, progress=False)
     assert summary["jump_liftoff"] is True
     assert summary["jump_foot_clearance_m"] >= 0.02
     assert summary["jump_stands_again"] is True
     assert summary["fell"] is False
+    assert 0 < summary["jump_balance_handover_after_touchdown_s"] < Jump().mhpc_handover_timeout  # feet flat
     assert summary["mhpc_fallback_count"] == 0
     assert summary["jump_settle_time_s"] > 0  # at rest before the end
     assert summary["jump_final_com_to_feet_centre_xy_m"] < 0.005

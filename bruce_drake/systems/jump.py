@@ -58,13 +58,14 @@ over dz on the model, refined when pitched).
 
 Landing balance is joint PD here (``landing_balance: joint_pd``). The
 MHPC plugs in through the optional ``balance_command`` input: when it is
-connected, the controller forwards it instead of its own command from the
-tick after touchdown on (phases land and stand-again; on the touchdown tick
-itself its own landing command on the lowered gains goes out, since the
-balance command it sees then was computed before touchdown). With
-``landing_balance: mhpc`` the station wires the MHPC and its landing
-reference (bruce_drake/systems/jump_landing.py); the ``phase`` and liftoff
-time are in the diagnostics for that reference to read.
+connected, the controller forwards it instead of its own command from two
+ticks after the handover (below) on: until then its own landing on the
+lowered gains takes the impact; the balance controller sees the handover in
+these diagnostics a tick later and its command, a state output, is read a
+tick after that. With ``landing_balance: mhpc`` the station wires the MHPC
+and its landing reference (bruce_drake/systems/jump_landing.py); the
+joint-PD landing is then the impact phase only (its gain ramp back to the
+stance gains is not reached when the feet get flat sooner).
 
 @system{ JumpController,
     @input_port{joint_state} @input_port{contacts} @input_port{imu}
@@ -74,10 +75,12 @@ time are in the diagnostics for that reference to read.
 The imu is read only for the diagnostics (base pitch estimate of a
 complementary filter); the trajectory is open loop, as in the paper.
 
-diagnostics (8): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
+diagnostics (9): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
 5 stand again), dz_des m, dz_des' m/s, feed-forward force scale (1 = weight),
 liftoff time s (-1 before), touchdown time s (-1 before), base pitch
-estimate rad (IMU), planned body pitch rad].
+estimate rad (IMU), planned body pitch rad, balance handover time s (-1
+before)]. The handover is the first tick after touchdown with all four
+switches closed, or ``mhpc_handover_timeout`` after touchdown.
 """
 
 from dataclasses import dataclass, field
@@ -142,10 +145,13 @@ class Jump:
     # 'joint_pd' (this module) or 'mhpc': from the tick after touchdown the
     # MHPC below balances the robot (bruce_drake/systems/jump_landing.py).
     landing_balance: str = "joint_pd"
-    # mhpc landing: the CoM reference goes from its touchdown state to rest
-    # at the landed standing CoM over this time (s). 0.4 s rolled the robot
-    # from its toes onto its heels with a harder heel strike.
-    landing_settle_time: float = 0.8
+    # mhpc landing: the landing above on the lowered kp_land/kd_land takes
+    # the impact; the MHPC takes over once all four switches are closed after
+    # touchdown (the feet flat), at the latest this long after touchdown (s).
+    mhpc_handover_timeout: float = 0.6
+    # mhpc landing: the CoM reference goes from its state at the handover to
+    # rest at the landed standing CoM over this time (s).
+    landing_settle_time: float = 0.5
     # mhpc landing: the MHPC (its kp_motor/kd_motor are the actuator gains
     # after touchdown).
     mhpc: Mhpc = field(default_factory=Mhpc)
@@ -157,7 +163,7 @@ class Jump:
                     "recover_time", "no_liftoff_timeout", "landing_settle_time", "kp", "kp_push", "kp_flight", "kp_land"):
             if not getattr(self, key) > 0:
                 bad.append((key, "must be > 0"))
-        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push",
+        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push", "mhpc_handover_timeout",
                     "kd_flight", "kd_land"):
             if getattr(self, key) < 0:
                 bad.append((key, "must be >= 0"))
@@ -365,7 +371,7 @@ class JumpController(LeafSystem):
         self.landing_mhpc = None  # set by add_jump_mhpc_landing: its figures go in the summary
         q0, _ = self._posture.joints(0.0)
         self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
-        self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0], float))
+        self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0, -1], float))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort(ports.COMMAND, self._command)
         self.DeclareStateOutputPort("diagnostics", self._diag)
@@ -374,7 +380,7 @@ class JumpController(LeafSystem):
     def _update(self, context, discrete_state):
         cfg, plan = self._cfg, self._plan
         t = context.get_time()
-        _, _, _, _, t_liftoff, t_touchdown, _, _ = context.get_discrete_state(self._diag).get_value()
+        _, _, _, _, t_liftoff, t_touchdown, _, _, t_handover = context.get_discrete_state(self._diag).get_value()
         imu = self._imu.Eval(context)
         if not self._attitude_started and np.linalg.norm(imu[:3]) > 0.5 * GRAVITY:
             self._attitude.reset(imu[:3])  # the sense board's first sample is in
@@ -389,6 +395,8 @@ class JumpController(LeafSystem):
             t_touchdown = t
         if t_touchdown < 0 and t_liftoff < 0 and t > plan.t_push_end + cfg.no_liftoff_timeout:
             t_touchdown = t  # never left the ground: land where it stands
+        if t_touchdown >= 0 and t_handover < 0 and (closed.all() or t - t_touchdown >= cfg.mhpc_handover_timeout):
+            t_handover = t  # the feet are flat (or it is time): the balance command takes over
 
         kp, kd = cfg.kp, cfg.kd
         knee, kneed = 0.0, 0.0
@@ -423,14 +431,14 @@ class JumpController(LeafSystem):
         if self._gravity is not None and force_scale > 0:
             tau_ff = force_scale * self._gravity.torques(q_des)
         command = ports.pack_command(q_des, v_des, tau_ff, kp, kd)
-        # The balance command is a state output of a controller that updated
-        # on the same tick: on the touchdown tick it is still last tick's
-        # (computed before touchdown), so it is taken from the next tick on.
-        if phase >= LAND and t > t_touchdown + 0.5 * self._dt and self._balance.HasValue(context):
+        # The balance controller reads t_handover from the diagnostics (a
+        # state output) on the next tick, and its command (a state output too)
+        # is read here a tick after that.
+        if t_handover >= 0 and t > t_handover + 1.5 * self._dt and self._balance.HasValue(context):
             command = self._balance.Eval(context)
         discrete_state.set_value(self._command, command)
         discrete_state.set_value(self._diag, np.array([phase, dz, dzd, force_scale, t_liftoff, t_touchdown,
-                                                       pitch_estimate, pitch]))
+                                                       pitch_estimate, pitch, t_handover]))
 
     # --- reporting (called by the runner) ---------------------------------
     def summarize_diagnostics(self, diag: np.ndarray) -> dict:
@@ -441,6 +449,7 @@ class JumpController(LeafSystem):
             "jump_touchdown_time_s": float(touchdown),
             "jump_flight_time_s": float(touchdown - liftoff) if liftoff >= 0 and touchdown >= 0 else 0.0,
             "jump_final_phase": PHASE_NAMES[int(diag[-1, 0])],
+            "jump_balance_handover_after_touchdown_s": float(diag[-1, 8] - touchdown) if diag[-1, 8] >= 0 else -1.0,
         }
 
     def summarize_logs(self, logs: dict, sim_model: BruceModel) -> dict:

@@ -1,29 +1,41 @@
 """The jump's landing on the MHPC (``Jump.landing_balance: mhpc``).
 
+The landing is split as the paper puts it, "lowered gains and the MHPC for
+balance": the jump controller's own landing on the lowered joint-PD gains
+(``kp_land``/``kd_land``) takes the impact; once all four foot switches are
+closed after touchdown (the feet flat; at the latest
+``mhpc_handover_timeout`` after touchdown) the jump controller marks the
+handover in its diagnostics and, two ticks later, forwards the MHPC's
+command from its ``balance_command`` input (see
+bruce_drake/systems/jump.py). The MHPC's command is torque control with a
+little damping (``Jump.mhpc.kp_motor``/``kd_motor``). Handing over at
+touchdown instead (tried) gave the same impact, since the first contact
+step comes before any controller can act, but a harder heel strike 15 ms
+later (about 180 N against the joint PD's 70-80 N) and more body pitch.
+
 :class:`JumpLandingReference` is the MHPC's behaviour block during a jump:
-it turns the jump controller's phase, the foot switches and the state the
-MHPC reads into the MHPC's ``reference`` vector
+it turns the jump controller's diagnostics, the foot switches and the state
+the MHPC reads into the MHPC's ``reference`` vector
 (:class:`bruce_drake.systems.mhpc.ReferenceLayout`).
 
-* Landed (the jump controller's touchdown rule: a switch closed at least
-  ``min_flight_time`` after liftoff, or the jump already in its landing
-  phases): all four contacts closed over the whole horizon; the CoM goes
-  from its position and velocity at touchdown to rest at the landed
-  standing CoM -- over the middle of the four contact points at touchdown,
+* From the handover on: all four contacts closed over the whole horizon;
+  the CoM goes from its position and velocity at the handover to rest at
+  the landed standing CoM -- over the middle of the four contact points,
   at the controller model's standing CoM height above them -- along a
   quintic per axis (zero acceleration at both ends) over
   ``landing_settle_time``; linear momentum m c', angular momentum zero;
-  the base upright at its yaw at touchdown. The touchdown values are
-  latched in the discrete state; on the touchdown tick itself the output
-  computes them from the inputs, so the MHPC's command of that very tick
-  already follows the landing reference.
-* Before touchdown the output is ignored by the jump controller but keeps
-  the QP well posed, so that the MHPC does not fail while the feet are in
-  the air and its warm start is a solution of a nearby problem at the
-  handover: with any switch closed, all contacts closed and the CoM held
-  where it is (zero momentum); with all open (flight), no contact and the
-  CoM on its ballistic path from the current state (which is what the
-  horizon's dynamics give without forces), the feet held where they are.
+  the base upright at its yaw at the handover. These values are latched in
+  the discrete state on the first tick the handover is seen; on that tick
+  the output computes them from the inputs, so the MHPC's command of that
+  very tick (the first one the jump controller forwards) already follows
+  the landing reference.
+* Before the handover the output is ignored but keeps the QP well posed,
+  so that the MHPC does not fail while the feet are in the air and its warm
+  start is a solution of a nearby problem at the handover: with any switch
+  closed, all contacts closed and the CoM held where it is (zero momentum);
+  with all open (flight), no contact and the CoM on its ballistic path from
+  the current state (which is what the horizon's dynamics give without
+  forces), the feet held where they are.
 
 @system{ JumpLandingReference,
     @input_port{estimated_state} @input_port{contacts} @input_port{jump_diagnostics},
@@ -32,15 +44,11 @@ MHPC reads into the MHPC's ``reference`` vector
 * ``estimated_state`` (plant q, v: 33): the same state port the MHPC reads
   (the estimator's estimate, or ground truth per ``state_source``).
 * ``contacts`` (4): the foot switches (1 closed).
-* ``jump_diagnostics`` (8): the JumpController's ``diagnostics`` (phase,
-  liftoff time).
+* ``jump_diagnostics`` (9): the JumpController's ``diagnostics`` (the
+  handover time is its last entry, -1 before).
 
 :func:`add_jump_mhpc_landing` adds this block and an MHPC and feeds the
-MHPC's command into the jump controller's ``balance_command``, which the
-jump controller forwards from the tick after touchdown on (see
-bruce_drake/systems/jump.py). The actuator gains after touchdown are the
-MHPC command's (``Jump.mhpc.kp_motor``/``kd_motor``: torque control with a
-little damping, far below the joint-PD landing gains).
+MHPC's command into the jump controller's ``balance_command``.
 """
 
 import numpy as np
@@ -50,11 +58,11 @@ from pydrake.systems.primitives import LogVectorOutput
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS
-from bruce_drake.systems.jump import LAND, Jump, eval_poly, quintic
+from bruce_drake.systems.jump import Jump, eval_poly, quintic
 from bruce_drake.systems.mhpc import GRAVITY, MhpcController, ReferenceLayout
 
 NC = NUM_CONTACTS
-# Latched at touchdown: [touchdown time (-1 before), CoM p0 (3), CoM v0 (3), target (3), yaw, feet (6)]
+# Latched at the handover: [handover time (-1 before), CoM p0 (3), CoM v0 (3), target (3), yaw, feet (6)]
 _T, _P0, _V0, _TARGET, _YAW, _FEET = 0, slice(1, 4), slice(4, 7), slice(7, 10), 10, slice(11, 17)
 _LATCH_SIZE = 17
 
@@ -68,7 +76,6 @@ class JumpLandingReference(LeafSystem):
         self.layout = ReferenceLayout(config.horizon_steps)
         self.ns, self.dt = config.horizon_steps, config.horizon_dt
         self.settle_time = jump.landing_settle_time
-        self.min_flight_time = jump.min_flight_time
         self.model = model
         plant = model.plant
         self._ctx = plant.CreateDefaultContext()
@@ -81,7 +88,7 @@ class JumpLandingReference(LeafSystem):
         nx = plant.num_positions() + plant.num_velocities()
         self._state = self.DeclareVectorInputPort("estimated_state", nx)
         self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, NC)
-        self._diag = self.DeclareVectorInputPort("jump_diagnostics", 8)
+        self._diag = self.DeclareVectorInputPort("jump_diagnostics", 9)
         latch = np.zeros(_LATCH_SIZE)
         latch[_T] = -1.0
         self._latch = self.DeclareDiscreteState(latch)
@@ -107,18 +114,13 @@ class JumpLandingReference(LeafSystem):
         return com, vcom, r, soles, yaw
 
     def landed(self, context) -> bool:
-        """The jump controller's touchdown rule on this tick's inputs (or its
-        phase says it has landed)."""
-        diag = self._diag.Eval(context)
-        if diag[0] >= LAND:
-            return True
-        t_liftoff = diag[4]
-        return bool(t_liftoff >= 0 and context.get_time() - t_liftoff >= self.min_flight_time
-                    and np.any(self._contacts.Eval(context) > 0.5))
+        """Whether the landing reference applies: from the jump controller's
+        balance handover on (its diagnostics)."""
+        return bool(self._diag.Eval(context)[8] >= 0)
 
-    def _touchdown_latch(self, context):
-        """The latched touchdown values, or those of this tick if it is the
-        touchdown tick; None before touchdown."""
+    def _handover_latch(self, context):
+        """The latched handover values, or those of this tick if it is the
+        first tick of the handover; None before."""
         latch = context.get_discrete_state(self._latch).get_value()
         if latch[_T] >= 0:
             return latch
@@ -138,13 +140,13 @@ class JumpLandingReference(LeafSystem):
 
     def _update(self, context, discrete_state):
         if context.get_discrete_state(self._latch).get_value()[_T] < 0:
-            new = self._touchdown_latch(context)
+            new = self._handover_latch(context)
             if new is not None:
                 discrete_state.set_value(self._latch, new)
 
     def landing_com(self, latch, t):
-        """Reference CoM positions and velocities (n x 3 each) at times t (n)
-        after the latched touchdown."""
+        """Reference CoM positions and velocities (n x 3 each) at times t (n),
+        from the latched handover."""
         tau = np.clip(np.atleast_1d(t) - latch[_T], 0.0, self.settle_time)
         p = np.zeros((len(tau), 3))
         v = np.zeros((len(tau), 3))
@@ -157,7 +159,7 @@ class JumpLandingReference(LeafSystem):
     def reference(self, context) -> np.ndarray:
         t = context.get_time()
         x_d = np.zeros((self.ns + 1, 9))
-        latch = self._touchdown_latch(context)
+        latch = self._handover_latch(context)
         if latch is not None:
             p, v = self.landing_com(latch, t + self._k_dt)
             x_d[:, 0:3], x_d[:, 3:6] = p, self.mass * v
