@@ -13,8 +13,13 @@
 # The MHPC reads the ground-truth state here (state_source; the joint-PD
 # jump reads no floating-base state at all). On the estimator the paper
 # variant falls over at the handover: the estimate of the base velocity is
-# off by 0.2-0.5 m/s from the push to well after landing. The production
-# variant (bruce_op) lands and stands on the estimator too.
+# off by 0.2-0.45 m/s from the push until the heels are down, and recovers
+# within ~0.2 s after that. Waiting for it,
+#   --set state_source=estimator --set controller.mhpc_handover_flat_time=0.2
+#   --set controller.mhpc_handover_timeout=1.0
+# it lands and stands (settles in ~1.7 s, the CoM ~7 mm off the middle of
+# the feet). The production variant (bruce_op) lands and stands on the
+# estimator with the defaults too.
 name: jump
 robot: !Sim
   model: {params: paper}

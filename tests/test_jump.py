@@ -202,6 +202,21 @@ def test_handover_waits_for_the_feet_to_be_flat(paper_model):
     sim.AdvanceTo(ctx.get_time() + 3 * dt)
     assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == pytest.approx(touchdown + 0.1 + dt, abs=1.01 * dt)
     np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    # With a flat time, the four switches must stay closed that long without a break.
+    cfg_flat = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01, mhpc_handover_timeout=0.5,
+                    mhpc_handover_flat_time=0.05)
+    c, ctx, switches, _, sim = _jump_on_fixed_inputs(paper_model, cfg_flat, [1.0, 0.0, 1.0, 0.0])  # on toes
+    _tick_until(sim, c, ctx, 5, dt)
+    sim.AdvanceTo(ctx.get_time() + 0.03)
+    switches.GetMutableData().set_value(np.ones(4))  # flat for a moment
+    sim.AdvanceTo(ctx.get_time() + 0.02)
+    switches.GetMutableData().set_value([1.0, 0.0, 1.0, 0.0])  # rocks onto the toes again
+    sim.AdvanceTo(ctx.get_time() + 2 * dt)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == -1.0
+    switches.GetMutableData().set_value(np.ones(4))
+    t_flat = ctx.get_time()
+    _tick_until(sim, c, ctx, 8, dt)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == pytest.approx(t_flat + 0.05, abs=2.01 * dt)
     # Never flat: the handover comes at the timeout.
     c, ctx, _, _, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])
     _tick_until(sim, c, ctx, 8, dt)

@@ -79,8 +79,9 @@ diagnostics (9): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
 5 stand again), dz_des m, dz_des' m/s, feed-forward force scale (1 = weight),
 liftoff time s (-1 before), touchdown time s (-1 before), base pitch
 estimate rad (IMU), planned body pitch rad, balance handover time s (-1
-before)]. The handover is the first tick after touchdown with all four
-switches closed, or ``mhpc_handover_timeout`` after touchdown.
+before)]. The handover is the first tick after touchdown on which all four
+switches have been closed for ``mhpc_handover_flat_time`` without a break,
+or ``mhpc_handover_timeout`` after touchdown.
 """
 
 from dataclasses import dataclass, field
@@ -149,6 +150,10 @@ class Jump:
     # the impact; the MHPC takes over once all four switches are closed after
     # touchdown (the feet flat), at the latest this long after touchdown (s).
     mhpc_handover_timeout: float = 0.6
+    # mhpc landing: how long (s) the four switches must have been closed
+    # without a break before the handover. 0.2 gives the estimator time to
+    # recover from the jump (see examples/jump.yaml).
+    mhpc_handover_flat_time: float = 0.0
     # mhpc landing: the CoM reference goes from its state at the handover to
     # rest at the landed standing CoM over this time (s).
     landing_settle_time: float = 0.5
@@ -163,7 +168,7 @@ class Jump:
                     "recover_time", "no_liftoff_timeout", "landing_settle_time", "kp", "kp_push", "kp_flight", "kp_land"):
             if not getattr(self, key) > 0:
                 bad.append((key, "must be > 0"))
-        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push", "mhpc_handover_timeout",
+        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push", "mhpc_handover_timeout", "mhpc_handover_flat_time",
                     "kd_flight", "kd_land"):
             if getattr(self, key) < 0:
                 bad.append((key, "must be >= 0"))
@@ -372,6 +377,7 @@ class JumpController(LeafSystem):
         q0, _ = self._posture.joints(0.0)
         self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
         self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0, -1], float))
+        self._flat_since = self.DeclareDiscreteState(np.array([-1.0]))  # all four switches closed since (s)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort(ports.COMMAND, self._command)
         self.DeclareStateOutputPort("diagnostics", self._diag)
@@ -395,7 +401,11 @@ class JumpController(LeafSystem):
             t_touchdown = t
         if t_touchdown < 0 and t_liftoff < 0 and t > plan.t_push_end + cfg.no_liftoff_timeout:
             t_touchdown = t  # never left the ground: land where it stands
-        if t_touchdown >= 0 and t_handover < 0 and (closed.all() or t - t_touchdown >= cfg.mhpc_handover_timeout):
+        flat_since = context.get_discrete_state(self._flat_since).get_value()[0]
+        flat_since = (t if flat_since < 0 else flat_since) if closed.all() else -1.0
+        discrete_state.set_value(self._flat_since, [flat_since])
+        flat = flat_since >= 0 and t - flat_since >= cfg.mhpc_handover_flat_time - 1e-9
+        if t_touchdown >= 0 and t_handover < 0 and (flat or t - t_touchdown >= cfg.mhpc_handover_timeout):
             t_handover = t  # the feet are flat (or it is time): the balance command takes over
 
         kp, kd = cfg.kp, cfg.kd

@@ -3,8 +3,9 @@
 The landing is split as the paper puts it, "lowered gains and the MHPC for
 balance": the jump controller's own landing on the lowered joint-PD gains
 (``kp_land``/``kd_land``) takes the impact; once all four foot switches are
-closed after touchdown (the feet flat; at the latest
-``mhpc_handover_timeout`` after touchdown) the jump controller marks the
+closed after touchdown (the feet flat; for ``mhpc_handover_flat_time``, 0 by
+default; at the latest ``mhpc_handover_timeout`` after touchdown) the jump
+controller marks the
 handover in its diagnostics and, two ticks later, forwards the MHPC's
 command from its ``balance_command`` input (see
 bruce_drake/systems/jump.py). The MHPC's command is torque control with a
