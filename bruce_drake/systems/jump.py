@@ -559,7 +559,11 @@ class JumpController(LeafSystem):
         axes[2].plot(diag.sample_times(), diag.data()[0], label="phase")
         axes[2].set_yticks(range(len(PHASE_NAMES)), PHASE_NAMES)
         axes[2].set_xlabel("time [s]")
+        last = diag.data()[:, -1]
         for ax in axes:
+            for t_event, style, label in ((last[5], ":", "touchdown"), (last[8], "-.", "balance handover")):
+                if t_event >= 0 and (self.landing_mhpc is not None or label == "touchdown"):
+                    ax.axvline(t_event, color="gray", linestyle=style, label=label if ax is axes[2] else None)
             ax.grid(True)
             ax.legend(loc="upper right", fontsize=8)
         save_figure(fig, out / "jump_height.png", "jump: height trace, contact forces, phase")
