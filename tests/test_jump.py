@@ -9,7 +9,7 @@ from bruce_drake.config import load_scenario
 from bruce_drake.run import run_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.systems.jump import (CROUCH, FLIGHT, LAND, PUSH, STAND, Jump, JumpController, JumpPlan,
-                                      JumpPosture, eval_poly, quintic)
+                                      JumpPosture, eval_poly, quintic, settle_time)
 
 
 def test_quintic_meets_its_boundary_conditions():
@@ -134,11 +134,12 @@ def test_jump_config_rejects_a_push_without_stroke():
 
 @pytest.mark.parametrize("variant", ["paper", "bruce_op"])
 def test_jump_run_clears_the_ground_lands_and_stands(tmp_path, variant):
-    """Shortened examples/jump.yaml: the issue's pass condition (both feet
-    leave the ground by >= 2 cm, the robot lands and stands again), for
-    both model variants."""
+    """Shortened examples/jump.yaml landed on the joint PD alone: the issue's
+    pass condition (both feet leave the ground by >= 2 cm, the robot lands
+    and stands again), for both model variants. The MHPC landing (the
+    example's default) is tested in test_jump_landing.py."""
     scenario = load_scenario("examples/jump.yaml", [
-        "duration=2.2", "controller.stand_time=0.2", "outputs.recording=false",
+        "duration=2.2", "controller.stand_time=0.2", "outputs.recording=false", "controller.landing_balance=joint_pd",
         f"robot.model.params={variant}", f"controller_model.params={variant}"])
     summary = run_scenario(scenario, tmp_path, progress=False)
     assert summary["jump_liftoff"] is True
@@ -148,28 +149,132 @@ def test_jump_run_clears_the_ground_lands_and_stands(tmp_path, variant):
     assert (tmp_path / "jump_height.png").stat().st_size > 10_000
 
 
-def test_balance_command_takes_over_from_touchdown(paper_model):
-    """The MHPC's plug: a command on balance_command is forwarded once landed."""
-    cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01)
-    c = JumpController(paper_model, cfg)
+def _jump_on_fixed_inputs(model, cfg, contacts):
+    c = JumpController(model, cfg)
     ctx = c.CreateDefaultContext()
-    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([paper_model.q_nominal_joints, np.zeros(10)]))
+    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([model.q_nominal_joints, np.zeros(10)]))
     c.GetInputPort(ports.IMU).FixValue(ctx, [0, 0, 9.81, 0, 0, 0])
-    c.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(4))  # never leaves: lands where it stands
-    balance = ports.pack_command(paper_model.q_nominal_joints, 0.0, 0.1, 7.0, 0.7)
+    switches = c.GetInputPort(ports.CONTACTS).FixValue(ctx, contacts)
+    balance = ports.pack_command(model.q_nominal_joints, 0.0, 0.1, 7.0, 0.7)
     c.GetInputPort("balance_command").FixValue(ctx, balance)
-    sim = Simulator(c, ctx)
+    return c, ctx, switches, balance, Simulator(c, ctx)
+
+
+def _tick_until(sim, c, ctx, index, dt):
+    while c.GetOutputPort("diagnostics").Eval(ctx)[index] < 0:
+        sim.AdvanceTo(ctx.get_time() + dt)
+
+
+def test_balance_command_takes_over_two_ticks_after_the_handover(paper_model):
+    """The MHPC's plug: once landed with the feet flat (all four switches),
+    balance_command is forwarded, from two ticks after the handover (the
+    balance controller reads the handover a tick later, and its command is
+    read a tick after that); until then the jump's own lowered gains."""
+    cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01)
+    c, ctx, _, balance, sim = _jump_on_fixed_inputs(paper_model, cfg, np.ones(4))  # never leaves
     sim.AdvanceTo(0.02)
     assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
     assert c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP][0] == cfg.kp_push  # its own until landed
-    sim.AdvanceTo(JumpPlan(cfg).t_push_end + 0.05)
-    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == LAND
+    dt = 1.0 / cfg.rate_hz
+    _tick_until(sim, c, ctx, 8, dt)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    # Landed where it stands, feet flat: the handover is the touchdown tick.
+    assert diag[0] == LAND and diag[8] == pytest.approx(ctx.get_time()) and diag[8] == diag[5]
+    for _ in range(2):
+        np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_land, rtol=1e-6)
+        sim.AdvanceTo(ctx.get_time() + dt)
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    sim.AdvanceTo(ctx.get_time() + cfg.land_time + cfg.recover_time)  # and on in stand-again
     np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
 
 
-def test_mhpc_landing_is_refused_until_the_mhpc_exists():
+def test_handover_waits_for_the_feet_to_be_flat(paper_model):
+    cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01, mhpc_handover_timeout=0.2)
+    c, ctx, switches, balance, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])  # on toes
+    dt = 1.0 / cfg.rate_hz
+    _tick_until(sim, c, ctx, 5, dt)
+    touchdown = ctx.get_time()
+    sim.AdvanceTo(touchdown + 0.1)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    assert diag[0] == LAND and diag[8] == -1.0  # not flat yet: the joint PD lands
+    assert not np.allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    switches.GetMutableData().set_value(np.ones(4))  # the heels come down
+    sim.AdvanceTo(ctx.get_time() + 3 * dt)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == pytest.approx(touchdown + 0.1 + dt, abs=1.01 * dt)
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    # With a flat time, the four switches must stay closed that long without a break.
+    cfg_flat = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01, mhpc_handover_timeout=0.5,
+                    mhpc_handover_flat_time=0.05)
+    c, ctx, switches, _, sim = _jump_on_fixed_inputs(paper_model, cfg_flat, [1.0, 0.0, 1.0, 0.0])  # on toes
+    _tick_until(sim, c, ctx, 5, dt)
+    sim.AdvanceTo(ctx.get_time() + 0.03)
+    switches.GetMutableData().set_value(np.ones(4))  # flat for a moment
+    sim.AdvanceTo(ctx.get_time() + 0.02)
+    switches.GetMutableData().set_value([1.0, 0.0, 1.0, 0.0])  # rocks onto the toes again
+    sim.AdvanceTo(ctx.get_time() + 2 * dt)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == -1.0
+    switches.GetMutableData().set_value(np.ones(4))
+    t_flat = ctx.get_time()
+    _tick_until(sim, c, ctx, 8, dt)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == pytest.approx(t_flat + 0.05, abs=2.01 * dt)
+    # Never flat: the handover comes at the timeout.
+    c, ctx, _, _, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])
+    _tick_until(sim, c, ctx, 8, dt)
+    diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    assert diag[8] - diag[5] == pytest.approx(cfg.mhpc_handover_timeout, abs=1.01 * dt)
+
+
+def test_settle_time_is_from_touchdown_to_staying_at_rest():
+    t = np.arange(0.0, 2.0, 0.01)
+    com = np.zeros((len(t), 6))
+    moving = t < 1.3
+    com[moving, 0] = 0.01 * (1.3 - t[moving])  # slowly (10 mm/s) to its final place at 1.3 s
+    com[moving, 3] = -0.01
+    com[t < 0.5, 3] = -0.5  # fast before touchdown at 0.5 s
+    # within 5 mm of the final place from 0.8 s: 0.3 s after touchdown
+    assert settle_time(t, com, touchdown=0.5) == pytest.approx(0.3, abs=0.011)
+    assert settle_time(t, com, touchdown=-1.0) == -1.0
+    com[-1, 3] = 0.1  # still moving at the end: not settled
+    assert settle_time(t, com, touchdown=0.5) == -1.0
+
+
+def _connections(diagram) -> dict:
+    """{(system, input port name): (system, output port name)} of a diagram."""
+    return {(dst.get_name(), dst.get_input_port(i).get_name()): (src.get_name(), src.get_output_port(o).get_name())
+            for (dst, i), (src, o) in diagram.connection_map().items()}
+
+
+def test_mhpc_landing_is_wired_behind_the_jump_controller():
     from bruce_drake.station import build_station
 
-    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc"])
-    with pytest.raises(NotImplementedError, match="issue 3"):
-        build_station(scenario, log=False)
+    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc", "state_source=ground_truth"])
+    station = build_station(scenario, log=True)
+    diagram = station.diagram
+    mhpc = diagram.GetSubsystemByName("landing_mhpc")
+    assert station.controller.landing_mhpc is mhpc
+    assert "mhpc_diagnostics" in station.loggers
+    # The jump controller's balance_command comes from the MHPC's command.
+    connections = _connections(diagram)
+    assert connections[("controller", "balance_command")] == ("landing_mhpc", ports.COMMAND)
+    assert connections[("landing_mhpc", "estimated_state")] == ("robot", ports.TRUE_STATE)
+    assert connections[("landing_reference", "jump_diagnostics")] == ("controller", "diagnostics")
+    # The robot is still driven by the jump controller.
+    assert connections[("robot", ports.COMMAND)] == ("controller", ports.COMMAND)
+
+
+def test_mhpc_landing_reads_the_estimator_by_default():
+    from bruce_drake.station import build_station
+
+    station = build_station(load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc",
+                                                                 "state_source=estimator"]), log=False)
+    connections = _connections(station.diagram)
+    assert connections[("landing_mhpc", "estimated_state")] == ("estimator", "estimated_state")
+
+
+def test_bad_landing_mhpc_value_names_its_key():
+    from bruce_drake.config import ConfigError
+
+    with pytest.raises(ConfigError, match="controller.mhpc.horizon_steps"):
+        load_scenario("examples/jump.yaml", ["controller.mhpc.horizon_steps=1"])
+    with pytest.raises(ConfigError, match="controller.landing_settle_time"):
+        load_scenario("examples/jump.yaml", ["controller.landing_settle_time=0"])

@@ -56,11 +56,16 @@ The ankles stay under the hips at their standing y, shifted along x so that
 the CoM stays over the middle of the feet as the legs fold (precomputed
 over dz on the model, refined when pitched).
 
-Landing balance is joint PD here. The MHPC (issue 3) plugs in through the
-optional ``balance_command`` input: when it is connected, the controller
-forwards it instead of its own command from touchdown on (phases land and
-stand-again), so a station can wire an MHPC behind the jump without this
-system changing. The ``phase`` is in the diagnostics for it to read.
+Landing balance is joint PD here (``landing_balance: joint_pd``). The
+MHPC plugs in through the optional ``balance_command`` input: when it is
+connected, the controller forwards it instead of its own command from two
+ticks after the handover (below) on: until then its own landing on the
+lowered gains takes the impact; the balance controller sees the handover in
+these diagnostics a tick later and its command, a state output, is read a
+tick after that. With ``landing_balance: mhpc`` the station wires the MHPC
+and its landing reference (bruce_drake/systems/jump_landing.py); the
+joint-PD landing is then the impact phase only (its gain ramp back to the
+stance gains is not reached when the feet get flat sooner).
 
 @system{ JumpController,
     @input_port{joint_state} @input_port{contacts} @input_port{imu}
@@ -70,13 +75,16 @@ system changing. The ``phase`` is in the diagnostics for it to read.
 The imu is read only for the diagnostics (base pitch estimate of a
 complementary filter); the trajectory is open loop, as in the paper.
 
-diagnostics (8): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
+diagnostics (9): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
 5 stand again), dz_des m, dz_des' m/s, feed-forward force scale (1 = weight),
 liftoff time s (-1 before), touchdown time s (-1 before), base pitch
-estimate rad (IMU), planned body pitch rad].
+estimate rad (IMU), planned body pitch rad, balance handover time s (-1
+before)]. The handover is the first tick after touchdown on which all four
+switches have been closed for ``mhpc_handover_flat_time`` without a break,
+or ``mhpc_handover_timeout`` after touchdown.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -88,6 +96,7 @@ from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, S
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_y
 from bruce_drake.systems.attitude import AttitudeFilter, roll_pitch
 from bruce_drake.systems.baseline import StandingGravityCompensation
+from bruce_drake.systems.mhpc import Mhpc
 from bruce_drake.plotting import pyplot, save_figure
 
 N = NUM_JOINTS
@@ -134,18 +143,32 @@ class Jump:
     zero_takeoff_momentum: bool = False
     pitch_time: float = 0.05
     attitude_k_accel: float = 2.0  # 1/s, complementary filter gain (diagnostics)
-    # 'joint_pd' (this module) or 'mhpc' (needs issue 3: wire its command
-    # into balance_command).
+    # 'joint_pd' (this module) or 'mhpc': from the tick after touchdown the
+    # MHPC below balances the robot (bruce_drake/systems/jump_landing.py).
     landing_balance: str = "joint_pd"
+    # mhpc landing: the landing above on the lowered kp_land/kd_land takes
+    # the impact; the MHPC takes over once all four switches are closed after
+    # touchdown (the feet flat), at the latest this long after touchdown (s).
+    mhpc_handover_timeout: float = 0.6
+    # mhpc landing: how long (s) the four switches must have been closed
+    # without a break before the handover. 0.2 gives the estimator time to
+    # recover from the jump (see examples/jump.yaml).
+    mhpc_handover_flat_time: float = 0.0
+    # mhpc landing: the CoM reference goes from its state at the handover to
+    # rest at the landed standing CoM over this time (s).
+    landing_settle_time: float = 0.5
+    # mhpc landing: the MHPC (its kp_motor/kd_motor are the actuator gains
+    # after touchdown).
+    mhpc: Mhpc = field(default_factory=Mhpc)
 
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
         bad = []
         for key in ("rate_hz", "crouch_time", "takeoff_velocity", "min_flight_time", "pitch_time", "tuck_time", "extend_time", "land_time",
-                    "recover_time", "no_liftoff_timeout", "kp", "kp_push", "kp_flight", "kp_land"):
+                    "recover_time", "no_liftoff_timeout", "landing_settle_time", "kp", "kp_push", "kp_flight", "kp_land"):
             if not getattr(self, key) > 0:
                 bad.append((key, "must be > 0"))
-        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push",
+        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push", "mhpc_handover_timeout", "mhpc_handover_flat_time",
                     "kd_flight", "kd_land"):
             if getattr(self, key) < 0:
                 bad.append((key, "must be >= 0"))
@@ -153,6 +176,7 @@ class Jump:
             bad.append(("push_extension", "must be above -crouch_depth (the push needs a stroke)"))
         if self.landing_balance not in ("joint_pd", "mhpc"):
             bad.append(("landing_balance", f"expected 'joint_pd' or 'mhpc', got '{self.landing_balance}'"))
+        bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]
         return bad
 
 
@@ -307,6 +331,26 @@ class JumpPosture:
         return self._legs.inverse_both(*self._targets(dz, pitch, dx))
 
 
+IMPACT_WINDOW_S = 0.01  # from the first contact after liftoff
+SETTLE_POSITION_M = 0.005
+SETTLE_SPEED_MPS = 0.02
+
+
+def settle_time(t: np.ndarray, com: np.ndarray, touchdown: float) -> float:
+    """Time from touchdown until the CoM (rows [p, v]) stays within
+    SETTLE_POSITION_M of its final position and slower than SETTLE_SPEED_MPS
+    for the rest of the run; -1 if it never does (or has not landed)."""
+    if touchdown < 0:
+        return -1.0
+    ok = (np.linalg.norm(com[:, :3] - com[-1, :3], axis=1) < SETTLE_POSITION_M) & \
+        (np.linalg.norm(com[:, 3:6], axis=1) < SETTLE_SPEED_MPS) & (t >= touchdown)
+    if not ok[-1]:
+        return -1.0
+    bad = np.flatnonzero(~ok)
+    first = bad[-1] + 1 if len(bad) else 0
+    return float(max(t[first] - touchdown, 0.0))
+
+
 class JumpController(LeafSystem):
     """See the module docstring for the phases and ports."""
 
@@ -329,9 +373,11 @@ class JumpController(LeafSystem):
         self._attitude = AttitudeFilter(cfg.attitude_k_accel)
         self._attitude_started = False
         self._balance = self.DeclareVectorInputPort("balance_command", 5 * N)
+        self.landing_mhpc = None  # set by add_jump_mhpc_landing: its figures go in the summary
         q0, _ = self._posture.joints(0.0)
         self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
-        self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0], float))
+        self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0, -1], float))
+        self._flat_since = self.DeclareDiscreteState(np.array([-1.0]))  # all four switches closed since (s)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort(ports.COMMAND, self._command)
         self.DeclareStateOutputPort("diagnostics", self._diag)
@@ -340,7 +386,7 @@ class JumpController(LeafSystem):
     def _update(self, context, discrete_state):
         cfg, plan = self._cfg, self._plan
         t = context.get_time()
-        _, _, _, _, t_liftoff, t_touchdown, _, _ = context.get_discrete_state(self._diag).get_value()
+        _, _, _, _, t_liftoff, t_touchdown, _, _, t_handover = context.get_discrete_state(self._diag).get_value()
         imu = self._imu.Eval(context)
         if not self._attitude_started and np.linalg.norm(imu[:3]) > 0.5 * GRAVITY:
             self._attitude.reset(imu[:3])  # the sense board's first sample is in
@@ -355,6 +401,12 @@ class JumpController(LeafSystem):
             t_touchdown = t
         if t_touchdown < 0 and t_liftoff < 0 and t > plan.t_push_end + cfg.no_liftoff_timeout:
             t_touchdown = t  # never left the ground: land where it stands
+        flat_since = context.get_discrete_state(self._flat_since).get_value()[0]
+        flat_since = (t if flat_since < 0 else flat_since) if closed.all() else -1.0
+        discrete_state.set_value(self._flat_since, [flat_since])
+        flat = flat_since >= 0 and t - flat_since >= cfg.mhpc_handover_flat_time - 1e-9
+        if t_touchdown >= 0 and t_handover < 0 and (flat or t - t_touchdown >= cfg.mhpc_handover_timeout):
+            t_handover = t  # the feet are flat (or it is time): the balance command takes over
 
         kp, kd = cfg.kp, cfg.kd
         knee, kneed = 0.0, 0.0
@@ -389,11 +441,14 @@ class JumpController(LeafSystem):
         if self._gravity is not None and force_scale > 0:
             tau_ff = force_scale * self._gravity.torques(q_des)
         command = ports.pack_command(q_des, v_des, tau_ff, kp, kd)
-        if phase >= LAND and self._balance.HasValue(context):
+        # The balance controller reads t_handover from the diagnostics (a
+        # state output) on the next tick, and its command (a state output too)
+        # is read here a tick after that.
+        if t_handover >= 0 and t > t_handover + 1.5 * self._dt and self._balance.HasValue(context):
             command = self._balance.Eval(context)
         discrete_state.set_value(self._command, command)
         discrete_state.set_value(self._diag, np.array([phase, dz, dzd, force_scale, t_liftoff, t_touchdown,
-                                                       pitch_estimate, pitch]))
+                                                       pitch_estimate, pitch, t_handover]))
 
     # --- reporting (called by the runner) ---------------------------------
     def summarize_diagnostics(self, diag: np.ndarray) -> dict:
@@ -404,6 +459,7 @@ class JumpController(LeafSystem):
             "jump_touchdown_time_s": float(touchdown),
             "jump_flight_time_s": float(touchdown - liftoff) if liftoff >= 0 and touchdown >= 0 else 0.0,
             "jump_final_phase": PHASE_NAMES[int(diag[-1, 0])],
+            "jump_balance_handover_after_touchdown_s": float(diag[-1, 8] - touchdown) if diag[-1, 8] >= 0 else -1.0,
         }
 
     def summarize_logs(self, logs: dict, sim_model: BruceModel) -> dict:
@@ -434,8 +490,28 @@ class JumpController(LeafSystem):
         }
         f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
         total = np.linalg.norm(f.sum(axis=1), axis=1)
-        after = forces.sample_times() >= (touchdown if touchdown >= 0 else np.inf)
+        # From the first contact after liftoff (the switches report touchdown
+        # a step or two later, after the impact's first and largest step).
+        t_f = forces.sample_times()
+        after = np.zeros(len(t_f), bool)
+        if liftoff >= 0:
+            landed = np.flatnonzero((t_f > liftoff) & (total > 0.5))
+            if len(landed):
+                after[landed[0]:] = True
+        elif touchdown >= 0:
+            after = t_f >= touchdown
         out["jump_landing_peak_force_n"] = float(total[after].max()) if after.any() else 0.0
+        # The first contact step's force is an impulse over one simulation
+        # step (it doubles when the step halves); the impulse over the first
+        # IMPACT_WINDOW_S and the peak after it (the heel strike, settling)
+        # do not depend on the step.
+        first = int(np.argmax(after)) if after.any() else len(t_f)
+        t0 = t_f[first] if first < len(t_f) else np.inf
+        dt_log = float(np.median(np.diff(t_f))) if len(t_f) > 1 else 0.0
+        window = after & (t_f < t0 + IMPACT_WINDOW_S)
+        out["jump_landing_impulse_n_s"] = float(total[window].sum() * dt_log)
+        late = after & (t_f >= t0 + IMPACT_WINDOW_S)
+        out["jump_landing_peak_force_after_impact_n"] = float(total[late].max()) if late.any() else 0.0
         out["jump_landing_peak_force_body_weights"] = out["jump_landing_peak_force_n"] / (sim_model.mass * GRAVITY)
         quat = state[:, sim_model.base_q_start : sim_model.base_q_start + 4]
         tilt = _tilt_deg(quat)
@@ -444,6 +520,22 @@ class JumpController(LeafSystem):
         out["jump_final_tilt_deg"] = final_tilt
         out["jump_stands_again"] = bool(final_tilt < 10.0 and tilt.max() < FALL_TILT_DEG and
                                         np.all(f[-1, :, 2] > 0.5))
+        out["jump_settle_time_s"] = settle_time(t_com, com, touchdown)
+        feet_final = sim_model.contact_positions(state[-1, :nq]).mean(axis=0)
+        out["jump_final_com_to_feet_centre_xy_m"] = float(np.linalg.norm(com[-1, :2] - feet_final[:2]))
+        if self.landing_mhpc is not None and "mhpc_diagnostics" in logs:
+            out.update(self._mhpc_figures(logs["mhpc_diagnostics"], touchdown))
+        return out
+
+    def _mhpc_figures(self, log, touchdown: float) -> dict:
+        from bruce_drake.systems.mhpc import DIAG
+
+        d, td = log.data().T, log.sample_times()
+        out = self.landing_mhpc.summarize_diagnostics(d)
+        count = d[:, DIAG["fallback_count"]]
+        before = count[td < touchdown]
+        out["mhpc_fallback_count_before_touchdown"] = int(before[-1]) if len(before) else 0
+        out["mhpc_fallback_count_after_touchdown"] = int(count[-1]) - out["mhpc_fallback_count_before_touchdown"]
         return out
 
     def save_plots(self, logs: dict, out) -> list[str]:
@@ -467,7 +559,11 @@ class JumpController(LeafSystem):
         axes[2].plot(diag.sample_times(), diag.data()[0], label="phase")
         axes[2].set_yticks(range(len(PHASE_NAMES)), PHASE_NAMES)
         axes[2].set_xlabel("time [s]")
+        last = diag.data()[:, -1]
         for ax in axes:
+            for t_event, style, label in ((last[5], ":", "touchdown"), (last[8], "-.", "balance handover")):
+                if t_event >= 0 and (self.landing_mhpc is not None or label == "touchdown"):
+                    ax.axvline(t_event, color="gray", linestyle=style, label=label if ax is axes[2] else None)
             ax.grid(True)
             ax.legend(loc="upper right", fontsize=8)
         save_figure(fig, out / "jump_height.png", "jump: height trace, contact forces, phase")
