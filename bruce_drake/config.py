@@ -234,6 +234,10 @@ class Walk:
     kp: float = 80.0
     kd: float = 1.0
     feedforward: bool = True  # planned contact forces as joint torques
+    # the feed-forward from the inverse dynamics of the planned motion (legs'
+    # inertia, angular momentum); false: statics of the planned contact forces
+    # only (worse: over 4 s of walk.yaml steps up to 17 mm off, 7 cm drift)
+    feedforward_dynamics: bool = True
     # closed_loop: the MHPC that tracks the plan (its reference is the plan's);
     # the swing-foot task weighs more than when standing (10): the MHPC's
     # swing task has no velocity reference, so a light one lags the swing.

@@ -13,7 +13,7 @@ robot: !Sim
 controller: !Walk
   mode: open_loop
   velocity: [0.1, 0.0, 0.0]
-  walk_duration: 20.0
+  walk_duration: 20.2  # 72 steps of 0.28 s, 2.016 m planned (20.0 s: 71 steps, 1.988 m)
 duration: 22.0
 outputs:
   recording_fps: 16.0

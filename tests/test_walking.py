@@ -27,10 +27,16 @@ def test_short_walk_does_not_fall_and_moves_forward(short_walk):
     out, s = short_walk
     assert s["fell"] is False
     assert s["max_tilt_deg"] < 10.0
-    assert s["com_displacement_m"][0] > 0.15  # planned: about 0.2 m in 2 s at 0.1 m/s
-    assert abs(s["com_displacement_m"][1]) < 0.03
-    assert s["achieved_speed_m_s"] > 0.07
-    assert s["footstep_error_step_max_m"] <= 0.01
+    assert s["planned_com_displacement_m"][0] > 0.18  # about 0.2 m in 2 s at 0.1 m/s
+    # Open loop, the robot covers the plan: the inverse-dynamics feed-forward
+    # lets the joint PD track, so steps are not shortened one by one (with the
+    # statics-only feed-forward each step fell ~2.5 mm short and a 2 m walk
+    # drifted 20 cm).
+    assert abs(s["com_displacement_m"][0] - s["planned_com_displacement_m"][0]) < 0.02
+    assert abs(s["com_displacement_m"][1]) < 0.02
+    assert s["achieved_speed_m_s"] > 0.09
+    assert s["footstep_error_step_max_m"] <= 0.005
+    assert s["footstep_error_world_max_m"] <= 0.01
     assert s["switches_saw_every_touchdown"] is True
     assert s["mpc_all_solved"] and s["ik_always_reachable"]
     written = json.loads((out / "summary.json").read_text())
@@ -165,3 +171,78 @@ def test_swing_leg_takes_the_walking_command(paper_model):
         np.testing.assert_allclose(out[stance + 10 * j], 0.0)
     ctx.SetTime(0.0)  # double support: the MHPC's command throughout
     np.testing.assert_allclose(blend.get_output_port().Eval(ctx), 0.0)
+
+
+def test_dynamic_feedforward_at_rest_is_the_statics(paper_model):
+    from pydrake.math import RigidTransform
+
+    from bruce_drake.systems.walking.controller import PlannedContactFeedforward
+
+    ff = PlannedContactFeedforward(paper_model)
+    m = paper_model
+    q = m.q_nominal_joints
+    ctx = m.plant.CreateDefaultContext()
+    m.plant.SetPositions(ctx, m.q_nominal)
+    feet = {}
+    for s in "rl":
+        X = m.foot_frames[s].CalcPoseInWorld(ctx)
+        p = X.multiply([0.0, 0.0, -m.params.foot_height])
+        feet[s] = np.array([p[0], p[1], 0.0, 0.0])
+    com = m.com_position(m.q_nominal)
+    both = {"r": True, "l": True}
+    X_WB = m.base_pose(m.q_nominal)
+    zero = np.zeros(6)
+    static = ff.torques(q, 0.0, feet, both, com[:2], [0.0, 0.0])
+    dynamic = ff.dynamic_torques(q, np.zeros(10), np.zeros(10), X_WB, zero, zero, feet, both, com[:2], [0.0, 0.0])
+    # Standing still with the CoP under the CoM, the LIPM's forces already
+    # balance the base: the two feed-forwards agree.
+    np.testing.assert_allclose(dynamic, static, atol=0.02)
+    assert np.abs(static).max() > 0.3
+
+
+def test_dynamic_feedforward_carries_a_swinging_legs_inertia(paper_model):
+    from bruce_drake.systems.walking.controller import PlannedContactFeedforward
+
+    ff = PlannedContactFeedforward(paper_model)
+    m = paper_model
+    q = m.q_nominal_joints
+    X_WB = m.base_pose(m.q_nominal)
+    com = m.com_position(m.q_nominal)
+    ctx = m.plant.CreateDefaultContext()
+    m.plant.SetPositions(ctx, m.q_nominal)
+    feet = {}
+    for s in "rl":
+        p = m.foot_frames[s].CalcPoseInWorld(ctx).multiply([0.0, 0.0, -m.params.foot_height])
+        feet[s] = np.array([p[0], p[1], 0.0, 0.0])
+    left_only = {"r": False, "l": True}
+    zmp = feet["l"][:2] + [0.5 * (m.params.toe[0] + m.params.heel[0]), 0.0]
+    zero = np.zeros(6)
+    vd = np.zeros(10)
+    vd[2] = 20.0  # right hip pitch accelerating forward [rad/s^2]
+    still = ff.dynamic_torques(q, np.zeros(10), np.zeros(10), X_WB, zero, zero, feet, left_only, zmp, [0, 0])
+    swing = ff.dynamic_torques(q, np.zeros(10), vd, X_WB, zero, zero, feet, left_only, zmp, [0, 0])
+    d = swing - still
+    # The swinging hip works against the leg's inertia (thigh 0.84 kg, some
+    # 5e-3 kg m^2 about the hip even before the calf): N m, not noise ...
+    assert d[2] > 0.3
+    # ... and the stance leg takes the reaction (the base's own plan is still).
+    assert np.abs(d[5:]).max() > 0.2
+    assert np.all(np.isfinite(swing))
+
+
+def test_commanded_rates_are_those_of_the_targets(paper_model):
+    from bruce_drake.systems.walking.controller import MOTION_STEP_S
+
+    c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    plan = c.GetOutputPort("plan").Eval(c.CreateDefaultContext())
+    step = plan.gait.steps[0]
+    t = 0.5 * (step.t_liftoff + step.t_touchdown)
+    q_guess = paper_model.q_nominal_joints
+    q0, v, vd, X, V, A, _, reachable = c._planned_motion(plan, t, q_guess)
+    q1 = c._planned_motion(plan, t + 0.004, q_guess)[0]
+    assert reachable
+    np.testing.assert_allclose((q1 - q0) / 0.004, v + 0.002 * vd, atol=0.02)
+    swing = slice(0, 5) if step.side == "r" else slice(5, 10)
+    assert np.abs(v[swing]).max() > 0.5  # the swing leg moves
+    X1 = c._planned_motion(plan, t + 0.004, q_guess)[3]
+    np.testing.assert_allclose((X1.translation() - X.translation()) / 0.004, V[3:] + 0.002 * A[3:], atol=2e-3)

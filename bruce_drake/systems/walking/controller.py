@@ -2,11 +2,19 @@
 
 Open-loop mode (the paper's): footsteps from the velocity command, the LIPM
 MPC for the CoM, cycloidal swing feet, and the leg IK give joint targets
-that the actuators' PD tracks; an optional feed-forward holds the weight on
-the planned stance feet. Nothing is fed back into the plan: the MPC replans
-every sample from its own predicted state (so the CoM plan stays smooth and
-deterministic), and the robot's joint encoders are read only for the
-feed-forward.
+that the actuators' PD tracks. The IK places the base so that the
+whole-body CoM of the commanded posture is on the CoM plan; the commanded
+joint rates come from the same targets a few ms ahead. A feed-forward torque
+(on by default) carries the planned motion: the inverse dynamics of the
+whole body moving as planned (base, legs), with the contact forces on the
+planned stance feet that balance it (:class:`PlannedContactFeedforward`).
+Without it the PD had to supply the torques that a swinging leg's inertia
+and its reaction through the stance leg need, lagging by a few mrad: every
+step landed ~2.5 mm short of the plan and a 2 m walk covered 1.79 m; with it
+the walk covers the plan (figures in examples/walk.yaml). Nothing is fed
+back into the plan: the MPC replans every sample from its own predicted
+state (so the CoM plan stays smooth and deterministic), and the robot's
+joint encoders are read only for the feed-forward's configuration.
 
 Closed-loop mode (not built here): the MHPC (issue 3) tracks the CoM plan,
 the swing-foot targets and the contact schedule. For it the controller
@@ -37,13 +45,14 @@ from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
-from bruce_drake.systems.walking.gait import SIDES, GaitPlan, GaitTiming, StepLimits, plan_footsteps
+from bruce_drake.systems.walking.gait import SIDES, GaitPlan, GaitTiming, StepLimits, plan_footsteps, wrap_angle
 from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.systems.walking.lipm_mpc import LipmMpc, MpcSolution, MpcWeights, SoleGeometry
 from bruce_drake.systems.walking.swing import swing_pose
 
 N = NUM_JOINTS
 GRAVITY = 9.81
+MOTION_STEP_S = 0.002  # central-difference step of the planned motion (rates, accelerations)
 
 
 def _layout(fields):
@@ -90,6 +99,7 @@ class WalkingParams:
     kp: float = 80.0  # motor-side N m/rad
     kd: float = 1.0  # motor-side N m s/rad
     feedforward: bool = True
+    feedforward_dynamics: bool = True  # inverse dynamics of the planned motion; False: statics only
     rate_hz: float = 500.0
 
     def __post_init__(self):
@@ -99,16 +109,19 @@ class WalkingParams:
 
 
 class PlannedContactFeedforward:
-    """Joint torques that carry the planned contact forces.
+    """Joint torques that carry the planned motion and contact forces:
+    :meth:`dynamic_torques` (the walk's default, inverse dynamics) or
+    :meth:`torques` (statics only).
 
     The LIPM plan fixes the total ground force, m (c''_x, c''_y, g), and its
     centre of pressure, the planned CoP. The force is split over the planned
     contact points so that their pressure centre is that CoP (between the
     feet along the segment joining them, then along each foot's heel-toe
-    line), and the joint torques follow from the joint rows of static
+    line) (:meth:`forces`). :meth:`torques` takes the joint rows of static
     balance, tau = -tau_g(q) - J_c(q)^T F, with the measured joint angles and
-    the base upright at the planned yaw. Saturated per motor as the
-    actuators would. Still open loop: the plan is not corrected.
+    the base upright at the planned yaw; :meth:`dynamic_torques` those of the
+    planned motion's dynamics, with these forces as its prior. Saturated per
+    motor as the actuators would. Still open loop: the plan is not corrected.
     """
 
     def __init__(self, model: BruceModel, limit_nm: float = 10.5):
@@ -159,6 +172,68 @@ class PlannedContactFeedforward:
             J = m.contact_jacobian(self._ctx, s)  # toe then heel
             f = np.concatenate([F[f"{s}_toe"], F[f"{s}_heel"]])
             tau -= J[:, m.joint_v_index].T @ f
+        tau_m = np.clip(self._tx.M_inv_T @ tau, -self._limit, self._limit)
+        return self._tx.M.T @ tau_m
+
+    def dynamic_torques(self, q_joints, v_joints, vd_joints, X_WB: RigidTransform, V_WB, A_WB, feet: dict,
+                        contact: dict, zmp, acc, regularization: float = 1e-3,
+                        min_load_fraction: float = 0.2) -> np.ndarray:
+        """Joint torques of the planned whole-body motion (inverse dynamics).
+
+        The plan fixes the motion: the base pose X_WB, its spatial velocity
+        V_WB and acceleration A_WB (angular, then translational, in world),
+        the joint angles (measured), rates and accelerations (of the IK
+        targets). With M(q) v' + C(q, v) v = tau_g(q) + B tau + J_c^T F,
+        the base rows fix the contact forces F on the planned stance feet
+        -- least squares, pulled toward the LIPM forces of :meth:`forces`
+        by ``regularization`` (the null space: how the load splits between
+        the feet, and a line foot's roll moment) -- and the joint rows give
+        tau. Unlike :meth:`torques` this carries the inertia of the legs
+        (BRUCE's thighs are a quarter of its mass each side, and a swinging
+        leg's reaction has to go through the stance leg) and the angular
+        momentum the LIPM leaves out. Still open loop: nothing measured but
+        the joint angles. Saturated per motor.
+        """
+        m, ctx = self._m, self._ctx
+        w = np.asarray(V_WB, float)
+        a = np.asarray(A_WB, float)
+        m.plant.SetPositions(ctx, m.make_q(X_WB, q_joints))
+        m.plant.SetVelocities(ctx, m.make_v(w[:3], w[3:], v_joints))
+        vd = m.make_v(a[:3], a[3:], vd_joints)
+        rhs = m.plant.CalcMassMatrix(ctx) @ vd + m.plant.CalcBiasTerm(ctx) - m.plant.CalcGravityGeneralizedForces(ctx)
+        down = [s for s in SIDES if contact[s]]
+        jv = m.joint_v_index
+        tau = rhs[jv].copy()
+        if down:
+            F0 = self.forces(feet, contact, zmp, acc)
+            J = np.vstack([m.contact_jacobian(ctx, s) for s in down])  # toe then heel per foot
+            f0 = np.concatenate([np.r_[F0[f"{s}_toe"], F0[f"{s}_heel"]] for s in down])
+            base = np.arange(m.base_v_start, m.base_v_start + 6)
+            Jb = J[:, base].T  # 6 x 3k
+            # min |Jb f - rhs_b|^2 + r |f - f0|^2 with every point's normal
+            # force at least min_load_fraction of its LIPM share: a point
+            # that would push less is held at that bound and the rest solved
+            # again (the foot does not tip; what is left over of the base
+            # wrench is left to the PD).
+            n = len(f0)
+            fz_min = min_load_fraction * np.maximum(f0[2::3], 0.0)
+            fixed = np.zeros(n // 3, bool)
+            for _ in range(n // 3 + 1):
+                free = np.ones(n, bool)
+                free[2::3] = ~fixed
+                f = np.zeros(n)
+                f[2::3][fixed] = fz_min[fixed]
+                A = Jb[:, free]
+                b = rhs[base] - Jb[:, ~free] @ f[~free]
+                f[free] = np.linalg.solve(A.T @ A + regularization * np.eye(A.shape[1]),
+                                          A.T @ b + regularization * f0[free])
+                low = ~fixed & (f[2::3] < fz_min - 1e-9)
+                if not low.any():
+                    break
+                fixed |= low
+            tau -= J[:, jv].T @ f
+        if not np.all(np.isfinite(tau)):
+            return np.zeros(len(jv))
         tau_m = np.clip(self._tx.M_inv_T @ tau, -self._limit, self._limit)
         return self._tx.M.T @ tau_m
 
@@ -255,23 +330,54 @@ class WalkingController(LeafSystem):
         self.DeclareStateOutputPort("diagnostics", self._diag_index)
 
     # --- targets ---------------------------------------------------------
-    def _targets(self, plan: WalkingPlan, t: float, offset_B: np.ndarray):
-        """Joint targets at t: (q (10), base pose, feet, reachable)."""
+    def _com_offset(self, q_joints) -> np.ndarray:
+        """CoM of the posture q_joints in the base frame."""
+        m = self._model
+        m.plant.SetPositions(self._ctx, m.make_q(RigidTransform(), q_joints))
+        return m.plant.CalcCenterOfMassPositionInWorld(self._ctx, [m.instance])
+
+    def _targets(self, plan: WalkingPlan, t: float, q_guess: np.ndarray, iterations: int = 1):
+        """Joint targets at t: (q (10), base pose X_WB, feet, reachable).
+
+        The base is placed so that the whole-body CoM of the commanded
+        posture is on the plan: the CoM offset in the base frame depends on
+        the posture, so it is a fixed point, iterated from ``q_guess``
+        (BRUCE's legs are heavy: a swinging leg moves the offset by about a
+        centimetre, and that moves the base)."""
         c, _, _, _ = plan.com(t)
         yaw, _ = plan.base_yaw(t)
         R_WB = RotationMatrix.MakeZRotation(yaw)
-        p_WB = c - R_WB.multiply(offset_B)
-        X_BW = RigidTransform(R_WB, p_WB).inverse()
-        q = np.zeros(N)
-        reachable = True
-        feet = {}
-        for s in SIDES:
-            pose, _ = plan.foot(s, t)
-            feet[s] = pose
-            sol = self._ik.inverse_sole(s, X_BW.multiply(pose[:3]), pose[3] - yaw)
-            q[self._legs[s]] = sol.q
-            reachable &= not sol.reach_clipped
-        return q, feet, reachable
+        poses = {s: plan.foot(s, t)[0] for s in SIDES}
+        q = np.asarray(q_guess, float)
+        for _ in range(max(1, iterations)):
+            X_WB = RigidTransform(R_WB, c - R_WB.multiply(self._com_offset(q)))
+            X_BW = X_WB.inverse()
+            q = np.zeros(N)
+            reachable = True
+            for s in SIDES:
+                pose = poses[s]
+                sol = self._ik.inverse_sole(s, X_BW.multiply(pose[:3]), pose[3] - yaw)
+                q[self._legs[s]] = sol.q
+                reachable &= not sol.reach_clipped
+        return q, X_WB, poses, reachable
+
+    def _planned_motion(self, plan: WalkingPlan, t: float, q_prev: np.ndarray):
+        """The planned motion at t by second-order forward differences of the
+        targets at t, t + h, t + 2h (h = ``MOTION_STEP_S``; forward, since a
+        plan starts at its own replan instant): joint targets, rates and
+        accelerations; the base pose, spatial velocity and acceleration
+        (angular then translational, world); the feet; IK reachability."""
+        h = MOTION_STEP_S
+        (q0, X0, feet, reachable), (q1, X1, _, _), (q2, X2, _, _) = (
+            self._targets(plan, t + k * h, q_prev, iterations=2) for k in range(3))
+        v = (-3.0 * q0 + 4.0 * q1 - q2) / (2 * h)
+        vd = (q0 - 2.0 * q1 + q2) / (h * h)
+        p0, p1, p2 = X0.translation(), X1.translation(), X2.translation()
+        y0, y1, y2 = (np.arctan2(T.rotation().matrix()[1, 0], T.rotation().matrix()[0, 0]) for T in (X0, X1, X2))
+        d1, d2 = float(wrap_angle(y1 - y0)), float(wrap_angle(y2 - y0))
+        V = np.r_[0.0, 0.0, (4.0 * d1 - d2) / (2 * h), (-3.0 * p0 + 4.0 * p1 - p2) / (2 * h)]
+        A = np.r_[0.0, 0.0, (d2 - 2.0 * d1) / (h * h), (p0 - 2.0 * p1 + p2) / (h * h)]
+        return q0, v, vd, X0, V, A, feet, reachable
 
     def _replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
         """A new plan if t reached the next MPC sample, else ``plan``."""
@@ -291,19 +397,17 @@ class WalkingController(LeafSystem):
     def _tick(self, plan: WalkingPlan, t: float, q_prev, q_meas):
         """Command, reference and diagnostics at t (pure, given the plan)."""
         p = self.params
-        # CoM offset of the commanded posture (one fixed-point step per tick).
-        self._model.plant.SetPositions(self._ctx, self._model.make_q(RigidTransform(), q_prev))
-        offset_B = self._model.plant.CalcCenterOfMassPositionInWorld(self._ctx, [self._model.instance])
-        q_des, feet, reachable = self._targets(plan, t, offset_B)
-        h = 1e-3
-        q_next, _, _ = self._targets(plan, t + h, offset_B)
-        v_des = (q_next - q_des) / h
+        q_des, v_des, vd_des, X_WB, V_WB, A_WB, feet, reachable = self._planned_motion(plan, t, q_prev)
         contact = plan.contacts(t)
         c, cd, a, zmp = plan.com(t)
         yaw, yaw_rate = plan.base_yaw(t)
         tau = np.zeros(N)
         if self._feedforward is not None and np.all(np.isfinite(q_meas)):
-            tau = self._feedforward.torques(q_meas, yaw, feet, contact, zmp, a)
+            if p.feedforward_dynamics:
+                tau = self._feedforward.dynamic_torques(q_meas, v_des, vd_des, X_WB, V_WB, A_WB, feet, contact,
+                                                        zmp, a)
+            else:
+                tau = self._feedforward.torques(q_meas, yaw, feet, contact, zmp, a)
         command = ports.pack_command(q_des, v_des, tau, p.kp, p.kd)
 
         ref = np.zeros(REFERENCE_SIZE)

@@ -13,7 +13,8 @@ def walking_params(c) -> WalkingParams:
     return WalkingParams(velocity=tuple(c.velocity), walk_duration=c.walk_duration, timing=timing, limits=limits,
                          step_width=c.step_width, swing_apex=c.swing_apex, com_height=c.com_height,
                          mpc_horizon=c.mpc_horizon, zmp_margin=c.zmp_margin, kp=c.kp, kd=c.kd,
-                         feedforward=c.feedforward, rate_hz=c.rate_hz)
+                         feedforward=c.feedforward, feedforward_dynamics=c.feedforward_dynamics,
+                         rate_hz=c.rate_hz)
 
 
 def make_walking_controller(c, model: BruceModel) -> WalkingController:
