@@ -1,6 +1,15 @@
 # BRUCE (paper prototype) side-steps left at 0.05 m/s for 4 s, open loop: footsteps
 # from the velocity command, LIPM CoM MPC, cycloidal swing, leg IK, joint
-# targets tracked by the actuators' PD (the paper's walking mode).
+# targets tracked by the actuators' PD with the inverse-dynamics feed-forward
+# of the planned motion (the paper's walking mode; see examples/walk.yaml).
+# NOT MET: open loop this falls at 3.9 s. The first 8 steps land within 3 mm of the
+# plan until then, but the whole robot rolls about the stance foot's heel-toe
+# line (a line foot carries no roll moment; open loop nothing corrects it)
+# and the roll grows from step to step until it tips to the right. Slower
+# (0.03 m/s), wider or narrower steps, longer double support, a lower apex,
+# and the statics-only feed-forward all fell as well (2.6-5.0 s); the
+# controller before the feed-forward change stayed up over these 6 s, at up
+# to 3.6 deg of tilt.
 #   turn:      --set controller.velocity=[0.0,0.0,0.3]   (examples/walk_turn.yaml)
 #   side step: --set controller.velocity=[0.0,0.05,0.0]  (examples/walk_side.yaml)
 # The simulator runs at 0.5 ms: with a swinging (unloaded) foot, the explicit
