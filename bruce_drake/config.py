@@ -238,6 +238,10 @@ class Walk:
     # inertia, angular momentum); false: statics of the planned contact forces
     # only (worse: over 4 s of walk.yaml steps up to 17 mm off, 7 cm drift)
     feedforward_dynamics: bool = True
+    # plan the CoP with the legs' dynamics: passes over the plan that measure
+    # how far the whole robot's CoP lies from the LIPM's (0: the plain LIPM).
+    # Unset: 1 in open loop, 0 in closed loop (the MHPC's plan as it was).
+    whole_body_cop_passes: Optional[int] = None
     # closed_loop: the MHPC that tracks the plan (its reference is the plan's);
     # the swing-foot task weighs more than when standing (10): the MHPC's
     # swing task has no velocity reference, so a light one lags the swing.
@@ -261,6 +265,8 @@ class Walk:
                 bad.append((key, f"must be > 0, got {getattr(self, key)}"))
         if not 0 < self.min_step_width < self.max_step_width:
             bad.append(("min_step_width", "must be > 0 and below max_step_width"))
+        if self.whole_body_cop_passes is not None and self.whole_body_cop_passes < 0:
+            bad.append(("whole_body_cop_passes", f"must be >= 0, got {self.whole_body_cop_passes}"))
         for key in ("walk_duration", "start_time"):
             if getattr(self, key) < 0:
                 bad.append((key, f"must be >= 0, got {getattr(self, key)}"))

@@ -4,17 +4,20 @@
 # feed-forward torque from the inverse dynamics of the planned whole-body
 # motion (controller.feedforward_dynamics; the controller reads the joint
 # encoders only, never the base state).
-# Measured (this file as is, 22 s): no fall, the CoM moves 2.007 m of the
-# 2.016 m planned (0.0996 m/s over the steady part), step placement relative
-# to the stance foot 0.7 mm mean / 2.3 mm max, world drift of the feet 2.7 cm
-# after 73 steps, final yaw 0.01 rad off, CoM tracking 1.7 cm RMS in the
-# world (2.5 mm relative to the feet), 73/73 touchdowns seen by the switches.
-# With the statics-only feed-forward (the earlier controller) the stance leg's
-# PD lagged ~8 mrad at hip pitch and ankle, every step landed ~2.5 mm short
-# and the robot covered 1.79 m of 1.99 m (20 cm drift).
-# bruce_op (--set robot.model.params=bruce_op --set controller_model.params=bruce_op)
-# falls open loop at 5.2 s (3.6 s before the feed-forward change): the whole
-# robot rolls about the stance foot's heel-toe line, growing step by step.
+# The CoM plan keeps the CoP the whole robot needs (legs swinging) on the
+# line foot, not the LIPM's (controller.whole_body_cop_passes).
+# Measured (this file as is, 22 s): no fall, the CoM moves 1.998 m of the
+# 2.016 m planned (0.099 m/s over the steady part), step placement relative
+# to the stance foot 0.4 mm mean / 0.8 mm max, world drift of the feet 2.3 cm
+# after 73 steps, final yaw 0.008 rad off, CoM tracking 1.4 cm RMS in the
+# world (1.6 mm relative to the feet), tilt below 0.6 deg, 73/73 touchdowns
+# seen by the switches.
+# With the statics-only feed-forward and the plain LIPM (the earlier
+# controller) the stance leg's PD lagged ~8 mrad at hip pitch and ankle,
+# every step landed ~2.5 mm short and the robot covered 1.79 m of 1.99 m
+# (20 cm drift).
+# bruce_op with these feet 0.10 m apart falls (see examples/walk_bruce_op.yaml,
+# which walks it with the feet 0.14 m apart).
 #   turn:      --set controller.velocity=[0.0,0.0,0.3]   (examples/walk_turn.yaml)
 #   side step: --set controller.velocity=[0.0,0.05,0.0]  (examples/walk_side.yaml)
 # The simulator runs at 0.5 ms: with a swinging (unloaded) foot, the explicit

@@ -2,14 +2,16 @@
 # from the velocity command, LIPM CoM MPC, cycloidal swing, leg IK, joint
 # targets tracked by the actuators' PD with the inverse-dynamics feed-forward
 # of the planned motion (the paper's walking mode; see examples/walk.yaml).
-# NOT MET: open loop this falls at 3.9 s. The first 8 steps land within 3 mm of the
-# plan until then, but the whole robot rolls about the stance foot's heel-toe
-# line (a line foot carries no roll moment; open loop nothing corrects it)
-# and the roll grows from step to step until it tips to the right. Slower
-# (0.03 m/s), wider or narrower steps, longer double support, a lower apex,
-# and the statics-only feed-forward all fell as well (2.6-5.0 s); the
-# controller before the feed-forward change stayed up over these 6 s, at up
-# to 3.6 deg of tilt.
+# Measured (this file as is): no fall, the CoM moves 0.194 m left of 0.196 m
+# planned, step placement 1.1 mm mean / 3.2 mm max, world drift 5 mm, but the
+# body rolls up to 3.7 deg in the last steps and the closing step lands
+# 0.12 s late: 14/15 touchdowns seen by the switches in their window.
+# Marginal: in single support the line foot carries no roll moment, and open
+# loop nothing corrects a roll; whatever the double supports do not take out
+# grows step by step. Neighbouring settings fall (2.7-4.5 s): two CoP passes,
+# feet 0.14 m apart, 0.08 s double support, a 0.02 s MPC sample; without the
+# CoP-offset plan this file fell at 3.9 s. The earlier controller (statics-only
+# feed-forward, plain LIPM) stayed up over these 6 s at up to 3.6 deg of tilt.
 #   turn:      --set controller.velocity=[0.0,0.0,0.3]   (examples/walk_turn.yaml)
 #   side step: --set controller.velocity=[0.0,0.05,0.0]  (examples/walk_side.yaml)
 # The simulator runs at 0.5 ms: with a swinging (unloaded) foot, the explicit

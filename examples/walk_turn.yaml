@@ -2,9 +2,10 @@
 # from the velocity command, LIPM CoM MPC, cycloidal swing, leg IK, joint
 # targets tracked by the actuators' PD with the inverse-dynamics feed-forward
 # of the planned motion (the paper's walking mode; see examples/walk.yaml).
-# Measured (this file as is): no fall, final yaw 2.444 rad of 2.436 planned
-# (error 0.008 rad; 0.55 rad with the statics-only feed-forward), step
-# placement 0.8 mm mean / 2.0 mm max, world drift 1.2 cm, 30/30 touchdowns seen.
+# Measured (this file as is): no fall, final yaw 2.443 rad of 2.436 planned
+# (error 0.007 rad; 0.55 rad with the earlier statics-only feed-forward),
+# step placement 0.7 mm mean / 1.2 mm max, world drift 1.2 cm, tilt below
+# 0.6 deg, 30/30 touchdowns seen.
 #   turn:      --set controller.velocity=[0.0,0.0,0.3]   (examples/walk_turn.yaml)
 #   side step: --set controller.velocity=[0.0,0.05,0.0]  (examples/walk_side.yaml)
 # The simulator runs at 0.5 ms: with a swinging (unloaded) foot, the explicit

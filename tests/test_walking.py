@@ -246,3 +246,45 @@ def test_commanded_rates_are_those_of_the_targets(paper_model):
     assert np.abs(v[swing]).max() > 0.5  # the swing leg moves
     X1 = c._planned_motion(plan, t + 0.004, q_guess)[3]
     np.testing.assert_allclose((X1.translation() - X.translation()) / 0.004, V[3:] + 0.002 * A[3:], atol=2e-3)
+
+
+def test_whole_body_cop_of_a_robot_at_rest_is_under_its_com(paper_model):
+    from bruce_drake.systems.walking.controller import PlannedContactFeedforward
+
+    m = paper_model
+    ff = PlannedContactFeedforward(m)
+    X_WB = m.base_pose(m.q_nominal)
+    cop = ff.whole_body_cop(m.q_nominal_joints, np.zeros(10), np.zeros(10), X_WB, np.zeros(6), np.zeros(6))
+    np.testing.assert_allclose(cop, m.com_position(m.q_nominal)[:2], atol=1e-9)
+    # Accelerating forward at 1 m/s^2 as a whole moves it back by z_c a / g.
+    a = np.r_[0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    cop = ff.whole_body_cop(m.q_nominal_joints, np.zeros(10), np.zeros(10), X_WB, np.zeros(6), a)
+    z_c = m.com_position(m.q_nominal)[2]
+    assert cop[0] == pytest.approx(m.com_position(m.q_nominal)[0] - z_c / 9.81, abs=1e-6)
+    a = np.r_[0.0, 0.0, 0.0, 0.0, 1.0, 0.0]  # and sideways
+    cop = ff.whole_body_cop(m.q_nominal_joints, np.zeros(10), np.zeros(10), X_WB, np.zeros(6), a)
+    assert cop[1] == pytest.approx(m.com_position(m.q_nominal)[1] - z_c / 9.81, abs=1e-6)
+
+
+def test_plan_carries_the_legs_cop_offset(paper_model):
+    plain = WalkingController(paper_model, WalkingParams(walk_duration=1.0, whole_body_cop_passes=0))
+    assert plain.cop_offset_max == 0.0 and plain.mpc.cop_offset(1.0) == pytest.approx([0.0, 0.0])
+    c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    # The swinging legs move the CoP the robot needs by millimetres to centimetres.
+    assert 0.003 < c.cop_offset_max < 0.05
+    step = c.gait.steps[1]
+    t = 0.5 * (step.t_liftoff + step.t_touchdown)
+    assert np.linalg.norm(c.mpc.cop_offset(t)) > 0.002
+
+
+def test_whole_body_cop_passes_default_by_mode():
+    from bruce_drake.systems.walking.factory import walking_params
+
+    assert walking_params(load_scenario("examples/walk.yaml").controller).whole_body_cop_passes == 1
+    closed = load_scenario("examples/walk.yaml", ["controller.mode=closed_loop"]).controller
+    assert walking_params(closed).whole_body_cop_passes == 0
+    closed = load_scenario("examples/walk.yaml", ["controller.mode=closed_loop",
+                                                  "controller.whole_body_cop_passes=2"]).controller
+    assert walking_params(closed).whole_body_cop_passes == 2
+    with pytest.raises(ConfigError, match="controller.whole_body_cop_passes"):
+        load_scenario("examples/walk.yaml", ["controller.whole_body_cop_passes=-1"])

@@ -137,3 +137,40 @@ def test_lipm_mpc_keeps_the_zmp_in_the_support(command):
     mid = 0.5 * (sole.centre(end["r"]) + sole.centre(end["l"]))
     np.testing.assert_allclose(states[-1, :2], mid, atol=3e-3)
     np.testing.assert_allclose(states[-1, 2:], 0.0, atol=0.02)
+
+
+def test_lipm_mpc_keeps_the_offset_cop_in_the_support():
+    timing = GaitTiming()
+    plan = plan_footsteps(FEET, (0.1, 0, 0), 1.5, timing, step_width=0.10)
+    sole = SoleGeometry(0.05, -0.035)
+    mpc = LipmMpc(plan, sole, com_height=0.2945)
+    # A whole-body CoP 8 mm to the side of the LIPM's in every single support
+    # (as a swinging leg puts it), alternating with the side that swings.
+    times = np.arange(0.0, plan.end_time + 1.0, mpc.dt) + 0.5 * mpc.dt
+    offsets = np.zeros((len(times), 2))
+    for i, t in enumerate(times):
+        step = plan.step_at(t)
+        if step is not None:
+            offsets[i, 1] = 0.008 if step.side == "l" else -0.008
+    mpc.set_cop_offset(times, offsets)
+    np.testing.assert_allclose(mpc.cop_offset(times[3]), offsets[3])
+    x0 = np.array([[0.0485, 0.0], [0.0, 0.0]])
+    zmp = x0[:, 0].copy()
+    t, worst, worst_plain = 0.0, 0.0, 0.0
+    while t < plan.end_time + 0.5:
+        sol = mpc.solve(t, x0, zmp)
+        assert sol.status == "solved"
+        tk = t + 0.5 * mpc.dt
+        worst = max(worst, mpc.support_violation(tk, sol.zmp[0] + mpc.cop_offset(tk)))
+        worst_plain = max(worst_plain, mpc.support_violation(tk, sol.zmp[0]))
+        c, cd, _, _ = sol.state_at(t + mpc.dt)
+        x0, zmp = np.column_stack([c, cd]), sol.zmp[0]
+        t = round(t + mpc.dt, 9)
+    assert worst < 1e-4  # the real CoP stays on the foot ...
+    assert worst_plain > 0.005  # ... so the LIPM's leaves it (by the offset)
+    with pytest.raises(ValueError, match="set_cop_offset"):
+        mpc.set_cop_offset([0.0, 0.0], np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="set_cop_offset"):
+        mpc.set_cop_offset([0.0, 1.0], np.full((2, 2), np.nan))
+    mpc.set_cop_offset(None, None)
+    np.testing.assert_allclose(mpc.cop_offset(1.0), 0.0)

@@ -11,7 +11,13 @@ planned stance feet that balance it (:class:`PlannedContactFeedforward`).
 Without it the PD had to supply the torques that a swinging leg's inertia
 and its reaction through the stance leg need, lagging by a few mrad: every
 step landed ~2.5 mm short of the plan and a 2 m walk covered 1.79 m; with it
-the walk covers the plan (figures in examples/walk.yaml). Nothing is fed
+the walk covers the plan (figures in examples/walk.yaml). The CoM plan
+itself takes the legs into account: before the walk, passes over the plan
+(``whole_body_cop_passes``) measure how far the CoP the whole robot needs
+lies from the LIPM's (up to 1.5 cm per MPC sample, sideways, with a leg
+swinging) and the MPC keeps that CoP, not the LIPM's, on the line foot
+(:meth:`LipmMpc.set_cop_offset`); without it a side step rolled the robot
+over its stance foot's heel-toe line (no roll moment there) and fell. Nothing is fed
 back into the plan: the MPC replans every sample from its own predicted
 state (so the CoM plan stays smooth and deterministic), and the robot's
 joint encoders are read only for the feed-forward's configuration.
@@ -100,6 +106,7 @@ class WalkingParams:
     kd: float = 1.0  # motor-side N m s/rad
     feedforward: bool = True
     feedforward_dynamics: bool = True  # inverse dynamics of the planned motion; False: statics only
+    whole_body_cop_passes: int = 1  # plan the CoP with the legs' dynamics: passes (0: plain LIPM)
     rate_hz: float = 500.0
 
     def __post_init__(self):
@@ -174,6 +181,23 @@ class PlannedContactFeedforward:
             tau -= J[:, m.joint_v_index].T @ f
         tau_m = np.clip(self._tx.M_inv_T @ tau, -self._limit, self._limit)
         return self._tx.M.T @ tau_m
+
+    def whole_body_cop(self, q_joints, v_joints, vd_joints, X_WB: RigidTransform, V_WB, A_WB) -> np.ndarray:
+        """The CoP on flat ground (z = 0) of the contact wrench that the
+        whole robot needs to move as given (same arguments as
+        :meth:`dynamic_torques`): where the ground would have to push."""
+        m, ctx = self._m, self._ctx
+        w, a = np.asarray(V_WB, float), np.asarray(A_WB, float)
+        m.plant.SetPositions(ctx, m.make_q(X_WB, q_joints))
+        m.plant.SetVelocities(ctx, m.make_v(w[:3], w[3:], v_joints))
+        vd = m.make_v(a[:3], a[3:], vd_joints)
+        rhs = m.plant.CalcMassMatrix(ctx) @ vd + m.plant.CalcBiasTerm(ctx) - m.plant.CalcGravityGeneralizedForces(ctx)
+        base = slice(m.base_v_start, m.base_v_start + 6)
+        moment, force = rhs[base][:3], rhs[base][3:]  # about the base origin, world frame
+        p = X_WB.translation()
+        fz = max(float(force[2]), 1e-6 * m.mass * GRAVITY)
+        # (c - p) x force = moment with c = (x, y, 0): solve for x, y.
+        return np.array([p[0] - (moment[1] + p[2] * force[0]) / fz, p[1] + (moment[0] - p[2] * force[1]) / fz])
 
     def dynamic_torques(self, q_joints, v_joints, vd_joints, X_WB: RigidTransform, V_WB, A_WB, feet: dict,
                         contact: dict, zmp, acc, regularization: float = 1e-3,
@@ -308,9 +332,15 @@ class WalkingController(LeafSystem):
         self.sole = SoleGeometry(toe_x, heel_x, p.zmp_margin, p.zmp_half_width)
         self.mpc = LipmMpc(self.gait, self.sole, self.com_height, dt=timing.quantum, horizon=p.mpc_horizon,
                            weights=p.mpc_weights)
-        first = self.mpc.solve(0.0, np.column_stack([com0[:2], np.zeros(2)]), com0[:2])
-        self._feedforward = PlannedContactFeedforward(m) if p.feedforward else None
+        x0 = np.column_stack([com0[:2], np.zeros(2)])
+        first = self.mpc.solve(0.0, x0, com0[:2])
+        self._dynamics = PlannedContactFeedforward(m)
+        self._feedforward = self._dynamics if p.feedforward else None
         self._period = 1.0 / p.rate_hz
+        self.cop_offset_max = 0.0
+        for _ in range(p.whole_body_cop_passes):
+            self._set_whole_body_cop_offset(WalkingPlan(self.gait, first, self.com_height, p.swing_apex))
+            first = self.mpc.solve(0.0, x0, com0[:2])
 
         self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
         # Optional: [CoM position (3), velocity (3)] from an estimator; when
@@ -378,6 +408,33 @@ class WalkingController(LeafSystem):
         V = np.r_[0.0, 0.0, (4.0 * d1 - d2) / (2 * h), (-3.0 * p0 + 4.0 * p1 - p2) / (2 * h)]
         A = np.r_[0.0, 0.0, (d2 - 2.0 * d1) / (h * h), (p0 - 2.0 * p1 + p2) / (h * h)]
         return q0, v, vd, X0, V, A, feet, reachable
+
+    def _set_whole_body_cop_offset(self, plan: WalkingPlan) -> None:
+        """Runs the plan as the controller will (the MPC replanning from its
+        own prediction every sample) and gives the MPC, per sample, the mean
+        offset of the whole-body CoP of the planned motion from the LIPM's
+        CoP (:meth:`PlannedContactFeedforward.whole_body_cop`), at four
+        instants in the sample. BRUCE's legs are heavy: a swinging leg moves
+        the CoP the robot needs by up to 3 cm sideways, which a line foot
+        (no roll moment) cannot give; planned with the offset, the LIPM's
+        CoP moves instead."""
+        dt = self.mpc.dt
+        n = int(np.ceil((self.gait.end_time + 0.5) / dt))
+        q = self._q0_joints
+        times, offsets = [], []
+        for k in range(n):
+            t0 = k * dt
+            plan = self._replan(plan, t0, None)
+            d = np.zeros(2)
+            for frac in (0.125, 0.375, 0.625, 0.875):
+                t = t0 + frac * dt
+                q, v, vd, X, V, A, _, _ = self._planned_motion(plan, t, q)
+                d += self._dynamics.whole_body_cop(q, v, vd, X, V, A) - plan.com(t)[3]
+            times.append(t0 + 0.5 * dt)
+            offsets.append(0.25 * d)
+        offsets = np.array(offsets)
+        self.cop_offset_max = float(np.abs(offsets).max()) if len(offsets) else 0.0
+        self.mpc.set_cop_offset(times, offsets)
 
     def _replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
         """A new plan if t reached the next MPC sample, else ``plan``."""

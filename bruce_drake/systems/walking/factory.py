@@ -5,6 +5,13 @@ from bruce_drake.systems.walking.controller import WalkingController, WalkingPar
 from bruce_drake.systems.walking.gait import GaitTiming, StepLimits
 
 
+def whole_body_cop_passes(c) -> int:
+    """As configured; unset, 1 in open loop and 0 in closed loop."""
+    if c.whole_body_cop_passes is not None:
+        return int(c.whole_body_cop_passes)
+    return 1 if c.mode == "open_loop" else 0
+
+
 def walking_params(c) -> WalkingParams:
     """WalkingParams from a :class:`bruce_drake.config.Walk`."""
     timing = GaitTiming(c.start_time, c.swing_duration, c.double_support_duration, c.mpc_dt)
@@ -14,6 +21,7 @@ def walking_params(c) -> WalkingParams:
                          step_width=c.step_width, swing_apex=c.swing_apex, com_height=c.com_height,
                          mpc_horizon=c.mpc_horizon, zmp_margin=c.zmp_margin, kp=c.kp, kd=c.kd,
                          feedforward=c.feedforward, feedforward_dynamics=c.feedforward_dynamics,
+                         whole_body_cop_passes=whole_body_cop_passes(c),
                          rate_hz=c.rate_hz)
 
 

@@ -33,6 +33,13 @@ recursion xi_ref_k = r_k + exp(-omega dt) (xi_ref_{k+1} - r_k) from a point
 DCM cost alone lets the receding horizon put off the recovery sample after
 sample; a DCM reference on every sample does not.
 
+Optionally (:meth:`LipmMpc.set_cop_offset`) the support and the CoP
+reference are shifted by a known offset per sample, the distance between
+the whole robot's CoP and the LIPM's when the robot moves as planned (its
+legs swinging: a two-stage, multi-body correction of the ZMP in the style
+of Kajita's preview control), so that the real CoP is the one kept inside
+the support.
+
 The CoM plan follows from the initial CoM state and the CoPs by the exact
 LIPM solution. The QP's Hessian is constant and its constraint matrix has a
 fixed pattern, so the OSQP workspace is set up once and each replan only
@@ -223,13 +230,40 @@ class LipmMpc:
                            eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, warm_starting=True)
         self._hull_cache = {}
         self._support_cache = {}
+        self._offset_t = None
+        self._offset = None
+
+    # --- whole-body CoP offset ---------------------------------------------
+    def set_cop_offset(self, times, offsets) -> None:
+        """How far (offsets, n x 2, m) the whole robot's CoP lies from the
+        LIPM's when the robot moves as planned, at ``times`` (increasing;
+        linear in between, held beyond). The QP then keeps the CoP plus
+        that offset inside the support and on its reference: the LIPM's CoP
+        moves so that the real one (legs swinging, angular momentum) does
+        not leave the foot. ``None`` clears it."""
+        if times is None:
+            self._offset_t = self._offset = None
+            return
+        times, offsets = np.asarray(times, float), np.asarray(offsets, float)
+        if times.ndim != 1 or offsets.shape != (len(times), 2) or not np.all(np.isfinite(offsets)):
+            raise ValueError("set_cop_offset: times (n) and finite offsets (n x 2) expected")
+        if len(times) > 1 and not np.all(np.diff(times) > 0):
+            raise ValueError("set_cop_offset: times must increase")
+        self._offset_t, self._offset = times, offsets
+
+    def cop_offset(self, t: float) -> np.ndarray:
+        """The whole-body CoP offset at t (zero when none is set)."""
+        if self._offset_t is None:
+            return np.zeros(2)
+        return np.array([np.interp(t, self._offset_t, self._offset[:, i]) for i in range(2)])
 
     # --- support and references ------------------------------------------
     def references(self, t0: float):
         """CoP reference r_k (N x 2) and DCM reference xi_ref_k, the DCM at
         the end of sample k (N x 2), for a horizon starting at t0."""
         n = self.N + self.n_preview
-        r = np.array([self.support(t0 + (k + 0.5) * self.dt, polygon=False)[2] for k in range(n)])
+        r = np.array([self.support(t0 + (k + 0.5) * self.dt, polygon=False)[2]
+                      - self.cop_offset(t0 + (k + 0.5) * self.dt) for k in range(n)])
         a = np.exp(-self.omega * self.dt)
         xi = np.zeros((n, 2))
         nxt = r[-1]
@@ -297,9 +331,10 @@ class LipmMpc:
         u_sup = np.full((N, M), 1e3)  # inactive rows: 0 <= 1e3
         ref, xi_ref = self.references(t0)
         for k in range(N):
-            n, b, _ = self.support(t0 + (k + 0.5) * self.dt)
+            tk = t0 + (k + 0.5) * self.dt
+            n, b, _ = self.support(tk)
             m = len(b)
-            A_x[k, :m], A_y[k, :m], u_sup[k, :m] = n[:, 0], n[:, 1], b
+            A_x[k, :m], A_y[k, :m], u_sup[k, :m] = n[:, 0], n[:, 1], b - n @ self.cop_offset(tk)
         q = np.zeros(4 * N)
         xi0 = x0[:, 0] + x0[:, 1] / self.omega
         l, u = self._l.copy(), self._u.copy()
