@@ -41,6 +41,7 @@ def test_short_walk_does_not_fall_and_moves_forward(short_walk):
     assert s["mpc_all_solved"] and s["ik_always_reachable"]
     written = json.loads((out / "summary.json").read_text())
     assert "footstep_error_step_mean_m" in written
+    assert 0.003 < written["plan_cop_offset_max_m"] < 0.05  # the plan allowed for the legs
     for png in ("com_vs_plan.png", "footsteps.png"):
         assert (out / png).stat().st_size > 10_000
 

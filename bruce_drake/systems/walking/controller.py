@@ -14,7 +14,7 @@ step landed ~2.5 mm short of the plan and a 2 m walk covered 1.79 m; with it
 the walk covers the plan (figures in examples/walk.yaml). The CoM plan
 itself takes the legs into account: before the walk, passes over the plan
 (``whole_body_cop_passes``) measure how far the CoP the whole robot needs
-lies from the LIPM's (up to 1.5 cm per MPC sample, sideways, with a leg
+lies from the LIPM's (1.4-1.8 cm at most per MPC sample, sideways, with a leg
 swinging) and the MPC keeps that CoP, not the LIPM's, on the line foot
 (:meth:`LipmMpc.set_cop_offset`); without it a side step rolled the robot
 over its stance foot's heel-toe line (no roll moment there) and fell. Nothing is fed

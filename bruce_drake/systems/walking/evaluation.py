@@ -99,7 +99,9 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
         rest[step.side], plan_rest[step.side] = pose, step.target
         landed.append((step.t_touchdown, step.side, pose))
 
-    s = {"walk_steps_planned": len(gait.steps), "walk_steps_evaluated": len(step_err)}
+    s = {"walk_steps_planned": len(gait.steps), "walk_steps_evaluated": len(step_err),
+         # the largest per-sample offset of the whole-body CoP from the LIPM's the plan allowed for
+         "plan_cop_offset_max_m": float(getattr(controller, "cop_offset_max", 0.0))}
     if step_err:
         s.update({
             "footstep_error_step_max_m": max(step_err),
