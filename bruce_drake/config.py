@@ -22,7 +22,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from bruce_drake.systems.estimator import EstimatorConfig
 from bruce_drake.systems.jump import Jump
-from bruce_drake.systems.mhpc import Mhpc, MhpcWeights
+from bruce_drake.systems.mhpc import Mhpc, MhpcGains, MhpcWeights
 from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.scene import FlatGround, SeesawBoard
 from bruce_drake.systems.seesaw import Seesaw
@@ -234,10 +234,20 @@ class Walk:
     kp: float = 80.0
     kd: float = 1.0
     feedforward: bool = True  # planned contact forces as joint torques
-    # closed_loop: the MHPC that tracks the plan (its reference is the plan's);
-    # the swing-foot task weighs more than when standing (10): the MHPC's
-    # swing task has no velocity reference, so a light one lags the swing.
-    mhpc: Mhpc = field(default_factory=lambda: Mhpc(weights=MhpcWeights(swing_foot=100.0)))
+    # closed_loop: the MHPC that tracks the plan (its reference is the plan's).
+    # Tuned for walking, unlike standing: a horizon step of one gait quantum
+    # (mpc_dt, 0.04 s; the standing 0.1 s holds the whole-body step's forces
+    # over most of a 0.04 s double support and past liftoff, and the lateral
+    # CoM falls behind the plan step after step), a stiff CoM task (kp 900,
+    # kd 60, weight 10: in double support it must remove the lateral CoM
+    # error the line feet cannot correct in single support; with kp 400,
+    # kd 40 that error still grew slowly, by about 30 % a step pair, and the
+    # robot fell after 8 s), and a swing-foot
+    # task weighing 100 (it follows the cycloid's position, velocity and
+    # acceleration).
+    mhpc: Mhpc = field(default_factory=lambda: Mhpc(
+        horizon_steps=6, horizon_dt=0.04, weights=MhpcWeights(swing_foot=100.0, com=10.0),
+        gains=MhpcGains(com_kp=900.0, com_kd=60.0)))
     # closed_loop: a swinging leg follows the walking IK's joint targets with
     # the joint PD (kp, kd above) instead of the MHPC's torques. Off: over
     # 4 s it halved the placement error, over the 2 m walk it doubled the CoM

@@ -233,3 +233,64 @@ def test_open_foot_carries_no_force_and_swings_to_its_target(model, config, refe
     a_foot = J @ sol["qdd"] + Jdv  # [angular; translational] at the sole centre
     assert a_foot[5] > 1.0  # m/s^2 upward, toward the target
     check_constraints(qp, sol)
+
+
+def test_swing_task_rows_leave_the_foot_roll_free(model, config):
+    qp = MhpcQp(model, config)
+    x = standing_state(model, joint_velocity=np.linspace(-0.5, 0.5, NUM_JOINTS))
+    qp.dynamics(x)
+    J, a = qp.swing_task(0, x[qp.nq:], [0.0, -0.1, 0.03], [0.1, 0.0, 0.2], [0.0, 0.0, 1.0], 0.3, 0.5)
+    assert J.shape == (6, qp.nv) and a.shape == (6,)
+    _, _, R_WF, _ = qp.swing_terms(0)
+    x_F = R_WF[:, 0]
+    # No rotational row acts about the sole's heel-toe axis: its roll is left
+    # to the leg (BRUCE has no ankle roll); the translational rows are the
+    # sole centre's.
+    np.testing.assert_allclose(x_F @ J[:3], 0.0, atol=1e-12)
+    assert abs(x_F @ a[:3]) < 1e-9
+    full, _, _, _ = qp.swing_terms(0)
+    np.testing.assert_allclose(J[3:], full[3:])
+
+
+def test_swing_foot_follows_the_reference_acceleration(model):
+    from bruce_drake.config import Walk
+
+    cfg = Walk().mhpc  # as closed-loop walking weighs the tasks
+    qp = MhpcQp(model, cfg)
+    source = CentroidalReference(model, cfg)
+    lay = qp.ref_layout
+    x_d, _, rpy, feet = lay.unpack(source.get_output_port().Eval(source.CreateDefaultContext()))
+    contact = np.tile([0.0, 0.0, 1.0, 1.0], (cfg.horizon_steps, 1))  # right foot lifted
+    x = standing_state(model)
+    a_ref = np.array([[0.5, -1.0, 2.0], [0.0, 0.0, 0.0]])  # forward, inward and up
+    # At the reference position and velocity, the desired acceleration is the
+    # reference's (the left foot's rows are unused: it is in stance).
+    ref = lay.pack(x_d, contact, rpy, feet, np.zeros((2, 3)), a_ref, [0.0, 0.0], [0.0, 0.0])
+    sol = qp.solve(x, ref)
+    assert sol["ok"]
+    J, Jdv, _, _ = qp.swing_terms(0)
+    a_foot = (J @ sol["qdd"] + Jdv)[3:]
+    # Most of it: the other tasks (CoM, base orientation) pay for the
+    # reaction of the leg's acceleration on the body.
+    assert a_foot @ a_ref[0] / (np.linalg.norm(a_foot) * np.linalg.norm(a_ref[0])) > 0.99
+    assert 0.8 < np.linalg.norm(a_foot) / np.linalg.norm(a_ref[0]) < 1.05
+    # Without the acceleration reference the foot stays put.
+    sol0 = qp.solve(x, lay.pack(x_d, contact, rpy, feet))
+    assert np.abs((J @ sol0["qdd"] + Jdv)[3:]).max() < 0.1
+    check_constraints(qp, sol)
+
+
+def test_reference_layout_round_trip(config):
+    from bruce_drake.systems.mhpc import ReferenceLayout
+
+    lay = ReferenceLayout(config.horizon_steps)
+    rng = np.random.default_rng(3)
+    x_d, contact = rng.normal(size=(config.horizon_steps + 1, 9)), np.ones((config.horizon_steps, 4))
+    p, v, a = rng.normal(size=(3, 2, 3))
+    ref = lay.pack(x_d, contact, (0.1, 0.2, 0.3), p, v, a, [0.4, -0.4], [1.0, -1.0], [0.0, 0.5, 0.0])
+    assert len(ref) == lay.size
+    for got, want in zip(lay.swing(ref), (p, v, a, [0.4, -0.4], [1.0, -1.0])):
+        np.testing.assert_allclose(got, want)
+    np.testing.assert_allclose(ref[lay.com_acc], [0.0, 0.5, 0.0])
+    assert ref[lay.com_acc_given][0] == 1.0
+    assert lay.pack(x_d, contact)[lay.com_acc_given][0] == 0.0  # the task then differences the momentum

@@ -165,3 +165,59 @@ def test_swing_leg_takes_the_walking_command(paper_model):
         np.testing.assert_allclose(out[stance + 10 * j], 0.0)
     ctx.SetTime(0.0)  # double support: the MHPC's command throughout
     np.testing.assert_allclose(blend.get_output_port().Eval(ctx), 0.0)
+
+
+def test_swing_reference_follows_the_cycloid_into_the_ground(paper_model):
+    from bruce_drake.systems.mhpc import Mhpc
+    from bruce_drake.systems.walking.closed_loop import MhpcWalkingReference
+
+    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    depth = 0.004
+    adapter = MhpcWalkingReference(walker, Mhpc(), touchdown_depth=depth)
+    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
+    step = plan.gait.steps[0]
+    T = step.t_touchdown - step.t_liftoff
+    centre = 0.5 * (paper_model.params.toe[0] + paper_model.params.heel[0])
+    # Velocity and acceleration are the derivatives of the position.
+    h = 1e-4
+    for s in (0.2, 0.5, 0.8):
+        t = step.t_liftoff + s * T
+        p, v, a, yaw, _ = adapter.swing(plan, step.side, t)
+        p1, v1, *_ = adapter.swing(plan, step.side, t + h)
+        p0, v0, *_ = adapter.swing(plan, step.side, t - h)
+        np.testing.assert_allclose((p1 - p0) / (2 * h), v, atol=1e-4)
+        np.testing.assert_allclose((v1 - v0) / (2 * h), a, atol=2e-2)
+        pose, _ = plan.foot(step.side, t)
+        assert yaw == pytest.approx(pose[3])
+        np.testing.assert_allclose(p[:2], pose[:2] + centre * np.array([np.cos(yaw), np.sin(yaw)]), atol=1e-12)
+        assert p[2] == pytest.approx(pose[2] - depth * s * s)
+    # At touchdown: over the footstep, below the ground, still moving down.
+    p, v, *_ = adapter.swing(plan, step.side, step.t_touchdown - 1e-9)
+    np.testing.assert_allclose(p[:2], step.target[:2] + [centre, 0.0], atol=1e-6)
+    assert p[2] == pytest.approx(-depth, abs=1e-6)
+    assert v[2] == pytest.approx(-2 * depth / T, rel=1e-3)
+    # The packed reference carries the swinging foot's rows and the planned
+    # CoM acceleration; the standing foot's rows say "stay".
+    t = step.t_liftoff + 0.5 * T
+    ref = adapter.reference(plan, t)
+    pos, vel, acc, yaws, _ = adapter.layout.swing(ref)
+    i, j = (0, 1) if step.side == "r" else (1, 0)
+    np.testing.assert_allclose(vel[i], adapter.swing(plan, step.side, t)[1])
+    np.testing.assert_allclose(vel[j], 0.0)
+    np.testing.assert_allclose(acc[j], 0.0)
+    np.testing.assert_allclose(ref[adapter.layout.com_acc], plan.com(t)[2])
+
+
+@pytest.mark.slow
+def test_short_closed_loop_walk_places_its_feet(tmp_path):
+    """Shortened examples/walk_closed.yaml (five steps): the MHPC tracks the
+    plan and its swing task puts the feet where the plan says."""
+    scenario = load_scenario("examples/walk_closed.yaml", ["duration=2.2", "controller.walk_duration=1.4",
+                                                           "outputs.recording=false"])
+    s = run_scenario(scenario, tmp_path, progress=False)
+    assert s["fell"] is False
+    assert s["walk_steps_evaluated"] >= 4
+    assert s["footstep_error_step_max_m"] <= 0.01
+    assert s["com_tracking_rms_m"] <= 0.01
+    assert s["switches_saw_every_touchdown"] is True
+    assert s["com_displacement_m"][0] > 0.08

@@ -200,32 +200,58 @@ class ReferenceLayout:
     base_rpy      3                   desired base roll, pitch, yaw [rad]
     foot          6                   swing targets: sole-centre positions of
                                       the right then left foot [m], world
+    foot_vel      6                   their velocities [m/s] (zero: a fixed
+                                      target)
+    foot_acc      6                   their accelerations [m/s^2]
+    foot_yaw      2                   swing yaw of the right, left foot [rad]
+    foot_yaw_rate 2                   its rate [rad/s]
+    com_acc       3                   planned CoM acceleration at t [m/s^2]
+                                      for the whole-body step's CoM task,
+    com_acc_given 1                   used when 1; when 0 the task takes the
+                                      momentum difference (l_d,1 - l_d,0) /
+                                      (m dt) instead
     ============  ==================  ======================================
+
+    The swing-foot task (see :meth:`MhpcQp.assemble`) uses the ``foot_*``
+    rows of a foot the schedule opens at the whole-body step.
     """
 
     def __init__(self, horizon_steps: int):
         ns = horizon_steps
         self.horizon_steps = ns
-        sizes = [("x_d", 9 * (ns + 1)), ("contact", NC * ns), ("base_rpy", 3), ("foot", 6)]
+        sizes = [("x_d", 9 * (ns + 1)), ("contact", NC * ns), ("base_rpy", 3), ("foot", 6), ("foot_vel", 6),
+                 ("foot_acc", 6), ("foot_yaw", 2), ("foot_yaw_rate", 2), ("com_acc", 3), ("com_acc_given", 1)]
         start = 0
         for name, size in sizes:
             setattr(self, name, slice(start, start + size))
             start += size
         self.size = start
 
-    def pack(self, x_d, contact, base_rpy=(0, 0, 0), foot=None) -> np.ndarray:
+    def pack(self, x_d, contact, base_rpy=(0, 0, 0), foot=None, foot_vel=None, foot_acc=None, foot_yaw=None,
+             foot_yaw_rate=None, com_acc=None) -> np.ndarray:
         out = np.zeros(self.size)
         out[self.x_d] = np.asarray(x_d, float).ravel()
         out[self.contact] = np.broadcast_to(np.asarray(contact, float), (self.horizon_steps, NC)).ravel()
         out[self.base_rpy] = base_rpy
-        if foot is not None:
-            out[self.foot] = np.asarray(foot, float).ravel()
+        for name, value in (("foot", foot), ("foot_vel", foot_vel), ("foot_acc", foot_acc), ("foot_yaw", foot_yaw),
+                            ("foot_yaw_rate", foot_yaw_rate)):
+            if value is not None:
+                out[getattr(self, name)] = np.asarray(value, float).ravel()
+        if com_acc is not None:
+            out[self.com_acc], out[self.com_acc_given] = com_acc, 1.0
         return out
 
     def unpack(self, ref):
+        """(x_d, contact, base_rpy, foot positions); :meth:`swing` has the rest."""
         ns = self.horizon_steps
         return (ref[self.x_d].reshape(ns + 1, 9), ref[self.contact].reshape(ns, NC), ref[self.base_rpy],
                 ref[self.foot].reshape(2, 3))
+
+    def swing(self, ref):
+        """The swing-foot reference: (position (2, 3), velocity (2, 3),
+        acceleration (2, 3), yaw (2), yaw rate (2)), right foot first."""
+        return (ref[self.foot].reshape(2, 3), ref[self.foot_vel].reshape(2, 3), ref[self.foot_acc].reshape(2, 3),
+                ref[self.foot_yaw], ref[self.foot_yaw_rate])
 
 
 DIAGNOSTICS = (
@@ -486,6 +512,35 @@ class MhpcQp:
         X = plant.CalcRelativeTransform(ctx, self.world, frame)
         return J, np.concatenate([bias.rotational(), bias.translational()]), X.rotation().matrix(), X @ p
 
+    def swing_task(self, side: int, v, p_ref, v_ref, a_ref, yaw_ref: float, yaw_rate_ref: float):
+        """The swing-foot task of one foot: rows J (6 x nv) and desired values
+        a (6) of the least-squares term ||J qdd - a||^2.
+
+        Translational rows, at the sole centre: the desired acceleration is
+        the reference's plus a PD on its position and velocity,
+        a_ref + kp (p_ref - p) + kd (v_ref - v) - Jdot v.
+        Rotational rows: the sole's heel-toe axis x_F is steered flat and to
+        the yaw ``yaw_ref`` (error x_F x x_d, rate about world z
+        ``yaw_rate_ref``); the rotation about x_F itself is left free (the
+        rows are projected off it). BRUCE's leg has no ankle roll, so the
+        foot's roll follows the hip roll a lateral step needs; its line
+        foot (toe and heel on the heel-toe axis) does not mind the roll, and
+        a flat-roll target would fight the step's lateral motion.
+        """
+        gk = self.config.gains
+        J, Jdv, R_WF, p_WF = self.swing_terms(side)
+        Jv = J @ v
+        x_F = R_WF[:, 0]
+        c, s = math.cos(yaw_ref), math.sin(yaw_ref)
+        e_rot = np.cross(x_F, [c, s, 0.0])
+        Pr = np.eye(3) - np.outer(x_F, x_F)
+        w_ref = np.array([0.0, 0.0, yaw_rate_ref])
+        a_rot = Pr @ (gk.swing_foot_kp * e_rot + gk.swing_foot_kd * (w_ref - Jv[:3]) - Jdv[:3])
+        a_pos = (np.asarray(a_ref, float) + gk.swing_foot_kp * (np.asarray(p_ref, float) - p_WF)
+                 + gk.swing_foot_kd * (np.asarray(v_ref, float) - Jv[3:]) - Jdv[3:])
+        J_t = np.vstack([Pr @ J[:3], J[3:]])
+        return J_t, np.concatenate([a_rot, a_pos])
+
     def _schedule_terms(self, schedule: np.ndarray):
         """Bounds and force targets that depend only on the contact schedule
         (cached: schedules repeat)."""
@@ -593,7 +648,10 @@ class MhpcQp:
         a_rot = gk.base_orientation_kp * e_rot - gk.base_orientation_kd * v[self.ws]
         g[self.ws] = -2 * w.base_orientation * a_rot
         # CoM acceleration of the step by Newton-Euler on F: a = sum F / m + g
-        a_ff = (x_d[1, 3:6] - x_d[0, 3:6]) / (m * dt)
+        if ref[lay.com_acc_given][0] > 0.5:
+            a_ff = ref[lay.com_acc]
+        else:
+            a_ff = (x_d[1, 3:6] - x_d[0, 3:6]) / (m * dt)
         a_com = a_ff + gk.com_kp * (x_d[0, 0:3] - p) + gk.com_kd * (x_d[0, 3:6] - l) / m
         g[nv:].reshape(NC, 3)[:] = (-2 * w.com / m) * (a_com - self.g)
         g[nv:] += sched["g_force"]
@@ -602,16 +660,12 @@ class MhpcQp:
         g[js] += -2 * w.posture * a_post
         if any(sched["swing"]) and w.swing_foot > 0:
             P = self.P_const.copy()
-            foot_target = ref[lay.foot].reshape(2, 3)
+            swing_ref = lay.swing(ref)
             for side in (0, 1):
                 if sched["swing"][side]:
-                    J, Jdv, R_WF, p_WF = self.swing_terms(side)
-                    Ef = R_WF.T  # target: a flat foot, yaw zero
-                    e_f = 0.5 * np.array([Ef[2, 1] - Ef[1, 2], Ef[0, 2] - Ef[2, 0], Ef[1, 0] - Ef[0, 1]])
-                    e = np.concatenate([e_f, foot_target[side] - p_WF])
-                    a_f = gk.swing_foot_kp * e - gk.swing_foot_kd * (J @ v) - Jdv
-                    P[:nv, :nv] += 2 * w.swing_foot * J.T @ J
-                    g[:nv] += -2 * w.swing_foot * J.T @ a_f
+                    J_t, a_t = self.swing_task(side, v, *(r[side] for r in swing_ref))
+                    P[:nv, :nv] += 2 * w.swing_foot * J_t.T @ J_t
+                    g[:nv] += -2 * w.swing_foot * J_t.T @ a_t
             a["P_wb"], a["P_changed"] = P, True
         else:
             a["P_changed"] = a["P_wb"] is not self.P_const

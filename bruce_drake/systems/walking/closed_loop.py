@@ -4,18 +4,29 @@
 the MHPC's ``reference`` vector (:class:`bruce_drake.systems.mhpc.ReferenceLayout`):
 per horizon step k = 0 .. N_s the planned CoM and linear momentum m c' at
 t + k dt (angular momentum zero), the planned contact schedule at t + k dt,
-the base upright at the planned yaw, and the planned sole-centre positions
-of both feet (the MHPC's swing-foot task uses the swinging one).
+the planned CoM acceleration at t, the base upright at the planned yaw, and
+for both feet the swing reference: the planned sole centre's position,
+velocity and acceleration (the acceleration by central differences of the
+plan's velocity) and the foot's yaw and yaw rate. The MHPC's swing-foot task
+is an operational-space PD about that trajectory (feed-forward acceleration
+plus position and velocity errors, the sole kept flat and at the planned
+yaw; see :meth:`bruce_drake.systems.mhpc.MhpcQp.swing_task`). While a foot
+swings its target also sinks, by ``touchdown_depth`` at touchdown, so that
+the foot reaches the ground by the planned touchdown instead of hovering a
+tracking error above it once the schedule closes its contacts (the MHPC's
+stance rows then only stop its acceleration).
 
 @system{ MhpcWalkingReference, @input_port{plan}, @output_port{reference} }
 
 :func:`add_closed_loop_walk` wires WalkingController -> MhpcWalkingReference
--> MhpcController; the MHPC's command drives the robot. Optionally
-(``swing_leg_pd``, off by default) a leg in swing follows the open-loop
-mode's joint targets instead (:class:`SwingLegJointPd`): the MHPC's own
-swing-foot task (a position PD without velocity reference) lets the feet
-land 2-3 cm off, but handing the swing leg to the joint PD made the 2 m
-walk worse overall (CoM tracking 2 cm RMS, body tilt up to 10 deg). The
+-> MhpcController; the MHPC's command drives the robot. The walking plan
+itself stays open loop (its LIPM MPC replans from its own prediction):
+replanning it from the measured CoM (its ``com_state`` input) was tried and
+let the plan follow the robot's errors instead of correcting them (the
+robot fell within 3 s). Optionally (``swing_leg_pd``, off by default) a leg
+in swing follows the open-loop mode's joint targets instead
+(:class:`SwingLegJointPd`); that was a workaround for the MHPC's earlier
+position-only swing task and is not needed with the trajectory task. The
 MHPC reads the station's state port (the estimator's estimate by default;
 ground truth with ``state_source: ground_truth``, as examples/walk_closed.yaml
 sets it).
@@ -36,7 +47,8 @@ from bruce_drake.systems.walking.controller import WalkingController
 class MhpcWalkingReference(LeafSystem):
     """See the module docstring."""
 
-    def __init__(self, controller: WalkingController, config: Mhpc, swing_lead: float | None = None):
+    def __init__(self, controller: WalkingController, config: Mhpc, touchdown_depth: float = 0.005,
+                 difference_step: float = 1e-3):
         super().__init__()
         self.layout = ReferenceLayout(config.horizon_steps)
         self.ns, self.dt = config.horizon_steps, config.horizon_dt
@@ -44,14 +56,46 @@ class MhpcWalkingReference(LeafSystem):
         self.mass = m.plant.CalcTotalMass(m.plant.CreateDefaultContext())
         p = m.params
         self._centre_x = 0.5 * (p.toe[0] + p.heel[0])  # sole centre ahead of the sole point
-        # The MHPC's swing task is a PD on position only; on a target moving at
-        # v it lags by (kd / kp) v. Giving it the target that far ahead in
-        # time cancels that lag (the target still ends on the footstep).
-        g = config.gains
-        self.swing_lead = g.swing_foot_kd / g.swing_foot_kp if swing_lead is None else swing_lead
+        if not difference_step > 0:
+            raise ValueError(f"MhpcWalkingReference: difference_step must be > 0, got {difference_step}")
+        self._h = difference_step
+        if not touchdown_depth >= 0:
+            raise ValueError(f"MhpcWalkingReference: touchdown_depth must be >= 0, got {touchdown_depth}")
+        self.touchdown_depth = touchdown_depth
         plan0 = controller.GetOutputPort("plan").Allocate().get_value()
         self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
         self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
+
+    def sole_centre(self, plan, side: str, t: float):
+        """Planned sole centre of a foot at t: position (3), velocity (3),
+        yaw and yaw rate (plan.foot gives the sole point and its rates)."""
+        pose, vel = plan.foot(side, t)
+        u = np.array([np.cos(pose[3]), np.sin(pose[3]), 0.0])
+        du = np.array([-u[1], u[0], 0.0]) * vel[3]
+        return pose[:3] + self._centre_x * u, vel[:3] + self._centre_x * du, pose[3], vel[3]
+
+    def swing(self, plan, side: str, t: float):
+        """Swing reference of a foot at t: sole-centre position, velocity and
+        acceleration (the velocity's central difference: the plan gives no
+        acceleration), yaw and yaw rate.
+
+        While the foot swings, its target also sinks by depth * s^2 (s: the
+        swing's phase, depth ``touchdown_depth``): the foot reaches the
+        ground moving down at 2 depth / T, so that it makes contact by the
+        planned touchdown instead of hovering a tracking error above the
+        ground when the schedule closes its contacts."""
+        h = self._h
+        p, v, yaw, yaw_rate = self.sole_centre(plan, side, t)
+        a = (self.sole_centre(plan, side, t + h)[1] - self.sole_centre(plan, side, t - h)[1]) / (2.0 * h)
+        step = plan.gait.step_at(t)
+        if self.touchdown_depth > 0 and step is not None and step.side == side:
+            T = step.t_touchdown - step.t_liftoff
+            s = min(max((t - step.t_liftoff) / T, 0.0), 1.0)
+            d = self.touchdown_depth
+            p[2] -= d * s * s
+            v[2] -= 2.0 * d * s / T
+            a[2] -= 2.0 * d / (T * T)
+        return p, v, a, yaw, yaw_rate
 
     def reference(self, plan, t: float) -> np.ndarray:
         x_d = np.zeros((self.ns + 1, 9))
@@ -63,11 +107,10 @@ class MhpcWalkingReference(LeafSystem):
                 f = plan.contacts(t + k * self.dt)
                 contact[k] = [f["r"], f["r"], f["l"], f["l"]]
         yaw, _ = plan.base_yaw(t)
-        feet = []
-        for side in ("r", "l"):
-            pose, _ = plan.foot(side, t + self.swing_lead)
-            feet.append(pose[:3] + self._centre_x * np.array([np.cos(pose[3]), np.sin(pose[3]), 0.0]))
-        return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(feet))
+        p, v, a, fy, fyd = zip(*(self.swing(plan, side, t) for side in ("r", "l")))
+        com_acc = plan.com(t)[2]
+        return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(p), np.array(v), np.array(a), fy, fyd,
+                                com_acc)
 
     def _calc(self, context, output: BasicVector):
         output.SetFromVector(self.reference(self._plan.Eval(context), context.get_time()))

@@ -1,0 +1,16 @@
+# BRUCE (paper prototype) side-steps left at 0.05 m/s for 4 s, closed loop:
+# as examples/walk_closed.yaml (the MHPC tracks the walking plan), with the
+# velocity command and step width of examples/walk_side.yaml.
+name: walk_closed_side
+robot: !Sim
+  time_step: 0.0005
+  model: {params: paper}
+controller: !Walk
+  mode: closed_loop
+  velocity: [0.0, 0.05, 0.0]
+  step_width: 0.12  # a side step needs room: the narrow step is 0.12 - 0.05 * 0.28
+  walk_duration: 4.0
+duration: 6.0
+state_source: ground_truth
+outputs:
+  recording_fps: 16.0
