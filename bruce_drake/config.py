@@ -249,10 +249,15 @@ class Walk:
         horizon_steps=6, horizon_dt=0.04, weights=MhpcWeights(swing_foot=100.0, com=10.0),
         gains=MhpcGains(com_kp=900.0, com_kd=60.0)))
     # closed_loop: a swinging leg follows the walking IK's joint targets with
-    # the joint PD (kp, kd above) instead of the MHPC's torques. Off: over
-    # 4 s it halved the placement error, over the 2 m walk it doubled the CoM
-    # tracking error and tilted the body by 10 deg (see the closing note).
+    # the joint PD (kp, kd above) instead of the MHPC's torques. Off: it was
+    # a workaround for the MHPC's earlier position-only swing task (over the
+    # 2 m walk it doubled the CoM tracking error and tilted the body by 10
+    # deg); the swing task now follows the swing trajectory itself.
     swing_leg_pd: bool = False
+    # closed_loop: how far below the ground the swing-foot target ends [m]
+    # (it sinks by depth * s^2 over the swing's phase s): the foot lands
+    # moving down and makes contact by the planned touchdown.
+    touchdown_depth: float = 0.002
 
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
@@ -267,7 +272,7 @@ class Walk:
                 bad.append((key, f"must be > 0, got {getattr(self, key)}"))
         if not 0 < self.min_step_width < self.max_step_width:
             bad.append(("min_step_width", "must be > 0 and below max_step_width"))
-        for key in ("walk_duration", "start_time"):
+        for key in ("walk_duration", "start_time", "touchdown_depth"):
             if getattr(self, key) < 0:
                 bad.append((key, f"must be >= 0, got {getattr(self, key)}"))
         bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]

@@ -72,7 +72,8 @@ def _walk(builder, scenario, robot, model):
         walker = WalkingController(model, walking_params(scenario.controller))
         return add_closed_loop_walk(builder, robot, model, walker, scenario.controller.mhpc,
                                     scenario.outputs.log_period, scenario.controller.swing_leg_pd,
-                                    state_port=state_port(builder, scenario, robot))
+                                    state_port=state_port(builder, scenario, robot),
+                                    touchdown_depth=scenario.controller.touchdown_depth)
     controller = builder.AddNamedSystem("controller", make_walking_controller(scenario.controller, model))
     builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
     return controller

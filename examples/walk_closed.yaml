@@ -5,12 +5,17 @@
 # acceleration of each sole, kept flat at the planned yaw), here reading the
 # ground-truth state. The MHPC's walking tuning (a 0.04 s horizon step, a
 # stiff CoM task) is the Walk config's default (bruce_drake/config.py).
-# Measured (summary.json): no fall, 1.99 m walked, footstep placement error
-# relative to the stance foot 0.7 mm mean / 1.7 mm max, CoM tracking 2.0 mm
-# RMS, every touchdown seen by the switches (about 20 ms before the planned
-# touchdown: the swing target sinks below the ground so that the foot
-# lands), no MHPC fallbacks.
-#   estimator:  --set state_source=estimator
+# Measured (summary.json, 22 s): no fall, 1.99 m walked (1.90 m over the
+# steady part, 0.100 m/s), footstep placement error relative to the stance
+# foot 0.34 mm mean / 1.3 mm max, CoM tracking 2.1 mm RMS, all 72 touchdowns
+# seen by the switches (8 ms before the planned touchdown on average: the
+# swing target ends 2 mm below the ground, Walk.touchdown_depth), no MHPC
+# fallbacks.
+# With the estimator's state instead (--set state_source=estimator) the robot
+# falls at 7.2 s: for 5.5 s the CoM follows the plan within 3-10 mm RMS, while
+# the estimate's orientation error grows to about 1 deg and its position
+# error to 5-9 mm; the MHPC follows the estimated state closely, the true
+# CoM leaves the plan sideways and the robot falls.
 #   turn:       examples/walk_closed_turn.yaml;  side step: examples/walk_closed_side.yaml
 # The open-loop mode is examples/walk.yaml.
 name: walk_closed

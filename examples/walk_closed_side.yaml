@@ -1,6 +1,9 @@
 # BRUCE (paper prototype) side-steps left at 0.05 m/s for 4 s, closed loop:
 # as examples/walk_closed.yaml (the MHPC tracks the walking plan), with the
 # velocity command and step width of examples/walk_side.yaml.
+# Measured (summary.json): no fall, 0.196 m to the left (planned 0.196),
+# footstep placement error 0.35 mm mean / 1.3 mm max, CoM tracking 1.8 mm RMS,
+# all 15 touchdowns seen, no MHPC fallbacks (ground-truth state).
 name: walk_closed_side
 robot: !Sim
   time_step: 0.0005

@@ -2,6 +2,9 @@
 # as examples/walk_closed.yaml (the MHPC tracks the walking plan, its CoM,
 # contact schedule and swing feet, the swinging sole steered to the planned
 # yaw), with the velocity command of examples/walk_turn.yaml.
+# Measured (summary.json): no fall, 2.436 rad turned (planned 2.436), footstep
+# placement error 1.1 mm mean / 1.5 mm max, CoM tracking 1.7 mm RMS, all 30
+# touchdowns seen, no MHPC fallbacks (ground-truth state).
 name: walk_closed_turn
 robot: !Sim
   time_step: 0.0005

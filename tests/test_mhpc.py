@@ -287,10 +287,12 @@ def test_reference_layout_round_trip(config):
     rng = np.random.default_rng(3)
     x_d, contact = rng.normal(size=(config.horizon_steps + 1, 9)), np.ones((config.horizon_steps, 4))
     p, v, a = rng.normal(size=(3, 2, 3))
-    ref = lay.pack(x_d, contact, (0.1, 0.2, 0.3), p, v, a, [0.4, -0.4], [1.0, -1.0], [0.0, 0.5, 0.0])
+    ref = lay.pack(x_d, contact, (0.1, 0.2, 0.3), p, v, a, [0.4, -0.4], [1.0, -1.0])
     assert len(ref) == lay.size
     for got, want in zip(lay.swing(ref), (p, v, a, [0.4, -0.4], [1.0, -1.0])):
         np.testing.assert_allclose(got, want)
-    np.testing.assert_allclose(ref[lay.com_acc], [0.0, 0.5, 0.0])
-    assert ref[lay.com_acc_given][0] == 1.0
-    assert lay.pack(x_d, contact)[lay.com_acc_given][0] == 0.0  # the task then differences the momentum
+    got = lay.unpack(ref)
+    np.testing.assert_allclose(got[0], x_d)
+    np.testing.assert_allclose(got[3], p)
+    for name in ("foot_vel", "foot_acc", "foot_yaw", "foot_yaw_rate"):  # unset: zero (a fixed, flat target)
+        np.testing.assert_array_equal(lay.pack(x_d, contact, foot=p)[getattr(lay, name)], 0.0)

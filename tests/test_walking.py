@@ -142,6 +142,8 @@ def test_planned_contact_forces_carry_the_weight_at_the_planned_cop(paper_model)
 def test_walk_mhpc_config_is_checked():
     with pytest.raises(ConfigError, match="controller.mhpc.horizon_steps"):
         load_scenario("examples/walk_closed.yaml", ["controller.mhpc.horizon_steps=1"])
+    with pytest.raises(ConfigError, match="controller.touchdown_depth"):
+        load_scenario("examples/walk_closed.yaml", ["controller.touchdown_depth=-0.001"])
 
 
 def test_swing_leg_takes_the_walking_command(paper_model):
@@ -196,8 +198,8 @@ def test_swing_reference_follows_the_cycloid_into_the_ground(paper_model):
     np.testing.assert_allclose(p[:2], step.target[:2] + [centre, 0.0], atol=1e-6)
     assert p[2] == pytest.approx(-depth, abs=1e-6)
     assert v[2] == pytest.approx(-2 * depth / T, rel=1e-3)
-    # The packed reference carries the swinging foot's rows and the planned
-    # CoM acceleration; the standing foot's rows say "stay".
+    # The packed reference carries the swinging foot's rows; the standing
+    # foot's rows say "stay".
     t = step.t_liftoff + 0.5 * T
     ref = adapter.reference(plan, t)
     pos, vel, acc, yaws, _ = adapter.layout.swing(ref)
@@ -205,7 +207,6 @@ def test_swing_reference_follows_the_cycloid_into_the_ground(paper_model):
     np.testing.assert_allclose(vel[i], adapter.swing(plan, step.side, t)[1])
     np.testing.assert_allclose(vel[j], 0.0)
     np.testing.assert_allclose(acc[j], 0.0)
-    np.testing.assert_allclose(ref[adapter.layout.com_acc], plan.com(t)[2])
 
 
 @pytest.mark.slow

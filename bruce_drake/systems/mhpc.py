@@ -30,7 +30,7 @@ Constraints:
   current position and the moment arm taken about the reference CoM.
 
 Cost (3a, 5): operational-space tasks on the whole-body step (base
-orientation, CoM acceleration, swing-foot pose, joint posture), a force
+orientation, CoM acceleration, swing-foot trajectory, joint posture), a force
 regularization about the static weight share, and sum_k ||x_k - x_d,k||^2_Q + ||u_k||^2_R.
 
 The QP is built once, for all four contact points; every tick only the
@@ -205,11 +205,6 @@ class ReferenceLayout:
     foot_acc      6                   their accelerations [m/s^2]
     foot_yaw      2                   swing yaw of the right, left foot [rad]
     foot_yaw_rate 2                   its rate [rad/s]
-    com_acc       3                   planned CoM acceleration at t [m/s^2]
-                                      for the whole-body step's CoM task,
-    com_acc_given 1                   used when 1; when 0 the task takes the
-                                      momentum difference (l_d,1 - l_d,0) /
-                                      (m dt) instead
     ============  ==================  ======================================
 
     The swing-foot task (see :meth:`MhpcQp.assemble`) uses the ``foot_*``
@@ -220,7 +215,7 @@ class ReferenceLayout:
         ns = horizon_steps
         self.horizon_steps = ns
         sizes = [("x_d", 9 * (ns + 1)), ("contact", NC * ns), ("base_rpy", 3), ("foot", 6), ("foot_vel", 6),
-                 ("foot_acc", 6), ("foot_yaw", 2), ("foot_yaw_rate", 2), ("com_acc", 3), ("com_acc_given", 1)]
+                 ("foot_acc", 6), ("foot_yaw", 2), ("foot_yaw_rate", 2)]
         start = 0
         for name, size in sizes:
             setattr(self, name, slice(start, start + size))
@@ -228,7 +223,7 @@ class ReferenceLayout:
         self.size = start
 
     def pack(self, x_d, contact, base_rpy=(0, 0, 0), foot=None, foot_vel=None, foot_acc=None, foot_yaw=None,
-             foot_yaw_rate=None, com_acc=None) -> np.ndarray:
+             foot_yaw_rate=None) -> np.ndarray:
         out = np.zeros(self.size)
         out[self.x_d] = np.asarray(x_d, float).ravel()
         out[self.contact] = np.broadcast_to(np.asarray(contact, float), (self.horizon_steps, NC)).ravel()
@@ -237,8 +232,6 @@ class ReferenceLayout:
                             ("foot_yaw_rate", foot_yaw_rate)):
             if value is not None:
                 out[getattr(self, name)] = np.asarray(value, float).ravel()
-        if com_acc is not None:
-            out[self.com_acc], out[self.com_acc_given] = com_acc, 1.0
         return out
 
     def unpack(self, ref):
@@ -648,10 +641,7 @@ class MhpcQp:
         a_rot = gk.base_orientation_kp * e_rot - gk.base_orientation_kd * v[self.ws]
         g[self.ws] = -2 * w.base_orientation * a_rot
         # CoM acceleration of the step by Newton-Euler on F: a = sum F / m + g
-        if ref[lay.com_acc_given][0] > 0.5:
-            a_ff = ref[lay.com_acc]
-        else:
-            a_ff = (x_d[1, 3:6] - x_d[0, 3:6]) / (m * dt)
+        a_ff = (x_d[1, 3:6] - x_d[0, 3:6]) / (m * dt)
         a_com = a_ff + gk.com_kp * (x_d[0, 0:3] - p) + gk.com_kd * (x_d[0, 3:6] - l) / m
         g[nv:].reshape(NC, 3)[:] = (-2 * w.com / m) * (a_com - self.g)
         g[nv:] += sched["g_force"]

@@ -4,17 +4,18 @@
 the MHPC's ``reference`` vector (:class:`bruce_drake.systems.mhpc.ReferenceLayout`):
 per horizon step k = 0 .. N_s the planned CoM and linear momentum m c' at
 t + k dt (angular momentum zero), the planned contact schedule at t + k dt,
-the planned CoM acceleration at t, the base upright at the planned yaw, and
-for both feet the swing reference: the planned sole centre's position,
-velocity and acceleration (the acceleration by central differences of the
-plan's velocity) and the foot's yaw and yaw rate. The MHPC's swing-foot task
+the base upright at the planned yaw, and for both feet the swing reference:
+the planned sole centre's position, velocity and acceleration (the
+acceleration by central differences of the plan's velocity) and the foot's
+yaw and yaw rate. The MHPC's swing-foot task
 is an operational-space PD about that trajectory (feed-forward acceleration
 plus position and velocity errors, the sole kept flat and at the planned
 yaw; see :meth:`bruce_drake.systems.mhpc.MhpcQp.swing_task`). While a foot
 swings its target also sinks, by ``touchdown_depth`` at touchdown, so that
 the foot reaches the ground by the planned touchdown instead of hovering a
 tracking error above it once the schedule closes its contacts (the MHPC's
-stance rows then only stop its acceleration).
+stance rows then only stop its acceleration); the swing's phase comes from
+the plan's gait (``plan.gait.step_at``).
 
 @system{ MhpcWalkingReference, @input_port{plan}, @output_port{reference} }
 
@@ -47,7 +48,7 @@ from bruce_drake.systems.walking.controller import WalkingController
 class MhpcWalkingReference(LeafSystem):
     """See the module docstring."""
 
-    def __init__(self, controller: WalkingController, config: Mhpc, touchdown_depth: float = 0.005,
+    def __init__(self, controller: WalkingController, config: Mhpc, touchdown_depth: float = 0.002,
                  difference_step: float = 1e-3):
         super().__init__()
         self.layout = ReferenceLayout(config.horizon_steps)
@@ -108,9 +109,7 @@ class MhpcWalkingReference(LeafSystem):
                 contact[k] = [f["r"], f["r"], f["l"], f["l"]]
         yaw, _ = plan.base_yaw(t)
         p, v, a, fy, fyd = zip(*(self.swing(plan, side, t) for side in ("r", "l")))
-        com_acc = plan.com(t)[2]
-        return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(p), np.array(v), np.array(a), fy, fyd,
-                                com_acc)
+        return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(p), np.array(v), np.array(a), fy, fyd)
 
     def _calc(self, context, output: BasicVector):
         output.SetFromVector(self.reference(self._plan.Eval(context), context.get_time()))
@@ -151,12 +150,12 @@ class SwingLegJointPd(LeafSystem):
 
 def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingController, config: Mhpc,
                          log_period: float = 0.004, swing_leg_pd: bool = False,
-                         state_port=None):
+                         state_port=None, touchdown_depth: float = 0.002):
     """Adds the walking plan source, the reference adapter and the MHPC;
     returns the MHPC (whose ``command`` the caller connects to the robot)."""
     walker = builder.AddNamedSystem("walking_plan", walker)
     builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), walker.GetInputPort(ports.JOINT_STATE))
-    adapter = builder.AddNamedSystem("walking_reference", MhpcWalkingReference(walker, config))
+    adapter = builder.AddNamedSystem("walking_reference", MhpcWalkingReference(walker, config, touchdown_depth))
     builder.Connect(walker.GetOutputPort("plan"), adapter.GetInputPort("plan"))
     mhpc = builder.AddNamedSystem("controller", MhpcController(model, config))
     builder.Connect(adapter.get_output_port(), mhpc.GetInputPort("reference"))
