@@ -242,9 +242,9 @@ class Walk:
     # kd 60, weight 10: in double support it must remove the lateral CoM
     # error the line feet cannot correct in single support; with kp 400,
     # kd 40 that error still grew slowly, by about 30 % a step pair, and the
-    # robot fell after 8 s), and a swing-foot
-    # task weighing 100 (it follows the cycloid's position, velocity and
-    # acceleration).
+    # robot fell after 8 s), and a swing-foot task weighing 100 (it follows
+    # the cycloid's position, velocity and acceleration). Keep horizon_dt at
+    # mpc_dt if that changes.
     mhpc: Mhpc = field(default_factory=lambda: Mhpc(
         horizon_steps=6, horizon_dt=0.04, weights=MhpcWeights(swing_foot=100.0, com=10.0),
         gains=MhpcGains(com_kp=900.0, com_kd=60.0)))
