@@ -22,7 +22,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from bruce_drake.systems.estimator import EstimatorConfig
 from bruce_drake.systems.jump import Jump
-from bruce_drake.systems.mhpc import Mhpc, MhpcWeights
+from bruce_drake.systems.mhpc import Mhpc, MhpcGains, MhpcWeights
 from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.scene import FlatGround, SeesawBoard
 from bruce_drake.systems.seesaw import Seesaw
@@ -242,15 +242,30 @@ class Walk:
     # how far the whole robot's CoP lies from the LIPM's (0: the plain LIPM).
     # Unset: 1 in open loop, 0 in closed loop (the MHPC's plan as it was).
     whole_body_cop_passes: Optional[int] = None
-    # closed_loop: the MHPC that tracks the plan (its reference is the plan's);
-    # the swing-foot task weighs more than when standing (10): the MHPC's
-    # swing task has no velocity reference, so a light one lags the swing.
-    mhpc: Mhpc = field(default_factory=lambda: Mhpc(weights=MhpcWeights(swing_foot=100.0)))
+    # closed_loop: the MHPC that tracks the plan (its reference is the plan's).
+    # Tuned for walking, unlike standing: a horizon step of one gait quantum
+    # (mpc_dt, 0.04 s; the standing 0.1 s holds the whole-body step's forces
+    # over most of a 0.04 s double support and past liftoff, and the lateral
+    # CoM falls behind the plan step after step), a stiff CoM task (kp 900,
+    # kd 60, weight 10: in double support it must remove the lateral CoM
+    # error the line feet cannot correct in single support; with kp 400,
+    # kd 40 that error still grew slowly, by about 30 % a step pair, and the
+    # robot fell after 8 s), and a swing-foot task weighing 100 (it follows
+    # the cycloid's position, velocity and acceleration). Keep horizon_dt at
+    # mpc_dt if that changes.
+    mhpc: Mhpc = field(default_factory=lambda: Mhpc(
+        horizon_steps=6, horizon_dt=0.04, weights=MhpcWeights(swing_foot=100.0, com=10.0),
+        gains=MhpcGains(com_kp=900.0, com_kd=60.0)))
     # closed_loop: a swinging leg follows the walking IK's joint targets with
-    # the joint PD (kp, kd above) instead of the MHPC's torques. Off: over
-    # 4 s it halved the placement error, over the 2 m walk it doubled the CoM
-    # tracking error and tilted the body by 10 deg (see the closing note).
+    # the joint PD (kp, kd above) instead of the MHPC's torques. Off: it was
+    # a workaround for the MHPC's earlier position-only swing task (over the
+    # 2 m walk it doubled the CoM tracking error and tilted the body by 10
+    # deg); the swing task now follows the swing trajectory itself.
     swing_leg_pd: bool = False
+    # closed_loop: how far below the ground the swing-foot target ends [m]
+    # (it sinks by depth * s^2 over the swing's phase s): the foot lands
+    # moving down and makes contact by the planned touchdown.
+    touchdown_depth: float = 0.002
 
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
@@ -267,7 +282,7 @@ class Walk:
             bad.append(("min_step_width", "must be > 0 and below max_step_width"))
         if self.whole_body_cop_passes is not None and self.whole_body_cop_passes < 0:
             bad.append(("whole_body_cop_passes", f"must be >= 0, got {self.whole_body_cop_passes}"))
-        for key in ("walk_duration", "start_time"):
+        for key in ("walk_duration", "start_time", "touchdown_depth"):
             if getattr(self, key) < 0:
                 bad.append((key, f"must be >= 0, got {getattr(self, key)}"))
         bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]

@@ -1,0 +1,19 @@
+# BRUCE (paper prototype) turns on the spot at 0.3 rad/s for 8 s, closed loop:
+# as examples/walk_closed.yaml (the MHPC tracks the walking plan, its CoM,
+# contact schedule and swing feet, the swinging sole steered to the planned
+# yaw), with the velocity command of examples/walk_turn.yaml.
+# Measured (summary.json): no fall, 2.436 rad turned (planned 2.436), footstep
+# placement error 1.1 mm mean / 1.5 mm max, CoM tracking 1.7 mm RMS, all 30
+# touchdowns seen, no MHPC fallbacks (ground-truth state).
+name: walk_closed_turn
+robot: !Sim
+  time_step: 0.0005
+  model: {params: paper}
+controller: !Walk
+  mode: closed_loop
+  velocity: [0.0, 0.0, 0.3]
+  walk_duration: 8.0
+duration: 10.0
+state_source: ground_truth
+outputs:
+  recording_fps: 16.0
