@@ -5,9 +5,9 @@
 # acceleration of each sole, kept flat at the planned yaw), here reading the
 # ground-truth state. The MHPC's walking tuning (a 0.04 s horizon step, a
 # stiff CoM task) is the Walk config's default (bruce_drake/config.py).
-# Measured (summary.json, 22 s): no fall, 1.99 m walked (1.90 m over the
-# steady part, 0.100 m/s), footstep placement error relative to the stance
-# foot 0.34 mm mean / 1.3 mm max, CoM tracking 2.1 mm RMS, all 72 touchdowns
+# Measured (summary.json, 22 s): no fall, the CoM moves 2.016 m of the
+# 2.016 m planned (0.0999 m/s), footstep placement error relative to the stance
+# foot 0.34 mm mean / 1.3 mm max, CoM tracking 2.1 mm RMS, all 73 touchdowns
 # seen by the switches (8 ms before the planned touchdown on average: the
 # swing target ends 2 mm below the ground, Walk.touchdown_depth), no MHPC
 # fallbacks.
@@ -25,7 +25,7 @@ robot: !Sim
 controller: !Walk
   mode: closed_loop
   velocity: [0.1, 0.0, 0.0]
-  walk_duration: 20.0
+  walk_duration: 20.2  # 72 steps of 0.28 s, 2.016 m planned (20.0 s: 71 steps, 1.988 m)
 duration: 22.0
 state_source: ground_truth
 outputs:
