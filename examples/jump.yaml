@@ -11,15 +11,13 @@
 # ~1.3 s instead of ~0.9 s on the paper variant, not within 3 s on bruce_op).
 #
 # The MHPC reads the ground-truth state here (state_source; the joint-PD
-# jump reads no floating-base state at all). On the estimator the paper
-# variant falls over at the handover: the estimate of the base velocity is
-# off by 0.2-0.45 m/s from the push until the heels are down, and recovers
-# within ~0.2 s after that. Waiting for it,
-#   --set state_source=estimator --set controller.mhpc_handover_flat_time=0.2
-#   --set controller.mhpc_handover_timeout=1.0
-# it lands and stands (settles in ~1.7 s, the CoM ~7 mm off the middle of
-# the feet). The production variant (bruce_op) lands and stands on the
-# estimator with the defaults too.
+# jump reads no floating-base state at all). On the estimator
+# (--set state_source=estimator) both variants land and stand with the
+# defaults too: the paper variant settles in ~0.89 s as on ground truth, the
+# estimate's base velocity 0.04 m/s off at take-off and just before
+# touchdown, 0.01 m/s at the handover (summary: jump_estimator_velocity_*).
+# The one accelerometer sample of the impact is beyond the IMU's +-4 g and
+# left out: 0.06 m/s of error for ~20 ms after touchdown.
 name: jump
 robot: !Sim
   model: {params: paper}

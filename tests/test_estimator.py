@@ -10,6 +10,8 @@ import pytest
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
 
 from bruce_drake import ports
 from bruce_drake.models.joints import NUM_JOINTS, joint_index
@@ -464,3 +466,80 @@ def test_a_resting_robot_whose_imu_repeats_is_not_frozen(est):
     for _ in range(5 * est.config.frozen_ticks):
         s.tick(imu=sample)
     assert "imu_frozen" not in s.flags()
+
+
+# --- the IMU read at its own rate ------------------------------------------------
+
+class _ScriptedImu(LeafSystem):
+    """IMU samples at 1 kHz from ``sample(k)`` (k: the sample's index), held
+    between samples, as the sense board does."""
+
+    def __init__(self, sample):
+        super().__init__()
+        self._sample = sample
+        index = self.DeclareDiscreteState(np.asarray(sample(0), float))
+        self.DeclarePeriodicDiscreteUpdateEvent(1e-3, 0.0, self._update)
+        self.DeclareStateOutputPort(ports.IMU, index)
+
+    def _update(self, context, state):
+        state.set_value(np.asarray(self._sample(round(context.get_time() * 1e3) + 1), float))
+
+
+def _run_on_scripted_imu(model, config, sample, duration):
+    builder = DiagramBuilder()
+    est = builder.AddSystem(ContactSwitchEstimator(config, model))
+    imu = builder.AddSystem(_ScriptedImu(sample))
+    joints = builder.AddSystem(ConstantVectorSource(np.concatenate([model.q_nominal_joints, np.zeros(NUM_JOINTS)])))
+    switches = builder.AddSystem(ConstantVectorSource(np.ones(4)))
+    builder.Connect(imu.get_output_port(), est.GetInputPort(ports.IMU))
+    builder.Connect(joints.get_output_port(), est.GetInputPort(ports.JOINT_STATE))
+    builder.Connect(switches.get_output_port(), est.GetInputPort(ports.CONTACTS))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = est.GetMyContextFromRoot(sim.get_context())
+    k = model.plant.num_positions() + model.base_v_start + 3
+    speed = []  # of the estimate, each tick
+    for t in np.arange(1, round(duration / DT) + 1) * DT:
+        sim.AdvanceTo(t)
+        speed.append(np.linalg.norm(est.GetOutputPort("estimated_state").Eval(ctx)[k : k + 3]))
+    return np.array(speed), est.GetOutputPort("health").Eval(ctx)
+
+
+@pytest.mark.parametrize("imu_rate_hz, aliased", [(1000.0, False), (500.0, True)])
+def test_imu_vibration_at_the_sample_rate_is_not_aliased(paper_model, imu_rate_hz, aliased):
+    """A resting robot whose accelerometer alternates by +-1 m/s^2 from one
+    1 kHz sample to the next (the simulated jump's push-off does): read at the
+    sample rate, the tick's mean is right; read once per 500 Hz tick (the
+    old way, imu_rate_hz = rate_hz), every tick sees the same sign and the
+    velocity runs off."""
+    def sample(k):
+        a = 1.0 if k % 2 else -1.0
+        return [a, 0.0, G + a, 0.0, 0.0, 0.0]
+
+    speed, _ = _run_on_scripted_imu(paper_model, EstimatorConfig(imu_rate_hz=imu_rate_hz), sample, 0.5)
+    if aliased:
+        assert speed.max() > 0.03  # 0.07 m/s measured
+    else:
+        assert speed.max() < 0.003  # 1e-6 m/s measured
+
+
+def test_an_impact_beyond_the_range_between_ticks_is_flagged_and_widens_the_velocity(paper_model):
+    """One sample of 9 g between two ticks (a landing): flagged, left out,
+    and the velocity variance grows by one sample's worth of the range."""
+    cfg = EstimatorConfig()
+    spike = 301  # a sample between two ticks (odd: the ticks read the even ones)
+    at_rest = [0.0, 0.0, G, 0.0, 0.0, 0.0]
+
+    def sample(k):
+        return [0.0, 0.0, 9 * G, 0.0, 0.0, 0.0] if k == spike else at_rest
+
+    _, before = _run_on_scripted_imu(paper_model, cfg, sample, (spike - 1) * 1e-3)
+    _, after = _run_on_scripted_imu(paper_model, cfg, sample, (spike + 3) * 1e-3)  # the tick after it done
+    assert before[NX + HEALTH_FLAGS.index("imu_out_of_range")] == 0.0
+    assert after[NX + HEALTH_FLAGS.index("imu_out_of_range")] == 1.0
+    assert np.all(after[3:6] - before[3:6] > 0.5 * (cfg.accel_range / cfg.imu_rate_hz) ** 2)
+
+
+def test_imu_rate_must_be_a_multiple_of_the_tick_rate():
+    with pytest.raises(ValueError, match="estimator.imu_rate_hz"):
+        EstimatorConfig(rate_hz=500.0, imu_rate_hz=750.0).validate()

@@ -125,3 +125,24 @@ def test_jump_landed_on_the_mhpc_clears_the_ground_and_stands(tmp_path):
     assert summary["mhpc_fallback_count"] == 0
     assert summary["jump_settle_time_s"] > 0  # at rest before the end
     assert summary["jump_final_com_to_feet_centre_xy_m"] < 0.005
+
+
+def test_jump_landed_on_the_mhpc_reading_the_estimator_stands(tmp_path):
+    """The same shortened jump with the MHPC on the state estimate (as on
+    hardware): it lands and stands, and the estimate's base velocity is
+    within a few cm/s through the push-off, the flight and the handover.
+    Before the estimator read the IMU at its sample rate it was 0.4 m/s off
+    at take-off (the push-off's sample-to-sample vibration aliased) and the
+    robot fell at the handover."""
+    scenario = load_scenario("examples/jump.yaml", [
+        "duration=2.0", "controller.stand_time=0.2", "outputs.recording=false", "outputs.plots=false",
+        "state_source=estimator"])
+    summary = run_scenario(scenario, tmp_path, progress=False)
+    assert summary["jump_liftoff"] is True
+    assert summary["jump_stands_again"] is True
+    assert summary["fell"] is False
+    assert summary["mhpc_fallback_count"] == 0
+    assert summary["jump_final_com_to_feet_centre_xy_m"] < 0.005
+    assert 0 <= summary["jump_estimator_velocity_error_at_liftoff_m_s"] < 0.08
+    assert 0 <= summary["jump_estimator_velocity_error_at_touchdown_m_s"] < 0.08
+    assert 0 <= summary["jump_estimator_velocity_error_at_handover_m_s"] < 0.03

@@ -5,7 +5,11 @@ Legged Robots -- Consistent Fusion of Leg Kinematics and IMU" (RSS 2012): an
 extended Kalman filter whose state holds the IMU's pose and velocity, the
 world positions of the four foot contact points (footholds), and the
 accelerometer and gyro biases. It predicts with the IMU (specific force
-rotated to world, gravity added back; gyro integrated on SO(3)) and corrects
+rotated to world, gravity added back; gyro integrated on SO(3)), read at the
+IMU's own rate (``imu_rate_hz``, a multiple of the tick rate): each tick uses
+the mean of the samples since the last one, so that what the sensor sees
+between ticks (vibration at the sample rate, a landing impact) is neither
+aliased nor missed. It corrects
 with the leg kinematics: each foot point in contact must sit, seen from the
 IMU, where the joint encoders put it. A foothold is re-anchored (its state
 reset to where the kinematics put it, its covariance re-derived) at each
@@ -42,13 +46,17 @@ what it means here):
 Robustness (each flagged in ``health``; the output stays finite):
 
 * IMU sample with NaN/Inf, or beyond the sensor's range (``accel_range``,
-  ``gyro_range``): that sample is not used.
+  ``gyro_range``): that sample is not used (the tick predicts with the mean of
+  the others). A sample beyond the range (a landing impact at the +-4 g of the
+  ISM330DHCX) also raises the velocity (attitude) variance by one sample's
+  worth of the range, (accel_range / imu_rate_hz)^2, for what it did not
+  measure, so that the kinematics correct the lost velocity change quickly.
 * Frozen IMU: the same sample repeated while the joints move, for
   ``frozen_ticks`` ticks (the sense board resets such a sensor). Repeats while
   the encoders stand still do not count: a noise-free, quantized sensor on a
   resting robot repeats itself (the emulated sense board of the hardware
   tests does, two samples in three), and the repeated sample is then right.
-* While the IMU is not used, the filter predicts "no acceleration, no
+* While no IMU sample of a tick is used, the filter predicts "no acceleration, no
   rotation" with inflated process noise, and the leg kinematics carry the
   state (the orientation too: four footholds fix it).
 * Joint state with NaN/Inf or beyond the joint limits: the last valid joint
@@ -127,6 +135,14 @@ class EstimatorConfig:
     (standard deviations); random walks per sqrt(second)."""
 
     rate_hz: float = 500.0  # the control rate
+    # The IMU is read at its own sample rate (the sense board sends 1 kHz) and
+    # each tick predicts with the mean of the samples since the last tick. Read
+    # once per tick instead (imu_rate_hz = rate_hz), a vibration at the
+    # sample rate's Nyquist frequency aliases to a constant acceleration error
+    # (the simulated jump's push-off: +-1 m/s^2 from sample to sample, 0.4 m/s
+    # of velocity error by take-off), and a short impact is missed or counted
+    # twice. A multiple of rate_hz.
+    imu_rate_hz: float = 1000.0
     debounce_ticks: int = 2  # a switch flips after this many ticks disagreeing
     # Process noise.
     accel_noise_std: float = 0.1  # m/s^2
@@ -176,12 +192,16 @@ class EstimatorConfig:
     no_contact_s: float = 0.5
 
     def validate(self, prefix: str = "estimator") -> None:
-        positive = ("rate_hz", "accel_noise_std", "gyro_noise_std", "kinematic_std_m", "accel_bias_std",
+        positive = ("rate_hz", "imu_rate_hz", "accel_noise_std", "gyro_noise_std", "kinematic_std_m", "accel_bias_std",
                     "gyro_bias_std", "initial_tilt_std", "initial_yaw_std", "initial_velocity_std",
                     "accel_range", "gyro_range", "innovation_gate", "degraded_accel_std", "degraded_gyro_std")
         for key in positive:
             if not getattr(self, key) > 0:
                 raise ValueError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
+        n = self.imu_rate_hz / self.rate_hz
+        if not (n >= 1.0 - 1e-9 and abs(n - round(n)) < 1e-9):
+            raise ValueError(f"{prefix}.imu_rate_hz: must be a whole multiple of rate_hz ({self.rate_hz}), "
+                             f"got {self.imu_rate_hz}")
         for key in ("stuck_closed_s", "stuck_open_s", "no_contact_s"):
             if not getattr(self, key) > 0:
                 raise ValueError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
@@ -265,7 +285,12 @@ class _Layout:
 # The filter's discrete state. ``nominal`` is [p (3), v (3), R_WI (9, row
 # major), footholds (12), b_a (3), b_g (3)]; ``misc`` holds the per-contact
 # bookkeeping, 4 entries each, then scalars and short vectors (indices below).
-_FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("joints", 2 * NUM_JOINTS), ("init_sum", 3), ("misc", 59)])
+_FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("joints", 2 * NUM_JOINTS), ("init_sum", 3), ("misc", 59),
+                   ("imu_acc", 10)])
+# ``imu_acc``: the IMU samples read since the last tick (see _read_imu): the
+# sum of the usable ones (6), then counts: usable, non-finite, accelerometer
+# beyond range, gyro beyond range.
+_ACC_N, _ACC_NAN, _ACC_RANGE_A, _ACC_RANGE_G = 6, 7, 8, 9
 _CLOSED, _DEBOUNCE, _USED, _SUS_C, _SUS_O, _REJ, _STUCK_C, _STUCK_O, _CSPEED = (4 * k for k in range(9))
 _FROZEN, _NO_CONTACT, _INITIALIZED, _INIT_COUNT, _TICKS = 36, 37, 38, 39, 40
 _IMU_PREV, _C_PREV = 41, 47  # last IMU sample (6), foot points in world last tick (12)
@@ -287,7 +312,8 @@ class ContactSwitchEstimator(LeafSystem):
     ``model``: the BruceModel of the controller side (default: the 'paper'
     variant); never the simulation's. The estimator makes its own context.
     Set ``record_tick_times`` to True to collect the wall and CPU time of each
-    update in ``tick_times`` and ``tick_cpu_times`` (s).
+    tick in ``tick_times`` and ``tick_cpu_times`` (s); the IMU reads between
+    ticks (an event each, a few list operations) are not in them.
 
     The update is written for speed (fixed-pattern arrays filled in place,
     per-contact logic on Python floats): numpy calls on tiny arrays cost about
@@ -408,7 +434,14 @@ class ContactSwitchEstimator(LeafSystem):
         h0 = np.zeros(HEALTH_SIZE)
         h0[NX + FLAG["initializing"]] = 1.0
         self._health_index = self.DeclareDiscreteState(h0)
-        self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
+        self._imu_rate = config.imu_rate_hz
+        self._saturated_dv = (config.accel_range / config.imu_rate_hz) ** 2  # variance, one sample's range
+        self._saturated_dtheta = (config.gyro_range / config.imu_rate_hz) ** 2
+        self._samples_per_tick = round(config.imu_rate_hz / config.rate_hz)
+        if self._samples_per_tick == 1:
+            self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
+        else:  # every IMU sample; a tick on every samples_per_tick-th, at the times k / rate_hz
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.imu_rate_hz, 0.0, self._on_imu_sample)
         self.DeclareForcedDiscreteUpdateEvent(self._update)  # one tick on demand: step()
         self.estimated_state_port = self.DeclareStateOutputPort("estimated_state", self._estimate_index)
         self.contact_state_port = self.DeclareStateOutputPort("contact_state", self._contact_index)
@@ -478,6 +511,32 @@ class ContactSwitchEstimator(LeafSystem):
         return p_BC
 
     # --- the update -------------------------------------------------------
+    def _on_imu_sample(self, context, discrete_state):
+        if round(context.get_time() * self._imu_rate) % self._samples_per_tick == 0:
+            self._update(context, discrete_state)
+        else:  # between ticks: only keep the sample
+            x = discrete_state.get_mutable_value(self._filter_index)
+            acc = x[_FILTER.imu_acc].tolist()
+            self._read_imu(self._imu.Eval(context).tolist(), acc)
+            x[_FILTER.imu_acc] = acc
+
+    def _read_imu(self, sample, acc) -> None:
+        """Adds one IMU sample to ``acc`` (the ``imu_acc`` block, a list): to
+        the sum if usable, else to the count of its fault."""
+        if not math.isfinite(sum(sample)):  # NaN and Inf propagate through the sum
+            acc[_ACC_NAN] += 1.0
+            return
+        f0, f1, f2, g0, g1, g2 = sample  # finite here: |x| >= r is x >= r or x <= -r
+        bad_a = max(abs(f0), abs(f1), abs(f2)) >= self.config.accel_range
+        bad_g = max(abs(g0), abs(g1), abs(g2)) >= self.config.gyro_range
+        if bad_a or bad_g:
+            acc[_ACC_RANGE_A] += bad_a
+            acc[_ACC_RANGE_G] += bad_g
+            return
+        for k in range(6):
+            acc[k] += sample[k]
+        acc[_ACC_N] += 1.0
+
     def _update(self, context, discrete_state):
         if self.record_tick_times:
             t0, c0 = time.perf_counter(), time.thread_time()
@@ -508,21 +567,31 @@ class ContactSwitchEstimator(LeafSystem):
         else:
             flags[FLAG["joint_state_invalid"]] = 1.0
 
-        # IMU: finite, in range, not frozen.
-        imu_l = imu.tolist()
-        imu_ok = math.isfinite(sum(imu_l))  # NaN and Inf propagate through the sum
-        if not imu_ok:
+        # IMU: the mean of the finite, in-range samples since the last tick
+        # (this tick's included); not used if frozen.
+        raw = imu.tolist()
+        acc = x[L.imu_acc].tolist()
+        self._read_imu(raw, acc)
+        x[L.imu_acc] = 0.0
+        n_imu = acc[_ACC_N]
+        imu_ok = n_imu > 0.0
+        if acc[_ACC_NAN]:
             flags[FLAG["imu_invalid"]] = 1.0
+        if acc[_ACC_RANGE_A] or acc[_ACC_RANGE_G]:
+            flags[FLAG["imu_out_of_range"]] = 1.0
+        if n_imu == 1.0 and acc[_ACC_NAN] + acc[_ACC_RANGE_A] + acc[_ACC_RANGE_G] == 0.0:
+            imu_l = raw  # one sample a tick: the sample itself
+        elif imu_ok:
+            imu_l = [a / n_imu for a in acc[:6]]
+            imu = np.array(imu_l)
         else:
-            f0, f1, f2, g0, g1, g2 = imu_l  # finite here: |x| >= r is x >= r or x <= -r
-            if max(abs(f0), abs(f1), abs(f2)) >= cfg.accel_range or max(abs(g0), abs(g1), abs(g2)) >= cfg.gyro_range:
-                flags[FLAG["imu_out_of_range"]] = 1.0
-                imu_ok = False
-            if imu_l != ms[_IMU_PREV : _IMU_PREV + 6]:
+            imu_l = raw
+        if math.isfinite(sum(raw)):  # frozen: this tick's sample repeats the last tick's
+            if raw != ms[_IMU_PREV : _IMU_PREV + 6]:
                 ms[_FROZEN] = 0.0
             elif joints_moved:  # a resting robot's IMU may repeat itself (quantized, noise-free)
                 ms[_FROZEN] += 1.0
-            ms[_IMU_PREV : _IMU_PREV + 6] = imu_l
+            ms[_IMU_PREV : _IMU_PREV + 6] = raw
             if ms[_FROZEN] >= cfg.frozen_ticks:
                 flags[FLAG["imu_frozen"]] = 1.0
                 imu_ok = False
@@ -579,6 +648,13 @@ class ContactSwitchEstimator(LeafSystem):
         R = R @ so3_exp(w_dt)
         P = F @ P @ F.T
         P.ravel()[:: NX + 1] += self._Q[imu_ok, used_prev]  # the diagonal (P from matmul: C order, ravel is a view)
+        if acc[_ACC_RANGE_A] or acc[_ACC_RANGE_G]:
+            # A sample beyond the range is left out; what it measured (at least
+            # the range, e.g. a landing impact) is lost: velocity and attitude
+            # are that much less certain.
+            Pd = P.ravel()[:: NX + 1]
+            Pd[EV] += acc[_ACC_RANGE_A] * self._saturated_dv
+            Pd[ETH] += acc[_ACC_RANGE_G] * self._saturated_dtheta
 
         # --- contacts: switches, checked against the kinematics ------------
         c_W = p + s_I @ R.T  # foot points in world

@@ -351,6 +351,27 @@ def settle_time(t: np.ndarray, com: np.ndarray, touchdown: float) -> float:
     return float(max(t[first] - touchdown, 0.0))
 
 
+def _estimator_figures(logs: dict, model: BruceModel, liftoff: float, first_contact: float, handover: float) -> dict:
+    """The state estimate's base velocity error (norm, m/s) at liftoff, at
+    touchdown (the last estimate before the first contact force: the impact
+    itself is not in it yet) and at the MHPC's handover; -1.0 where the jump
+    did not get there."""
+    t = logs[ports.TRUE_STATE].sample_times()
+    n = min(len(t), len(logs["estimated_state"].sample_times()))
+    k = model.plant.num_positions() + model.base_v_start + 3
+    err = np.linalg.norm(logs["estimated_state"].data().T[:n, k : k + 3] - logs[ports.TRUE_STATE].data().T[:n, k : k + 3],
+                         axis=1)
+    t = t[:n]
+
+    def before(time):
+        i = np.searchsorted(t, time) - 1
+        return float(err[i]) if time >= 0 and np.isfinite(time) and 0 <= i < n else -1.0
+
+    return {"jump_estimator_velocity_error_at_liftoff_m_s": before(liftoff + 1e-9),
+            "jump_estimator_velocity_error_at_touchdown_m_s": before(first_contact),
+            "jump_estimator_velocity_error_at_handover_m_s": before(handover + 1e-9)}
+
+
 class JumpController(LeafSystem):
     """See the module docstring for the phases and ports."""
 
@@ -523,6 +544,8 @@ class JumpController(LeafSystem):
         out["jump_settle_time_s"] = settle_time(t_com, com, touchdown)
         feet_final = sim_model.contact_positions(state[-1, :nq]).mean(axis=0)
         out["jump_final_com_to_feet_centre_xy_m"] = float(np.linalg.norm(com[-1, :2] - feet_final[:2]))
+        if "estimated_state" in logs:
+            out.update(_estimator_figures(logs, sim_model, liftoff, t0, diag[-1, 8]))
         if self.landing_mhpc is not None and "mhpc_diagnostics" in logs:
             out.update(self._mhpc_figures(logs["mhpc_diagnostics"], touchdown))
         return out
