@@ -12,6 +12,10 @@ timed inside the system with ``record_tick_times``):
    evaluating its inputs (the robot block's encoder and sense-board outputs)
    and runs with the caches the plant step leaves behind, so it is slower.
 
+Both time the ticks only: the estimator also reads the IMU between ticks
+(at ``imu_rate_hz``, 1 kHz: one event of a few list operations per sample),
+which neither counts.
+
 Each is given as wall time and as the thread's CPU time (the part of the
 wall time the thread actually ran: on a shared machine the difference is
 time spent waiting for a core). The issue's goal is a median tick <= 100 us
