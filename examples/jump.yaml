@@ -10,21 +10,20 @@
 # the same impact, but the robot rocks on its feet for longer (settles in
 # ~1.3 s instead of ~0.9 s on the paper variant, not within 3 s on bruce_op).
 #
-# The MHPC reads the ground-truth state here (state_source; the joint-PD
-# jump reads no floating-base state at all). On the estimator
-# (--set state_source=estimator) both variants land and stand with the
-# defaults too: the paper variant settles in ~0.89 s as on ground truth, the
-# estimate's base velocity 0.04 m/s off at take-off and just before
-# touchdown, 0.01 m/s at the handover (summary: jump_estimator_velocity_*).
-# The one accelerometer sample of the impact is beyond the IMU's +-4 g and
-# left out: 0.06 m/s of error for ~20 ms after touchdown.
+# The MHPC reads the state estimator's estimate (as on the robot; the
+# joint-PD jump reads no floating-base state at all). Both variants land and
+# stand on it: the paper variant settles in ~0.89 s as on ground truth
+# (--set state_source=ground_truth), the estimate's base velocity 0.04 m/s
+# off at take-off and just before touchdown, 0.01 m/s at the handover
+# (summary: jump_estimator_velocity_*). The one accelerometer sample of the
+# impact is beyond the IMU's +-4 g and left out: 0.06 m/s of error for
+# ~20 ms after touchdown.
 name: jump
 robot: !Sim
   model: {params: paper}
 controller: !Jump
   landing_balance: mhpc
 duration: 3.0
-state_source: ground_truth
 outputs:
   # Logged every simulation step: the landing's peak contact force is the
   # force of the first contact step, which a coarser log can miss.
