@@ -180,3 +180,19 @@ def test_worker_that_raises_is_reported(model, reference):
         assert worker.process.wait(timeout=10) is not None
     finally:
         worker.close()
+
+
+def test_reinitialized_simulation_keeps_working(model, reference):
+    """Initializing the simulation again with a tick in the worker (as a
+    new run on the same diagram does) drops that tick and goes on."""
+    simulator, ctrl = _controller_in_simulator(model, reference, Mhpc(compute_delay=PERIOD, worker_process=True))
+    try:
+        simulator.AdvanceTo(0.005)  # a tick is in flight now (sampled at 4 ms, due at 6 ms)
+        simulator.get_mutable_context().SetTime(0.0)
+        simulator.Initialize()
+        simulator.AdvanceTo(0.01)
+        cmd, diag = _outputs(simulator, ctrl)
+        assert diag[DIAG["status"]] == STATUS_SOLVED and diag[DIAG["fallback_count"]] == 0
+        assert np.all(np.isfinite(cmd)) and ctrl.worker.alive
+    finally:
+        ctrl.close()

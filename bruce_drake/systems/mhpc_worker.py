@@ -223,7 +223,9 @@ class MhpcWorker:
         if not self.alive:
             raise WorkerLost(self.error)
         if self._in_flight is not None:
-            raise RuntimeError("MhpcWorker.submit: the previous tick's result was not collected")
+            # A tick whose command was never applied (the simulation was
+            # re-initialized, or its context replaced): its reply is dropped.
+            self.result()
         if not self._ready:
             if self._receive(self._startup_timeout)[0] != _READY:
                 self._fail(f"MHPC worker: unexpected first message {self._reply[:2]}")
