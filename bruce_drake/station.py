@@ -73,7 +73,8 @@ def _walk(builder, scenario, robot, model):
         return add_closed_loop_walk(builder, robot, model, walker, scenario.controller.mhpc,
                                     scenario.outputs.log_period, scenario.controller.swing_leg_pd,
                                     state_port=state_port(builder, scenario, robot),
-                                    touchdown_depth=scenario.controller.touchdown_depth)
+                                    touchdown_depth=scenario.controller.touchdown_depth,
+                                    anchor=anchor_to_stance_foot(scenario))
     controller = builder.AddNamedSystem("controller", make_walking_controller(scenario.controller, model))
     builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
     return controller
@@ -120,6 +121,15 @@ def add_estimator(builder, scenario: Scenario, robot, model: BruceModel) -> Cont
     for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
         builder.Connect(robot.GetOutputPort(name), estimator.GetInputPort(name))
     return estimator
+
+
+def anchor_to_stance_foot(scenario: Scenario) -> bool:
+    """Closed-loop walking: whether the MHPC tracks the plan relative to the
+    stance foot (as configured; unset, when it reads the estimator)."""
+    c = scenario.controller
+    if c.anchor_to_stance_foot is not None:
+        return bool(c.anchor_to_stance_foot)
+    return scenario.state_source != "ground_truth"
 
 
 def state_port(builder, scenario: Scenario, robot):

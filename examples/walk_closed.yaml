@@ -11,11 +11,22 @@
 # seen by the switches (8 ms before the planned touchdown on average: the
 # swing target ends 2 mm below the ground, Walk.touchdown_depth), no MHPC
 # fallbacks.
-# With the estimator's state instead (--set state_source=estimator) the robot
-# falls at 7.2 s: for 5.5 s the CoM follows the plan within 3-10 mm RMS, while
-# the estimate's orientation error grows to about 1 deg and its position
-# error to 5-9 mm; the MHPC follows the estimated state closely, the true
-# CoM leaves the plan sideways and the robot falls.
+# With the estimator's state instead (--set state_source=estimator) the
+# MHPC tracks the plan relative to the stance foot where the estimate puts it
+# (controller.anchor_to_stance_foot, unset: on with the estimator): the
+# estimate's world position and yaw drift (over this walk on ground truth
+# its yaw error reaches 2 deg and its lateral position error 43 mm, while
+# its CoM relative to the stance foot stays within 1 mm). Measured (22 s): no
+# fall, placement error relative to the stance foot 1.9 mm mean / 2.2 mm max
+# (each step about 2 mm short: the swing foot's lag at touchdown, which the
+# plan's world no longer makes up for; the CoM moves 1.870 m of the 2.016 m
+# planned, and the world-frame figures, CoM tracking 85 mm RMS, footstep
+# 147 mm max, measure that shortfall), CoM relative to the feet 1.8 mm RMS,
+# final heading within 0.03 deg of the plan, all 73 touchdowns seen, no MHPC
+# fallbacks. Tracking the plan in the estimator's world instead
+# (controller.anchor_to_stance_foot=false) the robot falls at 12.7 s: the
+# estimate yaws by 6 deg and slides 50 mm sideways within one stance, the
+# true CoM leaves the plan sideways.
 #   turn:       examples/walk_closed_turn.yaml;  side step: examples/walk_closed_side.yaml
 # The open-loop mode is examples/walk.yaml.
 name: walk_closed

@@ -153,6 +153,17 @@ def test_walk_mhpc_config_is_checked():
         load_scenario("examples/walk_closed.yaml", ["controller.touchdown_depth=-0.001"])
 
 
+def test_closed_loop_walk_anchors_on_the_estimator_only():
+    def systems(overrides):
+        station = build_station(load_scenario("examples/walk_closed.yaml", overrides))
+        return {system.get_name() for system in station.diagram.GetSystems()}
+
+    assert "walking_anchor" not in systems([])  # ground truth: the plan's world
+    assert "walking_anchor" in systems(["state_source=estimator"])
+    assert "walking_anchor" in systems(["controller.anchor_to_stance_foot=true"])
+    assert "walking_anchor" not in systems(["state_source=estimator", "controller.anchor_to_stance_foot=false"])
+
+
 def test_swing_leg_takes_the_walking_command(paper_model):
     from bruce_drake.systems.walking.closed_loop import SwingLegJointPd
 
@@ -346,3 +357,84 @@ def test_short_closed_loop_walk_places_its_feet(tmp_path):
     assert s["com_tracking_rms_m"] <= 0.01
     assert s["switches_saw_every_touchdown"] is True
     assert s["com_displacement_m"][0] > 0.08
+
+
+def test_anchor_weights_pass_from_stance_foot_to_stance_foot(paper_model):
+    from bruce_drake.systems.walking.closed_loop import anchor_weights
+
+    gait = WalkingController(paper_model, WalkingParams(walk_duration=1.0)).gait
+    ds = gait.timing.double_support_duration
+    first, second, last = gait.steps[0], gait.steps[1], gait.steps[-1]
+    stance = "l" if first.side == "r" else "r"
+    for t in (0.0, first.t_liftoff - ds - 0.01):  # standing: both feet
+        assert anchor_weights(gait, t) == pytest.approx({"r": 0.5, "l": 0.5})
+    w = anchor_weights(gait, first.t_liftoff - 0.5 * ds)
+    assert w[stance] == pytest.approx(0.75) and w[first.side] == pytest.approx(0.25)
+    assert anchor_weights(gait, 0.5 * (first.t_liftoff + first.t_touchdown))[stance] == 1.0
+    # Across the double support after the first step, to the foot that landed.
+    w = anchor_weights(gait, first.t_touchdown + 0.25 * (second.t_liftoff - first.t_touchdown))
+    assert w[first.side] == pytest.approx(0.25) and w[stance] == pytest.approx(0.75)
+    assert anchor_weights(gait, 0.5 * (second.t_liftoff + second.t_touchdown))[first.side] == 1.0
+    assert anchor_weights(gait, last.t_touchdown + ds + 1.0) == pytest.approx({"r": 0.5, "l": 0.5})
+    for t in np.linspace(0.0, last.t_touchdown + 0.2, 97):
+        assert sum(anchor_weights(gait, t).values()) == pytest.approx(1.0)
+
+
+def test_anchored_reference_moves_with_the_stance_foot(paper_model):
+    """A state whose robot stands where the plan has it, but shifted and
+    turned in the state's world (the estimator's world drifted) and sliding:
+    the anchored reference is the plan carried along by the same motion."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from bruce_drake.systems.mhpc import Mhpc
+    from bruce_drake.systems.walking.closed_loop import MhpcWalkingReference, StanceFootAnchor
+
+    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
+    anchor_system = StanceFootAnchor(walker)
+    adapter = MhpcWalkingReference(walker, Mhpc(horizon_steps=4, horizon_dt=0.04))
+    step = plan.gait.steps[0]
+    t = step.t_liftoff + 0.1  # the other foot stands where it started
+    q0 = paper_model.q_nominal
+    x0 = np.r_[q0, np.zeros(paper_model.plant.num_velocities())]
+    np.testing.assert_allclose(anchor_system.anchor(plan, x0, t)[3:], np.r_[anchor_system.anchor(plan, x0, t)[:3],
+                                                                           np.zeros(5)], atol=1e-9)
+    yaw, shift, u, wz = 0.05, np.array([0.03, -0.02, 0.0]), np.array([0.02, -0.01, 0.0]), 0.0
+    X = RigidTransform(RotationMatrix.MakeZRotation(yaw), shift)
+    q = paper_model.make_q(X.multiply(paper_model.base_pose(q0)), paper_model.joints_from_q(q0))
+    v = paper_model.make_v([0.0, 0.0, wz], u, np.zeros(10))
+    anchor = anchor_system.anchor(plan, np.r_[q, v], t)
+    assert anchor[6] == pytest.approx(yaw)
+    np.testing.assert_allclose(anchor[7:10], u, atol=1e-12)
+    plain, moved = adapter.reference(plan, t), adapter.reference(plan, t, anchor)
+    (xd0, c0, rpy0, f0), (xd1, c1, rpy1, f1) = adapter.layout.unpack(plain), adapter.layout.unpack(moved)
+    R = X.rotation().matrix()
+    for k in range(adapter.ns + 1):
+        np.testing.assert_allclose(xd1[k, :3], X.multiply(xd0[k, :3]) + k * adapter.dt * u, atol=1e-9)
+        np.testing.assert_allclose(xd1[k, 3:6], R @ xd0[k, 3:6] + adapter.mass * u, atol=1e-9)
+    np.testing.assert_allclose(c1, c0)
+    assert rpy1[2] == pytest.approx(rpy0[2] + yaw)
+    np.testing.assert_allclose(f1, (R @ f0.T).T + shift, atol=1e-9)
+    _, v0, a0, y0, _ = adapter.layout.swing(plain)
+    _, v1, a1, y1, _ = adapter.layout.swing(moved)
+    np.testing.assert_allclose(v1, (R @ v0.T).T + u, atol=1e-9)
+    np.testing.assert_allclose(a1, (R @ a0.T).T, atol=1e-9)
+    np.testing.assert_allclose(y1, y0 + yaw)
+
+
+@pytest.mark.slow
+def test_short_closed_loop_walk_on_the_estimator_tracks_relative_to_the_feet(tmp_path):
+    """Shortened examples/walk_closed.yaml on the estimator's state: the
+    reference anchored to the stance foot (the default there). Measured:
+    CoM relative to the feet 1.8 mm RMS anchored, 3.6 mm in the
+    estimator's world (controller.anchor_to_stance_foot=false); the 22 s
+    walk falls at 12.7 s in the estimator's world and walks anchored."""
+    scenario = load_scenario("examples/walk_closed.yaml", ["duration=3.0", "controller.walk_duration=2.0",
+                                                           "state_source=estimator", "outputs.recording=false",
+                                                           "outputs.plots=false"])
+    s = run_scenario(scenario, tmp_path, progress=False)
+    assert s["fell"] is False
+    assert s["walk_steps_evaluated"] >= 6
+    assert s["footstep_error_step_max_m"] <= 0.004
+    assert s["com_tracking_relative_to_feet_rms_m"] <= 0.0025
+    assert s["switches_saw_every_touchdown"] is True

@@ -17,7 +17,29 @@ tracking error above it once the schedule closes its contacts (the MHPC's
 stance rows then only stop its acceleration); the swing's phase comes from
 the plan's gait (``plan.gait.step_at``).
 
-@system{ MhpcWalkingReference, @input_port{plan}, @output_port{reference} }
+@system{ MhpcWalkingReference, @input_port{plan} @input_port{anchor}, @output_port{reference} }
+
+The plan lives in its own world frame (the robot standing at the origin).
+With ``anchor`` unconnected the reference is the plan as it is, in the
+state's world: right for ground truth, whose world is the plan's. The
+estimator's world position and yaw are not observable and drift (on the
+2 m walk tracked on ground truth, the estimate's yaw error reaches 2 deg and
+its lateral position error 43 mm while its CoM relative to the stance foot
+stays within 1 mm), so a plan fixed in the estimator's world is a moving
+target the robot chases sideways. :class:`StanceFootAnchor` gives the planar
+transform (translation, yaw) that puts the planned stance foot where the
+state says that foot is, and the rate of that pose; the reference then
+carries the plan through it, so that the CoM, the swing foot and the base yaw
+are tracked relative to the foot the robot stands on: the estimate's
+position, velocity and yaw errors cancel in the difference, what is left
+depends on the joint encoders, the gyro and the tilt. The price: nothing
+pulls the feet back to the plan's world any more, so a steady lag of the
+swing foot at touchdown shortens every step (about 2 mm on the estimator's
+state, 0.7 mm anchored on ground truth; see examples/walk_closed.yaml).
+``add_closed_loop_walk(anchor=True)`` adds it (the station does so per
+``Walk.anchor_to_stance_foot``).
+
+@system{ StanceFootAnchor, @input_port{plan} @input_port{estimated_state}, @output_port{anchor} }
 
 :func:`add_closed_loop_walk` wires WalkingController -> MhpcWalkingReference
 -> MhpcController; the MHPC's command drives the robot. The walking plan
@@ -33,6 +55,8 @@ ground truth with ``state_source: ground_truth``, as examples/walk_closed.yaml
 sets it).
 """
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -43,6 +67,107 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS
 from bruce_drake.systems.mhpc import Mhpc, MhpcController, ReferenceLayout
 from bruce_drake.systems.walking.controller import WalkingController
+from bruce_drake.systems.walking.gait import SIDES
+
+ANCHOR_SIZE = 11  # [plan point (3), state point (3), yaw offset, point velocity (3), yaw rate]
+
+
+def anchor_weights(gait, t: float) -> dict:
+    """Weight of each foot in the anchor at t (they sum to 1): 1 on the
+    stance foot while the other swings; across a double support it passes
+    linearly from the foot that stood to the foot that stands next (before
+    the first step and after the last, from and to both feet equally, over
+    one double-support duration)."""
+    step = gait.step_at(t)
+    if step is not None:
+        return {s: float(s != step.side) for s in SIDES}
+    half = {s: 0.5 for s in SIDES}
+    prev, nxt = gait.last_touchdown_before(t), gait.next_step_after(t)
+    if prev is None and nxt is None:
+        return half
+    ds = gait.timing.double_support_duration
+    w0 = {s: float(s != prev.side) for s in SIDES} if prev else half
+    w1 = {s: float(s != nxt.side) for s in SIDES} if nxt else half
+    t0 = prev.t_touchdown if prev else nxt.t_liftoff - ds
+    t1 = nxt.t_liftoff if nxt else prev.t_touchdown + ds
+    a = min(max((t - t0) / max(t1 - t0, 1e-9), 0.0), 1.0)
+    return {s: (1.0 - a) * w0[s] + a * w1[s] for s in SIDES}
+
+
+class StanceFootAnchor(LeafSystem):
+    """Where the state puts the stance foot, against where the plan does.
+
+    @system{ StanceFootAnchor, @input_port{plan} @input_port{estimated_state}, @output_port{anchor} }
+
+    ``estimated_state``: the plant's [q, v] (the estimator's estimate).
+    ``anchor`` (ANCHOR_SIZE): [p_plan (3), p_state (3), yaw offset, v_state
+    (3), yaw rate]: the anchor point, the weighted sole centres
+    (:func:`anchor_weights`) of the feet the plan has on the ground, in the
+    plan and in the state's world; the state's foot yaw minus the planned
+    one (weighted likewise); the anchor point's velocity and the feet's yaw
+    rate in the state. A plan point p maps to R(yaw offset) (p - p_plan) +
+    p_state (see :func:`anchor_point`).
+    """
+
+    def __init__(self, controller: WalkingController):
+        super().__init__()
+        m = controller._model
+        self._model, self._plant = m, m.plant
+        self._ctx = m.plant.CreateDefaultContext()
+        p = m.params
+        self._centre = np.array([0.5 * (p.toe[0] + p.heel[0]), 0.0, 0.5 * (p.toe[2] + p.heel[2])])
+        self._centre_x = self._centre[0]
+        plan0 = controller.GetOutputPort("plan").Allocate().get_value()
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        n = m.plant.num_positions() + m.plant.num_velocities()
+        self._state = self.DeclareVectorInputPort("estimated_state", n)
+        self.DeclareVectorOutputPort("anchor", ANCHOR_SIZE, self._calc)
+
+    def foot_in_state(self, x, side: str):
+        """Sole centre (3), its velocity (3), yaw and yaw rate of a foot in
+        the state x."""
+        plant, ctx = self._plant, self._ctx
+        plant.SetPositionsAndVelocities(ctx, x)
+        frame = self._model.foot_frames[side]
+        X = frame.CalcPoseInWorld(ctx)
+        V = frame.CalcSpatialVelocityInWorld(ctx)
+        R = X.rotation().matrix()
+        r = R @ self._centre
+        w = V.rotational()
+        return X.translation() + r, V.translational() + np.cross(w, r), math.atan2(R[1, 0], R[0, 0]), w[2]
+
+    def anchor(self, plan, x, t: float) -> np.ndarray:
+        weights = anchor_weights(plan.gait, t)
+        out = np.zeros(ANCHOR_SIZE)
+        for side, w in weights.items():
+            if w <= 0.0:
+                continue
+            pose, _ = plan.foot(side, t)
+            u = np.array([math.cos(pose[3]), math.sin(pose[3]), 0.0])
+            p, v, yaw, yaw_rate = self.foot_in_state(x, side)
+            out[0:3] += w * (pose[:3] + self._centre_x * u)
+            out[3:6] += w * p
+            out[6] += w * math.remainder(yaw - pose[3], 2.0 * math.pi)
+            out[7:10] += w * v
+            out[10] += w * yaw_rate
+        return out
+
+    def _calc(self, context, output: BasicVector):
+        output.SetFromVector(self.anchor(self._plan.Eval(context), self._state.Eval(context), context.get_time()))
+
+
+def anchor_point(anchor, p, v=None, lookahead: float = 0.0):
+    """A plan point p (3) (and its velocity v) carried into the state's world
+    by ``anchor`` (see :class:`StanceFootAnchor`); ``lookahead`` s ahead, the
+    anchor point moved on at its velocity."""
+    c, s = math.cos(anchor[6]), math.sin(anchor[6])
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    r = R @ (np.asarray(p, float) - anchor[0:3])
+    p_out = anchor[3:6] + r + lookahead * anchor[7:10]
+    if v is None:
+        return p_out
+    w = np.array([0.0, 0.0, anchor[10]])
+    return p_out, R @ np.asarray(v, float) + anchor[7:10] + np.cross(w, r)
 
 
 class MhpcWalkingReference(LeafSystem):
@@ -65,6 +190,7 @@ class MhpcWalkingReference(LeafSystem):
         self.touchdown_depth = touchdown_depth
         plan0 = controller.GetOutputPort("plan").Allocate().get_value()
         self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        self._anchor = self.DeclareVectorInputPort("anchor", ANCHOR_SIZE)
         self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
 
     def sole_centre(self, plan, side: str, t: float):
@@ -98,21 +224,35 @@ class MhpcWalkingReference(LeafSystem):
             a[2] -= 2.0 * d / (T * T)
         return p, v, a, yaw, yaw_rate
 
-    def reference(self, plan, t: float) -> np.ndarray:
+    def reference(self, plan, t: float, anchor=None) -> np.ndarray:
+        """The reference at t; with an ``anchor`` (see :class:`StanceFootAnchor`)
+        carried into the state's world relative to the stance foot: each
+        horizon step's CoM moved on at the anchor's velocity, velocities with
+        the anchor's, yaws and yaw rates offset by its."""
         x_d = np.zeros((self.ns + 1, 9))
         contact = np.zeros((self.ns, NUM_CONTACTS))
         for k in range(self.ns + 1):
             c, cd, _, _ = plan.com(t + k * self.dt)
+            if anchor is not None:
+                c, cd = anchor_point(anchor, c, cd, k * self.dt)
             x_d[k, 0:3], x_d[k, 3:6] = c, self.mass * cd
             if k < self.ns:
                 f = plan.contacts(t + k * self.dt)
                 contact[k] = [f["r"], f["r"], f["l"], f["l"]]
         yaw, _ = plan.base_yaw(t)
-        p, v, a, fy, fyd = zip(*(self.swing(plan, side, t) for side in ("r", "l")))
+        swing = [self.swing(plan, side, t) for side in ("r", "l")]
+        if anchor is not None:
+            yaw += anchor[6]
+            c, s = math.cos(anchor[6]), math.sin(anchor[6])
+            R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            swing = [(*anchor_point(anchor, p, v), R @ a, fy + anchor[6], fyd + anchor[10])
+                     for p, v, a, fy, fyd in swing]
+        p, v, a, fy, fyd = zip(*swing)
         return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(p), np.array(v), np.array(a), fy, fyd)
 
     def _calc(self, context, output: BasicVector):
-        output.SetFromVector(self.reference(self._plan.Eval(context), context.get_time()))
+        anchor = self._anchor.Eval(context) if self._anchor.HasValue(context) else None
+        output.SetFromVector(self.reference(self._plan.Eval(context), context.get_time(), anchor))
 
 
 class SwingLegJointPd(LeafSystem):
@@ -150,16 +290,24 @@ class SwingLegJointPd(LeafSystem):
 
 def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingController, config: Mhpc,
                          log_period: float = 0.004, swing_leg_pd: bool = False,
-                         state_port=None, touchdown_depth: float = 0.002):
+                         state_port=None, touchdown_depth: float = 0.002, anchor: bool = False):
     """Adds the walking plan source, the reference adapter and the MHPC;
-    returns the MHPC (whose ``command`` the caller connects to the robot)."""
+    returns the MHPC (whose ``command`` the caller connects to the robot).
+    ``anchor``: the reference follows the stance foot in the state
+    (:class:`StanceFootAnchor`) instead of the plan's world."""
     walker = builder.AddNamedSystem("walking_plan", walker)
     builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), walker.GetInputPort(ports.JOINT_STATE))
     adapter = builder.AddNamedSystem("walking_reference", MhpcWalkingReference(walker, config, touchdown_depth))
     builder.Connect(walker.GetOutputPort("plan"), adapter.GetInputPort("plan"))
     mhpc = builder.AddNamedSystem("controller", MhpcController(model, config))
     builder.Connect(adapter.get_output_port(), mhpc.GetInputPort("reference"))
-    builder.Connect(state_port or robot.GetOutputPort(ports.TRUE_STATE), mhpc.GetInputPort("estimated_state"))
+    state_port = state_port or robot.GetOutputPort(ports.TRUE_STATE)
+    builder.Connect(state_port, mhpc.GetInputPort("estimated_state"))
+    if anchor:
+        anchor_system = builder.AddNamedSystem("walking_anchor", StanceFootAnchor(walker))
+        builder.Connect(walker.GetOutputPort("plan"), anchor_system.GetInputPort("plan"))
+        builder.Connect(state_port, anchor_system.GetInputPort("estimated_state"))
+        builder.Connect(anchor_system.get_output_port(), adapter.GetInputPort("anchor"))
     # The run's logs: the plan's diagnostics as well, so that the walk is
     # judged as in open loop (the MHPC's own diagnostics stay 'diagnostics').
     mhpc.walker = walker
