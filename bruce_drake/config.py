@@ -267,12 +267,12 @@ class Walk:
     # moving down and makes contact by the planned touchdown.
     touchdown_depth: float = 0.002
     # closed_loop: track the plan relative to the stance foot where the state
-    # puts it (true) or in the plan's world (false); see
-    # bruce_drake/systems/walking/closed_loop.py StanceFootAnchor. The
-    # estimator's world position and yaw drift (tens of mm, degrees over a
-    # 2 m walk), the feet relative to its CoM do not. Unset: true when the
-    # MHPC reads the estimator, false on ground truth (whose world is the
-    # plan's).
+    # puts it, the footholds chained by leg odometry (true), or in the state's
+    # world as it is (false); see bruce_drake/systems/walking/closed_loop.py
+    # StanceFootAnchor. The estimator's world position and yaw drift (tens
+    # of mm, degrees over a 2 m walk), the feet relative to its CoM do not.
+    # Unset: true when the MHPC reads the estimator, false on ground truth
+    # (whose world is the plan's).
     anchor_to_stance_foot: Optional[bool] = None
 
     def validate(self) -> list[tuple[str, str]]:

@@ -12,18 +12,17 @@
 # swing target ends 2 mm below the ground, Walk.touchdown_depth), no MHPC
 # fallbacks.
 # With the estimator's state instead (--set state_source=estimator) the
-# MHPC tracks the plan relative to the stance foot where the estimate puts it
-# (controller.anchor_to_stance_foot, unset: on with the estimator): the
-# estimate's world position and yaw drift (over this walk on ground truth
-# its yaw error reaches 2 deg and its lateral position error 43 mm, while
-# its CoM relative to the stance foot stays within 1 mm). Measured (22 s): no
-# fall, placement error relative to the stance foot 1.9 mm mean / 2.2 mm max
-# (each step about 2 mm short: the swing foot's lag at touchdown, which the
-# plan's world no longer makes up for; the CoM moves 1.870 m of the 2.016 m
-# planned, and the world-frame figures, CoM tracking 85 mm RMS, footstep
-# 147 mm max, measure that shortfall), CoM relative to the feet 1.8 mm RMS,
-# final heading within 0.03 deg of the plan, all 73 touchdowns seen, no MHPC
-# fallbacks. Tracking the plan in the estimator's world instead
+# MHPC tracks the plan relative to the stance foot where the estimate puts it,
+# the stance foot placed by leg odometry in the plan's world
+# (controller.anchor_to_stance_foot, unset: on with the estimator); the
+# estimate's world position and yaw drift (over this walk on ground truth its
+# yaw error reaches 2 deg and its lateral position error 43 mm, while its CoM
+# relative to the stance foot stays within 1 mm). Measured (22 s): no fall,
+# the CoM moves 2.020 m of the 2.016 m planned, footstep placement error
+# 0.31 mm mean / 1.5 mm max relative to the stance foot, 2.2 mm max in the
+# world, CoM tracking 3.5 mm RMS, final heading within 0.04 deg of the plan,
+# all 73 touchdowns seen (6 ms after the planned touchdown on average), no
+# MHPC fallbacks. Tracking the plan in the estimator's world instead
 # (controller.anchor_to_stance_foot=false) the robot falls at 12.7 s: the
 # estimate yaws by 6 deg and slides 50 mm sideways within one stance, the
 # true CoM leaves the plan sideways.

@@ -359,51 +359,37 @@ def test_short_closed_loop_walk_places_its_feet(tmp_path):
     assert s["com_displacement_m"][0] > 0.08
 
 
-def test_anchor_weights_pass_from_stance_foot_to_stance_foot(paper_model):
-    from bruce_drake.systems.walking.closed_loop import anchor_weights
+def _moved_state(model, yaw, shift, u=(0.0, 0.0, 0.0), wz=0.0, q_joints=None):
+    """The nominal posture turned by yaw about z and shifted, sliding at u."""
+    from pydrake.math import RigidTransform, RotationMatrix
 
-    gait = WalkingController(paper_model, WalkingParams(walk_duration=1.0)).gait
-    ds = gait.timing.double_support_duration
-    first, second, last = gait.steps[0], gait.steps[1], gait.steps[-1]
-    stance = "l" if first.side == "r" else "r"
-    for t in (0.0, first.t_liftoff - ds - 0.01):  # standing: both feet
-        assert anchor_weights(gait, t) == pytest.approx({"r": 0.5, "l": 0.5})
-    w = anchor_weights(gait, first.t_liftoff - 0.5 * ds)
-    assert w[stance] == pytest.approx(0.75) and w[first.side] == pytest.approx(0.25)
-    assert anchor_weights(gait, 0.5 * (first.t_liftoff + first.t_touchdown))[stance] == 1.0
-    # Across the double support after the first step, to the foot that landed.
-    w = anchor_weights(gait, first.t_touchdown + 0.25 * (second.t_liftoff - first.t_touchdown))
-    assert w[first.side] == pytest.approx(0.25) and w[stance] == pytest.approx(0.75)
-    assert anchor_weights(gait, 0.5 * (second.t_liftoff + second.t_touchdown))[first.side] == 1.0
-    assert anchor_weights(gait, last.t_touchdown + ds + 1.0) == pytest.approx({"r": 0.5, "l": 0.5})
-    for t in np.linspace(0.0, last.t_touchdown + 0.2, 97):
-        assert sum(anchor_weights(gait, t).values()) == pytest.approx(1.0)
+    X = RigidTransform(RotationMatrix.MakeZRotation(yaw), np.asarray(shift, float))
+    q0 = model.q_nominal
+    joints = model.joints_from_q(q0) if q_joints is None else q_joints
+    q = model.make_q(X.multiply(model.base_pose(q0)), joints)
+    return np.r_[q, model.make_v([0.0, 0.0, wz], np.asarray(u, float), np.zeros(10))], X
 
 
 def test_anchored_reference_moves_with_the_stance_foot(paper_model):
     """A state whose robot stands where the plan has it, but shifted and
     turned in the state's world (the estimator's world drifted) and sliding:
     the anchored reference is the plan carried along by the same motion."""
-    from pydrake.math import RigidTransform, RotationMatrix
-
     from bruce_drake.systems.mhpc import Mhpc
     from bruce_drake.systems.walking.closed_loop import MhpcWalkingReference, StanceFootAnchor
 
     walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
     plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
     anchor_system = StanceFootAnchor(walker)
+    odo = anchor_system.CreateDefaultContext().get_discrete_state(0).get_value()
     adapter = MhpcWalkingReference(walker, Mhpc(horizon_steps=4, horizon_dt=0.04))
     step = plan.gait.steps[0]
     t = step.t_liftoff + 0.1  # the other foot stands where it started
-    q0 = paper_model.q_nominal
-    x0 = np.r_[q0, np.zeros(paper_model.plant.num_velocities())]
-    np.testing.assert_allclose(anchor_system.anchor(plan, x0, t)[3:], np.r_[anchor_system.anchor(plan, x0, t)[:3],
-                                                                           np.zeros(5)], atol=1e-9)
-    yaw, shift, u, wz = 0.05, np.array([0.03, -0.02, 0.0]), np.array([0.02, -0.01, 0.0]), 0.0
-    X = RigidTransform(RotationMatrix.MakeZRotation(yaw), shift)
-    q = paper_model.make_q(X.multiply(paper_model.base_pose(q0)), paper_model.joints_from_q(q0))
-    v = paper_model.make_v([0.0, 0.0, wz], u, np.zeros(10))
-    anchor = anchor_system.anchor(plan, np.r_[q, v], t)
+    x0, _ = _moved_state(paper_model, 0.0, [0.0, 0.0, 0.0])
+    a0 = anchor_system.anchor(x0, anchor_system.odometry(plan, x0, t, odo))
+    np.testing.assert_allclose(a0[3:], np.r_[a0[:3], np.zeros(5)], atol=1e-9)  # the identity
+    yaw, shift, u = 0.05, [0.03, -0.02, 0.0], np.array([0.02, -0.01, 0.0])
+    x, X = _moved_state(paper_model, yaw, shift, u)
+    anchor = anchor_system.anchor(x, anchor_system.odometry(plan, x, t, odo))
     assert anchor[6] == pytest.approx(yaw)
     np.testing.assert_allclose(anchor[7:10], u, atol=1e-12)
     plain, moved = adapter.reference(plan, t), adapter.reference(plan, t, anchor)
@@ -422,19 +408,65 @@ def test_anchored_reference_moves_with_the_stance_foot(paper_model):
     np.testing.assert_allclose(y1, y0 + yaw)
 
 
+def test_leg_odometry_places_the_new_stance_foot_by_the_kinematics(paper_model):
+    """When the stance foot changes, the new one is placed relative to the
+    old by the state's kinematics, whatever the state's world: a foot that
+    landed off the plan is off the plan in the odometry (so the next step
+    makes up for it), the estimate's drift does not enter, and the anchor
+    does not jump at the switch."""
+    from bruce_drake.systems.walking.closed_loop import StanceFootAnchor
+
+    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
+    anchor_system = StanceFootAnchor(walker)
+    odo0 = anchor_system.CreateDefaultContext().get_discrete_state(0).get_value()
+    first, second = plan.gait.steps[0], plan.gait.steps[1]
+    stance = "l" if first.side == "r" else "r"
+    assert int(odo0[6]) == ("r", "l").index(stance)
+    # The first step's foot landed off the plan: its leg's hip yaw and
+    # pitch differ from the nominal posture's (the other leg stands as planned).
+    joints = paper_model.joints_from_q(paper_model.q_nominal).copy()
+    leg = 0 if first.side == "r" else 5
+    joints[leg:leg + 2] += [0.03, 0.02]
+    x_plan, _ = _moved_state(paper_model, 0.0, [0.0, 0.0, 0.0], q_joints=joints)  # state world = plan world
+    x_drift, _ = _moved_state(paper_model, 0.04, [0.01, 0.02, 0.0], q_joints=joints)
+    t_switch = second.t_liftoff + 0.01  # the first step's foot is now the stance foot
+    np.testing.assert_allclose(anchor_system.odometry(plan, x_drift, first.t_liftoff + 0.01, odo0), odo0)
+    odo = anchor_system.odometry(plan, x_plan, t_switch, odo0)
+    assert int(odo[6]) == ("r", "l").index(first.side)
+    i = 3 * ("r", "l").index(first.side)
+    p, _, yaw, _ = anchor_system.foot_in_state(x_plan, first.side)
+    np.testing.assert_allclose(odo[i:i + 2], p[:2], atol=1e-9)  # where the foot is, not where it was planned
+    assert odo[i + 2] == pytest.approx(yaw, abs=1e-9)
+    assert np.linalg.norm(p[:2] - odo0[i:i + 2]) > 0.003
+    np.testing.assert_allclose(anchor_system.odometry(plan, x_drift, t_switch, odo0), odo, atol=1e-9)
+    # Continuous: a plan point maps to the same state point before and after.
+    before, after = anchor_system.anchor(x_drift, odo0), anchor_system.anchor(x_drift, odo)
+
+    def carried(a, point):
+        c, s = np.cos(a[6]), np.sin(a[6])
+        return np.array([[c, -s], [s, c]]) @ (point - a[:2]) + a[3:5]
+
+    for point in ([0.3, -0.1], [0.0, 0.05]):
+        np.testing.assert_allclose(carried(before, np.array(point)), carried(after, np.array(point)), atol=1e-9)
+
+
 @pytest.mark.slow
-def test_short_closed_loop_walk_on_the_estimator_tracks_relative_to_the_feet(tmp_path):
-    """Shortened examples/walk_closed.yaml on the estimator's state: the
-    reference anchored to the stance foot (the default there). Measured:
-    CoM relative to the feet 1.8 mm RMS anchored, 3.6 mm in the
-    estimator's world (controller.anchor_to_stance_foot=false); the 22 s
-    walk falls at 12.7 s in the estimator's world and walks anchored."""
+def test_short_closed_loop_walk_on_the_estimator_places_its_feet(tmp_path):
+    """Shortened examples/walk_closed.yaml on the estimator's state, the
+    reference anchored to the stance foot by leg odometry (the default
+    there). Measured: placement relative to the stance foot 0.57 mm mean /
+    1.5 mm max anchored, 1.8 / 3.0 mm in the estimator's world
+    (controller.anchor_to_stance_foot=false); the 22 s walk falls at 12.7 s
+    in the estimator's world and walks anchored."""
     scenario = load_scenario("examples/walk_closed.yaml", ["duration=3.0", "controller.walk_duration=2.0",
                                                            "state_source=estimator", "outputs.recording=false",
                                                            "outputs.plots=false"])
     s = run_scenario(scenario, tmp_path, progress=False)
     assert s["fell"] is False
     assert s["walk_steps_evaluated"] >= 6
-    assert s["footstep_error_step_max_m"] <= 0.004
-    assert s["com_tracking_relative_to_feet_rms_m"] <= 0.0025
+    assert s["footstep_error_step_mean_m"] <= 0.001
+    assert s["footstep_error_step_max_m"] <= 0.0025
+    assert s["footstep_error_world_max_m"] <= 0.005
+    assert s["com_tracking_rms_m"] <= 0.005
     assert s["switches_saw_every_touchdown"] is True

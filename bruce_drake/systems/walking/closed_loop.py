@@ -27,17 +27,19 @@ estimator's world position and yaw are not observable and drift (on the
 its lateral position error 43 mm while its CoM relative to the stance foot
 stays within 1 mm), so a plan fixed in the estimator's world is a moving
 target the robot chases sideways. :class:`StanceFootAnchor` gives the planar
-transform (translation, yaw) that puts the planned stance foot where the
-state says that foot is, and the rate of that pose; the reference then
-carries the plan through it, so that the CoM, the swing foot and the base yaw
-are tracked relative to the foot the robot stands on: the estimate's
-position, velocity and yaw errors cancel in the difference, what is left
-depends on the joint encoders, the gyro and the tilt. The price: nothing
-pulls the feet back to the plan's world any more, so a steady lag of the
-swing foot at touchdown shortens every step (about 2 mm on the estimator's
-state, 0.7 mm anchored on ground truth; see examples/walk_closed.yaml).
-``add_closed_loop_walk(anchor=True)`` adds it (the station does so per
-``Walk.anchor_to_stance_foot``).
+transform (translation, yaw) that puts the stance foot's pose by leg
+odometry (the chain of footholds, each placed relative to the last by the
+leg kinematics, in the plan's world) where the state says that foot is, and
+the rate of that pose; the reference then carries the plan through it, so
+that the CoM, the swing foot and the base yaw are tracked relative to the
+foot the robot stands on: the estimate's position, velocity and yaw errors
+cancel in the difference, what is left depends on the joint encoders, the
+gyro and the tilt. The odometry keeps what the plan's world gave on ground
+truth: a step that lands off the plan is made up for by the next one (with
+the planned stance foot as the anchor instead, each step's lag at touchdown,
+about 2 mm, was carried on: the 2 m walk on the estimator came up 0.15 m
+short). ``add_closed_loop_walk(anchor=True)`` adds it (the station does so
+per ``Walk.anchor_to_stance_foot``).
 
 @system{ StanceFootAnchor, @input_port{plan} @input_port{estimated_state}, @output_port{anchor} }
 
@@ -69,58 +71,59 @@ from bruce_drake.systems.mhpc import Mhpc, MhpcController, ReferenceLayout
 from bruce_drake.systems.walking.controller import WalkingController
 from bruce_drake.systems.walking.gait import SIDES
 
-ANCHOR_SIZE = 11  # [plan point (3), state point (3), yaw offset, point velocity (3), yaw rate]
-
-
-def anchor_weights(gait, t: float) -> dict:
-    """Weight of each foot in the anchor at t (they sum to 1): 1 on the
-    stance foot while the other swings; across a double support it passes
-    linearly from the foot that stood to the foot that stands next (before
-    the first step and after the last, from and to both feet equally, over
-    one double-support duration)."""
-    step = gait.step_at(t)
-    if step is not None:
-        return {s: float(s != step.side) for s in SIDES}
-    half = {s: 0.5 for s in SIDES}
-    prev, nxt = gait.last_touchdown_before(t), gait.next_step_after(t)
-    if prev is None and nxt is None:
-        return half
-    ds = gait.timing.double_support_duration
-    w0 = {s: float(s != prev.side) for s in SIDES} if prev else half
-    w1 = {s: float(s != nxt.side) for s in SIDES} if nxt else half
-    t0 = prev.t_touchdown if prev else nxt.t_liftoff - ds
-    t1 = nxt.t_liftoff if nxt else prev.t_touchdown + ds
-    a = min(max((t - t0) / max(t1 - t0, 1e-9), 0.0), 1.0)
-    return {s: (1.0 - a) * w0[s] + a * w1[s] for s in SIDES}
+ANCHOR_SIZE = 11  # [odometry point (3), state point (3), yaw offset, point velocity (3), yaw rate]
 
 
 class StanceFootAnchor(LeafSystem):
-    """Where the state puts the stance foot, against where the plan does.
+    """Where the state puts the stance foot, against where leg odometry does.
 
     @system{ StanceFootAnchor, @input_port{plan} @input_port{estimated_state}, @output_port{anchor} }
 
     ``estimated_state``: the plant's [q, v] (the estimator's estimate).
-    ``anchor`` (ANCHOR_SIZE): [p_plan (3), p_state (3), yaw offset, v_state
-    (3), yaw rate]: the anchor point, the weighted sole centres
-    (:func:`anchor_weights`) of the feet the plan has on the ground, in the
-    plan and in the state's world; the state's foot yaw minus the planned
-    one (weighted likewise); the anchor point's velocity and the feet's yaw
-    rate in the state. A plan point p maps to R(yaw offset) (p - p_plan) +
-    p_state (see :func:`anchor_point`).
+    ``anchor`` (ANCHOR_SIZE): [p_odo (3), p_state (3), yaw offset, v_state
+    (3), yaw rate]: the stance foot's sole centre by leg odometry (see below)
+    and in the state's world; the state's foot yaw minus the odometry's; the
+    sole centre's velocity and the foot's yaw rate in the state. A plan point
+    p maps to R(yaw offset) (p - p_odo) + p_state (see :func:`anchor_point`).
+
+    Leg odometry (discrete state, updated every ``period`` s): the feet's
+    poses (sole centre x, y, yaw; on the ground, z = 0) in the plan's world,
+    starting where the plan starts them. The stance foot is the one the plan
+    keeps down while the other swings; it changes when the other foot's
+    swing begins (the plan's liftoff), and the foot that becomes the stance
+    foot is then placed by its pose relative to the old one as the state
+    sees it (the leg kinematics: exact relative to each other whatever the
+    estimate's drift). So the anchor maps the robot's own chain of footholds
+    onto the state's world: the estimate's drift cancels, and a step that
+    landed off the plan is made up for by the next (as in the plan's world),
+    instead of carried on. Across the double support the anchor stays on the
+    old stance foot; the switch is continuous (the new foot's odometry pose
+    is the old foot's anchor carried to it).
     """
 
-    def __init__(self, controller: WalkingController):
+    def __init__(self, controller: WalkingController, period: float = 0.002):
         super().__init__()
+        if not period > 0:
+            raise ValueError(f"StanceFootAnchor: period must be > 0, got {period}")
         m = controller._model
         self._model, self._plant = m, m.plant
         self._ctx = m.plant.CreateDefaultContext()
         p = m.params
         self._centre = np.array([0.5 * (p.toe[0] + p.heel[0]), 0.0, 0.5 * (p.toe[2] + p.heel[2])])
         self._centre_x = self._centre[0]
+        gait = controller.gait
+        odo0 = np.zeros(7)  # [r: x, y, yaw, l: x, y, yaw, stance side (0 r, 1 l)]
+        for i, side in enumerate(SIDES):
+            f = np.asarray(gait.initial_feet[side], float)
+            odo0[3 * i:3 * i + 2] = f[:2] + self._centre_x * np.array([math.cos(f[2]), math.sin(f[2])])
+            odo0[3 * i + 2] = f[2]
+        odo0[6] = SIDES.index(("l" if gait.steps[0].side == "r" else "r") if gait.steps else "r")
+        self._odo = self.DeclareDiscreteState(odo0)
         plan0 = controller.GetOutputPort("plan").Allocate().get_value()
         self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
         n = m.plant.num_positions() + m.plant.num_velocities()
         self._state = self.DeclareVectorInputPort("estimated_state", n)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareVectorOutputPort("anchor", ANCHOR_SIZE, self._calc)
 
     def foot_in_state(self, x, side: str):
@@ -136,24 +139,48 @@ class StanceFootAnchor(LeafSystem):
         w = V.rotational()
         return X.translation() + r, V.translational() + np.cross(w, r), math.atan2(R[1, 0], R[0, 0]), w[2]
 
-    def anchor(self, plan, x, t: float) -> np.ndarray:
-        weights = anchor_weights(plan.gait, t)
+    def odometry(self, plan, x, t: float, odo) -> np.ndarray:
+        """The odometry state after an update at t (see the class docstring)."""
+        odo = np.array(odo, float)
+        step = plan.gait.step_at(t)
+        if step is None:
+            return odo
+        new = "l" if step.side == "r" else "r"
+        old = SIDES[int(round(odo[6]))]
+        if new == old:
+            return odo
+        p_old, _, yaw_old, _ = self.foot_in_state(x, old)
+        p_new, _, yaw_new, _ = self.foot_in_state(x, new)
+        c, s = math.cos(yaw_old), math.sin(yaw_old)
+        d = p_new[:2] - p_old[:2]
+        rel = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])  # in the old foot's frame
+        i, j = 3 * SIDES.index(old), 3 * SIDES.index(new)
+        yaw = odo[i + 2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        odo[j:j + 2] = odo[i:i + 2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+        odo[j + 2] = yaw + math.remainder(yaw_new - yaw_old, 2.0 * math.pi)
+        odo[6] = SIDES.index(new)
+        return odo
+
+    def anchor(self, x, odo) -> np.ndarray:
+        side = SIDES[int(round(odo[6]))]
+        i = 3 * SIDES.index(side)
+        p, v, yaw, yaw_rate = self.foot_in_state(x, side)
         out = np.zeros(ANCHOR_SIZE)
-        for side, w in weights.items():
-            if w <= 0.0:
-                continue
-            pose, _ = plan.foot(side, t)
-            u = np.array([math.cos(pose[3]), math.sin(pose[3]), 0.0])
-            p, v, yaw, yaw_rate = self.foot_in_state(x, side)
-            out[0:3] += w * (pose[:3] + self._centre_x * u)
-            out[3:6] += w * p
-            out[6] += w * math.remainder(yaw - pose[3], 2.0 * math.pi)
-            out[7:10] += w * v
-            out[10] += w * yaw_rate
+        out[0:2] = odo[i:i + 2]
+        out[3:6] = p
+        out[6] = math.remainder(yaw - odo[i + 2], 2.0 * math.pi)
+        out[7:10] = v
+        out[10] = yaw_rate
         return out
 
+    def _update(self, context, discrete_state):
+        odo = self.odometry(self._plan.Eval(context), self._state.Eval(context), context.get_time(),
+                            context.get_discrete_state(self._odo).get_value())
+        discrete_state.get_mutable_vector(self._odo).SetFromVector(odo)
+
     def _calc(self, context, output: BasicVector):
-        output.SetFromVector(self.anchor(self._plan.Eval(context), self._state.Eval(context), context.get_time()))
+        output.SetFromVector(self.anchor(self._state.Eval(context), context.get_discrete_state(self._odo).get_value()))
 
 
 def anchor_point(anchor, p, v=None, lookahead: float = 0.0):
@@ -304,7 +331,7 @@ def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingContr
     state_port = state_port or robot.GetOutputPort(ports.TRUE_STATE)
     builder.Connect(state_port, mhpc.GetInputPort("estimated_state"))
     if anchor:
-        anchor_system = builder.AddNamedSystem("walking_anchor", StanceFootAnchor(walker))
+        anchor_system = builder.AddNamedSystem("walking_anchor", StanceFootAnchor(walker, 1.0 / config.rate_hz))
         builder.Connect(walker.GetOutputPort("plan"), anchor_system.GetInputPort("plan"))
         builder.Connect(state_port, anchor_system.GetInputPort("estimated_state"))
         builder.Connect(anchor_system.get_output_port(), adapter.GetInputPort("anchor"))
