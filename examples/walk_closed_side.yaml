@@ -3,7 +3,10 @@
 # velocity command and step width of examples/walk_side.yaml.
 # Measured (summary.json): no fall, 0.196 m to the left (planned 0.196),
 # footstep placement error 0.35 mm mean / 1.3 mm max, CoM tracking 1.8 mm RMS,
-# all 15 touchdowns seen, no MHPC fallbacks (ground-truth state).
+# all 15 touchdowns seen, no MHPC fallbacks (ground-truth state). On the
+# estimator's state (--set state_source=estimator; the reference anchored to
+# the stance foot, see examples/walk_closed.yaml): no fall, placement
+# 0.63 mm mean / 1.4 mm max, CoM tracking 1.9 mm RMS.
 name: walk_closed_side
 robot: !Sim
   time_step: 0.0005

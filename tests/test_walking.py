@@ -451,6 +451,28 @@ def test_leg_odometry_places_the_new_stance_foot_by_the_kinematics(paper_model):
         np.testing.assert_allclose(carried(before, np.array(point)), carried(after, np.array(point)), atol=1e-9)
 
 
+def test_anchor_of_a_non_finite_state_is_the_identity(paper_model):
+    from bruce_drake.systems.walking.closed_loop import StanceFootAnchor
+
+    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    anchor_system = StanceFootAnchor(walker)
+    ctx = anchor_system.CreateDefaultContext()
+    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
+    anchor_system.GetInputPort("plan").FixValue(ctx, plan)
+    x = np.r_[paper_model.q_nominal, np.zeros(16)]
+    x[4] = np.nan
+    anchor_system.GetInputPort("estimated_state").FixValue(ctx, x)
+    a = anchor_system.get_output_port().Eval(ctx)
+    assert np.all(np.isfinite(a))
+    np.testing.assert_allclose(a[3:6], a[0:3])
+    np.testing.assert_allclose(a[6:], 0.0)
+    ctx.SetTime(plan.gait.steps[1].t_liftoff + 0.01)  # a stance change, seen through a NaN state
+    odo = ctx.get_discrete_state(0).get_value().copy()
+    state = ctx.get_mutable_state()
+    anchor_system.CalcForcedDiscreteVariableUpdate(ctx, state.get_mutable_discrete_state())
+    np.testing.assert_allclose(ctx.get_discrete_state(0).get_value(), odo)
+
+
 @pytest.mark.slow
 def test_short_closed_loop_walk_on_the_estimator_places_its_feet(tmp_path):
     """Shortened examples/walk_closed.yaml on the estimator's state, the

@@ -175,12 +175,21 @@ class StanceFootAnchor(LeafSystem):
         return out
 
     def _update(self, context, discrete_state):
-        odo = self.odometry(self._plan.Eval(context), self._state.Eval(context), context.get_time(),
-                            context.get_discrete_state(self._odo).get_value())
+        old = context.get_discrete_state(self._odo).get_value()
+        x = self._state.Eval(context)
+        # A non-finite state places no foot: the odometry keeps what it had.
+        odo = self.odometry(self._plan.Eval(context), x, context.get_time(), old) if np.all(np.isfinite(x)) else old
         discrete_state.get_mutable_vector(self._odo).SetFromVector(odo)
 
     def _calc(self, context, output: BasicVector):
-        output.SetFromVector(self.anchor(self._state.Eval(context), context.get_discrete_state(self._odo).get_value()))
+        odo = context.get_discrete_state(self._odo).get_value()
+        x = self._state.Eval(context)
+        out = self.anchor(x, odo) if np.all(np.isfinite(x)) else np.full(ANCHOR_SIZE, np.nan)
+        if not np.all(np.isfinite(out)):  # a non-finite state: the plan's world as it is
+            out = np.zeros(ANCHOR_SIZE)
+            i = 3 * int(round(odo[6]))
+            out[0:2] = out[3:5] = odo[i:i + 2]
+        output.SetFromVector(out)
 
 
 def anchor_point(anchor, p, v=None, lookahead: float = 0.0):
