@@ -17,7 +17,31 @@ tracking error above it once the schedule closes its contacts (the MHPC's
 stance rows then only stop its acceleration); the swing's phase comes from
 the plan's gait (``plan.gait.step_at``).
 
-@system{ MhpcWalkingReference, @input_port{plan}, @output_port{reference} }
+@system{ MhpcWalkingReference, @input_port{plan} @input_port{anchor}, @output_port{reference} }
+
+The plan lives in its own world frame (the robot standing at the origin).
+With ``anchor`` unconnected the reference is the plan as it is, in the
+state's world: right for ground truth, whose world is the plan's. The
+estimator's world position and yaw are not observable and drift (on the
+2 m walk tracked on ground truth, the estimate's yaw error reaches 2 deg and
+its lateral position error 43 mm while its CoM relative to the stance foot
+stays within 1 mm), so a plan fixed in the estimator's world is a moving
+target the robot chases sideways. :class:`StanceFootAnchor` gives the planar
+transform (translation, yaw) that puts the stance foot's pose by leg
+odometry (the chain of footholds, each placed relative to the last by the
+leg kinematics, in the plan's world) where the state says that foot is, and
+the rate of that pose; the reference then carries the plan through it, so
+that the CoM, the swing foot and the base yaw are tracked relative to the
+foot the robot stands on: the estimate's position, velocity and yaw errors
+cancel in the difference, what is left depends on the joint encoders, the
+gyro and the tilt. The odometry keeps what the plan's world gave on ground
+truth: a step that lands off the plan is made up for by the next one (with
+the planned stance foot as the anchor instead, each step's lag at touchdown,
+about 2 mm, was carried on: the 2 m walk on the estimator came up 0.15 m
+short). ``add_closed_loop_walk(anchor=True)`` adds it (the station does so
+per ``Walk.anchor_to_stance_foot``).
+
+@system{ StanceFootAnchor, @input_port{plan} @input_port{estimated_state}, @output_port{anchor} }
 
 :func:`add_closed_loop_walk` wires WalkingController -> MhpcWalkingReference
 -> MhpcController; the MHPC's command drives the robot. The walking plan
@@ -33,6 +57,8 @@ ground truth with ``state_source: ground_truth``, as examples/walk_closed.yaml
 sets it).
 """
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -43,6 +69,141 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS
 from bruce_drake.systems.mhpc import Mhpc, MhpcController, ReferenceLayout
 from bruce_drake.systems.walking.controller import WalkingController
+from bruce_drake.systems.walking.gait import SIDES
+
+ANCHOR_SIZE = 11  # [odometry point (3), state point (3), yaw offset, point velocity (3), yaw rate]
+
+
+class StanceFootAnchor(LeafSystem):
+    """Where the state puts the stance foot, against where leg odometry does.
+
+    @system{ StanceFootAnchor, @input_port{plan} @input_port{estimated_state}, @output_port{anchor} }
+
+    ``estimated_state``: the plant's [q, v] (the estimator's estimate).
+    ``anchor`` (ANCHOR_SIZE): [p_odo (3), p_state (3), yaw offset, v_state
+    (3), yaw rate]: the stance foot's sole centre by leg odometry (see below)
+    and in the state's world; the state's foot yaw minus the odometry's; the
+    sole centre's velocity and the foot's yaw rate in the state. A plan point
+    p maps to R(yaw offset) (p - p_odo) + p_state (see :func:`anchor_point`).
+
+    Leg odometry (discrete state, updated every ``period`` s): the feet's
+    poses (sole centre x, y, yaw; on the ground, z = 0) in the plan's world,
+    starting where the plan starts them. The stance foot is the one the plan
+    keeps down while the other swings; it changes when the other foot's
+    swing begins (the plan's liftoff), and the foot that becomes the stance
+    foot is then placed by its pose relative to the old one as the state
+    sees it (the leg kinematics: exact relative to each other whatever the
+    estimate's drift). So the anchor maps the robot's own chain of footholds
+    onto the state's world: the estimate's drift cancels, and a step that
+    landed off the plan is made up for by the next (as in the plan's world),
+    instead of carried on. Across the double support the anchor stays on the
+    old stance foot; the switch is continuous (the new foot's odometry pose
+    is the old foot's anchor carried to it).
+    """
+
+    def __init__(self, controller: WalkingController, period: float = 0.002):
+        super().__init__()
+        if not period > 0:
+            raise ValueError(f"StanceFootAnchor: period must be > 0, got {period}")
+        m = controller._model
+        self._model, self._plant = m, m.plant
+        self._ctx = m.plant.CreateDefaultContext()
+        p = m.params
+        self._centre = np.array([0.5 * (p.toe[0] + p.heel[0]), 0.0, 0.5 * (p.toe[2] + p.heel[2])])
+        self._centre_x = self._centre[0]
+        gait = controller.gait
+        odo0 = np.zeros(7)  # [r: x, y, yaw, l: x, y, yaw, stance side (0 r, 1 l)]
+        for i, side in enumerate(SIDES):
+            f = np.asarray(gait.initial_feet[side], float)
+            odo0[3 * i:3 * i + 2] = f[:2] + self._centre_x * np.array([math.cos(f[2]), math.sin(f[2])])
+            odo0[3 * i + 2] = f[2]
+        odo0[6] = SIDES.index(("l" if gait.steps[0].side == "r" else "r") if gait.steps else "r")
+        self._odo = self.DeclareDiscreteState(odo0)
+        plan0 = controller.GetOutputPort("plan").Allocate().get_value()
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        n = m.plant.num_positions() + m.plant.num_velocities()
+        self._state = self.DeclareVectorInputPort("estimated_state", n)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort("anchor", ANCHOR_SIZE, self._calc)
+
+    def foot_in_state(self, x, side: str):
+        """Sole centre (3), its velocity (3), yaw and yaw rate of a foot in
+        the state x."""
+        plant, ctx = self._plant, self._ctx
+        plant.SetPositionsAndVelocities(ctx, x)
+        frame = self._model.foot_frames[side]
+        X = frame.CalcPoseInWorld(ctx)
+        V = frame.CalcSpatialVelocityInWorld(ctx)
+        R = X.rotation().matrix()
+        r = R @ self._centre
+        w = V.rotational()
+        return X.translation() + r, V.translational() + np.cross(w, r), math.atan2(R[1, 0], R[0, 0]), w[2]
+
+    def odometry(self, plan, x, t: float, odo) -> np.ndarray:
+        """The odometry state after an update at t (see the class docstring)."""
+        odo = np.array(odo, float)
+        step = plan.gait.step_at(t)
+        if step is None:
+            return odo
+        new = "l" if step.side == "r" else "r"
+        old = SIDES[int(round(odo[6]))]
+        if new == old:
+            return odo
+        p_old, _, yaw_old, _ = self.foot_in_state(x, old)
+        p_new, _, yaw_new, _ = self.foot_in_state(x, new)
+        c, s = math.cos(yaw_old), math.sin(yaw_old)
+        d = p_new[:2] - p_old[:2]
+        rel = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])  # in the old foot's frame
+        i, j = 3 * SIDES.index(old), 3 * SIDES.index(new)
+        yaw = odo[i + 2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        odo[j:j + 2] = odo[i:i + 2] + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+        odo[j + 2] = yaw + math.remainder(yaw_new - yaw_old, 2.0 * math.pi)
+        odo[6] = SIDES.index(new)
+        return odo
+
+    def anchor(self, x, odo) -> np.ndarray:
+        side = SIDES[int(round(odo[6]))]
+        i = 3 * SIDES.index(side)
+        p, v, yaw, yaw_rate = self.foot_in_state(x, side)
+        out = np.zeros(ANCHOR_SIZE)
+        out[0:2] = odo[i:i + 2]
+        out[3:6] = p
+        out[6] = math.remainder(yaw - odo[i + 2], 2.0 * math.pi)
+        out[7:10] = v
+        out[10] = yaw_rate
+        return out
+
+    def _update(self, context, discrete_state):
+        old = context.get_discrete_state(self._odo).get_value()
+        x = self._state.Eval(context)
+        # A non-finite state places no foot: the odometry keeps what it had.
+        odo = self.odometry(self._plan.Eval(context), x, context.get_time(), old) if np.all(np.isfinite(x)) else old
+        discrete_state.get_mutable_vector(self._odo).SetFromVector(odo)
+
+    def _calc(self, context, output: BasicVector):
+        odo = context.get_discrete_state(self._odo).get_value()
+        x = self._state.Eval(context)
+        out = self.anchor(x, odo) if np.all(np.isfinite(x)) else np.full(ANCHOR_SIZE, np.nan)
+        if not np.all(np.isfinite(out)):  # a non-finite state: the plan's world as it is
+            out = np.zeros(ANCHOR_SIZE)
+            i = 3 * int(round(odo[6]))
+            out[0:2] = out[3:5] = odo[i:i + 2]
+        output.SetFromVector(out)
+
+
+def anchor_point(anchor, p, v=None, lookahead: float = 0.0):
+    """A plan point p (3) (and its velocity v) carried into the state's world
+    by ``anchor`` (see :class:`StanceFootAnchor`); ``lookahead`` s ahead, the
+    anchor point moved on at its velocity."""
+    c, s = math.cos(anchor[6]), math.sin(anchor[6])
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    r = R @ (np.asarray(p, float) - anchor[0:3])
+    p_out = anchor[3:6] + r + lookahead * anchor[7:10]
+    if v is None:
+        return p_out
+    w = np.array([0.0, 0.0, anchor[10]])
+    return p_out, R @ np.asarray(v, float) + anchor[7:10] + np.cross(w, r)
 
 
 class MhpcWalkingReference(LeafSystem):
@@ -65,6 +226,7 @@ class MhpcWalkingReference(LeafSystem):
         self.touchdown_depth = touchdown_depth
         plan0 = controller.GetOutputPort("plan").Allocate().get_value()
         self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        self._anchor = self.DeclareVectorInputPort("anchor", ANCHOR_SIZE)
         self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
 
     def sole_centre(self, plan, side: str, t: float):
@@ -98,21 +260,35 @@ class MhpcWalkingReference(LeafSystem):
             a[2] -= 2.0 * d / (T * T)
         return p, v, a, yaw, yaw_rate
 
-    def reference(self, plan, t: float) -> np.ndarray:
+    def reference(self, plan, t: float, anchor=None) -> np.ndarray:
+        """The reference at t; with an ``anchor`` (see :class:`StanceFootAnchor`)
+        carried into the state's world relative to the stance foot: each
+        horizon step's CoM moved on at the anchor's velocity, velocities with
+        the anchor's, yaws and yaw rates offset by its."""
         x_d = np.zeros((self.ns + 1, 9))
         contact = np.zeros((self.ns, NUM_CONTACTS))
         for k in range(self.ns + 1):
             c, cd, _, _ = plan.com(t + k * self.dt)
+            if anchor is not None:
+                c, cd = anchor_point(anchor, c, cd, k * self.dt)
             x_d[k, 0:3], x_d[k, 3:6] = c, self.mass * cd
             if k < self.ns:
                 f = plan.contacts(t + k * self.dt)
                 contact[k] = [f["r"], f["r"], f["l"], f["l"]]
         yaw, _ = plan.base_yaw(t)
-        p, v, a, fy, fyd = zip(*(self.swing(plan, side, t) for side in ("r", "l")))
+        swing = [self.swing(plan, side, t) for side in ("r", "l")]
+        if anchor is not None:
+            yaw += anchor[6]
+            c, s = math.cos(anchor[6]), math.sin(anchor[6])
+            R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            swing = [(*anchor_point(anchor, p, v), R @ a, fy + anchor[6], fyd + anchor[10])
+                     for p, v, a, fy, fyd in swing]
+        p, v, a, fy, fyd = zip(*swing)
         return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(p), np.array(v), np.array(a), fy, fyd)
 
     def _calc(self, context, output: BasicVector):
-        output.SetFromVector(self.reference(self._plan.Eval(context), context.get_time()))
+        anchor = self._anchor.Eval(context) if self._anchor.HasValue(context) else None
+        output.SetFromVector(self.reference(self._plan.Eval(context), context.get_time(), anchor))
 
 
 class SwingLegJointPd(LeafSystem):
@@ -150,16 +326,24 @@ class SwingLegJointPd(LeafSystem):
 
 def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingController, config: Mhpc,
                          log_period: float = 0.004, swing_leg_pd: bool = False,
-                         state_port=None, touchdown_depth: float = 0.002):
+                         state_port=None, touchdown_depth: float = 0.002, anchor: bool = False):
     """Adds the walking plan source, the reference adapter and the MHPC;
-    returns the MHPC (whose ``command`` the caller connects to the robot)."""
+    returns the MHPC (whose ``command`` the caller connects to the robot).
+    ``anchor``: the reference follows the stance foot in the state
+    (:class:`StanceFootAnchor`) instead of the plan's world."""
     walker = builder.AddNamedSystem("walking_plan", walker)
     builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), walker.GetInputPort(ports.JOINT_STATE))
     adapter = builder.AddNamedSystem("walking_reference", MhpcWalkingReference(walker, config, touchdown_depth))
     builder.Connect(walker.GetOutputPort("plan"), adapter.GetInputPort("plan"))
     mhpc = builder.AddNamedSystem("controller", MhpcController(model, config))
     builder.Connect(adapter.get_output_port(), mhpc.GetInputPort("reference"))
-    builder.Connect(state_port or robot.GetOutputPort(ports.TRUE_STATE), mhpc.GetInputPort("estimated_state"))
+    state_port = state_port or robot.GetOutputPort(ports.TRUE_STATE)
+    builder.Connect(state_port, mhpc.GetInputPort("estimated_state"))
+    if anchor:
+        anchor_system = builder.AddNamedSystem("walking_anchor", StanceFootAnchor(walker, 1.0 / config.rate_hz))
+        builder.Connect(walker.GetOutputPort("plan"), anchor_system.GetInputPort("plan"))
+        builder.Connect(state_port, anchor_system.GetInputPort("estimated_state"))
+        builder.Connect(anchor_system.get_output_port(), adapter.GetInputPort("anchor"))
     # The run's logs: the plan's diagnostics as well, so that the walk is
     # judged as in open loop (the MHPC's own diagnostics stay 'diagnostics').
     mhpc.walker = walker
