@@ -3,16 +3,16 @@
 # MPC, cycloidal swing) makes the plan; the convex MHPC tracks its CoM plan,
 # contact schedule and swing-foot trajectories (position, velocity and
 # acceleration of each sole, kept flat at the planned yaw), here reading the
-# ground-truth state. The MHPC's walking tuning (a 0.04 s horizon step, a
+# state estimator's estimate, as on the robot. The MHPC's walking tuning (a 0.04 s horizon step, a
 # stiff CoM task) is the Walk config's default (bruce_drake/config.py).
-# Measured (summary.json, 22 s): no fall, the CoM moves 2.016 m of the
+# On ground truth (--set state_source=ground_truth), measured (summary.json,
+# 22 s): no fall, the CoM moves 2.016 m of the
 # 2.016 m planned (0.0999 m/s), footstep placement error relative to the stance
 # foot 0.34 mm mean / 1.3 mm max, CoM tracking 2.1 mm RMS, all 73 touchdowns
 # seen by the switches (8 ms before the planned touchdown on average: the
 # swing target ends 2 mm below the ground, Walk.touchdown_depth), no MHPC
 # fallbacks.
-# With the estimator's state instead (--set state_source=estimator) the
-# MHPC tracks the plan relative to the stance foot where the estimate puts it,
+# On the estimator's state (this file) the MHPC tracks the plan relative to the stance foot where the estimate puts it,
 # the stance foot placed by leg odometry in the plan's world
 # (controller.anchor_to_stance_foot, unset: on with the estimator); the
 # estimate's world position and yaw drift (over this walk on ground truth its
@@ -37,6 +37,6 @@ controller: !Walk
   velocity: [0.1, 0.0, 0.0]
   walk_duration: 20.2  # 72 steps of 0.28 s, 2.016 m planned (20.0 s: 71 steps, 1.988 m)
 duration: 22.0
-state_source: ground_truth
+state_source: estimator  # the default; ground_truth: the simulator's own state
 outputs:
   recording_fps: 16.0

@@ -158,8 +158,8 @@ def test_closed_loop_walk_anchors_on_the_estimator_only():
         station = build_station(load_scenario("examples/walk_closed.yaml", overrides))
         return {system.get_name() for system in station.diagram.GetSystems()}
 
-    assert "walking_anchor" not in systems([])  # ground truth: the plan's world
-    assert "walking_anchor" in systems(["state_source=estimator"])
+    assert "walking_anchor" not in systems(["state_source=ground_truth"])  # ground truth: the plan's world
+    assert "walking_anchor" in systems([])  # the example reads the estimator
     assert "walking_anchor" in systems(["controller.anchor_to_stance_foot=true"])
     assert "walking_anchor" not in systems(["state_source=estimator", "controller.anchor_to_stance_foot=false"])
 
@@ -346,10 +346,10 @@ def test_swing_reference_follows_the_cycloid_into_the_ground(paper_model):
 
 @pytest.mark.slow
 def test_short_closed_loop_walk_places_its_feet(tmp_path):
-    """Shortened examples/walk_closed.yaml (five steps): the MHPC tracks the
-    plan and its swing task puts the feet where the plan says."""
+    """Shortened examples/walk_closed.yaml (five steps) on ground truth: the
+    MHPC tracks the plan and its swing task puts the feet where the plan says."""
     scenario = load_scenario("examples/walk_closed.yaml", ["duration=2.2", "controller.walk_duration=1.4",
-                                                           "outputs.recording=false"])
+                                                           "state_source=ground_truth", "outputs.recording=false"])
     s = run_scenario(scenario, tmp_path, progress=False)
     assert s["fell"] is False
     assert s["walk_steps_evaluated"] >= 4
