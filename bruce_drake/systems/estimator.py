@@ -461,7 +461,7 @@ class ContactSwitchEstimator(LeafSystem):
         """Starts the filter from a known base pose (e.g. the simulation's
         initial state) instead of from the first sensor samples. Footholds are
         anchored at the kinematics of ``q_joints`` (default: nominal posture)."""
-        cfg, L = self.config, _FILTER
+        L = _FILTER
         x = context.get_discrete_state(self._filter_index).get_value().copy()
         ms = x[L.misc].tolist()
         if q_joints is not None:
@@ -621,7 +621,7 @@ class ContactSwitchEstimator(LeafSystem):
             self._initialize(x, ms, R0, s_I)
 
         nominal = x[L.nominal]  # views into x, updated in place
-        p, v, d = nominal[0:3], nominal[3:6], nominal[15:27].reshape(NUM_CONTACTS, 3)
+        p, d = nominal[0:3], nominal[15:27].reshape(NUM_CONTACTS, 3)
         R = nominal[6:15].reshape(3, 3)  # read only: each new R is a new array, stored at the end
         P = x[L.P].reshape(NX, NX)
         used_prev = int(ms[_USED] + 2 * ms[_USED + 1] + 4 * ms[_USED + 2] + 8 * ms[_USED + 3])
