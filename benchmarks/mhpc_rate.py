@@ -29,7 +29,6 @@ from bruce_drake.models.description import make_bruce_plant
 from bruce_drake.systems.mhpc import DIAG, DIAGNOSTICS, Mhpc, MhpcQp, add_mhpc
 from bruce_drake.systems.pushes import Push
 
-
 WORKER = dict(compute_delay=0.002, worker_process=True)  # as examples/push_recovery.yaml runs it
 
 

@@ -9,8 +9,8 @@ import numpy as np
 
 from bruce_drake import ports
 from bruce_drake.models.joints import CONTACT_NAMES
-from bruce_drake.systems.estimator import estimation_figures
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.systems.estimator import estimation_figures
 
 
 def _aligned(logs, a: str, b: str):

@@ -18,8 +18,8 @@ from pydrake.systems.analysis import Simulator
 
 from bruce_drake import estimator_report, ports
 from bruce_drake.config import Scenario, Sim, dump_scenario
-from bruce_drake.station import Station, build_station
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.station import Station, build_station
 
 FALL_TILT_DEG = 45.0
 FALL_HEIGHT_FRACTION = 0.5  # of the nominal base height

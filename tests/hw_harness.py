@@ -68,7 +68,7 @@ def hold_command(q=Q_STAND, kp=40.0, kd=1.0, tau=0.0):
 
 def assert_nothing_unsafe(entries, limit=10.5):
     """Every command either damps, or is finite with |tau_ff| <= limit and gain_scale in [0, 1]."""
-    for t, node, cmd in entries:
+    for _t, _node, cmd in entries:
         assert np.isfinite([cmd.q_des, cmd.qd_des, cmd.tau_ff]).all()
         assert abs(cmd.tau_ff) <= limit + 1e-3
         assert 0.0 <= cmd.gain_scale <= 1.0

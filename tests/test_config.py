@@ -1,7 +1,15 @@
 import pytest
 
-from bruce_drake.config import (ConfigError, Damping, Impedance, Sim, apply_override, dump_scenario,
-                                load_scenario, loads_scenario)
+from bruce_drake.config import (
+    ConfigError,
+    Damping,
+    Impedance,
+    Sim,
+    apply_override,
+    dump_scenario,
+    load_scenario,
+    loads_scenario,
+)
 
 
 def test_defaults_and_tags():

@@ -15,8 +15,15 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from bruce_drake import ports
 from bruce_drake.models.joints import NUM_JOINTS, joint_index
+from bruce_drake.rotations import R_to_quat
 from bruce_drake.systems.estimator import (
-    HEALTH_FLAGS, HEALTH_SIZE, NX, ContactSwitchEstimator, EstimatorConfig, quaternion_wxyz, so3_exp)
+    HEALTH_FLAGS,
+    HEALTH_SIZE,
+    NX,
+    ContactSwitchEstimator,
+    EstimatorConfig,
+    so3_exp,
+)
 
 G = 9.81
 RATE = 500.0
@@ -112,7 +119,7 @@ def test_so3_helpers_agree_with_drake():
         from pydrake.common.eigen_geometry import AngleAxis
 
         assert np.allclose(R, RotationMatrix(AngleAxis(angle, phi / angle)).matrix(), atol=1e-12)
-        assert np.allclose(_R(quaternion_wxyz(R)), R, atol=1e-12)
+        assert np.allclose(_R(R_to_quat(R)), R, atol=1e-12)
     assert np.allclose(so3_exp(np.array([1e-9, 0, 0])), np.eye(3), atol=1e-8)
 
 
@@ -374,7 +381,7 @@ def test_switch_stuck_closed_is_flagged_when_the_foot_lifts(est):
 
 def test_all_switches_open_for_long_is_flagged(est):
     s = _settled(est)
-    for k in range(round(est.config.no_contact_s * RATE) + 10):
+    for _k in range(round(est.config.no_contact_s * RATE) + 10):
         s.tick(contacts=np.zeros(4), imu=s.imu(a_W=[0, 0, -G]))  # free fall
     assert "no_contact" in s.flags()
     assert np.all(np.isfinite(s.state()))

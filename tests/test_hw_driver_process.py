@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from pydrake.lcm import DrakeLcm
 
+from bruce_drake import ports
 from bruce_drake.cli import main as cli_main
 from bruce_drake.config import CanBus, ConfigError, Hardware, HardwareEmulator, loads_scenario
 from bruce_drake.hardware.bruce_hardware import open_driver
@@ -15,7 +16,6 @@ from bruce_drake.hardware.driver import DriverState
 from bruce_drake.hardware.driver_process import DriverProcess, load_hardware
 from bruce_drake.hardware.emulator import ActuatorState, HeldPhysics
 from bruce_drake.hardware.lcm_bridge import command_to_lcm
-from bruce_drake import ports
 
 _channel = itertools.count()
 Q = np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)

@@ -11,13 +11,12 @@ import math
 import can
 import numpy as np
 import pytest
+from hw_harness import PERIOD, Q_STAND, Rig, assert_damping_after, assert_nothing_unsafe, hold_command
 
 from bruce_drake.hardware import protocol as P
 from bruce_drake.hardware.driver import DriverError, DriverState
 from bruce_drake.hardware.emulator import ActuatorState
 from bruce_drake.models.transmission import ankle_range
-
-from hw_harness import PERIOD, Q_STAND, Rig, assert_damping_after, assert_nothing_unsafe, hold_command
 
 
 @pytest.fixture

@@ -6,10 +6,22 @@ from pydrake.systems.analysis import Simulator
 
 from bruce_drake import ports
 from bruce_drake.config import load_scenario
-from bruce_drake.run import run_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics
-from bruce_drake.systems.jump import (CROUCH, FLIGHT, LAND, PUSH, STAND, Jump, JumpController, JumpPlan,
-                                      JumpPosture, eval_poly, quintic, settle_time)
+from bruce_drake.run import run_scenario
+from bruce_drake.systems.jump import (
+    CROUCH,
+    FLIGHT,
+    LAND,
+    PUSH,
+    STAND,
+    Jump,
+    JumpController,
+    JumpPlan,
+    JumpPosture,
+    eval_poly,
+    quintic,
+    settle_time,
+)
 
 
 def test_quintic_meets_its_boundary_conditions():

@@ -6,8 +6,16 @@ import pytest
 from bruce_drake import ports
 from bruce_drake.models.description import make_bruce_plant
 from bruce_drake.models.joints import NUM_JOINTS
-from bruce_drake.systems.mhpc import (DIAG, STATUS_NON_FINITE, STATUS_NOT_SOLVED, STATUS_SOLVED,
-                                      CentroidalReference, Mhpc, MhpcController, MhpcQp)
+from bruce_drake.systems.mhpc import (
+    DIAG,
+    STATUS_NON_FINITE,
+    STATUS_NOT_SOLVED,
+    STATUS_SOLVED,
+    CentroidalReference,
+    Mhpc,
+    MhpcController,
+    MhpcQp,
+)
 
 TOL_FORCE = 1e-2  # N: OSQP eps_abs + eps_rel * (force bound)
 TOL_TORQUE = 1e-3  # N m

@@ -14,8 +14,15 @@ from bruce_drake import ports
 from bruce_drake.config import ConfigError, loads_scenario
 from bruce_drake.models.description import make_bruce_plant
 from bruce_drake.models.joints import NUM_JOINTS
-from bruce_drake.systems.mhpc import (DIAG, DIAGNOSTICS, STATUS_SOLVED, STATUS_WORKER_LOST, CentroidalReference,
-                                      Mhpc, MhpcController)
+from bruce_drake.systems.mhpc import (
+    DIAG,
+    DIAGNOSTICS,
+    STATUS_SOLVED,
+    STATUS_WORKER_LOST,
+    CentroidalReference,
+    Mhpc,
+    MhpcController,
+)
 
 PERIOD = 0.002  # 500 Hz
 DELAY = 0.001

@@ -36,7 +36,7 @@ def test_link_lengths_and_hip_origins(variant, thigh, calf, hip_y, request):
     q = model.make_q(model.base_pose(model.q_nominal), np.zeros(10))
     plant.SetPositions(ctx, model.make_q(RigidTransform(), np.zeros(10)))
     for side, sign in (("r", -1), ("l", 1)):
-        def origin(joint):
+        def origin(joint, side=side):
             frame = plant.GetJointByName(f"{side}_{joint}").frame_on_child()
             return frame.CalcPoseInWorld(ctx).translation()
         np.testing.assert_allclose(origin("hip_yaw"), [0.029216, sign * hip_y, -0.039765], atol=1e-9)
@@ -75,7 +75,7 @@ def test_joints_axes_limits_actuators(op_model):
     plant = op_model.plant
     axes = {"hip_yaw": [0, 0, 1], "hip_roll": [1, 0, 0], "hip_pitch": [0, -1, 0], "knee": [0, -1, 0],
             "ankle": [0, -1, 0]}
-    for i, name in enumerate(JOINT_NAMES):
+    for _i, name in enumerate(JOINT_NAMES):
         joint = plant.GetJointByName(name)
         np.testing.assert_allclose(joint.revolute_axis(), axes[name[2:]])
         lo, hi = getattr(op_model.params.limits, name[2:])

@@ -401,7 +401,7 @@ def test_codec_matches_dbc_bytes_and_values(dbc):
     rng = random.Random(7)
     checked = set()
     for _ in range(300):
-        for args, tol in _random_values(rng):
+        for args, _tol in _random_values(rng):
             ours = _encode(args)
             message = dbc.get_message_by_frame_id(ours.arbitration_id)
             theirs = message.encode(_signals(args[-1]), scaling=True, strict=True)

@@ -7,8 +7,9 @@ import pytest
 from bruce_drake import ports
 from bruce_drake.config import Sim, load_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y, rot_z
+from bruce_drake.rotations import roll_pitch, so3_exp, so3_log, tilt_only
 from bruce_drake.run import run_scenario
-from bruce_drake.systems.attitude import AttitudeFilter, exp_so3, log_so3, roll_pitch, tilt_only
+from bruce_drake.systems.attitude import AttitudeFilter
 from bruce_drake.systems.scene import SeesawBoard
 from bruce_drake.systems.seesaw import SeesawPosture, So3Observer, So3Pid, average_rotation
 from bruce_drake.systems.sim_bruce import SimBruce
@@ -19,7 +20,7 @@ def test_exp_log_round_trip_and_tilt():
     for _ in range(50):
         w = rng.normal(size=3)
         w *= rng.uniform(0.0, 3.0) / np.linalg.norm(w)
-        np.testing.assert_allclose(log_so3(exp_so3(w)), w, atol=1e-9)
+        np.testing.assert_allclose(so3_log(so3_exp(w)), w, atol=1e-9)
     R = rot_z(0.7) @ rot_y(0.1) @ rot_x(-0.05)
     np.testing.assert_allclose(roll_pitch(tilt_only(R)), (-0.05, 0.1), atol=1e-12)
     np.testing.assert_allclose(average_rotation([rot_y(0.1), rot_y(0.3)]), rot_y(0.2), atol=1e-12)
@@ -80,7 +81,7 @@ def test_posture_puts_feet_flat_on_the_board_and_base_over_them(paper_model):
         R_WG = rot_y(board)
         q, clipped = posture.joints(R_WG, np.eye(3))
         assert not clipped
-        for s, R_BF in legs.foot_rotations(q).items():
+        for _s, R_BF in legs.foot_rotations(q).items():
             np.testing.assert_allclose(R_BF, R_WG, atol=1e-5)  # body level: world = base frame
         ankles = legs.ankle_positions(q)
         mid0, mid = 0.5 * (q0["r"] + q0["l"]), 0.5 * (ankles["r"] + ankles["l"])

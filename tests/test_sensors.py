@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
-
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
+from pydrake.systems.analysis import Simulator
 
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig, JointEncoders, SenseBoard
 

@@ -9,8 +9,13 @@ from bruce_drake import ports
 from bruce_drake.config import ConfigError, Walk, load_scenario
 from bruce_drake.run import run_scenario
 from bruce_drake.station import build_station
-from bruce_drake.systems.walking.controller import (DIAGNOSTIC_SIZE, REFERENCE_FIELDS, REFERENCE_SIZE,
-                                                    WalkingController, WalkingParams)
+from bruce_drake.systems.walking.controller import (
+    DIAGNOSTIC_SIZE,
+    REFERENCE_FIELDS,
+    REFERENCE_SIZE,
+    WalkingController,
+    WalkingParams,
+)
 
 
 @pytest.fixture(scope="module")
@@ -188,7 +193,6 @@ def test_swing_leg_takes_the_walking_command(paper_model):
 
 
 def test_dynamic_feedforward_at_rest_is_the_statics(paper_model):
-    from pydrake.math import RigidTransform
 
     from bruce_drake.systems.walking.controller import PlannedContactFeedforward
 
@@ -221,7 +225,7 @@ def test_dynamic_feedforward_carries_a_swinging_legs_inertia(paper_model):
     m = paper_model
     q = m.q_nominal_joints
     X_WB = m.base_pose(m.q_nominal)
-    com = m.com_position(m.q_nominal)
+    m.com_position(m.q_nominal)
     ctx = m.plant.CreateDefaultContext()
     m.plant.SetPositions(ctx, m.q_nominal)
     feet = {}
@@ -245,7 +249,6 @@ def test_dynamic_feedforward_carries_a_swinging_legs_inertia(paper_model):
 
 
 def test_commanded_rates_are_those_of_the_targets(paper_model):
-    from bruce_drake.systems.walking.controller import MOTION_STEP_S
 
     c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
     plan = c.GetOutputPort("plan").Eval(c.CreateDefaultContext())

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from bruce_drake.systems.walking.gait import GaitTiming, StepLimits, plan_footsteps, rot2
 from bruce_drake.models.leg_kinematics import LegKinematics
+from bruce_drake.systems.walking.gait import GaitTiming, StepLimits, plan_footsteps, rot2
 from bruce_drake.systems.walking.lipm_mpc import LipmMpc, SoleGeometry
 from bruce_drake.systems.walking.swing import swing_pose
 

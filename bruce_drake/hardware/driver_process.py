@@ -98,7 +98,7 @@ def load_hardware(path: str | Path) -> Hardware:
     """A Hardware config from a scenario file (its ``robot``) or a bare Hardware file."""
     from pydrake.common.yaml import yaml_load_typed
 
-    from bruce_drake.config import check_schema, load_scenario, _TaggedLoader
+    from bruce_drake.config import _TaggedLoader, check_schema, load_scenario
 
     path = Path(path)
     if not path.is_file():

@@ -14,15 +14,15 @@ and context), never the simulation's.
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
-from pydrake.common.eigen_geometry import Quaternion
 
 from bruce_drake.models.builder import add_bruce
-from bruce_drake.models.joints import BODY_NAME, CONTACT_NAMES, FOOT_BODY, IMU_FRAME, JOINT_NAMES, NUM_JOINTS
+from bruce_drake.models.joints import BODY_NAME, CONTACT_NAMES, FOOT_BODY, IMU_FRAME, JOINT_NAMES
 from bruce_drake.models.params import RobotParams, load_params
 
 
@@ -49,6 +49,8 @@ class BruceModel:
         self.plant = plant
         self.instance = instance
         self.mass = params.total_mass()
+        # Gravity's magnitude [m/s^2] as the plant has it: the one source for every controller.
+        self.gravity = float(-plant.gravity_field().gravity_vector()[2])
         joints = [plant.GetJointByName(n, instance) for n in JOINT_NAMES]
         self.joint_q_index = np.array([j.position_start() for j in joints])
         self.joint_v_index = np.array([j.velocity_start() for j in joints])
@@ -141,7 +143,7 @@ class BruceModel:
         ik.AddPositionConstraint(self.base_frame, base_x, self.world_frame, [0, 0, h], [0, 0, h])
         ik.AddOrientationConstraint(self.base_frame, RigidTransform().rotation(), self.world_frame,
                                     RigidTransform().rotation(), 0.0)
-        for side, frame in self.foot_frames.items():
+        for _side, frame in self.foot_frames.items():
             ik.AddOrientationConstraint(frame, RigidTransform().rotation(), self.world_frame,
                                         RigidTransform().rotation(), 0.0)
         for c in self.contacts:

@@ -17,53 +17,9 @@ sampled update.
 
 import numpy as np
 
+from bruce_drake.rotations import so3_exp
+
 GRAVITY = 9.81
-
-
-def hat(w) -> np.ndarray:
-    x, y, z = w
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def exp_so3(w) -> np.ndarray:
-    """Exp of a rotation vector (Rodrigues)."""
-    w = np.asarray(w, float)
-    theta = np.linalg.norm(w)
-    K = hat(w)
-    if theta < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + np.sin(theta) / theta * K + (1.0 - np.cos(theta)) / theta**2 * K @ K
-
-
-def log_so3(R) -> np.ndarray:
-    """Rotation vector of R (inverse of :func:`exp_so3`, angle in [0, pi))."""
-    R = np.asarray(R, float)
-    c = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    theta = np.arccos(c)
-    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if theta < 1e-6:
-        return v
-    if np.pi - theta < 1e-4:  # near pi: from the symmetric part
-        axis = np.sqrt(np.maximum(0.0, (np.diag(R) + 1.0) / 2.0))
-        axis = axis * np.sign(np.where(v == 0, 1.0, v))
-        return theta * axis / np.linalg.norm(axis)
-    return theta / np.sin(theta) * v
-
-
-def roll_pitch(R) -> tuple[float, float]:
-    """Roll and pitch (rad) of R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    R = np.asarray(R, float)
-    return float(np.arctan2(R[2, 1], R[2, 2])), float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
-
-
-def tilt_only(R) -> np.ndarray:
-    """R with its yaw removed: Ry(pitch) Rx(roll) of R's roll and pitch."""
-    roll, pitch = roll_pitch(R)
-    c, s = np.cos(pitch), np.sin(pitch)
-    Ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    c, s = np.cos(roll), np.sin(roll)
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-    return Ry @ Rx
 
 
 class AttitudeFilter:
@@ -99,7 +55,7 @@ class AttitudeFilter:
             e = np.cross(f / norm, up_estimated)
             w = w + self.k_accel * e
             self.gyro_bias -= self.k_bias * dt * e  # the tilt axes only: yaw's bias is not observable
-        self.R = self.R @ exp_so3(w * dt)
+        self.R = self.R @ so3_exp(w * dt)
         u, _, vt = np.linalg.svd(self.R)  # back onto SO(3) against round-off
         self.R = u @ vt
         return self.R

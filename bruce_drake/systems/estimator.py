@@ -104,6 +104,7 @@ from scipy.linalg.lapack import dposv
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS
+from bruce_drake.rotations import R_to_quat, skew, so3_exp
 
 GRAVITY = 9.81
 NX = 27  # error-state dimension
@@ -216,47 +217,6 @@ class EstimatorConfig:
                 raise ValueError(f"{prefix}.{key}: expected {n} values, got {len(getattr(self, key))}")
 
 
-# --- SO(3) helpers (scalar arithmetic: cheaper than numpy calls on 3-vectors) ---
-
-def skew(w) -> np.ndarray:
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
-def so3_exp(phi) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
-    x, y, z = phi[0], phi[1], phi[2]
-    t2 = x * x + y * y + z * z
-    if t2 < 1e-12:
-        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
-    else:
-        t = math.sqrt(t2)
-        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
-    return np.array([
-        1.0 + b * (x * x - t2), -a * z + b * x * y, a * y + b * x * z,
-        a * z + b * x * y, 1.0 + b * (y * y - t2), -a * x + b * y * z,
-        -a * y + b * x * z, a * x + b * y * z, 1.0 + b * (z * z - t2),
-    ]).reshape(3, 3)
-
-
-def quaternion_wxyz(R) -> list[float]:
-    """Unit quaternion [w, x, y, z], w >= 0, of a rotation matrix (Shepperd)."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-    tr = r00 + r11 + r22
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = [0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s]
-    elif r00 > r11 and r00 > r22:
-        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
-        q = [(r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s]
-    elif r11 > r22:
-        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
-        q = [(r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
-        q = [(r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s]
-    q0, q1, q2, q3 = q
-    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3) * (1.0 if q0 >= 0 else -1.0)
-    return [q0 / n, q1 / n, q2 / n, q3 / n]
 
 
 def rotation_from_gravity(f_I, yaw: float) -> np.ndarray:
@@ -857,12 +817,12 @@ class ContactSwitchEstimator(LeafSystem):
             # [base q (7), joint q, base v (6), joint v], then into the plant's order.
             if self._est_perm is None:  # the plant's order already: written in place
                 est = discrete_state.get_mutable_value(self._estimate_index)
-                est[0:7] = quaternion_wxyz(R_WB) + p
+                est[0:7] = R_to_quat(R_WB) + p
                 est[7 : 7 + NUM_JOINTS] = joints[:NUM_JOINTS]
                 est[7 + NUM_JOINTS : 13 + NUM_JOINTS] = w + v
                 est[13 + NUM_JOINTS :] = joints[NUM_JOINTS:]
                 return
-            est = np.concatenate([quaternion_wxyz(R_WB) + p, joints[:NUM_JOINTS], w + v, joints[NUM_JOINTS:]])
+            est = np.concatenate([R_to_quat(R_WB) + p, joints[:NUM_JOINTS], w + v, joints[NUM_JOINTS:]])
             est = est[self._est_perm]
         discrete_state.set_value(self._estimate_index, est)
 

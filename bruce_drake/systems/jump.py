@@ -94,10 +94,11 @@ from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, SIDES
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_y
-from bruce_drake.systems.attitude import AttitudeFilter, roll_pitch
+from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.rotations import roll_pitch
+from bruce_drake.systems.attitude import AttitudeFilter
 from bruce_drake.systems.baseline import StandingGravityCompensation
 from bruce_drake.systems.mhpc import Mhpc
-from bruce_drake.plotting import pyplot, save_figure
 
 N = NUM_JOINTS
 GRAVITY = 9.81

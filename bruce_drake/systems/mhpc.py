@@ -60,6 +60,7 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.rotations import quat_to_R, rpy_to_R
 from bruce_drake.systems.mhpc_worker import SOL, SOLUTION_SIZE, MhpcWorker, WorkerLost, pack_solution
 
 GRAVITY = 9.81
@@ -338,20 +339,6 @@ def _skew_stack(d: np.ndarray, out: np.ndarray) -> np.ndarray:
     out[:, 1, :, 0], out[:, 1, :, 2] = d[..., 2], -d[..., 0]
     out[:, 2, :, 0], out[:, 2, :, 1] = -d[..., 1], d[..., 0]
     return out.reshape(out.shape[0], 3, -1).copy()
-
-
-def _rpy_to_R(rpy) -> np.ndarray:
-    r, p, y = rpy
-    cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
-                     [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
-                     [-sp_, cp * sr, cp * cr]])
-
-
-def _quat_to_R(w, x, y, z) -> np.ndarray:
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 # ---------------------------------------------------------------- the QP
@@ -659,10 +646,10 @@ class MhpcQp:
         g = a["g_wb"]
         g[:] = 0.0
         quat = q[self.bq : self.bq + 4]
-        R = _quat_to_R(*(quat / np.sqrt(quat @ quat)))
+        R = quat_to_R(*(quat / np.sqrt(quat @ quat)))
         rpy = tuple(ref[lay.base_rpy])
         if rpy != self._rpy_cached:
-            self._rpy_cached, self._Rd = rpy, _rpy_to_R(rpy)
+            self._rpy_cached, self._Rd = rpy, rpy_to_R(rpy)
         E = self._Rd @ R.T
         e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
         a_rot = gk.base_orientation_kp * e_rot - gk.base_orientation_kd * v[self.ws]
@@ -831,8 +818,10 @@ class _OsqpBackend:
         block("stance", rows["stance"], L.qdd, pattern["stance_A"])
         fr = qp.friction
         nzr, nzc = np.nonzero(fr)
-        trip_r.append(rows["fricF"][nzr]); trip_c.append(L.F[nzc])
-        trip_r.append(rows["boxF"]); trip_c.append(L.F[2::3])
+        trip_r.append(rows["fricF"][nzr])
+        trip_c.append(L.F[nzc])
+        trip_r.append(rows["boxF"])
+        trip_c.append(L.F[2::3])
         x1 = L.x(1)
         block("trans", rows["trans"], np.concatenate([L.F, x1]))
         XU = np.concatenate([L.X, L.U])
@@ -844,14 +833,17 @@ class _OsqpBackend:
         cr, cc = np.nonzero(const_mask)
         self.hor_const_vals = qp.A_hor[cr, cc]
         start = sum(len(x) for x in trip_r)
-        trip_r.append(rows["hor"][cr]); trip_c.append(XU[cc])
+        trip_r.append(rows["hor"][cr])
+        trip_c.append(XU[cc])
         self.slots["hor_const"] = (start, start + len(cr), None)
         for k, col in enumerate(qp.hor_skew_cols):
             block(f"hor_skew{k}", rows["hor"][9 * k + 6 : 9 * k + 9], XU[col : col + 3 * NC])
         fU = np.kron(np.eye(ns - 1), fr)
         fr_r, fr_c = np.nonzero(fU)
-        trip_r.append(rows["fricU"][fr_r]); trip_c.append(L.U[fr_c])
-        trip_r.append(rows["boxU"]); trip_c.append(L.U[2::3])
+        trip_r.append(rows["fricU"][fr_r])
+        trip_c.append(L.U[fr_c])
+        trip_r.append(rows["boxU"])
+        trip_c.append(L.U[2::3])
         tr, tc = np.concatenate(trip_r), np.concatenate(trip_c)
         self.nnzA = len(tr)
         self.A_vals = np.zeros(self.nnzA)
@@ -935,8 +927,10 @@ class _OsqpBackend:
         l[rows["boxU"]], u[rows["boxU"]] = a["Uz_lb"], a["Uz_ub"]
         Ax = v[self.A_perm]
         if not self._setup_done:
-            P = self.P_csc.copy(); P.data = self.P_vals[self.P_perm]
-            A = self.A_csc.copy(); A.data = Ax
+            P = self.P_csc.copy()
+            P.data = self.P_vals[self.P_perm]
+            A = self.A_csc.copy()
+            A.data = Ax
             self.solver.setup(P, self.qvec, A, l, u, **self.settings)
             self._setup_done = True
             # The workspace's own update/solve calls: osqp's Python wrapper

@@ -66,9 +66,10 @@ from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS, SIDES
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y
-from bruce_drake.systems.attitude import AttitudeFilter, exp_so3, log_so3, roll_pitch, tilt_only
-from bruce_drake.systems.baseline import StandingGravityCompensation
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.rotations import roll_pitch, so3_exp, so3_log, tilt_only
+from bruce_drake.systems.attitude import AttitudeFilter
+from bruce_drake.systems.baseline import StandingGravityCompensation
 
 N = NUM_JOINTS
 GRAVITY = 9.81
@@ -126,9 +127,9 @@ class So3Observer:
         self.w = np.zeros(3)
 
     def update(self, R_measured, dt: float) -> np.ndarray:
-        e = np.zeros(3) if R_measured is None else log_so3(self.R.T @ R_measured)
+        e = np.zeros(3) if R_measured is None else so3_log(self.R.T @ R_measured)
         self.w += self.ki * dt * e
-        self.R = self.R @ exp_so3((self.w + self.kp * e) * dt)
+        self.R = self.R @ so3_exp((self.w + self.kp * e) * dt)
         return self.R
 
 
@@ -143,7 +144,7 @@ class So3Pid:
         self.integral = np.zeros(3)
 
     def update(self, R_WB, w_W, dt: float) -> np.ndarray:
-        e = log_so3(tilt_only(R_WB))
+        e = so3_log(tilt_only(R_WB))
         e[2] = 0.0  # tilt only: no yaw error
         self.integral += e * dt
         if self.ki > 0:
@@ -151,7 +152,7 @@ class So3Pid:
             if norm > self.limit:
                 self.integral *= self.limit / norm
         u = self.kp * e + self.ki * self.integral + self.kd * np.asarray(w_W, float) * [1.0, 1.0, 0.0]
-        return exp_so3(-u)
+        return so3_exp(-u)
 
 
 class SeesawPosture:
@@ -248,9 +249,10 @@ class SeesawController(LeafSystem):
     def summarize_logs(self, logs: dict, sim_model: BruceModel, settle_s: float = 1.0) -> dict:
         """Ground-truth figures (evaluation only): body pitch and roll error
         from level after ``settle_s``, board swing, ground-estimate error."""
-        from bruce_drake.systems.attitude import roll_pitch as rp
         from pydrake.common.eigen_geometry import Quaternion
         from pydrake.math import RotationMatrix
+
+        from bruce_drake.rotations import roll_pitch as rp
 
         state = logs[ports.TRUE_STATE].data().T
         t = logs[ports.TRUE_STATE].sample_times()

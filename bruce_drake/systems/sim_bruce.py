@@ -33,7 +33,7 @@ from bruce_drake import ports
 from bruce_drake.config import ModelConfig, Sim
 from bruce_drake.models.builder import add_bruce
 from bruce_drake.models.description import BruceModel, make_bruce_plant
-from bruce_drake.models.joints import CONTACT_NAMES, IMU_FRAME, NUM_JOINTS
+from bruce_drake.models.joints import CONTACT_NAMES, NUM_JOINTS
 from bruce_drake.models.params import RobotParams, load_params
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators

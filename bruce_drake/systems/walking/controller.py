@@ -50,9 +50,9 @@ from pydrake.systems.framework import LeafSystem
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS
+from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.walking.gait import SIDES, GaitPlan, GaitTiming, StepLimits, plan_footsteps, wrap_angle
-from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.systems.walking.lipm_mpc import LipmMpc, MpcSolution, MpcWeights, SoleGeometry
 from bruce_drake.systems.walking.swing import swing_pose
 

@@ -30,8 +30,8 @@ import numpy as np
 
 from bruce_drake import ports
 from bruce_drake.models.joints import CONTACT_NAMES
-from bruce_drake.systems.walking.gait import rot2, wrap_angle
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.systems.walking.gait import rot2, wrap_angle
 
 TOUCHDOWN_WINDOW_S = 0.1
 
@@ -254,7 +254,7 @@ def plot_walk(controller, logs: dict, out) -> list[str]:
     for i, step in enumerate(gait.steps):
         foot(step.target, "-", colours[step.side], f"planned ({step.side})" if i < 2 else None)
     if ev is not None:
-        for i, (pose, side) in enumerate(zip(ev.measured, ev.sides)):
+        for i, (pose, _side) in enumerate(zip(ev.measured, ev.sides)):
             foot(pose, "--", "k", "measured" if i == 0 else None)
     ax.plot(plan_c[:, 0], plan_c[:, 1], color="tab:green", lw=1, label="CoM plan")
     ax.plot(com[:n, 0], com[:n, 1], color="tab:orange", lw=1, label="CoM (ground truth)")

@@ -1,0 +1,105 @@
+"""The controller side of a station, as a value.
+
+A behaviour's factory adds its systems to the builder and returns a
+:class:`ControllerSide`; the station connects ``command`` to the robot
+block and logs what the side names, and the runner asks ``report`` for the
+side's figures and plots once the run is over. Nothing else about a
+controller is known to the station or the runner.
+
+Factories have the signature ``factory(inputs: SideInputs, config) ->
+ControllerSide`` and live beside their systems; the station's registry maps
+each controller config type to its factory.
+"""
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.systems.framework import DiagramBuilder, OutputPort, System
+from pydrake.systems.primitives import VectorLog, VectorLogSink
+
+from bruce_drake.models.description import BruceModel
+
+
+@dataclass(frozen=True)
+class SideInputs:
+    """What every controller factory is given (and all it may use).
+
+    ``robot``: the robot block, read through the port names of
+    :mod:`bruce_drake.ports` only (SimBruce and BruceHardware export the
+    same). ``model``: the controller's own model. ``state``: the
+    floating-base state (plant q, v) the behaviour reads, the estimator's
+    ``estimated_state`` unless the scenario asks for ground truth
+    (``state_source``). ``log_period``: the run's logging period [s].
+    """
+
+    builder: DiagramBuilder
+    robot: System
+    model: BruceModel
+    state: OutputPort
+    state_source: str = "estimator"
+    log_period: float = 0.004
+
+    def log(self, port: OutputPort) -> VectorLogSink:
+        """A logger on ``port`` at the run's logging period."""
+        from pydrake.systems.primitives import LogVectorOutput
+
+        return LogVectorOutput(port, self.builder, self.log_period)
+
+
+Logs = Mapping[str, VectorLog]
+
+
+class Report:
+    """Figures and plots a side adds to a finished run; this one adds none.
+
+    ``logs`` maps each logged name (the robot block's ports, ``command``,
+    ``diagnostics``, the estimator's outputs and the side's own loggers) to
+    its log. ``robot_model`` is the simulated robot's model, the layout of
+    ``true_state``.
+    """
+
+    def summarize(self, logs: Logs, robot_model: BruceModel) -> dict:
+        return {}
+
+    def save_plots(self, logs: Logs, out: Path) -> list[str]:
+        return []
+
+
+@dataclass(frozen=True)
+class Reports(Report):
+    """Several reports as one: figures merged in order, plots concatenated."""
+
+    parts: tuple[Report, ...] = ()
+
+    def summarize(self, logs: Logs, robot_model: BruceModel) -> dict:
+        out = {}
+        for part in self.parts:
+            out.update(part.summarize(logs, robot_model))
+        return out
+
+    def save_plots(self, logs: Logs, out: Path) -> list[str]:
+        written = []
+        for part in self.parts:
+            written += part.save_plots(logs, out)
+        return written
+
+
+@dataclass(frozen=True)
+class ControllerSide:
+    """What a controller factory returns.
+
+    ``name``: the behaviour's name in the summary. ``command``: the port
+    that drives the robot block (``ports.COMMAND`` layout). ``diagnostics``:
+    logged as ``diagnostics`` when given. ``loggers``: further loggers the
+    report reads, by log name. ``close``: releases what outlives the
+    diagram's events (worker processes); the runner calls each once the run
+    is over, however it ended.
+    """
+
+    name: str
+    command: OutputPort
+    diagnostics: OutputPort | None = None
+    loggers: Mapping[str, VectorLogSink] = field(default_factory=dict)
+    report: Report = field(default_factory=Report)
+    close: tuple[Callable[[], None], ...] = ()
