@@ -17,7 +17,8 @@ Inputs
                   (motor nodes 1-10). The actuators apply, on each motor axis,
                   tau_m = M^-T tau_ff + kp (p_des - p) + kd (pd_des - pd), with
                   p = M q + offset the transmission map, and saturate at the
-                  motor torque limit -- the BEAR force mode.
+                  motor torque limit (the robot parameters' motor_torque_peak)
+                  -- the BEAR force mode.
 
 Outputs
   joint_state (20)     [q (10) rad, v (10) rad/s] as the encoders report them.

@@ -2,8 +2,11 @@ import numpy as np
 import pytest
 
 from bruce_drake import ports
+from bruce_drake.models.params import load_params
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators
+
+PEAK = load_params("paper").motor_torque_peak
 
 
 def _eval(system, command, joint_state):
@@ -14,14 +17,14 @@ def _eval(system, command, joint_state):
 
 
 def test_feedforward_torque_passes_through_when_feasible():
-    act = BruceActuators()
+    act = BruceActuators(PEAK)
     tau = np.array([0.5, -1.0, 3.0, -2.0, 1.0, 0.2, 1.0, -3.0, 2.0, -1.0])
     out = _eval(act, ports.pack_command(0, 0, tau, 0, 0), np.zeros(20))
     np.testing.assert_allclose(out, tau, atol=1e-12)
 
 
 def test_pd_acts_on_the_motor_axes():
-    act = BruceActuators()
+    act = BruceActuators(PEAK)
     tx = Transmission()
     q = np.zeros(10)
     q_des = np.zeros(10)
@@ -38,7 +41,7 @@ def test_pd_acts_on_the_motor_axes():
 
 
 def test_torque_saturates_at_the_motor_limit():
-    act = BruceActuators(torque_limit=10.5)
+    act = BruceActuators(10.5)
     tau = np.zeros(10)
     tau[2] = 100.0  # a pure pitch torque can reach 21 N m and no more
     out = _eval(act, ports.pack_command(0, 0, tau, 0, 0), np.zeros(20))
@@ -48,7 +51,7 @@ def test_torque_saturates_at_the_motor_limit():
 
 
 def test_non_finite_command_is_refused_and_damps():
-    act = BruceActuators(damping_gain=0.5)
+    act = BruceActuators(PEAK, damping_gain=0.5)
     cmd = ports.pack_command(0, 0, 1.0, 10, 0.1)
     cmd[25] = np.nan
     v = np.full(10, 0.2)

@@ -37,6 +37,16 @@ def test_dump_round_trips():
     ("robot: !Sim {discrete_contact_approximation: tamsi}", "robot.discrete_contact_approximation"),
     ("controller: !Impedance {rate_hz: 0}", "controller.rate_hz"),
     ("outputs: {recording: maybe}", "outputs.recording"),
+    ("outputs: {log_period: 0}", "outputs.log_period"),
+    ("controller: !Damping {kd: -1}", "controller.kd"),
+    ("controller_model: {body_mass_scale: 0}", "controller_model.body_mass_scale"),
+    ("initial_state: {base_offset: [0, 0]}", "initial_state.base_offset"),
+    ("pushes: [{time: -1, force: [1, 0, 0]}]", "pushes[0].time"),
+    ("robot: !Sim {encoder: {resolution_rad: -0.1}}", "robot.encoder.resolution_rad"),
+    ("robot: !Sim {motor_torque_limit: 5.0}", "robot.motor_torque_limit: unknown key"),
+    ("robot: !Hardware {motor_torque_limit: 0}", "robot.motor_torque_limit"),
+    ("robot: !Hardware {emulator: {sim: {friction: 0}}}", "robot.emulator.sim.friction"),
+    ("robot: !Hardware {buses: [{bitrate: 0}]}", "robot.buses[0].bitrate"),
 ])
 def test_bad_values_name_the_key(text, key):
     with pytest.raises(ConfigError) as err:
@@ -55,6 +65,17 @@ def test_overrides(tmp_path):
             apply_override(load_scenario(path), bad)
     with pytest.raises(ConfigError, match="duration"):
         load_scenario(path, ["duration=-2"])  # validated after overrides
+
+
+def test_every_section_class_is_importable_from_config():
+    from bruce_drake import config
+    from bruce_drake.hardware.config import CanBus, Hardware, HardwareEmulator
+    from bruce_drake.models.config import ModelConfig
+    from bruce_drake.systems.baseline import Damping, Impedance
+    from bruce_drake.systems.sim_config import Sim
+
+    for cls in (CanBus, Hardware, HardwareEmulator, ModelConfig, Damping, Impedance, Sim):
+        assert getattr(config, cls.__name__) is cls
 
 
 def test_missing_file_is_named(tmp_path):

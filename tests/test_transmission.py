@@ -2,15 +2,12 @@ import numpy as np
 import pytest
 
 from bruce_drake.models.joints import joint_index
-from bruce_drake.models.transmission import (
-    MOTOR_TORQUE_CONTINUOUS_NM,
-    MOTOR_TORQUE_PEAK_NM,
-    Transmission,
-    ankle_range,
-    ankle_within_range,
-)
+from bruce_drake.models.params import load_params
+from bruce_drake.models.transmission import Transmission, ankle_range, ankle_within_range
 
-PEAK = MOTOR_TORQUE_PEAK_NM
+PARAMS = load_params("paper")
+PEAK = PARAMS.motor_torque_peak
+CONTINUOUS = PARAMS.motor_torque_continuous
 RNG = np.random.default_rng(0)
 
 
@@ -33,9 +30,11 @@ def _feasible(tr, tau, limit=PEAK):
     return bool(np.all(lb <= y) and np.all(y <= ub))
 
 
-def test_constants():
-    assert MOTOR_TORQUE_PEAK_NM == 10.5
-    assert MOTOR_TORQUE_CONTINUOUS_NM == 3.5
+def test_motor_torques_are_the_papers():
+    # Koala BEAR stall torque at the output: 10.5 N m for 1.5 s, 3.5 N m for 15 s (paper Table II).
+    for variant in ("paper", "bruce_op"):
+        params = load_params(variant)
+        assert (params.motor_torque_peak, params.motor_torque_continuous) == (10.5, 3.5)
 
 
 def test_maps_match_facts_section_3(tr):
@@ -88,7 +87,7 @@ def test_pure_hip_pitch_reaches_21_nm(tr, side):
 def test_max_joint_torque(tr):
     per_leg = [PEAK, 2 * PEAK, 2 * PEAK, PEAK, PEAK]
     np.testing.assert_allclose(tr.max_joint_torque(PEAK), per_leg * 2)
-    np.testing.assert_allclose(tr.max_joint_torque(MOTOR_TORQUE_CONTINUOUS_NM), [x / 3 for x in per_leg] * 2)
+    np.testing.assert_allclose(tr.max_joint_torque(CONTINUOUS), [x / 3 for x in per_leg] * 2)
     # Per-motor limits: a weaker hip yaw servo only lowers the yaw bound.
     lim = np.full(10, PEAK)
     lim[[0, 5]] = 2.0
@@ -171,7 +170,7 @@ def test_bad_input_raises(tr, bad):
         tr.motor_to_joint_velocity,
         tr.joint_to_motor_torque,
         tr.motor_to_joint_torque,
-        tr.saturate_joint_torque,
+        lambda tau: tr.saturate_joint_torque(tau, PEAK),
     ):
         with pytest.raises(ValueError):
             f(bad)

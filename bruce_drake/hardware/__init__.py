@@ -1,6 +1,7 @@
 """The hardware side: BRUCE-CAN codec and driver, LCM messages, robot block, emulator.
 
 Modules
+  config          Hardware, CanBus, HardwareEmulator: the ``robot: !Hardware`` configuration
   protocol        struct codec of every BRUCE-CAN v1 frame (DBC: bruce_can_v1.dbc)
   transport       python-can buses by configuration, node -> bus map, test wrappers
   driver          the host driver: I/O cycle, safety state machine, watchdogs, clamps

@@ -31,8 +31,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem
 
 from bruce_drake import ports
-from bruce_drake.config import Hardware
 from bruce_drake.hardware.clock import ManualClock
+from bruce_drake.hardware.config import Hardware
 from bruce_drake.hardware.driver import BruceCanDriver, DriverSettings, DriverState, DriverStatus
 from bruce_drake.hardware.transport import CanTransport
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
@@ -199,7 +199,7 @@ class BruceHardware(Diagram):
 
     def __init__(self, config: Hardware, lcm=None, emulator_physics=None, record: bool = False, pushes=None):
         super().__init__()
-        config.validate()
+        config.validate("robot")
         self.config = config
         builder = DiagramBuilder()
         self.driver_system = None

@@ -32,9 +32,10 @@ Command: the port contract's 50-vector (``bruce_drake.ports``): joint-space
 q_des, v_des, tau_ff and motor-side kp, kd per motor node. It is clamped
 (q_des to the joint limits and the ankle to its knee-dependent range,
 |v_des| to ``max_joint_velocity``, motor
-torques to ``motor_torque_limit``, gains to >= 0); a non-finite value
-latches DAMP. Gains map onto JOINT_CMD's one ``gain_scale`` byte as
-described in :class:`bruce_drake.config.Hardware`.
+torques to ``motor_torque_limit`` (the model's ``motor_torque_peak`` unless
+configured otherwise), gains to >= 0); a non-finite value latches DAMP. Gains
+map onto JOINT_CMD's one ``gain_scale`` byte as described in
+:class:`bruce_drake.hardware.config.Hardware`.
 
 Everything that measures time reads the injected ``clock`` (monotonic).
 """
@@ -52,7 +53,10 @@ import numpy as np
 
 from bruce_drake import ports
 from bruce_drake.hardware import protocol as P
+from bruce_drake.hardware.config import Hardware
+from bruce_drake.models.config import resolve_params
 from bruce_drake.models.joints import LEG_JOINTS, NUM_JOINTS
+from bruce_drake.models.params import load_params
 from bruce_drake.models.transmission import Transmission, ankle_range_table
 
 N = NUM_JOINTS
@@ -72,7 +76,8 @@ class DriverSettings:
     """What the driver needs from the configuration, in arrays.
 
     q_min, q_max: joint position limits [rad] (10, stack joint order);
-    kp_register, kd_register: the actuators' configured gains (10, motor side).
+    kp_register, kd_register: the actuators' configured gains (10, motor side);
+    motor_torque_limit: N m per motor (default: the 'paper' parameters' peak).
     """
 
     period_s: float = 0.002
@@ -81,7 +86,7 @@ class DriverSettings:
     kp_register: np.ndarray = field(default_factory=lambda: np.full(N, 40.0))
     kd_register: np.ndarray = field(default_factory=lambda: np.full(N, 1.0))
     host_residual_gains: bool = True
-    motor_torque_limit: float = 10.5
+    motor_torque_limit: float = field(default_factory=lambda: load_params("paper").motor_torque_peak)
     q_min: np.ndarray = field(default_factory=lambda: np.full(N, -np.pi))
     q_max: np.ndarray = field(default_factory=lambda: np.full(N, np.pi))
     max_joint_velocity: float = 20.0
@@ -90,11 +95,11 @@ class DriverSettings:
     start_guard_s: float = 0.25
 
     @classmethod
-    def from_hardware(cls, hw) -> "DriverSettings":
-        """From a :class:`bruce_drake.config.Hardware` (limits from its model)."""
-        from bruce_drake.systems.sim_bruce import resolve_params
-
-        limits = resolve_params(hw.model).limits
+    def from_hardware(cls, hw: Hardware) -> "DriverSettings":
+        """From a Hardware config: joint and motor torque limits from its model
+        (the torque limit ``hw.motor_torque_limit`` instead, if that is set)."""
+        params = resolve_params(hw.model)
+        limits = params.limits
         lo = np.array([getattr(limits, j)[0] for j in LEG_JOINTS] * 2)
         hi = np.array([getattr(limits, j)[1] for j in LEG_JOINTS] * 2)
         return cls(
@@ -104,7 +109,7 @@ class DriverSettings:
             kp_register=np.asarray(hw.kp_register, float),
             kd_register=np.asarray(hw.kd_register, float),
             host_residual_gains=hw.host_residual_gains,
-            motor_torque_limit=hw.motor_torque_limit,
+            motor_torque_limit=params.motor_torque_peak if hw.motor_torque_limit is None else hw.motor_torque_limit,
             q_min=lo,
             q_max=hi,
             max_joint_velocity=hw.max_joint_velocity,

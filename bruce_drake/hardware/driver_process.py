@@ -18,10 +18,9 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-import yaml
-
-from bruce_drake.config import ConfigError, Hardware
+from bruce_drake.config_schema import ConfigError, read_checked, read_yaml
 from bruce_drake.hardware.clock import Ticker
+from bruce_drake.hardware.config import Hardware
 from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState
 
 
@@ -98,23 +97,21 @@ def load_hardware(path: str | Path) -> Hardware:
     """A Hardware config from a scenario file (its ``robot``) or a bare Hardware file."""
     from pydrake.common.yaml import yaml_load_typed
 
-    from bruce_drake.config import _TaggedLoader, check_schema, load_scenario
-
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
-    raw = yaml.load(path.read_text(), Loader=_TaggedLoader) or {}
-    if "robot" in raw:
+    text = path.read_text()
+    raw = read_yaml(text, str(path))
+    if isinstance(raw, dict) and "robot" in raw:
+        from bruce_drake.config import load_scenario  # a whole scenario: its robot section
+
         robot = load_scenario(path).robot
         if not isinstance(robot, Hardware):
             raise ConfigError(f"{path}: robot: the driver needs !Hardware, got !{type(robot).__name__}")
         return robot
-    try:
-        check_schema({k: v for k, v in raw.items() if k != "_tag"}, Hardware)
-    except ConfigError as e:
-        raise ConfigError(f"{path}: {e}") from None
+    read_checked(text, str(path), Hardware)
     hw = yaml_load_typed(schema=Hardware, filename=str(path), defaults=Hardware())
-    hw.validate()
+    hw.validate("robot")
     return hw
 
 

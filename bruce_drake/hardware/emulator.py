@@ -29,11 +29,15 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
+from pydrake.multibody.tree import UniformGravityFieldElement
 
 from bruce_drake import ports
 from bruce_drake.hardware import protocol as P
+from bruce_drake.hardware.config import Hardware
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
-from bruce_drake.models.transmission import MOTOR_TORQUE_PEAK_NM, Transmission
+from bruce_drake.models.params import load_params
+from bruce_drake.models.transmission import Transmission
+from bruce_drake.systems.sim_config import Sim
 
 N = NUM_JOINTS
 _NOMINAL = Transmission()
@@ -92,11 +96,18 @@ class Reading:
 
 class HeldPhysics:
     """A robot held still at joint angles ``q`` (no dynamics): torques follow the
-    law at that state, saturated. For protocol and fault tests."""
+    law at that state, saturated at ``torque_limit`` [N m per motor]; the IMU
+    reads ``gravity`` [m/s^2] straight up. For protocol and fault tests.
 
-    def __init__(self, q=None, torque_limit: float = MOTOR_TORQUE_PEAK_NM):
+    Unset, the limit is the 'paper' parameters' ``motor_torque_peak`` and
+    gravity a MultibodyPlant's default.
+    """
+
+    def __init__(self, q=None, torque_limit: Optional[float] = None, gravity: Optional[float] = None):
         self.p = _NOMINAL.joint_to_motor_position(np.zeros(N) if q is None else np.asarray(q, float))
-        self.limit = torque_limit
+        self.limit = load_params("paper").motor_torque_peak if torque_limit is None else torque_limit
+        g = UniformGravityFieldElement.kDefaultStrength if gravity is None else gravity
+        self._imu = np.array([0.0, 0.0, g, 0.0, 0.0, 0.0])
         self.tau = np.zeros(N)
         self.law: Optional[MotorLaw] = None
 
@@ -106,15 +117,14 @@ class HeldPhysics:
         self.tau = np.clip(tau, -self.limit, self.limit)
 
     def read(self) -> Reading:
-        return Reading(self.p.copy(), np.zeros(N), self.tau.copy(), np.array([0, 0, 9.81, 0, 0, 0.0]),
-                       np.ones(NUM_CONTACTS))
+        return Reading(self.p.copy(), np.zeros(N), self.tau.copy(), self._imu.copy(), np.ones(NUM_CONTACTS))
 
 
 class PlantPhysics:
     """SimBruce (MultibodyPlant + actuator and sensor models) on its own Simulator,
     started in the standing posture unless ``standing`` is False."""
 
-    def __init__(self, sim_config, standing: bool = True, drop_height: float = 0.0, pushes=None):
+    def __init__(self, sim_config: Sim, standing: bool = True, drop_height: float = 0.0, pushes=None):
         from pydrake.systems.analysis import Simulator
 
         from bruce_drake.systems.sim_bruce import SimBruce
@@ -165,8 +175,7 @@ class BruceEmulator:
     """
 
     def __init__(self, transport, physics, clock: Callable[[], float], kp_register=40.0, kd_register=1.0,
-                 damping_kd: float = 0.5, watchdog_s: float = 0.020, encoder_offsets=None,
-                 torque_limit: float = MOTOR_TORQUE_PEAK_NM, record: bool = False):
+                 damping_kd: float = 0.5, watchdog_s: float = 0.020, encoder_offsets=None, record: bool = False):
         self.transport = transport
         self.physics = physics
         self.clock = clock
@@ -174,7 +183,6 @@ class BruceEmulator:
         self.kd_register = np.broadcast_to(np.asarray(kd_register, float), (N,)).copy()
         self.damping_kd = damping_kd
         self.watchdog_s = watchdog_s
-        self.torque_limit = torque_limit
         self.encoder_offsets = np.zeros(N) if encoder_offsets is None else np.asarray(encoder_offsets, float)
         self.state = np.full(N, ActuatorState.DISABLED, dtype=object)
         self.fault = np.zeros(N, dtype=np.int64)
@@ -191,13 +199,14 @@ class BruceEmulator:
         self._last_seq = 0
 
     @classmethod
-    def from_config(cls, hw, transport, clock, physics=None, record: bool = False, pushes=None) -> "BruceEmulator":
-        """From a :class:`bruce_drake.config.Hardware` with its ``emulator`` section."""
+    def from_config(cls, hw: Hardware, transport, clock, physics=None, record: bool = False,
+                    pushes=None) -> "BruceEmulator":
+        """From a Hardware config with its ``emulator`` section; the physics is
+        ``emulator.sim``'s simulated robot unless given."""
         emu = hw.emulator
         return cls(transport, physics if physics is not None else PlantPhysics(emu.sim, pushes=pushes), clock,
                    kp_register=hw.kp_register, kd_register=hw.kd_register, damping_kd=emu.damping_kd,
-                   watchdog_s=emu.watchdog_s, encoder_offsets=emu.encoder_offsets,
-                   torque_limit=emu.sim.motor_torque_limit, record=record)
+                   watchdog_s=emu.watchdog_s, encoder_offsets=emu.encoder_offsets, record=record)
 
     # --- the actuator law -------------------------------------------------------
 

@@ -1,1 +1,2 @@
-"""BRUCE robot model: parameters, the model builder, the transmission."""
+"""BRUCE robot model: parameters and their resolution (config), the model builder,
+kinematics, the transmission."""

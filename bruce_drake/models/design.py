@@ -37,9 +37,11 @@ import math
 STANDARD_GRAVITY_M_S2 = 9.80665
 GRAM_FORCE_N = 1e-3 * STANDARD_GRAVITY_M_S2
 
-# Paper inputs (bruce_facts.md section 1).
+# Paper inputs (Liu et al.; bruce_facts.md section 1). These are
+# the inputs of the paper's design formulas, kept as printed; the robot's own
+# numbers are its parameter files' (RobotParams.motor_torque_peak).
 SAFETY_FACTOR = 1.5
-MOTOR_TORQUE_MAX_NM = 10.5
+MOTOR_TORQUE_MAX_NM = 10.5  # Koala BEAR stall torque, 1.5 s (paper Table II)
 CABLE_YIELD_STRENGTH_PA = 215e6
 CABLE_SIZE_PRINTED_M = 2.4e-3  # the paper's "r_c"; acts as a diameter in the pulley figure
 CABLE_MODULUS_PA = 190e9

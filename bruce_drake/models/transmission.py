@@ -5,11 +5,14 @@ Vectors
 * ``q`` (10,): joint angles [rad] in the stack joint order (right leg then left
   leg, each [hip_yaw, hip_roll, hip_pitch, knee, ankle]) and the URDF sign
   convention of :mod:`bruce_drake.models.joints`.
-* ``p`` (10,): motor angles [rad] on the output side of the 9:1 gear, motor
+* ``p`` (10,): motor angles [rad] on the output side of the gear, motor
   nodes 1..10 = right [hip1 (yaw), hip2, hip3, knee motor, ankle motor], then
   left the same.
 
 Every function takes a 1-D array of length 10 or a batch of shape (N, 10).
+Motor torque limits are the robot parameters' (``RobotParams.motor_torque_peak``
+and ``motor_torque_continuous``, N m at the gear output): the functions that
+use one take it as an argument.
 
 Maps (bruce_facts.md section 3)::
 
@@ -53,10 +56,6 @@ So in the URDF convention ``ankle_min = -ankle_max_paper`` and
 """
 
 import numpy as np
-
-MOTOR_TORQUE_PEAK_NM = 10.5  # Koala BEAR stall torque, 1.5 s (paper Table II)
-MOTOR_TORQUE_CONTINUOUS_NM = 3.5  # Koala BEAR stall torque, 15 s
-GEAR_RATIO = 9
 
 NUM_MOTORS = 10
 _LEG = 5
@@ -175,7 +174,7 @@ class Transmission:
         """Joint torques [Nm] produced by motor torques [Nm]: M^T tau_m."""
         return _check_vector(tau_motor, "tau_motor") @ self.M
 
-    def torque_constraint(self, limit_nm=MOTOR_TORQUE_PEAK_NM):
+    def torque_constraint(self, limit_nm):
         """Joint-torque form of ``|tau_motor| <= limit_nm``.
 
         Returns ``(A, lb, ub)`` with ``A = M^-T`` (10, 10), ``lb = -limit``,
@@ -186,7 +185,7 @@ class Transmission:
         lim = _check_limit(limit_nm)
         return self.M_inv_T.copy(), -lim, lim.copy()
 
-    def saturate_joint_torque(self, tau_joint, limit_nm=MOTOR_TORQUE_PEAK_NM) -> np.ndarray:
+    def saturate_joint_torque(self, tau_joint, limit_nm) -> np.ndarray:
         """Clip each motor torque to ``limit_nm`` and map back to joint torque.
 
         Feasible inputs are returned unchanged (bit for bit). Clipping is per
@@ -200,7 +199,7 @@ class Transmission:
         feasible = np.all(np.abs(tau_m) <= lim, axis=-1, keepdims=True)
         return np.where(feasible, tau, out)
 
-    def max_joint_torque(self, limit_nm=MOTOR_TORQUE_PEAK_NM) -> np.ndarray:
+    def max_joint_torque(self, limit_nm) -> np.ndarray:
         """Per-joint torque bound [Nm] (10,) when all other joints carry zero torque."""
         lim = _check_limit(limit_nm)
         A = np.abs(self.M_inv_T)

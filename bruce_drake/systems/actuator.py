@@ -7,7 +7,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from bruce_drake import ports
 from bruce_drake.models.joints import NUM_JOINTS
-from bruce_drake.models.transmission import MOTOR_TORQUE_PEAK_NM, Transmission
+from bruce_drake.models.transmission import Transmission
 
 N = NUM_JOINTS
 
@@ -16,7 +16,8 @@ class BruceActuators(LeafSystem):
     """Joint command -> joint torque, computed per motor as the BEARs do.
 
     On each motor axis: tau_m = M^-T tau_ff + kp (p_des - p) + kd (pd_des - pd),
-    saturated at ``torque_limit`` (N m, per motor or one value), then mapped
+    saturated at ``torque_limit`` (N m, per motor or one value: the robot
+    parameters' ``motor_torque_peak``), then mapped
     back to joint torque tau = M^T tau_m. A command holding NaN or Inf (or
     values so large that their sum overflows) is refused as the actuator
     electronics would refuse it: the motors go to
@@ -28,8 +29,7 @@ class BruceActuators(LeafSystem):
         @output_port{joint_torque} }
     """
 
-    def __init__(self, transmission: Transmission | None = None, torque_limit=MOTOR_TORQUE_PEAK_NM,
-                 damping_gain: float = 0.5):
+    def __init__(self, torque_limit, transmission: Transmission | None = None, damping_gain: float = 0.5):
         super().__init__()
         self._tx = transmission or Transmission()
         self._M = self._tx.M

@@ -5,15 +5,49 @@ on the real robot alike. The MHPC (systems/mhpc.py) is what must beat the
 impedance baseline.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from bruce_drake import ports
+from bruce_drake.config_schema import ConfigError, positive
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 
 N = NUM_JOINTS
+
+
+@dataclass
+class Impedance:
+    """Baseline: joint impedance about the nominal posture, gravity compensated.
+
+    Gains are motor-side (N m/rad, N m s/rad), as the actuators take them.
+    """
+
+    rate_hz: float = 500.0
+    kp: float = 40.0
+    kd: float = 0.8
+    gravity_compensation: bool = True
+
+    def validate(self, prefix: str) -> None:
+        positive(self, prefix, ("rate_hz",))
+        for key in ("kp", "kd"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
+
+
+@dataclass
+class Damping:
+    """Passive: every motor in damping (kd, motor-side N m s/rad); the robot
+    sinks to the ground. The safe state, and the first step of bring-up."""
+
+    kd: float = 0.5
+
+    def validate(self, prefix: str) -> None:
+        if self.kd < 0:
+            raise ConfigError(f"{prefix}.kd: must be >= 0, got {self.kd}")
 
 
 class StandingGravityCompensation:

@@ -29,7 +29,7 @@ what it means here):
   contact is at ``ground_height_m``) breaks that tie: it pins the tilt to the
   foothold plane and lets the filter estimate the horizontal bias. Turn it off
   on uneven or moving ground (the seesaw); resting, the tilt then carries up
-  to ``bias / 9.81`` rad of the bias (the split follows the priors
+  to ``bias / g`` rad of the bias (the split follows the priors
   ``initial_tilt_std`` and ``accel_bias_std``).
 * Yaw is not observable without a magnetometer. While footholds stay
   anchored, yaw is held relative to them (the toe-heel and left-right
@@ -39,7 +39,8 @@ what it means here):
   60 s; the footholds' own random walk lets it creep).
   Each re-anchoring carries the current yaw error into the new foothold, so
   over many steps yaw random-walks with the gyro noise and residual bias:
-  unbounded; not yet measured on a gait (no walking behaviour yet).
+  unbounded (over the 2 m closed-loop walk of examples/walk_closed.yaml the
+  yaw error reaches about 2 deg).
 * Absolute position is not observable: it drifts with the footholds'
   random-walk (``foothold_walk``) and at each step by the kinematic error.
 
@@ -102,11 +103,11 @@ from pydrake.systems.framework import LeafSystem
 from scipy.linalg.lapack import dposv
 
 from bruce_drake import ports
+from bruce_drake.config_schema import ConfigError
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.rotations import R_to_quat, skew, so3_exp
 
-GRAVITY = 9.81
 NX = 27  # error-state dimension
 EP, EV, ETH, ED, EBA, EBG = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 21), slice(21, 24), slice(24, 27))
 
@@ -198,23 +199,23 @@ class EstimatorConfig:
                     "accel_range", "gyro_range", "innovation_gate", "degraded_accel_std", "degraded_gyro_std")
         for key in positive:
             if not getattr(self, key) > 0:
-                raise ValueError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
+                raise ConfigError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
         n = self.imu_rate_hz / self.rate_hz
         if not (n >= 1.0 - 1e-9 and abs(n - round(n)) < 1e-9):
-            raise ValueError(f"{prefix}.imu_rate_hz: must be a whole multiple of rate_hz ({self.rate_hz}), "
+            raise ConfigError(f"{prefix}.imu_rate_hz: must be a whole multiple of rate_hz ({self.rate_hz}), "
                              f"got {self.imu_rate_hz}")
         for key in ("stuck_closed_s", "stuck_open_s", "no_contact_s"):
             if not getattr(self, key) > 0:
-                raise ValueError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
+                raise ConfigError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
         for key in ("debounce_ticks", "init_ticks", "frozen_ticks", "reanchor_ticks"):
             if getattr(self, key) < 1:
-                raise ValueError(f"{prefix}.{key}: must be >= 1, got {getattr(self, key)}")
+                raise ConfigError(f"{prefix}.{key}: must be >= 1, got {getattr(self, key)}")
         for key in ("accel_bias_walk", "gyro_bias_walk", "foothold_walk", "ground_std_m"):
             if getattr(self, key) < 0:
-                raise ValueError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
+                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
         for key, n in (("accel_bias", 3), ("gyro_bias", 3), ("initial_base_xy", 2)):
             if len(getattr(self, key)) != n:
-                raise ValueError(f"{prefix}.{key}: expected {n} values, got {len(getattr(self, key))}")
+                raise ConfigError(f"{prefix}.{key}: expected {n} values, got {len(getattr(self, key))}")
 
 
 
@@ -293,6 +294,7 @@ class ContactSwitchEstimator(LeafSystem):
         self.model = model or make_bruce_plant("paper")
         m = self.model
         self._dt = dt = 1.0 / config.rate_hz
+        self._g = m.gravity
         self._plant = m.plant
         self._ctx = m.plant.CreateDefaultContext()
         self._q = m.q_nominal.copy()  # kinematics context: base at identity, joints varied
@@ -597,8 +599,8 @@ class ContactSwitchEstimator(LeafSystem):
             Rf1 = r10 * f0 + r11 * f1 + r12 * f2
             Rf2 = r20 * f0 + r21 * f1 + r22 * f2
         else:  # no IMU: assume no acceleration, no rotation; kinematics carry the state
-            w_dt, Rf0, Rf1, Rf2 = [0.0, 0.0, 0.0], 0.0, 0.0, GRAVITY
-        a0, a1, a2 = Rf0, Rf1, Rf2 - GRAVITY
+            w_dt, Rf0, Rf1, Rf2 = [0.0, 0.0, 0.0], 0.0, 0.0, self._g
+        a0, a1, a2 = Rf0, Rf1, Rf2 - self._g
         h = 0.5 * dt * dt
         p0, p1, p2, v0, v1, v2 = nl[0:6]
         nominal[0:6] = [p0 + v0 * dt + h * a0, p1 + v1 * dt + h * a1, p2 + v2 * dt + h * a2,
@@ -755,7 +757,7 @@ class ContactSwitchEstimator(LeafSystem):
                 n = -n
             return rotation_from_gravity(n, cfg.initial_yaw)
         f = imu[:3] - np.asarray(cfg.accel_bias, float)
-        quiet = imu_ok and abs(np.linalg.norm(f) - GRAVITY) < 0.5 and np.linalg.norm(imu[3:]) < 0.2
+        quiet = imu_ok and abs(np.linalg.norm(f) - self._g) < 0.5 and np.linalg.norm(imu[3:]) < 0.2
         if not quiet:
             ms[_INIT_COUNT] = 0.0
             return None

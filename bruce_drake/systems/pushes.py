@@ -9,6 +9,8 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
+from bruce_drake.config_schema import ConfigError
+
 
 @dataclass
 class Push:
@@ -35,6 +37,14 @@ class Push:
         if f.shape != (3,) or not np.all(np.isfinite(f)):
             raise ValueError("'force'/'impulse' must be 3 finite numbers")
         return f
+
+    def validate(self, prefix: str) -> None:
+        try:
+            self.force_vector()
+        except ValueError as e:
+            raise ConfigError(f"{prefix}: {e}") from None
+        if self.time < 0:
+            raise ConfigError(f"{prefix}.time: must be >= 0, got {self.time}")
 
 
 class PushSchedule(LeafSystem):

@@ -28,10 +28,15 @@ from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from bruce_drake.config_schema import ConfigError, positive
+
 
 @dataclass
 class FlatGround:
     """The default scene: a flat ground at z = 0."""
+
+    def validate(self, prefix: str) -> None:
+        pass
 
 
 @dataclass
@@ -50,18 +55,14 @@ class SeesawBoard:
     kd: float = 60.0  # N m s/rad
     damping: float = 0.05  # N m s/rad on the pivot (also when free)
 
-    def validate(self) -> list[tuple[str, str]]:
-        bad = []
-        for key in ("length", "width", "thickness", "mass", "pivot_height"):
-            if not getattr(self, key) > 0:
-                bad.append((key, "must be > 0"))
+    def validate(self, prefix: str) -> None:
+        positive(self, prefix, ("length", "width", "thickness", "mass", "pivot_height"))
         for key in ("frequency_hz", "kp", "kd", "damping"):
             if getattr(self, key) < 0:
-                bad.append((key, "must be >= 0"))
+                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
         drop = 0.5 * self.length * np.sin(np.radians(abs(self.amplitude_deg)))
         if self.driven and drop >= self.pivot_height:
-            bad.append(("amplitude_deg", f"the board's end would hit the ground (drops {drop:.3f} m)"))
-        return bad
+            raise ConfigError(f"{prefix}.amplitude_deg: the board's end would hit the ground (drops {drop:.3f} m)")
 
     @property
     def top_height(self) -> float:

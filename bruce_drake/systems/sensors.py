@@ -14,6 +14,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from bruce_drake import ports
+from bruce_drake.config_schema import ConfigError, positive
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 
 
@@ -30,6 +31,15 @@ class ImuConfig:
     gyro_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # rad/s
     seed: int = 0
 
+    def validate(self, prefix: str) -> None:
+        positive(self, prefix, ("rate_hz",))
+        for key in ("accel_noise_std", "gyro_noise_std"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
+        for key in ("accel_bias", "gyro_bias"):
+            if len(getattr(self, key)) != 3:
+                raise ConfigError(f"{prefix}.{key}: expected 3 values, got {len(getattr(self, key))}")
+
 
 @dataclass
 class ContactSwitchConfig:
@@ -39,6 +49,12 @@ class ContactSwitchConfig:
     threshold_n: float = 2.0
     debounce_samples: int = 2
 
+    def validate(self, prefix: str) -> None:
+        if self.threshold_n < 0:
+            raise ConfigError(f"{prefix}.threshold_n: must be >= 0, got {self.threshold_n}")
+        if self.debounce_samples < 1:
+            raise ConfigError(f"{prefix}.debounce_samples: must be >= 1, got {self.debounce_samples}")
+
 
 @dataclass
 class EncoderConfig:
@@ -47,6 +63,11 @@ class EncoderConfig:
     resolution_rad: float = 0.0
     velocity_noise_std: float = 0.0  # rad/s
     seed: int = 1
+
+    def validate(self, prefix: str) -> None:
+        for key in ("resolution_rad", "velocity_noise_std"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
 
 
 class ContactForceReader(LeafSystem):
@@ -135,10 +156,8 @@ class SenseBoard(LeafSystem):
 
     def __init__(self, imu: ImuConfig, switches: ContactSwitchConfig, contact_geometry_ids: list):
         super().__init__()
-        if imu.rate_hz <= 0:
-            raise ValueError("imu.rate_hz must be > 0")
-        if switches.debounce_samples < 1:
-            raise ValueError("contact_switch.debounce_samples must be >= 1")
+        imu.validate("imu")
+        switches.validate("contact_switch")
         self._switches = switches
         self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
         self._bias = np.concatenate([imu.accel_bias, imu.gyro_bias]).astype(float)
@@ -211,8 +230,7 @@ class JointEncoders(LeafSystem):
 
     def __init__(self, config: EncoderConfig):
         super().__init__()
-        if config.resolution_rad < 0:
-            raise ValueError("encoder.resolution_rad must be >= 0")
+        config.validate("encoder")
         self._config = config
         self._rng = np.random.default_rng(config.seed)
         self._in = self.DeclareVectorInputPort("true_joint_state", 2 * NUM_JOINTS)

@@ -19,8 +19,6 @@ angle and rate, and the robot starts on it with the middle of its feet over
 the pivot. true_state is the robot's own state in either case.
 """
 
-import copy
-
 import numpy as np
 from pydrake.geometry import Box, HalfSpace
 from pydrake.math import RigidTransform
@@ -30,28 +28,16 @@ from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from bruce_drake import ports
-from bruce_drake.config import ModelConfig, Sim
 from bruce_drake.models.builder import add_bruce
+from bruce_drake.models.config import resolve_params
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_JOINTS
-from bruce_drake.models.params import RobotParams, load_params
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators
 from bruce_drake.systems.pushes import Push, PushSchedule
 from bruce_drake.systems.scene import BoardDrive, BoardReader, SeesawBoard, add_seesaw
 from bruce_drake.systems.sensors import ContactForceReader, JointEncoders, SenseBoard
-
-GRAVITY = 9.81
-
-
-def resolve_params(model: ModelConfig) -> RobotParams:
-    """The parameter set a ModelConfig names, with its perturbations applied."""
-    params = copy.deepcopy(load_params(model.params))
-    if model.body_mass_scale != 1.0:
-        s = model.body_mass_scale
-        params.body.mass *= s
-        params.body.inertia = [s * i for i in params.body.inertia]
-    return params
+from bruce_drake.systems.sim_config import Sim
 
 
 class ComReader(LeafSystem):
@@ -122,9 +108,8 @@ class SimBruce(Diagram):
         joints = builder.AddNamedSystem("joint_selector", MatrixGain(select))
         builder.Connect(plant.get_state_output_port(), joints.get_input_port())
 
-        transmission = Transmission()
         self.actuators = builder.AddNamedSystem(
-            "actuators", BruceActuators(transmission, torque_limit=config.motor_torque_limit))
+            "actuators", BruceActuators(self.params.motor_torque_peak, Transmission()))
         builder.Connect(joints.get_output_port(), self.actuators.joint_state_port)
         to_u = builder.AddNamedSystem("joint_to_actuation", MatrixGain(m.joint_to_actuation))
         builder.Connect(self.actuators.get_output_port(), to_u.get_input_port())
@@ -140,7 +125,7 @@ class SimBruce(Diagram):
 
         # IMU: Drake's ideal sensors on the base; the sense board samples them.
         X_BS = m.imu_frame.GetFixedPoseInBodyFrame()
-        accel = builder.AddNamedSystem("accelerometer", Accelerometer(m.base_body, X_BS, [0, 0, -GRAVITY]))
+        accel = builder.AddNamedSystem("accelerometer", Accelerometer(m.base_body, X_BS, plant.gravity_field().gravity_vector()))
         gyro = builder.AddNamedSystem("gyroscope", Gyroscope(m.base_body, X_BS))
         for sensor in (accel, gyro):
             builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())

@@ -1,0 +1,31 @@
+"""Which BRUCE a plant is built from: :class:`ModelConfig` and its resolution
+into :class:`~bruce_drake.models.params.RobotParams`."""
+
+import copy
+from dataclasses import dataclass
+
+from bruce_drake.config_schema import ConfigError
+from bruce_drake.models.params import RobotParams, load_params
+
+
+@dataclass
+class ModelConfig:
+    """Which BRUCE: a variant name ('paper', 'bruce_op') or a parameter file,
+    plus simple perturbations for studying model error."""
+
+    params: str = "paper"
+    body_mass_scale: float = 1.0  # multiplies the body (base) mass and inertia
+
+    def validate(self, prefix: str) -> None:
+        if not self.body_mass_scale > 0:
+            raise ConfigError(f"{prefix}.body_mass_scale: must be > 0, got {self.body_mass_scale}")
+
+
+def resolve_params(model: ModelConfig) -> RobotParams:
+    """The parameter set a ModelConfig names, with its perturbations applied."""
+    params = copy.deepcopy(load_params(model.params))
+    if model.body_mass_scale != 1.0:
+        s = model.body_mass_scale
+        params.body.mass *= s
+        params.body.inertia = [s * i for i in params.body.inertia]
+    return params
