@@ -13,7 +13,7 @@ def _eval(system, command, joint_state):
     ctx = system.CreateDefaultContext()
     system.command_port.FixValue(ctx, command)
     system.joint_state_port.FixValue(ctx, joint_state)
-    return system.get_output_port().Eval(ctx)
+    return system.joint_torque_port.Eval(ctx)
 
 
 def test_feedforward_torque_passes_through_when_feasible():
@@ -57,7 +57,11 @@ def test_non_finite_command_is_refused_and_damps():
     v = np.full(10, 0.2)
     out = _eval(act, cmd, np.concatenate([np.zeros(10), v]))
     assert np.all(np.isfinite(out))
-    assert act.num_rejected_commands == 1
+    ctx = act.CreateDefaultContext()
+    act.command_port.FixValue(ctx, cmd)
+    assert act.command_rejected_port.Eval(ctx)[0] == 1.0
+    act.command_port.FixValue(ctx, ports.pack_command(0, 0, 1.0, 10, 0.1))
+    assert act.command_rejected_port.Eval(ctx)[0] == 0.0
     tx = Transmission()
     np.testing.assert_allclose(out, tx.M.T @ (-0.5 * (tx.M @ v)), atol=1e-12)
 

@@ -22,11 +22,11 @@ class BruceActuators(LeafSystem):
     values so large that their sum overflows) is refused as the actuator
     electronics would refuse it: the motors go to
     damping (tau_m = -damping_gain pd) for that sample, and
-    ``num_rejected_commands`` counts it.
+    ``command_rejected`` is 1.
 
     @system{ BruceActuators,
         @input_port{command} @input_port{joint_state},
-        @output_port{joint_torque} }
+        @output_port{joint_torque} @output_port{command_rejected} }
     """
 
     def __init__(self, torque_limit, transmission: Transmission | None = None, damping_gain: float = 0.5):
@@ -39,10 +39,11 @@ class BruceActuators(LeafSystem):
             raise ValueError("torque_limit must be > 0")
         self._neg_limit = -self._limit
         self._damping = damping_gain
-        self.num_rejected_commands = 0
         self.command_port = self.DeclareVectorInputPort(ports.COMMAND, 5 * N)
         self.joint_state_port = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
-        self.DeclareVectorOutputPort("joint_torque", N, self._calc_torque)
+        self.joint_torque_port = self.DeclareVectorOutputPort("joint_torque", N, self._calc_torque)
+        self.command_rejected_port = self.DeclareVectorOutputPort("command_rejected", 1, self._calc_rejected,
+                                     prerequisites_of_calc={self.command_port.ticket()})
 
     def motor_torque(self, command: np.ndarray, joint_state: np.ndarray) -> np.ndarray:
         # Runs every plant step: the command's five blocks and the state's two
@@ -51,12 +52,14 @@ class BruceActuators(LeafSystem):
         c = command.reshape(5, N)  # q_des, v_des, tau_ff, kp, kd (ports.py order)
         x = joint_state.reshape(2, N)
         if not math.isfinite(command.sum()):  # a NaN or Inf anywhere makes the sum non-finite
-            self.num_rejected_commands += 1
             tau_m = -self._damping * (self._M @ x[1])
         else:
             e = self._M @ (c[:2] - x).T  # (10, 2): motor position and velocity errors
             tau_m = self._Minv_T @ c[2] + c[3] * e[:, 0] + c[4] * e[:, 1]
         return np.minimum(np.maximum(tau_m, self._neg_limit), self._limit)
+
+    def _calc_rejected(self, context, output: BasicVector):
+        output.SetAtIndex(0, 0.0 if math.isfinite(self.command_port.Eval(context).sum()) else 1.0)
 
     def _calc_torque(self, context, output: BasicVector):
         tau_m = self.motor_torque(self.command_port.Eval(context), self.joint_state_port.Eval(context))

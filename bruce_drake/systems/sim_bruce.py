@@ -112,7 +112,7 @@ class SimBruce(Diagram):
             "actuators", BruceActuators(self.params.motor_torque_peak, Transmission()))
         builder.Connect(joints.get_output_port(), self.actuators.joint_state_port)
         to_u = builder.AddNamedSystem("joint_to_actuation", MatrixGain(m.joint_to_actuation))
-        builder.Connect(self.actuators.get_output_port(), to_u.get_input_port())
+        builder.Connect(self.actuators.joint_torque_port, to_u.get_input_port())
         builder.Connect(to_u.get_output_port(), plant.get_actuation_input_port())
         builder.ExportInput(self.actuators.command_port, ports.COMMAND)
 
@@ -148,7 +148,7 @@ class SimBruce(Diagram):
         builder.ExportOutput(sense.GetOutputPort(ports.CONTACTS), ports.CONTACTS)
         forces = builder.AddNamedSystem("contact_forces", ContactForceReader(ids))
         builder.Connect(plant.get_contact_results_output_port(), forces.get_input_port())
-        builder.ExportOutput(self.actuators.get_output_port(), ports.APPLIED_TORQUE)
+        builder.ExportOutput(self.actuators.joint_torque_port, ports.APPLIED_TORQUE)
 
         com = builder.AddNamedSystem("com", ComReader(plant, instance))
         builder.Connect(plant.get_state_output_port(), com.get_input_port())
