@@ -26,10 +26,18 @@ from pydrake.systems.primitives import VectorLogSink
 from bruce_drake import ports
 from bruce_drake.config import Sim
 from bruce_drake.models.description import make_bruce_plant
-from bruce_drake.systems.mhpc import DIAG, DIAGNOSTICS, Mhpc, MhpcQp, add_mhpc
+from bruce_drake.sides import SideInputs
+from bruce_drake.systems.mhpc import DIAG, DIAGNOSTICS, Mhpc, MhpcQp, add_mhpc_side
 from bruce_drake.systems.pushes import Push
 
 WORKER = dict(compute_delay=0.002, worker_process=True)  # as examples/push_recovery.yaml runs it
+
+
+def _add_mhpc(builder, robot, model, config):
+    """The standing MHPC side on the robot's true state; (controller, reference)."""
+    side = add_mhpc_side(SideInputs(builder, robot, model, robot.GetOutputPort(ports.TRUE_STATE)), config)
+    builder.Connect(side.command, robot.GetInputPort(ports.COMMAND))
+    return builder.GetSubsystemByName("controller"), builder.GetSubsystemByName("controller_reference")
 
 
 def simulate(config: Mhpc, duration: float):
@@ -39,7 +47,7 @@ def simulate(config: Mhpc, duration: float):
     pushes = [Push(time=0.3, duration=0.02, impulse=[0.36, 0, 0]), Push(time=1.3, duration=0.02, impulse=[-0.36, 0, 0])]
     robot = builder.AddNamedSystem("robot", SimBruce(Sim(), pushes))
     model = make_bruce_plant("paper")
-    controller, reference = add_mhpc(builder, robot, model, config)
+    controller, reference = _add_mhpc(builder, robot, model, config)
     period = 1.0 / config.rate_hz
     state_log = builder.AddNamedSystem("state_log", VectorLogSink(ports.NQ_PLANT + ports.NV_PLANT, period))
     builder.Connect(robot.GetOutputPort(ports.TRUE_STATE), state_log.get_input_port())
@@ -80,7 +88,7 @@ def realtime_factors(duration=2.0):
                                                                             20.0, 0.5)))
             builder.Connect(src.get_output_port(), robot.GetInputPort(ports.COMMAND))
         else:
-            controller, _ = add_mhpc(builder, robot, make_bruce_plant("paper"), Mhpc(rate_hz=rate, **extra))
+            controller, _ = _add_mhpc(builder, robot, make_bruce_plant("paper"), Mhpc(rate_hz=rate, **extra))
         simulator = Simulator(builder.Build())
         context = simulator.get_mutable_context()
         robot.set_standing_state(robot.GetMyMutableContextFromRoot(context))

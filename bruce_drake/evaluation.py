@@ -82,11 +82,11 @@ def tracking(t, com, reference_com, frequency_hz=None, axis=1, t_start=0.0) -> d
     return out
 
 
-def behaviour_figures(station, logs) -> dict:
-    """The figures for ``summary.json`` of a finished run (see the module doc)."""
+def behaviour_figures(scenario, logs) -> dict:
+    """The push-recovery figures for ``summary.json`` of a finished run of
+    ``scenario`` (the controller side's report adds its own)."""
     from bruce_drake import ports
 
-    scenario = station.scenario
     com_log = logs[ports.TRUE_COM]
     t, com = com_log.sample_times(), com_log.data().T
     out = {}
@@ -95,13 +95,4 @@ def behaviour_figures(station, logs) -> dict:
         out["pushes"] = results
         out["pushes_recovered"] = int(sum(r["recovered"] is True for r in results))
         out["all_pushes_recovered"] = all(r["recovered"] is True for r in results)
-    source = getattr(station.controller, "reference_source", None)
-    if source is not None:
-        p_ref, _ = source.com(t)
-        ref_cfg = source.config.reference
-        if ref_cfg.sway_amplitude > 0:
-            out.update(tracking(t, com, p_ref, ref_cfg.sway_frequency, ref_cfg.sway_axis,
-                                t_start=ref_cfg.sway_start + 1.0 / ref_cfg.sway_frequency))
-        last = t >= t[-1] - 1.0
-        out["steady_state_com_error_m"] = [float(x) for x in (com[last, :3] - p_ref[last]).mean(axis=0)]
     return out

@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from bruce_drake import estimator_report, ports
 from bruce_drake.config import Scenario, Sim, dump_scenario
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.rotations import tilt_angle
 from bruce_drake.station import Station, build_station
 
 FALL_TILT_DEG = 45.0
@@ -27,27 +28,28 @@ FALL_HEIGHT_FRACTION = 0.5  # of the nominal base height
 
 def _tilt_deg(quat_wxyz: np.ndarray) -> np.ndarray:
     """Angle between the base z axis and world z, per sample (degrees)."""
-    w, x, y, z = quat_wxyz.T
-    zz = 1.0 - 2.0 * (x * x + y * y)  # R[2, 2]
-    return np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
+    return np.degrees(tilt_angle(quat_wxyz))
+
+
+def _logs(station: Station, context) -> dict:
+    return {name: logger.FindLog(context) for name, logger in station.loggers.items()}
 
 
 def _run_figures(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     """What every summary starts with: which run, how long, how fast."""
     return {
         "scenario": station.scenario.name,
-        "controller": getattr(station.controller, "name", type(station.controller).__name__),
+        "controller": station.side.name,
         "duration_s": sim_time_s,
         "wall_time_s": wall_time_s,
         "realtime_factor": sim_time_s / wall_time_s if wall_time_s > 0 else float("inf"),
     }
 
 
-def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
-    """Summary figures from the loggers of a finished simulation."""
-    ctx = station.diagram_context
-    logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
-    m = getattr(station.robot, "state_model", station.robot.model)  # laid out as true_state
+def summarize(station: Station, context, wall_time_s: float, sim_time_s: float) -> dict:
+    """Summary figures from the loggers of a finished simulation (``context``: the diagram's)."""
+    logs = _logs(station, context)
+    m = station.robot.state_model  # laid out as true_state
     summary = _run_figures(station, wall_time_s, sim_time_s)
     state = logs[ports.TRUE_STATE].data().T
     quat = state[:, m.base_q_start : m.base_q_start + 4]
@@ -65,36 +67,31 @@ def summarize(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
     tau = logs[ports.APPLIED_TORQUE].data().T
     summary["max_abs_joint_torque_nm"] = float(np.abs(tau).max())
     summary.update(estimator_report.summarize(logs, m))
-    if "diagnostics" in logs and hasattr(station.controller, "summarize_diagnostics"):
-        summary.update(station.controller.summarize_diagnostics(logs["diagnostics"].data().T))
     from bruce_drake.evaluation import behaviour_figures
 
-    summary.update(behaviour_figures(station, logs))
-    if hasattr(station.controller, "summarize_logs"):  # behaviour figures needing ground truth
-        summary.update(station.controller.summarize_logs(logs, m))
+    summary.update(behaviour_figures(station.scenario, logs))
+    summary.update(station.side.report.summarize(logs, m))
     for key, value in list(summary.items()):
         if isinstance(value, float) and not math.isfinite(value):
             raise RuntimeError(f"summary figure '{key}' is not finite ({value})")
     return summary
 
 
-def save_log(station: Station, path: Path) -> None:
-    ctx = station.diagram_context
+def save_log(station: Station, context, path: Path) -> None:
     arrays = {}
     for name, logger in station.loggers.items():
-        log = logger.FindLog(ctx)
+        log = logger.FindLog(context)
         arrays[name] = log.data().T
         arrays[f"t_{name}"] = log.sample_times()
     np.savez_compressed(path, **arrays)
 
 
-def save_plots(station: Station, out: Path) -> list[str]:
+def save_plots(station: Station, context, out: Path) -> list[str]:
     plt = pyplot()
 
     from bruce_drake.models.joints import CONTACT_NAMES, JOINT_NAMES
 
-    ctx = station.diagram_context
-    logs = {k: v.FindLog(ctx) for k, v in station.loggers.items()}
+    logs = _logs(station, context)
     written = []
 
     com = logs[ports.TRUE_COM]
@@ -135,8 +132,7 @@ def save_plots(station: Station, out: Path) -> list[str]:
     save_figure(fig, out / "contact_forces.png", f"{station.scenario.name}: contact forces")
     written.append("contact_forces.png")
     written += estimator_report.save_plots(logs, station.robot.model, out, station.scenario.name)
-    if hasattr(station.controller, "save_plots"):
-        written += station.controller.save_plots(logs, out)
+    written += station.side.report.save_plots(logs, out)
     return written
 
 
@@ -161,17 +157,20 @@ def _advance_in_chunks(simulator, context, duration: float, progress: bool) -> N
         sys.stderr.write("\n")
 
 
-def _summarize_hardware(station: Station, wall_time_s: float, sim_time_s: float) -> dict:
-    """Summary of a ``robot: !Hardware`` run: the driver's figures, and with the
-    emulator the emulated robot's final state (there is no logged ground truth)."""
+def _summarize_hardware(station: Station, wall_time_s: float, sim_time_s: float, stats=None) -> dict:
+    """Summary of a ``robot: !Hardware`` run: the driver's figures, the
+    real-time loop's (``stats``, on the monotonic clock), and with the
+    emulator on a simulated plant the emulated robot's final state (there is
+    no logged ground truth)."""
+    from bruce_drake.hardware.emulator import PlantPhysics
+
     summary = _run_figures(station, wall_time_s, sim_time_s)
     summary.update(station.robot.summary())
-    stats = getattr(station, "realtime_stats", None)
     if stats is not None:
         summary.update({"ticks": stats.ticks, "ticks_skipped": stats.skipped, "achieved_hz": stats.achieved_hz,
                         "longest_tick_gap_s": stats.max_gap_s})
     physics = station.robot.emulated_physics
-    if physics is not None and hasattr(physics, "robot"):
+    if isinstance(physics, PlantPhysics):
         m = physics.robot.model
         x = physics.robot.GetOutputPort(ports.TRUE_STATE).Eval(physics.context)
         tilt = float(_tilt_deg(x[None, m.base_q_start:m.base_q_start + 4])[0])
@@ -199,9 +198,16 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=
 
         meshcat = Meshcat()
     station = build_station(scenario, meshcat=meshcat if scenario.outputs.recording else None)
+    try:
+        return _simulate(station, out, meshcat, progress)
+    finally:
+        station.close()
+
+
+def _simulate(station: Station, out: Path | None, meshcat, progress: bool) -> dict:
+    scenario = station.scenario
     simulator = Simulator(station.diagram)
     context = simulator.get_mutable_context()
-    station.diagram_context = context
     _set_initial_state(station, context)
     simulator.set_target_realtime_rate(scenario.realtime_rate)
     simulator.Initialize()
@@ -212,14 +218,14 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=
 
     duration = scenario.duration
     hardware = not isinstance(scenario.robot, Sim)
+    stats = None
     t0 = time.perf_counter()
     try:
         if hardware and scenario.robot.clock == "monotonic":
             # The robot's clock: fixed rate, overruns skipped and counted (never replayed).
             from bruce_drake.hardware.realtime import run_realtime
 
-            station.realtime_stats = run_realtime(simulator, scenario.robot.rate_hz, duration,
-                                                  initialize=False)
+            stats = run_realtime(simulator, scenario.robot.rate_hz, duration, initialize=False)
         else:
             _advance_in_chunks(simulator, context, duration, progress)
     finally:
@@ -228,19 +234,19 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=
     wall = time.perf_counter() - t0
 
     if hardware:
-        summary = _summarize_hardware(station, wall, context.get_time())
+        summary = _summarize_hardware(station, wall, context.get_time(), stats)
         if out is not None:
-            save_log(station, out / "log.npz")
+            save_log(station, context, out / "log.npz")
             (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         return summary
-    summary = summarize(station, wall, context.get_time())
+    summary = summarize(station, context, wall, context.get_time())
     if out is not None:
         if station.visualizer is not None:
             station.visualizer.StopRecording()
             station.visualizer.PublishRecording()
             (out / "recording.html").write_text(meshcat.StaticHtml())
-        save_log(station, out / "log.npz")
+        save_log(station, context, out / "log.npz")
         if scenario.outputs.plots:
-            summary["plots"] = save_plots(station, out)
+            summary["plots"] = save_plots(station, context, out)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

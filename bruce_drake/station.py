@@ -1,108 +1,136 @@
-"""Builds the diagram of a scenario: robot block, controller, logging, viewer.
+"""Builds the diagram of a scenario: robot block, estimator, controller side, logging, viewer.
 
 The controller side connects to the robot block by port name only (the
 contract of :mod:`bruce_drake.ports`), so a ``!Sim`` and a ``!Hardware``
-robot give the same controller side. Controllers are made by the factory
-registered for their config type in ``CONTROLLER_FACTORIES``; a factory adds
-the controller (and whatever it needs, such as a reference source) to the
-builder, connects it, and returns it.
+robot give the same controller side. Each controller config type has a
+factory in :data:`CONTROLLER_FACTORIES`, beside its system; a factory is
+given a :class:`bruce_drake.sides.SideInputs` and returns a
+:class:`bruce_drake.sides.ControllerSide`, which is all the station and the
+runner know of the controller.
 """
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort, System
+from pydrake.systems.primitives import VectorLogSink
 
 from bruce_drake import ports
 from bruce_drake.config import Damping, Hardware, Impedance, Mhpc, Scenario, Sim, Walk, controller_model_config
 from bruce_drake.models.description import BruceModel, make_bruce_plant
-from bruce_drake.systems.baseline import DampingController, ImpedanceController
+from bruce_drake.sides import ControllerSide, Report, SideInputs
+from bruce_drake.systems.baseline import add_damping_side, add_impedance_side
 from bruce_drake.systems.estimator import ContactSwitchEstimator
-from bruce_drake.systems.jump import Jump, JumpController
-from bruce_drake.systems.seesaw import Seesaw, SeesawController
+from bruce_drake.systems.jump import Jump
+from bruce_drake.systems.mhpc import add_mhpc_side
+from bruce_drake.systems.seesaw import Seesaw
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
 
 
 @dataclass
 class Station:
+    """A built scenario. ``state_port`` is what the controller side reads as
+    the floating-base state (see ``Scenario.state_source``); ``loggers`` maps
+    a log name to its logger."""
+
     scenario: Scenario
-    diagram: object
-    robot: object  # SimBruce (or the hardware block)
-    controller: object
+    diagram: Diagram
+    robot: System  # SimBruce, or BruceHardware for robot: !Hardware
+    side: ControllerSide
     controller_model: BruceModel
-    loggers: dict = field(default_factory=dict)
-    visualizer: object = None
-    meshcat: object = None
-    estimator: object = None  # ContactSwitchEstimator
-    state_port: object = None  # what controllers read as the floating-base state (see state_source)
+    estimator: ContactSwitchEstimator
+    state_port: OutputPort
+    loggers: dict[str, VectorLogSink] = field(default_factory=dict)
+    visualizer: MeshcatVisualizer | None = None
+    meshcat: Meshcat | None = None
+
+    @property
+    def simulated(self) -> bool:
+        return isinstance(self.robot, SimBruce)
+
+    def close(self) -> None:
+        """Releases what the controller side holds outside the diagram (worker processes)."""
+        for close in self.side.close:
+            close()
 
 
-def _impedance(builder, scenario, robot, model):
-    c = scenario.controller
-    controller = builder.AddNamedSystem(
-        "controller", ImpedanceController(model, c.rate_hz, c.kp, c.kd, c.gravity_compensation))
-    builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
-    return controller
+class _LegacyReport(Report):
+    """Transitional: the report hooks of controllers not yet returning a side."""
+
+    def __init__(self, controller, mhpc=None):
+        self._c, self._mhpc = controller, mhpc
+
+    def summarize(self, logs, robot_model):
+        out = {}
+        c = self._c
+        if "diagnostics" in logs and "summarize_diagnostics" in type(c).__dict__:
+            out.update(c.summarize_diagnostics(logs["diagnostics"].data().T))
+        if "summarize_logs" in type(c).__dict__ or "summarize_logs" in c.__dict__:
+            out.update(c.summarize_logs(logs, robot_model))
+        return out
+
+    def save_plots(self, logs, out):
+        c = self._c
+        if "save_plots" in type(c).__dict__ or "save_plots" in c.__dict__:
+            return c.save_plots(logs, out)
+        return []
 
 
-def _damping(builder, scenario, robot, model):
-    controller = builder.AddNamedSystem("controller", DampingController(scenario.controller.kd))
-    builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
-    return controller
+def _walk_side(inputs: SideInputs, config: Walk) -> ControllerSide:
+    from bruce_drake.systems.walking.closed_loop import add_closed_loop_walk
+    from bruce_drake.systems.walking.controller import WalkingController
+    from bruce_drake.systems.walking.factory import walking_params
+
+    b, robot, model = inputs.builder, inputs.robot, inputs.model
+    walker = WalkingController(model, walking_params(config))
+    if config.mode == "closed_loop":
+        anchor = config.anchor_to_stance_foot
+        anchor = inputs.state_source != "ground_truth" if anchor is None else bool(anchor)
+        mhpc = add_closed_loop_walk(b, robot, model, walker, config.mhpc, inputs.log_period, config.swing_leg_pd,
+                                    state_port=inputs.state, touchdown_depth=config.touchdown_depth, anchor=anchor)
+        source = mhpc.__dict__.get("command_source", mhpc)
+        return ControllerSide("mhpc", source.GetOutputPort(ports.COMMAND), mhpc.GetOutputPort("diagnostics"),
+                              dict(mhpc.extra_loggers), _LegacyReport(mhpc), close=(mhpc.close,))
+    walker = b.AddNamedSystem("controller", walker)
+    b.Connect(robot.GetOutputPort(ports.JOINT_STATE), walker.GetInputPort(ports.JOINT_STATE))
+    return ControllerSide("walk", walker.GetOutputPort(ports.COMMAND), walker.GetOutputPort("diagnostics"),
+                          report=_LegacyReport(walker))
 
 
-def _mhpc(builder, scenario, robot, model):
-    from bruce_drake.systems.mhpc import add_mhpc
+def _jump_side(inputs: SideInputs, config: Jump) -> ControllerSide:
+    from bruce_drake.systems.jump import JumpController
 
-    controller, _ = add_mhpc(builder, robot, model, scenario.controller, state_port=state_port(builder, scenario, robot),
-                             connect_command=False, name="controller")
-    return controller
-
-
-def _walk(builder, scenario, robot, model):
-    from bruce_drake.systems.walking.factory import make_walking_controller
-
-    if scenario.controller.mode == "closed_loop":
-        from bruce_drake.systems.walking.closed_loop import add_closed_loop_walk
-        from bruce_drake.systems.walking.controller import WalkingController
-        from bruce_drake.systems.walking.factory import walking_params
-
-        walker = WalkingController(model, walking_params(scenario.controller))
-        return add_closed_loop_walk(builder, robot, model, walker, scenario.controller.mhpc,
-                                    scenario.outputs.log_period, scenario.controller.swing_leg_pd,
-                                    state_port=state_port(builder, scenario, robot),
-                                    touchdown_depth=scenario.controller.touchdown_depth,
-                                    anchor=anchor_to_stance_foot(scenario))
-    controller = builder.AddNamedSystem("controller", make_walking_controller(scenario.controller, model))
-    builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
-    return controller
-
-
-def _jump(builder, scenario, robot, model):
-    controller = builder.AddNamedSystem("controller", JumpController(model, scenario.controller))
+    b, robot = inputs.builder, inputs.robot
+    controller = b.AddNamedSystem("controller", JumpController(inputs.model, config))
     for name in (ports.JOINT_STATE, ports.CONTACTS, ports.IMU):
-        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
-    if scenario.controller.landing_balance == "mhpc":
-        # The MHPC balances the landing: it reads the state port (estimator
-        # or ground truth) and its command goes to balance_command.
+        b.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    loggers, close = {}, ()
+    if config.landing_balance == "mhpc":
         from bruce_drake.systems.jump_landing import add_jump_mhpc_landing
 
-        add_jump_mhpc_landing(builder, robot, model, controller, scenario.controller,
-                              state_port(builder, scenario, robot), scenario.outputs.log_period)
-    return controller
+        mhpc = add_jump_mhpc_landing(b, robot, inputs.model, controller, config, inputs.state, inputs.log_period)
+        loggers, close = dict(controller.extra_loggers), (mhpc.close,)
+    return ControllerSide("jump", controller.GetOutputPort(ports.COMMAND), controller.GetOutputPort("diagnostics"),
+                          loggers, _LegacyReport(controller), close)
 
 
-def _seesaw(builder, scenario, robot, model):
-    controller = builder.AddNamedSystem("controller", SeesawController(model, scenario.controller))
+def _seesaw_side(inputs: SideInputs, config: Seesaw) -> ControllerSide:
+    from bruce_drake.systems.seesaw import SeesawController
+
+    b, robot = inputs.builder, inputs.robot
+    controller = b.AddNamedSystem("controller", SeesawController(inputs.model, config))
     for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
-        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
-    return controller
+        b.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    return ControllerSide("seesaw", controller.GetOutputPort(ports.COMMAND), controller.GetOutputPort("diagnostics"),
+                          report=_LegacyReport(controller))
 
 
-CONTROLLER_FACTORIES = {Impedance: _impedance, Damping: _damping, Mhpc: _mhpc, Jump: _jump, Seesaw: _seesaw,
-                        Walk: _walk}
+CONTROLLER_FACTORIES: dict[type, Callable[[SideInputs, object], ControllerSide]] = {
+    Impedance: add_impedance_side, Damping: add_damping_side, Mhpc: add_mhpc_side, Walk: _walk_side,
+    Jump: _jump_side, Seesaw: _seesaw_side,
+}
 
 
 ESTIMATOR_OUTPUTS = ("estimated_state", "contact_state", "health")
@@ -123,22 +151,13 @@ def add_estimator(builder, scenario: Scenario, robot, model: BruceModel) -> Cont
     return estimator
 
 
-def anchor_to_stance_foot(scenario: Scenario) -> bool:
-    """Closed-loop walking: whether the MHPC tracks the plan relative to the
-    stance foot (as configured; unset, when it reads the estimator)."""
-    c = scenario.controller
-    if c.anchor_to_stance_foot is not None:
-        return bool(c.anchor_to_stance_foot)
-    return scenario.state_source != "ground_truth"
-
-
-def state_port(builder, scenario: Scenario, robot):
-    """The floating-base state (plant q, v: 33) a controller factory connects
-    to: the estimator's estimate, or with ``state_source: ground_truth`` the
+def state_port(scenario: Scenario, robot, estimator: ContactSwitchEstimator) -> OutputPort:
+    """The floating-base state (plant q, v: 33) the controller side reads:
+    the estimator's estimate, or with ``state_source: ground_truth`` the
     simulation's true state."""
     if scenario.state_source == "ground_truth":
         return robot.GetOutputPort(ports.TRUE_STATE)
-    return builder.GetSubsystemByName("estimator").GetOutputPort("estimated_state")
+    return estimator.GetOutputPort("estimated_state")
 
 
 def make_robot_block(scenario: Scenario):
@@ -160,31 +179,32 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     robot = builder.AddNamedSystem("robot", make_robot_block(scenario))
     model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
     estimator = add_estimator(builder, scenario, robot, model)
-    state = state_port(builder, scenario, robot)
+    state = state_port(scenario, robot, estimator)
     factory = CONTROLLER_FACTORIES.get(type(scenario.controller))
     if factory is None:
         raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")
-    controller = factory(builder, scenario, robot, model)
-    # A factory may put a system after its controller (closed-loop walking does).
-    command_source = getattr(controller, "command_source", controller)
-    builder.Connect(command_source.GetOutputPort(ports.COMMAND), robot.GetInputPort(ports.COMMAND))
+    inputs = SideInputs(builder, robot, model, state, scenario.state_source, scenario.outputs.log_period)
+    side = factory(inputs, scenario.controller)
+    builder.Connect(side.command, robot.GetInputPort(ports.COMMAND))
 
     loggers = {}
     if log:
-        period = scenario.outputs.log_period
         names = list(ports.ROBOT_OUTPUTS)
-        if isinstance(scenario.robot, Sim):
+        if isinstance(robot, SimBruce):
             names += list(ports.GROUND_TRUTH_OUTPUTS)
-        if robot.HasOutputPort("true_board"):  # seesaw scene
-            names.append("true_board")
+            if robot.HasOutputPort("true_board"):  # the seesaw scene
+                names.append("true_board")
         for name in names:
-            loggers[name] = LogVectorOutput(robot.GetOutputPort(name), builder, period)
-        loggers[ports.COMMAND] = LogVectorOutput(command_source.GetOutputPort(ports.COMMAND), builder, period)
+            loggers[name] = inputs.log(robot.GetOutputPort(name))
+        loggers[ports.COMMAND] = inputs.log(side.command)
         for name in ESTIMATOR_OUTPUTS:
-            loggers[name] = LogVectorOutput(estimator.GetOutputPort(name), builder, period)
-        if controller.HasOutputPort("diagnostics"):
-            loggers["diagnostics"] = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, period)
-        loggers.update(getattr(controller, "extra_loggers", {}))  # a factory's own, e.g. closed-loop walking
+            loggers[name] = inputs.log(estimator.GetOutputPort(name))
+        if side.diagnostics is not None:
+            loggers["diagnostics"] = inputs.log(side.diagnostics)
+        for name, logger in side.loggers.items():
+            if name in loggers:
+                raise ValueError(f"controller side '{side.name}': logger '{name}' is already a station log")
+            loggers[name] = logger
 
     visualizer = None
     if meshcat is not None and isinstance(robot, SimBruce):
@@ -193,6 +213,5 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         visualizer = MeshcatVisualizer.AddToBuilder(builder, robot.GetOutputPort("query_object"), meshcat, params)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return Station(scenario, diagram, robot, controller, model, loggers, visualizer, meshcat,
-                   estimator, state)
+    return Station(scenario, diagram, robot, side, model, estimator, state, loggers, visualizer, meshcat)
 

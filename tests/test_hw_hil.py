@@ -35,8 +35,10 @@ def test_hil_stand_matches_the_simulated_stand(tmp_path):
     assert isinstance(sim.robot, Sim) and isinstance(hil.robot, Hardware)
     # The controller side is the same: same controller, same ports, same connections.
     s_sim, s_hil = build_station(sim, log=False), build_station(hil, log=False)
-    assert _ports(s_sim.controller) == _ports(s_hil.controller)
-    assert type(s_sim.controller) is type(s_hil.controller)
+    c_sim, c_hil = (s.diagram.GetSubsystemByName("controller") for s in (s_sim, s_hil))
+    assert _ports(c_sim) == _ports(c_hil)
+    assert type(c_sim) is type(c_hil)
+    assert s_sim.side.name == s_hil.side.name
     s_hil.robot.close()
     result_sim = run_scenario(sim, tmp_path / "sim", progress=False)
     result_hil = run_scenario(hil, tmp_path / "hil", progress=False)

@@ -9,7 +9,8 @@ from pydrake.systems.primitives import VectorLogSink
 from bruce_drake import ports
 from bruce_drake.config import Sim
 from bruce_drake.models.description import make_bruce_plant
-from bruce_drake.systems.mhpc import DIAG, DIAGNOSTICS, Mhpc, add_mhpc
+from bruce_drake.sides import SideInputs
+from bruce_drake.systems.mhpc import DIAG, DIAGNOSTICS, Mhpc, add_mhpc_side
 from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.sim_bruce import SimBruce
 
@@ -23,7 +24,10 @@ def test_push_recovered(timing):
     builder = DiagramBuilder()
     push = Push(time=PUSH_TIME, duration=0.02, impulse=[0.36, 0.0, 0.0], point=[0.0, 0.0, 0.0])
     robot = builder.AddNamedSystem("robot", SimBruce(Sim(), [push]))
-    controller, _ = add_mhpc(builder, robot, make_bruce_plant("paper"), Mhpc(**timing))
+    side = add_mhpc_side(SideInputs(builder, robot, make_bruce_plant("paper"), robot.GetOutputPort(ports.TRUE_STATE)),
+                         Mhpc(**timing))
+    builder.Connect(side.command, robot.GetInputPort(ports.COMMAND))
+    controller = builder.GetSubsystemByName("controller")
     com_log = builder.AddNamedSystem("com_log", VectorLogSink(6, publish_period=0.01))
     builder.Connect(robot.GetOutputPort(ports.TRUE_COM), com_log.get_input_port())
     diag_log = builder.AddNamedSystem("diag_log", VectorLogSink(len(DIAGNOSTICS), publish_period=0.01))

@@ -180,10 +180,10 @@ def test_worker_that_raises_is_reported(model, reference):
     worker = MhpcWorker(model.params, Mhpc(horizon_steps=1))
     try:
         with pytest.raises(WorkerLost, match="horizon_steps must be >= 2"):
-            worker.submit(state(model), reference)
+            worker.submit(state(model), reference, np.zeros(0))
         assert not worker.alive
         with pytest.raises(WorkerLost):
-            worker.submit(state(model), reference)
+            worker.submit(state(model), reference, np.zeros(0))
         assert worker.process.wait(timeout=10) is not None
     finally:
         worker.close()

@@ -112,7 +112,7 @@ def test_closed_loop_walk_builds(tmp_path):
     scenario = load_scenario("examples/walk.yaml", ["controller.mode=closed_loop"])
     station = build_station(scenario)
     assert "walk_diagnostics" in station.loggers
-    assert station.controller.HasInputPort("reference")
+    assert station.diagram.GetSubsystemByName("controller").HasInputPort("reference")
 
 
 def test_com_state_input_replans_from_the_estimate(paper_model):

@@ -12,6 +12,7 @@ from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
+from bruce_drake.sides import ControllerSide, SideInputs
 
 N = NUM_JOINTS
 
@@ -22,14 +23,15 @@ class StandingGravityCompensation:
     With the base assumed upright and all four contact points on the ground,
     static balance is 0 = tau_g(q) + tau + J_c^T F. The six floating-base rows
     fix the contact forces F (least-norm solution); the joint rows then give
-    the joint torques. The result is saturated at the motor limits.
+    the joint torques. The result is saturated at the motor limits (the
+    model's ``motor_torque_peak`` unless ``limit_nm`` is given).
     """
 
-    def __init__(self, model: BruceModel, transmission: Transmission | None = None, limit_nm: float = 10.5):
+    def __init__(self, model: BruceModel, transmission: Transmission | None = None, limit_nm: float | None = None):
         self._m = model
         self._ctx = model.plant.CreateDefaultContext()
         self._tx = transmission or Transmission()
-        self._limit = limit_nm
+        self._limit = model.params.motor_torque_peak if limit_nm is None else limit_nm
         self._q = model.q_nominal.copy()
         base_v = np.arange(model.base_v_start, model.base_v_start + 6)
         self._base_v, self._joint_v = base_v, model.joint_v_index
@@ -98,3 +100,18 @@ class DampingController(LeafSystem):
         self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
         state = self.DeclareDiscreteState(ports.pack_command(0.0, 0.0, 0.0, 0.0, kd))
         self.DeclareStateOutputPort(ports.COMMAND, state)
+
+
+def add_impedance_side(inputs: SideInputs, config) -> ControllerSide:
+    """The impedance baseline (an ``Impedance`` config) on the joint encoders."""
+    controller = inputs.builder.AddNamedSystem("controller", ImpedanceController(
+        inputs.model, config.rate_hz, config.kp, config.kd, config.gravity_compensation))
+    inputs.builder.Connect(inputs.robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
+    return ControllerSide(ImpedanceController.name, controller.GetOutputPort(ports.COMMAND))
+
+
+def add_damping_side(inputs: SideInputs, config) -> ControllerSide:
+    """Every motor in damping (a ``Damping`` config)."""
+    controller = inputs.builder.AddNamedSystem("controller", DampingController(config.kd))
+    inputs.builder.Connect(inputs.robot.GetOutputPort(ports.JOINT_STATE), controller.GetInputPort(ports.JOINT_STATE))
+    return ControllerSide(DampingController.name, controller.GetOutputPort(ports.COMMAND))

@@ -53,7 +53,7 @@ import numpy as np
 import scipy.sparse as sp
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, OutputPort
 
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
@@ -61,6 +61,7 @@ from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.plotting import pyplot, save_figure
 from bruce_drake.rotations import quat_to_R, rpy_to_R
+from bruce_drake.sides import ControllerSide, Report, SideInputs
 from bruce_drake.systems.mhpc_worker import SOL, SOLUTION_SIZE, MhpcWorker, WorkerLost, pack_solution
 
 GRAVITY = 9.81
@@ -110,6 +111,10 @@ class OsqpSettings:
     max_iter: int = 400
     polishing: bool = False
     adaptive_rho: bool = True
+    # Iterations between adaptations of rho. OSQP's 0 picks the interval
+    # from the measured setup time, which makes each solve depend on the
+    # machine's speed; a fixed count keeps a solve a function of its data.
+    adaptive_rho_interval: int = 25
     rho: float = 0.1
     check_termination: int = 5  # iterations between convergence checks (OSQP's default 25)
 
@@ -680,19 +685,32 @@ class MhpcQp:
         a["g_X"] = self._minus_2Q * xr.ravel()
         return a
 
-    def solve(self, x: np.ndarray, ref: np.ndarray):
-        """One tick. Returns a dict with the solution, timings and status."""
+    @property
+    def warm_size(self) -> int:
+        """Length of a warm start: [valid, rho, primal (n), dual (m)]."""
+        return 2 + self.L.n + self.backend.m
+
+    def solve(self, x: np.ndarray, ref: np.ndarray, warm: np.ndarray | None = None):
+        """One tick. Returns a dict with the solution, timings and status.
+
+        ``warm`` ([valid, rho, primal, dual], :attr:`warm_size`) starts the
+        solver where a previous tick ended (ADMM step size rho, which OSQP
+        adapts, and the solution; valid 0: a cold start); the result's
+        ``warm`` is where this one ended, so a solve is a function of its
+        arguments. Unset, the solver starts where its own last solve ended."""
         t0 = time.perf_counter()
         d = self.dynamics(x)
         t1 = time.perf_counter()
         a = self.assemble(d, ref)
         t2 = time.perf_counter()
+        if warm is not None and warm[0] != 1.0:
+            self.backend.reset()  # a cold start is a new workspace: the same as every other cold start
         self.backend.update(a)
         t3 = time.perf_counter()
-        ok, z, iters, cost = self.backend.solve()
+        ok, z, iters, cost, warm_out = self.backend.solve(warm)
         t4 = time.perf_counter()
         out = {"ok": ok, "iterations": iters, "cost": cost, "time_dynamics": t1 - t0, "time_assembly": t2 - t1,
-               "time_update": t3 - t2, "time_solve": t4 - t3, "z": z, "dyn": d}
+               "time_update": t3 - t2, "time_solve": t4 - t3, "z": z, "dyn": d, "warm": warm_out}
         if ok and np.all(np.isfinite(z)):
             L = self.L
             qdd, F = z[L.qdd], z[L.F]
@@ -742,10 +760,15 @@ class _MathProgBackend:
         sid = self.solver.solver_id()
         for key, value in (("eps_abs", o.eps_abs), ("eps_rel", o.eps_rel), ("max_iter", o.max_iter),
                            ("polishing", int(o.polishing)), ("adaptive_rho", int(o.adaptive_rho)),
+                           ("adaptive_rho_interval", o.adaptive_rho_interval),
                            ("rho", o.rho), ("check_termination", o.check_termination), ("verbose", 0)):
             self.options.SetOption(sid, key, value)
-        self.guess = np.zeros(L.n)
+        self.reset()
         self.nX = len(X)
+        self.m = 0  # duals are not handed to OsqpSolver
+
+    def reset(self):
+        self.guess = np.zeros(self.qp.L.n)
 
     def update(self, a):
         qp = self.qp
@@ -763,14 +786,16 @@ class _MathProgBackend:
         self.cost_wb.UpdateCoefficients(a["P_wb"], a["g_wb"], 0.0, True)
         self.cost_X.UpdateCoefficients(self.Q_X, a["g_X"], 0.0, True)
 
-    def solve(self):
+    def solve(self, warm=None):
+        if warm is not None:  # OsqpSolver sets OSQP up anew and warm-starts the primal only
+            self.guess = warm[2 : 2 + len(self.guess)] if warm[0] == 1.0 else np.zeros(len(self.guess))
         result = self.solver.Solve(self.prog, self.guess, self.options)
         z = result.GetSolution(self.z)
         ok = result.is_success()
         details = result.get_solver_details()
         if ok:
             self.guess = z
-        return ok, z, int(details.iter), float(result.get_optimal_cost())
+        return ok, z, int(details.iter), float(result.get_optimal_cost()), np.r_[float(ok), 0.0, self.guess]
 
 
 class _OsqpBackend:
@@ -878,13 +903,19 @@ class _OsqpBackend:
         self.l[rows["fricU"]] = -OSQP_INFTY
         self.l[rows["hor"]] = self.u[rows["hor"]] = qp.b_hor
         o = qp.config.osqp
-        self.solver = osqp.OSQP()
         self.settings = dict(eps_abs=o.eps_abs, eps_rel=o.eps_rel, max_iter=o.max_iter, polishing=o.polishing,
-                             adaptive_rho=o.adaptive_rho, rho=o.rho, check_termination=o.check_termination,
+                             adaptive_rho=o.adaptive_rho, adaptive_rho_interval=o.adaptive_rho_interval,
+                             rho=o.rho, check_termination=o.check_termination,
                              verbose=False, warm_starting=True)
+        self.solved_status = osqp.SolverStatus.OSQP_SOLVED
+        self.reset()
+
+    def reset(self):
+        """A new workspace, set up on the next update."""
+        self.solver = self.osqp.OSQP()
         self._setup_done = False
         self._ws = None
-        self.solved_status = osqp.SolverStatus.OSQP_SOLVED
+        self._rho = self.qp.config.osqp.rho  # the workspace's ADMM step size now
 
     @staticmethod
     def _pattern(rows, cols, shape):
@@ -945,15 +976,30 @@ class _OsqpBackend:
         else:
             self.solver.update(q=self.qvec, l=l, u=u, Ax=Ax)
 
-    def solve(self):
+    def solve(self, warm=None):
+        solver = self._ws if self._ws is not None else self.solver
+        if warm is not None:
+            n = len(self.qvec)
+            rho = warm[1] if warm[0] == 1.0 else self.qp.config.osqp.rho
+            if rho != self._rho:  # a change of rho refactors the KKT matrix: only when it differs
+                solver.update_rho(rho)
+                self._rho = rho
+            if warm[0] == 1.0:
+                solver.warm_start(x=warm[2 : 2 + n], y=warm[2 + n :])
+            else:
+                solver.warm_start(x=np.zeros(n), y=np.zeros(self.m))
         if self._ws is not None:
             self._ws.solve()
-            info = self._ws.info
-            return (info.status_val == self.solved_status, np.array(self._ws.solution.x), int(info.iter),
-                    float(info.obj_val))
-        res = self.solver.solve(raise_error=False)
-        ok = res.info.status_val == self.solved_status
-        return ok, res.x, int(res.info.iter), float(res.info.obj_val)
+            info, sol = self._ws.info, self._ws.solution
+        else:
+            res = self.solver.solve(raise_error=False)
+            info, sol = res.info, res
+        if info.rho_updates > 0:
+            self._rho = solver.get_settings().rho
+        x, y = np.array(sol.x), np.array(sol.y)
+        valid = float(np.all(np.isfinite(x)) and np.all(np.isfinite(y)))
+        warm_out = np.r_[valid, self._rho, x, y] if valid else np.zeros(2 + len(x) + len(y))
+        return info.status_val == self.solved_status, x, int(info.iter), float(info.obj_val), warm_out
 
     def status(self) -> str:
         """OSQP's status text of the last solve."""
@@ -983,8 +1029,8 @@ class MhpcController(LeafSystem):
     lost worker process) the previous command is held for one tick, then the
     joints are damped toward the nominal posture (``fallback_kp``/
     ``fallback_kd``, no feed-forward); never a NaN. The solver's warm start
-    lives in the QP object (a cache; the command and the counters live in the
-    context).
+    (the last tick's primal and dual solution) is state in the context, as
+    are the command and the counters: a fresh context starts cold.
 
     With ``compute_delay`` d > 0 a tick samples its inputs at t (its
     solution, or the fact that the worker has it, held in a pending state)
@@ -998,7 +1044,6 @@ class MhpcController(LeafSystem):
     def __init__(self, model: BruceModel, config: Mhpc | None = None, transmission: Transmission | None = None):
         super().__init__()
         self.config = config = config or Mhpc()
-        self.reference_source = None  # set by add_mhpc
         self.model = model
         self.qp = MhpcQp(model, config, transmission)
         self.period = 1.0 / config.rate_hz
@@ -1022,7 +1067,12 @@ class MhpcController(LeafSystem):
         self._lead = delay + 0.5 * self.period
         self._worker = None
         self._pending_index = None
-        self._pending_size = 2 + nx + SOLUTION_SIZE
+        self._nw = self.qp.warm_size
+        self._pending_size = 2 + nx + SOLUTION_SIZE + self._nw
+        # Where the next solve starts: the last tick's primal and dual
+        # solution, in the context so that a new or re-initialized context
+        # starts cold whatever ran before.
+        self._warm_index = self.DeclareDiscreteState(np.zeros(self._nw))
         self._idle_pending = np.full(self._pending_size, np.nan)
         self._idle_pending[0] = _PENDING_NONE
         if delay > 0:
@@ -1033,7 +1083,8 @@ class MhpcController(LeafSystem):
             else:  # a whole period: each sample instant applies the last tick's command, then samples
                 self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._apply_and_sample_event)
             if config.worker_process:
-                self._worker = MhpcWorker(model.params, config, transmission, timeout=config.worker_timeout)
+                self._worker = MhpcWorker(model.params, config, transmission, timeout=config.worker_timeout,
+                                          warm_size=self._nw)
         else:
             self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
@@ -1058,33 +1109,37 @@ class MhpcController(LeafSystem):
             pending[0] = _PENDING_NON_FINITE
         elif self._worker is not None:
             try:
-                self._worker.submit(x, ref)
+                self._worker.submit(x, ref, context.get_discrete_state(self._warm_index).get_value())
                 pending[0] = _PENDING_IN_WORKER
             except WorkerLost:
                 pending[0] = _PENDING_WORKER_LOST
         else:
-            pending[2 + nx :] = pack_solution(self.qp.solve(x, ref), self.qp.js)
+            sol = self.qp.solve(x, ref, context.get_discrete_state(self._warm_index).get_value())
+            pending[2 + nx : 2 + nx + SOLUTION_SIZE] = pack_solution(sol, self.qp.js)
+            pending[2 + nx + SOLUTION_SIZE :] = sol["warm"]
             pending[0] = _PENDING_SOLVED
         pending[1] = time.perf_counter() - t0
         return pending
 
     def _apply(self, context, pending: np.ndarray):
-        """(command, diagnostics) from a sample, the fallback on failure."""
+        """(command, diagnostics, warm start) from a sample, the fallback on
+        failure (warm start None: keep the one in the context)."""
         prev_cmd = context.get_discrete_state(self._cmd_index).get_value()
         prev_diag = context.get_discrete_state(self._diag_index).get_value()
         diag = np.zeros(len(DIAGNOSTICS))
         diag[DIAG["fallback_count"]] = prev_diag[DIAG["fallback_count"]]
         nx = self.qp.nq + self.qp.nv
         flag, tick_time, x = pending[0], pending[1], pending[2 : 2 + nx]
-        status, sol = STATUS_NON_FINITE, None
+        status, sol, warm = STATUS_NON_FINITE, None, None
         if flag == _PENDING_IN_WORKER:
             try:
-                sol = self._worker.result()
+                reply = self._worker.result()
+                sol, warm = reply[:SOLUTION_SIZE], reply[SOLUTION_SIZE:]
                 tick_time = sol[SOL["time_total"]]
             except WorkerLost:
                 status = STATUS_WORKER_LOST
         elif flag == _PENDING_SOLVED:
-            sol = pending[2 + nx :]
+            sol, warm = pending[2 + nx : 2 + nx + SOLUTION_SIZE], pending[2 + nx + SOLUTION_SIZE :]
         elif flag == _PENDING_WORKER_LOST:
             status = STATUS_WORKER_LOST
         if sol is not None:  # a packed solution (mhpc_worker.SOL)
@@ -1114,18 +1169,23 @@ class MhpcController(LeafSystem):
             cmd = prev_cmd if failures <= 1 and np.all(np.isfinite(prev_cmd)) else self._fallback_command
         diag[DIAG["status"]] = status
         diag[DIAG["tick_time"]] = tick_time
-        return cmd, diag
+        return cmd, diag, warm
 
     def _update(self, context, discrete_state):
         """Sample and apply at once (no compute delay; also initialization)."""
         t0 = time.perf_counter()
-        cmd, diag = self._apply(context, self._sample(context))
+        cmd, diag, warm = self._apply(context, self._sample(context))
         if self._worker is None:
             diag[DIAG["tick_time"]] = time.perf_counter() - t0
-        discrete_state.get_mutable_vector(self._cmd_index).SetFromVector(cmd)
-        discrete_state.get_mutable_vector(self._diag_index).SetFromVector(diag)
+        self._write(discrete_state, cmd, diag, warm)
         if self._pending_index is not None:
             discrete_state.get_mutable_vector(self._pending_index).SetFromVector(self._idle_pending)
+
+    def _write(self, discrete_state, cmd, diag, warm):
+        discrete_state.get_mutable_vector(self._cmd_index).SetFromVector(cmd)
+        discrete_state.get_mutable_vector(self._diag_index).SetFromVector(diag)
+        if warm is not None:
+            discrete_state.get_mutable_vector(self._warm_index).SetFromVector(warm)
 
     def _sample_event(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._pending_index).SetFromVector(self._sample(context))
@@ -1134,9 +1194,7 @@ class MhpcController(LeafSystem):
         pending = context.get_discrete_state(self._pending_index).get_value()
         if pending[0] == _PENDING_NONE:  # nothing sampled yet
             return
-        cmd, diag = self._apply(context, pending)
-        discrete_state.get_mutable_vector(self._cmd_index).SetFromVector(cmd)
-        discrete_state.get_mutable_vector(self._diag_index).SetFromVector(diag)
+        self._write(discrete_state, *self._apply(context, pending))
         discrete_state.get_mutable_vector(self._pending_index).SetFromVector(self._idle_pending)
 
     def _apply_and_sample_event(self, context, discrete_state):
@@ -1153,84 +1211,12 @@ class MhpcController(LeafSystem):
         if self._worker is not None:
             self._worker.close()
 
+    # Transitional, until the walking and jump sides use MhpcReport directly.
     def summarize_diagnostics(self, diag: np.ndarray) -> dict:
-        """Figures for summary.json from the logged diagnostics (n, len(DIAGNOSTICS)).
-
-        The log samples the diagnostics at the log period, so these are
-        statistics over the logged ticks, not over every tick."""
-        def col(name):
-            return diag[:, DIAG[name]]
-        ran = col("tick_time") > 0
-        tick, solve, iters = 1e3 * col("tick_time")[ran], 1e3 * col("solve_time")[ran], col("iterations")[ran]
-        if not ran.any():
-            return {"mhpc_ticks_logged": 0}
-        return {
-            "mhpc_backend": self.config.backend,
-            "mhpc_rate_hz": self.config.rate_hz,
-            "mhpc_ticks_logged": int(ran.sum()),
-            "mhpc_tick_ms_median": float(np.median(tick)),
-            "mhpc_tick_ms_p99": float(np.percentile(tick, 99)),
-            "mhpc_tick_ms_max": float(tick.max()),
-            "mhpc_solve_ms_median": float(np.median(solve)),
-            "mhpc_iterations_median": float(np.median(iters)),
-            "mhpc_iterations_max": int(iters.max()),
-            "mhpc_fallback_count": int(col("fallback_count")[-1]),
-        }
+        return MhpcReport(self).summarize_diagnostics(diag)
 
     def save_plots(self, logs, out) -> list[str]:
-        """Paper-style plots: CoM deviation and linear momentum per axis (Fig. 8),
-        CoM against its reference (Fig. 9, reference dashed), solver figures."""
-        plt = pyplot()
-
-        written = []
-        com = logs[ports.TRUE_COM]
-        t, c = com.sample_times(), com.data().T
-        m = self.qp.mass
-        fig, axes = plt.subplots(2, 3, sharex=True, figsize=(11, 5))
-        for i, axis in enumerate("xyz"):
-            axes[0, i].plot(t, 1e3 * (c[:, i] - c[0, i]))
-            axes[0, i].set_title(f"CoM {axis}")
-            axes[1, i].plot(t, m * c[:, 3 + i])
-            axes[1, i].set_xlabel("time [s]")
-        axes[0, 0].set_ylabel("deviation [mm]")
-        axes[1, 0].set_ylabel("linear momentum [N s]")
-        for ax in axes.ravel():
-            ax.grid(True)
-        save_figure(fig, out / "mhpc_momentum.png", "MHPC: CoM deviation and linear momentum")
-        written.append("mhpc_momentum.png")
-        if self.reference_source is not None:
-            p_ref, _ = self.reference_source.com(t)
-            fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
-            for i, axis in enumerate("xyz"):
-                axes[i].plot(t, 1e3 * c[:, i], label="CoM")
-                axes[i].plot(t, 1e3 * p_ref[:, i], "--", label="reference")
-                axes[i].set_ylabel(f"{axis} [mm]")
-                axes[i].grid(True)
-            axes[0].legend(loc="upper right")
-            axes[2].set_xlabel("time [s]")
-            save_figure(fig, out / "mhpc_tracking.png", "MHPC: CoM tracking")
-            written.append("mhpc_tracking.png")
-        if "diagnostics" in logs:
-            d = logs["diagnostics"]
-            td, D = d.sample_times(), d.data().T
-            fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
-            axes[0].plot(td, 1e3 * D[:, DIAG["tick_time"]], label="tick")
-            axes[0].plot(td, 1e3 * D[:, DIAG["solve_time"]], label="solve")
-            axes[0].set_ylabel("time [ms]")
-            axes[0].legend(loc="upper right")
-            axes[1].plot(td, D[:, DIAG["iterations"]])
-            axes[1].set_ylabel("OSQP iterations")
-            F = D[:, DIAG["F_r_toe_x"] : DIAG["F_r_toe_x"] + 3 * NC]
-            for i, name in enumerate(("r_toe", "r_heel", "l_toe", "l_heel")):
-                axes[2].plot(td, F[:, 3 * i + 2], label=name)
-            axes[2].set_ylabel("planned normal force [N]")
-            axes[2].legend(loc="upper right", fontsize=7, ncol=4)
-            axes[2].set_xlabel("time [s]")
-            for ax in axes:
-                ax.grid(True)
-            save_figure(fig, out / "mhpc_solver.png", "MHPC: solver")
-            written.append("mhpc_solver.png")
-        return written
+        return MhpcReport(self).save_plots(logs, out)
 
 
 class CentroidalReference(LeafSystem):
@@ -1272,6 +1258,25 @@ class CentroidalReference(LeafSystem):
         v[:, c.sway_axis] += np.where(t > c.sway_start, c.sway_amplitude * w * np.cos(w * tau), 0.0)
         return p, v
 
+    def tracking_figures(self, logs) -> dict:
+        """CoM tracking against this reference from a run's ``true_com`` log
+        (paper Fig. 9: RMS error, amplitude ratio and phase lag of the sway
+        once it has run a period) and the steady-state error over the last
+        second."""
+        from bruce_drake.evaluation import tracking
+
+        com_log = logs[ports.TRUE_COM]
+        t, com = com_log.sample_times(), com_log.data().T
+        p_ref, _ = self.com(t)
+        c = self.config.reference
+        out = {}
+        if c.sway_amplitude > 0:
+            out.update(tracking(t, com, p_ref, c.sway_frequency, c.sway_axis,
+                                t_start=c.sway_start + 1.0 / c.sway_frequency))
+        last = t >= t[-1] - 1.0
+        out["steady_state_com_error_m"] = [float(x) for x in (com[last, :3] - p_ref[last]).mean(axis=0)]
+        return out
+
     def _calc(self, context, output: BasicVector):
         # Only the CoM rows change with time; the rest of the vector is fixed.
         c = self.config.reference
@@ -1289,18 +1294,118 @@ class CentroidalReference(LeafSystem):
         output.SetFromVector(out)
 
 
-def add_mhpc(builder, robot, model: BruceModel, config: Mhpc, state_port=None, connect_command: bool = True,
-             name: str = "mhpc"):
-    """Adds the MHPC and its reference to ``builder`` and connects them to the
-    robot block by port name. ``state_port`` is the estimated-state output to
-    read; by default the robot block's ground truth ``true_state`` (the station
-    passes the estimator's output unless ``state_source: ground_truth``). Returns (controller, reference); the controller keeps
-    the reference source as ``controller.reference_source``."""
+class MhpcReport(Report):
+    """The MHPC's figures (tick and solve times, iterations, fallbacks) and
+    plots (Fig. 8 momentum, Fig. 9 tracking when a ``CentroidalReference``
+    is given, solver), from its diagnostics logged as ``log``; with a
+    ``CentroidalReference``, also the CoM tracking figures against it
+    (:func:`bruce_drake.evaluation.tracking`, steady-state error)."""
+
+    def __init__(self, controller: MhpcController, log: str = "diagnostics",
+                 reference: "CentroidalReference | None" = None):
+        self._config, self._mass, self._log, self._reference = controller.config, controller.qp.mass, log, reference
+
+    def summarize(self, logs, robot_model) -> dict:
+        out = self.summarize_diagnostics(logs[self._log].data().T) if self._log in logs else {}
+        if self._reference is not None:
+            out.update(self._reference.tracking_figures(logs))
+        return out
+
+    def summarize_diagnostics(self, diag: np.ndarray) -> dict:
+        """Figures for summary.json from the logged diagnostics (n, len(DIAGNOSTICS)).
+
+        The log samples the diagnostics at the log period, so these are
+        statistics over the logged ticks, not over every tick."""
+        def col(name):
+            return diag[:, DIAG[name]]
+        ran = col("tick_time") > 0
+        tick, solve, iters = 1e3 * col("tick_time")[ran], 1e3 * col("solve_time")[ran], col("iterations")[ran]
+        if not ran.any():
+            return {"mhpc_ticks_logged": 0}
+        return {
+            "mhpc_backend": self._config.backend,
+            "mhpc_rate_hz": self._config.rate_hz,
+            "mhpc_ticks_logged": int(ran.sum()),
+            "mhpc_tick_ms_median": float(np.median(tick)),
+            "mhpc_tick_ms_p99": float(np.percentile(tick, 99)),
+            "mhpc_tick_ms_max": float(tick.max()),
+            "mhpc_solve_ms_median": float(np.median(solve)),
+            "mhpc_iterations_median": float(np.median(iters)),
+            "mhpc_iterations_max": int(iters.max()),
+            "mhpc_fallback_count": int(col("fallback_count")[-1]),
+        }
+
+    def save_plots(self, logs, out) -> list[str]:
+        """Paper-style plots: CoM deviation and linear momentum per axis (Fig. 8),
+        CoM against its reference (Fig. 9, reference dashed), solver figures."""
+        plt = pyplot()
+
+        written = []
+        com = logs[ports.TRUE_COM]
+        t, c = com.sample_times(), com.data().T
+        m = self._mass
+        fig, axes = plt.subplots(2, 3, sharex=True, figsize=(11, 5))
+        for i, axis in enumerate("xyz"):
+            axes[0, i].plot(t, 1e3 * (c[:, i] - c[0, i]))
+            axes[0, i].set_title(f"CoM {axis}")
+            axes[1, i].plot(t, m * c[:, 3 + i])
+            axes[1, i].set_xlabel("time [s]")
+        axes[0, 0].set_ylabel("deviation [mm]")
+        axes[1, 0].set_ylabel("linear momentum [N s]")
+        for ax in axes.ravel():
+            ax.grid(True)
+        save_figure(fig, out / "mhpc_momentum.png", "MHPC: CoM deviation and linear momentum")
+        written.append("mhpc_momentum.png")
+        if self._reference is not None:
+            p_ref, _ = self._reference.com(t)
+            fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+            for i, axis in enumerate("xyz"):
+                axes[i].plot(t, 1e3 * c[:, i], label="CoM")
+                axes[i].plot(t, 1e3 * p_ref[:, i], "--", label="reference")
+                axes[i].set_ylabel(f"{axis} [mm]")
+                axes[i].grid(True)
+            axes[0].legend(loc="upper right")
+            axes[2].set_xlabel("time [s]")
+            save_figure(fig, out / "mhpc_tracking.png", "MHPC: CoM tracking")
+            written.append("mhpc_tracking.png")
+        if self._log in logs:
+            d = logs[self._log]
+            td, D = d.sample_times(), d.data().T
+            fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+            axes[0].plot(td, 1e3 * D[:, DIAG["tick_time"]], label="tick")
+            axes[0].plot(td, 1e3 * D[:, DIAG["solve_time"]], label="solve")
+            axes[0].set_ylabel("time [ms]")
+            axes[0].legend(loc="upper right")
+            axes[1].plot(td, D[:, DIAG["iterations"]])
+            axes[1].set_ylabel("OSQP iterations")
+            F = D[:, DIAG["F_r_toe_x"] : DIAG["F_r_toe_x"] + 3 * NC]
+            for i, name in enumerate(("r_toe", "r_heel", "l_toe", "l_heel")):
+                axes[2].plot(td, F[:, 3 * i + 2], label=name)
+            axes[2].set_ylabel("planned normal force [N]")
+            axes[2].legend(loc="upper right", fontsize=7, ncol=4)
+            axes[2].set_xlabel("time [s]")
+            for ax in axes:
+                ax.grid(True)
+            save_figure(fig, out / "mhpc_solver.png", "MHPC: solver")
+            written.append("mhpc_solver.png")
+        return written
+
+
+def add_mhpc_controller(builder, model: BruceModel, config: Mhpc, state: OutputPort, reference: OutputPort,
+                        name: str = "mhpc") -> MhpcController:
+    """Adds an MhpcController named ``name`` reading ``state`` (plant q, v)
+    and ``reference`` (its ReferenceLayout); the caller connects its command."""
     controller = builder.AddNamedSystem(name, MhpcController(model, config))
-    reference = builder.AddNamedSystem(f"{name}_reference", CentroidalReference(model, config))
-    controller.reference_source = reference
-    builder.Connect(reference.get_output_port(), controller.GetInputPort("reference"))
-    builder.Connect(state_port or robot.GetOutputPort(ports.TRUE_STATE), controller.GetInputPort("estimated_state"))
-    if connect_command:
-        builder.Connect(controller.GetOutputPort(ports.COMMAND), robot.GetInputPort(ports.COMMAND))
-    return controller, reference
+    builder.Connect(reference, controller.GetInputPort("reference"))
+    builder.Connect(state, controller.GetInputPort("estimated_state"))
+    return controller
+
+
+def add_mhpc_side(inputs: SideInputs, config: Mhpc) -> ControllerSide:
+    """Standing, push recovery and CoM tracking: the MHPC on a
+    CentroidalReference (``controller_reference``)."""
+    reference = inputs.builder.AddNamedSystem("controller_reference", CentroidalReference(inputs.model, config))
+    controller = add_mhpc_controller(inputs.builder, inputs.model, config, inputs.state,
+                                     reference.get_output_port(), name="controller")
+    return ControllerSide("mhpc", controller.GetOutputPort(ports.COMMAND), controller.GetOutputPort("diagnostics"),
+                          report=MhpcReport(controller, reference=reference), close=(controller.close,))

@@ -12,13 +12,15 @@ delay solved in-process (the worker holds the same QP, built from the same
 parameters, and sees the same sequence of ticks); the tests check it.
 
 Protocol, over a Unix socket pair: first the pickled ``(params, config,
-transmission)`` (8-byte length, then the bytes), then fixed-size float64
+transmission, warm_size)`` (8-byte length, then the bytes), then fixed-size float64
 messages:
 
-* request: ``[seq, x (nq + nv), reference]``;
-* reply: ``[seq, n, SOLUTION]`` (see :data:`SOLUTION_FIELDS`); seq -1 is
-  the worker's "ready", seq -2 an error whose traceback text (n bytes)
-  follows.
+* request: ``[seq, x (nq + nv), reference, warm start]``;
+* reply: ``[seq, n, SOLUTION, warm start]`` (see :data:`SOLUTION_FIELDS`;
+  the warm start is ``MhpcQp.solve``'s, of ``MhpcQp.warm_size``: the
+  owner keeps it in its context and sends it back with the next tick);
+  seq -1 is the worker's "ready", seq -2 an error whose traceback text
+  (n bytes) follows.
 
 Both ends poll their socket without blocking for a while (yielding the core
 to anything else runnable) before they block: a process that sleeps between
@@ -105,7 +107,7 @@ def _recv_exact(sock, buf: memoryview, timeout: float | None, spin_s: float = SP
 
 def _serve(sock):
     """The worker's loop: build the QP once, then solve every request."""
-    reply = np.zeros(2 + SOLUTION_SIZE)
+    reply = np.zeros(2 + SOLUTION_SIZE)  # resized once the owner has said the warm start's size
 
     def send_error() -> bool:
         """Reports the exception being handled; False if the owner is gone."""
@@ -123,13 +125,16 @@ def _serve(sock):
         _recv_exact(sock, memoryview(header), None, spin_s=0.0)
         blob = bytearray(int.from_bytes(header, "little"))
         _recv_exact(sock, memoryview(blob), None, spin_s=0.0)
-        params, config, transmission = pickle.loads(blob)
+        params, config, transmission, nw = pickle.loads(blob)
+        reply = np.zeros(2 + SOLUTION_SIZE + nw)
         from bruce_drake.models.description import make_bruce_plant
         from bruce_drake.systems.mhpc import MhpcQp
 
         qp = MhpcQp(make_bruce_plant(params), config, transmission)
-        nx = qp.nq + qp.nv
-        request = np.zeros(1 + nx + qp.ref_layout.size)
+        if qp.warm_size != nw:
+            raise RuntimeError(f"warm start of {qp.warm_size} values, the owner expects {nw}")
+        nx, nr = qp.nq + qp.nv, qp.ref_layout.size
+        request = np.zeros(1 + nx + nr + nw)
         reply[0] = _READY
         sock.sendall(reply.tobytes())
     except Exception:  # noqa: BLE001 -- reported to the owner, who falls back
@@ -142,7 +147,9 @@ def _serve(sock):
         except (EOFError, OSError):
             return  # the owner closed the socket
         try:
-            reply[2:] = pack_solution(qp.solve(request[1 : 1 + nx], request[1 + nx :]), qp.js)
+            sol = qp.solve(request[1 : 1 + nx], request[1 + nx : 1 + nx + nr], request[1 + nx + nr :])
+            reply[2 : 2 + SOLUTION_SIZE] = pack_solution(sol, qp.js)
+            reply[2 + SOLUTION_SIZE :] = sol["warm"]
             reply[0], reply[1] = request[0], 0.0
             message = reply.tobytes()
         except Exception:  # noqa: BLE001 -- reported to the owner, who falls back
@@ -173,25 +180,27 @@ class WorkerLost(RuntimeError):
 class MhpcWorker:
     """A child process holding an MhpcQp; one request in flight at a time.
 
-    ``submit(x, ref)`` sends a tick and returns at once; ``result()`` waits
-    (at most ``timeout`` s) for its reply and returns the packed solution
-    (:func:`pack_solution`; fields by :data:`SOL`). Any failure raises
+    ``submit(x, ref, warm)`` sends a tick and returns at once; ``result()``
+    waits (at most ``timeout`` s) for its reply and returns the packed
+    solution (:func:`pack_solution`; fields by :data:`SOL`) followed by the
+    warm start for the next tick. Any failure raises
     :class:`WorkerLost`, after which the worker is gone for good (``alive``
     is False): the owner falls back to its safe command rather than to a
     worker in an unknown state.
     """
 
-    def __init__(self, params, config, transmission=None, timeout: float = 5.0, startup_timeout: float = 120.0):
+    def __init__(self, params, config, transmission=None, timeout: float = 5.0, startup_timeout: float = 120.0,
+                 warm_size: int = 0):
         self._sock, child = socket.socketpair()
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")  # small dense algebra: one core
         self.process = subprocess.Popen([sys.executable, "-m", "bruce_drake.systems.mhpc_worker",
                                          str(child.fileno())], pass_fds=(child.fileno(),), env=env,
                                         stdin=subprocess.DEVNULL)
         child.close()
-        blob = pickle.dumps((params, config, transmission))
+        blob = pickle.dumps((params, config, transmission, warm_size))
         self._sock.sendall(len(blob).to_bytes(8, "little") + blob)
         self.timeout, self._startup_timeout = timeout, startup_timeout
-        self._reply = np.zeros(2 + SOLUTION_SIZE)
+        self._reply = np.zeros(2 + SOLUTION_SIZE + warm_size)
         self._reply_view = memoryview(self._reply).cast("B")
         self._ready = False
         self._seq = 0
@@ -219,7 +228,7 @@ class MhpcWorker:
             self._fail(f"MHPC worker lost: {e!r} (exit code {self.process.poll()})")
         return self._reply
 
-    def submit(self, x: np.ndarray, ref: np.ndarray):
+    def submit(self, x: np.ndarray, ref: np.ndarray, warm: np.ndarray):
         if not self.alive:
             raise WorkerLost(self.error)
         if self._in_flight is not None:
@@ -232,7 +241,7 @@ class MhpcWorker:
             self._ready = True
         self._seq += 1
         try:
-            self._sock.sendall(np.concatenate([[float(self._seq)], x, ref]).tobytes())
+            self._sock.sendall(np.concatenate([[float(self._seq)], x, ref, warm]).tobytes())
         except OSError as e:
             self._fail(f"MHPC worker lost: {e!r} (exit code {self.process.poll()})")
         self._in_flight = self._seq

@@ -112,6 +112,25 @@ def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -
     return np.array(f)
 
 
+class WhiteNoise:
+    """Gaussian white noise whose k-th sample is a function of (seed, k): a
+    run, a second context of the same diagram and a re-initialized one all
+    see the same noise, however often or in whatever order it is read.
+    Samples are drawn in blocks of ``block`` from a generator seeded with
+    (seed, k // block); the last block is kept (a memo, not state)."""
+
+    def __init__(self, seed: int, std, block: int = 1000):
+        self._seed, self._std, self._block = int(seed), np.asarray(std, float), int(block)
+        self._memo_index, self._memo = -1, None
+
+    def sample(self, k: int) -> np.ndarray:
+        b, i = divmod(int(k), self._block)
+        if b != self._memo_index:
+            rng = np.random.default_rng([self._seed, max(b, 0)])
+            self._memo, self._memo_index = self._std * rng.standard_normal((self._block, len(self._std))), b
+        return self._memo[i]
+
+
 class SenseBoard(LeafSystem):
     """The sense board: IMU and the four foot switches, sampled together.
 
@@ -121,8 +140,9 @@ class SenseBoard(LeafSystem):
         @output_port{imu} @output_port{contacts} }
 
     Every 1 / ``imu.rate_hz`` seconds it reads the ideal accelerometer and
-    gyro (adding white noise and a constant bias; noise drawn from a
-    generator seeded by ``imu.seed``, so runs repeat) and the normal force on
+    gyro (adding white noise and a constant bias; the noise of sample k is
+    a function of ``imu.seed`` and k, see :class:`WhiteNoise`, so every run
+    and every context repeats it) and the normal force on
     each contact point, and holds both until the next sample (a zero-order
     hold in discrete state). A switch closes above ``threshold_n`` and changes
     state only after ``debounce_samples`` consecutive samples disagree with it.
@@ -144,8 +164,8 @@ class SenseBoard(LeafSystem):
         self._bias = np.concatenate([imu.accel_bias, imu.gyro_bias]).astype(float)
         self._std = np.repeat([imu.accel_noise_std, imu.gyro_noise_std], 3).astype(float)
         self._noisy = bool(self._std.any())
-        self._rng = np.random.default_rng(imu.seed)
-        self._noise_block = np.zeros((0, 6))
+        self._noise = WhiteNoise(imu.seed, self._std)
+        self._rate = imu.rate_hz
         self._accel = self.DeclareVectorInputPort("specific_force", 3)
         self._gyro = self.DeclareVectorInputPort("angular_rate", 3)
         self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
@@ -162,14 +182,6 @@ class SenseBoard(LeafSystem):
         (so a tilted surface, such as a seesaw board, reads right too)."""
         return contact_point_normal_forces(self._results.Eval(context), self._geometry_index)
 
-    def _next_noise(self):
-        if not self._noisy:
-            return 0.0
-        if not len(self._noise_block):  # drawn in blocks: one call per sample is slow
-            self._noise_block = self._std * self._rng.standard_normal((1000, 6))
-        sample, self._noise_block = self._noise_block[0], self._noise_block[1:]
-        return sample
-
     def _sample(self, context, discrete_state):
         # Runs every sample (1 kHz): plain Python on four switches is faster
         # than numpy on arrays this small.
@@ -179,7 +191,7 @@ class SenseBoard(LeafSystem):
         out[3:6] = self._gyro.Eval(context)
         out[:6] += self._bias
         if self._noisy:
-            out[:6] += self._next_noise()
+            out[:6] += self._noise.sample(round(context.get_time() * self._rate))
         normal = self.normal_forces(context)
         threshold, debounce = self._switches.threshold_n, self._switches.debounce_samples
         for i in range(NUM_CONTACTS):
@@ -205,16 +217,20 @@ class JointEncoders(LeafSystem):
         @output_port{joint_state} }
 
     Positions are rounded to ``resolution_rad`` (0 = ideal); velocities get
-    white noise of ``velocity_noise_std``. Direct feedthrough (the encoders
-    are read every plant step).
+    white noise of ``velocity_noise_std``, drawn anew every ``period`` s (the
+    plant step: the encoders are read every step) as a function of the seed
+    and the step (:class:`WhiteNoise`). Direct feedthrough.
     """
 
-    def __init__(self, config: EncoderConfig):
+    def __init__(self, config: EncoderConfig, period: float = 0.001):
         super().__init__()
         if config.resolution_rad < 0:
             raise ValueError("encoder.resolution_rad must be >= 0")
+        if not period > 0:
+            raise ValueError(f"JointEncoders: period must be > 0, got {period}")
         self._config = config
-        self._rng = np.random.default_rng(config.seed)
+        self._period = period
+        self._noise = WhiteNoise(config.seed, np.full(NUM_JOINTS, config.velocity_noise_std))
         self._in = self.DeclareVectorInputPort("true_joint_state", 2 * NUM_JOINTS)
         self.DeclareVectorOutputPort(ports.JOINT_STATE, 2 * NUM_JOINTS, self._calc)
 
@@ -224,5 +240,5 @@ class JointEncoders(LeafSystem):
         if r > 0:
             x[:NUM_JOINTS] = np.round(x[:NUM_JOINTS] / r) * r
         if self._config.velocity_noise_std > 0:
-            x[NUM_JOINTS:] += self._config.velocity_noise_std * self._rng.standard_normal(NUM_JOINTS)
+            x[NUM_JOINTS:] += self._noise.sample(round(context.get_time() / self._period))
         output.SetFromVector(x)

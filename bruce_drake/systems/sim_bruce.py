@@ -132,7 +132,7 @@ class SimBruce(Diagram):
         builder.ExportInput(self.actuators.command_port, ports.COMMAND)
 
         if config.encoder.resolution_rad > 0 or config.encoder.velocity_noise_std > 0:
-            encoders = builder.AddNamedSystem("encoders", JointEncoders(config.encoder))
+            encoders = builder.AddNamedSystem("encoders", JointEncoders(config.encoder, config.time_step))
             builder.Connect(joints.get_output_port(), encoders.get_input_port())
             builder.ExportOutput(encoders.get_output_port(), ports.JOINT_STATE)
         else:  # ideal encoders: no system in the loop
