@@ -56,7 +56,7 @@ def check_constraints(qp, sol):
     assert np.all(np.abs(F[:, 0]) <= cfg.mu * F[:, 2] + TOL_FORCE)
     assert np.all(np.abs(F[:, 1]) <= cfg.mu * F[:, 2] + TOL_FORCE)
     tau_motor = qp.A_motor @ sol["tau"]
-    assert np.all(np.abs(tau_motor) <= cfg.motor_torque_limit + TOL_TORQUE)
+    assert np.all(np.abs(tau_motor) <= qp.tau_m_ub + TOL_TORQUE)
     U = sol["z"][qp.L.U].reshape(-1, 4, 3)
     assert np.all(np.abs(U[..., 0]) <= cfg.mu * U[..., 2] + TOL_FORCE)
     assert np.all(np.abs(U[..., 1]) <= cfg.mu * U[..., 2] + TOL_FORCE)

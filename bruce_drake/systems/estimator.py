@@ -39,7 +39,9 @@ what it means here):
   60 s; the footholds' own random walk lets it creep).
   Each re-anchoring carries the current yaw error into the new foothold, so
   over many steps yaw random-walks with the gyro noise and residual bias:
-  unbounded; not yet measured on a gait (no walking behaviour yet).
+  unbounded (over the 2 m closed-loop walk, examples/walk_closed.yaml, the
+  estimate's yaw drifted by up to about 4 deg and its position by about
+  6 cm; the walking controller tracks relative to the stance foot for that).
 * Absolute position is not observable: it drifts with the footholds'
   random-walk (``foothold_walk``) and at each step by the kinematic error.
 

@@ -48,6 +48,7 @@ the structure. Two backends solve the same QP:
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 import scipy.sparse as sp
@@ -164,7 +165,7 @@ class Mhpc:
     mu: float = 0.6
     normal_force_min: float = 0.0
     normal_force_max: float = 60.0
-    motor_torque_limit: float = 10.5
+    motor_torque_limit: Optional[float] = None  # N m per motor; unset: the model's motor_torque_peak
     backend: str = "osqp"
     kp_motor: float = 0.0
     kd_motor: float = 0.05
@@ -182,12 +183,14 @@ class Mhpc:
         """(key, message) for every bad value; empty when all is well."""
         bad = []
         positive = {"rate_hz": self.rate_hz, "horizon_dt": self.horizon_dt, "mu": self.mu,
-                    "normal_force_max": self.normal_force_max, "motor_torque_limit": self.motor_torque_limit,
+                    "normal_force_max": self.normal_force_max,
                     "osqp.eps_abs": self.osqp.eps_abs, "osqp.max_iter": self.osqp.max_iter,
                     "osqp.check_termination": self.osqp.check_termination}
         for key, value in positive.items():
             if not value > 0:
                 bad.append((key, f"must be > 0, got {value}"))
+        if self.motor_torque_limit is not None and not self.motor_torque_limit > 0:
+            bad.append(("motor_torque_limit", f"must be > 0, got {self.motor_torque_limit}"))
         if self.horizon_steps < 2:
             bad.append(("horizon_steps", f"must be >= 2, got {self.horizon_steps}"))
         if not 0 <= self.normal_force_min <= self.normal_force_max:
@@ -373,7 +376,8 @@ class MhpcQp:
         self.L = QpLayout(self.nv, self.ns)
         self.ref_layout = ReferenceLayout(self.ns)
         tx = transmission or Transmission()
-        self.A_motor, self.tau_m_lb, self.tau_m_ub = tx.torque_constraint(config.motor_torque_limit)
+        self.A_motor, self.tau_m_lb, self.tau_m_ub = tx.torque_constraint(
+            model.params.motor_torque_peak if config.motor_torque_limit is None else config.motor_torque_limit)
         self.jv = model.joint_v_index
         self.bv = np.arange(model.base_v_start, model.base_v_start + 6)
         self.bq = model.base_q_start
