@@ -225,12 +225,10 @@ class Scenario:
 
 
 def controller_model_config(scenario: "Scenario") -> ModelConfig:
-    """The controller's model: as configured, else the simulated robot's."""
+    """The controller's model: as configured, else the robot's."""
     if scenario.controller_model is not None:
         return scenario.controller_model
-    if isinstance(scenario.robot, (Sim, Hardware)):
-        return scenario.robot.model
-    return ModelConfig()
+    return scenario.robot.model
 
 
 def _drake_message(e: Exception) -> str:
