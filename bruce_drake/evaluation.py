@@ -15,9 +15,21 @@ Controller-independent: the baseline and the MHPC are judged the same way.
 
 import numpy as np
 
+from bruce_drake.rotations import tilt_angle
+
+# A run fell when the base tilted beyond this or sank below this fraction of
+# its nominal standing height.
+FALL_TILT_DEG = 45.0
+FALL_HEIGHT_FRACTION = 0.5
+
 PUSH_WINDOW_S = 2.0
 POSITION_TOLERANCE_M = 0.005
 SPEED_TOLERANCE_M_S = 0.01
+
+
+def tilt_deg(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Angle between the base z axis and world z [deg], per quaternion [w, x, y, z]."""
+    return np.degrees(tilt_angle(quat_wxyz))
 
 
 def push_recovery(t, com, pushes, window=PUSH_WINDOW_S, position_tolerance=POSITION_TOLERANCE_M,

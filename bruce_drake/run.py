@@ -18,17 +18,9 @@ from pydrake.systems.analysis import Simulator
 
 from bruce_drake import estimator_report, ports
 from bruce_drake.config import Scenario, Sim, dump_scenario
+from bruce_drake.evaluation import FALL_HEIGHT_FRACTION, FALL_TILT_DEG, behaviour_figures, tilt_deg
 from bruce_drake.plotting import pyplot, save_figure
-from bruce_drake.rotations import tilt_angle
 from bruce_drake.station import Station, build_station
-
-FALL_TILT_DEG = 45.0
-FALL_HEIGHT_FRACTION = 0.5  # of the nominal base height
-
-
-def _tilt_deg(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Angle between the base z axis and world z, per sample (degrees)."""
-    return np.degrees(tilt_angle(quat_wxyz))
 
 
 def _logs(station: Station, context) -> dict:
@@ -54,7 +46,7 @@ def summarize(station: Station, context, wall_time_s: float, sim_time_s: float) 
     state = logs[ports.TRUE_STATE].data().T
     quat = state[:, m.base_q_start : m.base_q_start + 4]
     base_z = state[:, m.base_q_start + 6]
-    tilt = _tilt_deg(quat)
+    tilt = tilt_deg(quat)
     z_min = FALL_HEIGHT_FRACTION * m.params.standing_base_height
     summary["max_tilt_deg"] = float(tilt.max())
     summary["min_base_height_m"] = float(base_z.min())
@@ -67,8 +59,6 @@ def summarize(station: Station, context, wall_time_s: float, sim_time_s: float) 
     tau = logs[ports.APPLIED_TORQUE].data().T
     summary["max_abs_joint_torque_nm"] = float(np.abs(tau).max())
     summary.update(estimator_report.summarize(logs, m))
-    from bruce_drake.evaluation import behaviour_figures
-
     summary.update(behaviour_figures(station.scenario, logs))
     summary.update(station.side.report.summarize(logs, m))
     for key, value in list(summary.items()):
@@ -173,7 +163,7 @@ def _summarize_hardware(station: Station, wall_time_s: float, sim_time_s: float,
     if isinstance(physics, PlantPhysics):
         m = physics.robot.model
         x = physics.robot.GetOutputPort(ports.TRUE_STATE).Eval(physics.context)
-        tilt = float(_tilt_deg(x[None, m.base_q_start:m.base_q_start + 4])[0])
+        tilt = float(tilt_deg(x[None, m.base_q_start:m.base_q_start + 4])[0])
         base_z = float(x[m.base_q_start + 6])
         com = physics.robot.GetOutputPort(ports.TRUE_COM).Eval(physics.context)
         summary["emulated_final_tilt_deg"] = tilt

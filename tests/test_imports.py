@@ -19,8 +19,6 @@ PACKAGE = Path(bruce_drake.__file__).parent
 # removing it; delete an entry with its import. The test fails if one is gone
 # (so the list only shrinks) or if any other circle appears.
 KNOWN_FUNCTION_LEVEL = {
-    ("bruce_drake.systems.jump", "bruce_drake.run"),  # the fall criterion: belongs below run
-    ("bruce_drake.systems.mhpc_worker", "bruce_drake.systems.mhpc"),  # MhpcQp: for systems/mhpc_qp.py
     ("bruce_drake.systems.walking.controller", "bruce_drake.systems.walking.evaluation"),  # report hooks
 }
 

@@ -11,7 +11,8 @@ from bruce_drake.models.joints import NUM_CONTACTS
 from bruce_drake.run import run_scenario
 from bruce_drake.systems.jump import FLIGHT, LAND, PUSH, Jump
 from bruce_drake.systems.jump_landing import JumpLandingReference
-from bruce_drake.systems.mhpc import GRAVITY
+
+GRAVITY = 9.81  # the plant default (BruceModel.gravity)
 
 
 def _diag(phase, liftoff=-1.0, touchdown=-1.0, handover=-1.0):

@@ -488,7 +488,8 @@ class JumpController(LeafSystem):
         """Ground-truth figures of the jump (evaluation only): CoM rise,
         foot clearance (lowest contact point during flight), peak contact
         force at landing, and whether the robot ended up standing."""
-        from bruce_drake.run import FALL_TILT_DEG, _tilt_deg
+        from bruce_drake.evaluation import FALL_TILT_DEG
+        from bruce_drake.evaluation import tilt_deg as _tilt_deg
 
         state = logs[ports.TRUE_STATE].data().T
         com = logs[ports.TRUE_COM].data().T

@@ -60,7 +60,7 @@ from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS
 from bruce_drake.systems.jump import Jump, eval_poly, quintic
-from bruce_drake.systems.mhpc import GRAVITY, MhpcController, ReferenceLayout
+from bruce_drake.systems.mhpc import MhpcController, ReferenceLayout
 
 NC = NUM_CONTACTS
 # Latched at the handover: [handover time (-1 before), CoM p0 (3), CoM v0 (3), target (3), yaw, feet (6)]
@@ -172,7 +172,7 @@ class JumpLandingReference(LeafSystem):
         if np.any(self._contacts.Eval(context) > 0.5):
             x_d[:, 0:3] = com
             return self.layout.pack(x_d, self._closed, (0.0, 0.0, yaw), soles)
-        g = np.array([0.0, 0.0, -GRAVITY])
+        g = np.array([0.0, 0.0, -self.model.gravity])
         k = self._k_dt[:, None]
         x_d[:, 0:3] = com + vcom * k + 0.5 * g * k**2
         x_d[:, 3:6] = self.mass * (vcom + g * k)

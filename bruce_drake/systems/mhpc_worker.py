@@ -128,7 +128,7 @@ def _serve(sock):
         params, config, transmission, nw = pickle.loads(blob)
         reply = np.zeros(2 + SOLUTION_SIZE + nw)
         from bruce_drake.models.description import make_bruce_plant
-        from bruce_drake.systems.mhpc import MhpcQp
+        from bruce_drake.systems.mhpc_qp import MhpcQp
 
         qp = MhpcQp(make_bruce_plant(params), config, transmission)
         if qp.warm_size != nw:
