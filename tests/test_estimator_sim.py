@@ -1,5 +1,5 @@
 """ContactSwitchEstimator closing on SimBruce: a short standing run with
-realistic sensor noise meets the figures of issue 4."""
+realistic sensor noise meets its accuracy figures (README, State estimation)."""
 
 import numpy as np
 import pytest
