@@ -11,7 +11,7 @@
 # ~1.3 s instead of ~0.9 s on the paper variant, not within 3 s on bruce_op).
 #
 # The MHPC reads the state estimator's estimate (as on the robot; the
-# joint-PD jump reads no floating-base state at all). Both variants land and
+# joint-PD jump reads it only for its diagnostics). Both variants land and
 # stand on it: the paper variant settles in ~0.89 s as on ground truth
 # (--set state_source=ground_truth), the estimate's base velocity 0.04 m/s
 # off at take-off and just before touchdown, 0.01 m/s at the handover

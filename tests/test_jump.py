@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from side_harness import SideDiagram, assert_same_logs, fresh_context_runs
 
 from bruce_drake import ports
 from bruce_drake.config import load_scenario
@@ -12,6 +13,9 @@ from bruce_drake.systems.jump import (
     CROUCH,
     FLIGHT,
     LAND,
+    PHASE_BALANCE,
+    PHASE_HANDOVER_TIME,
+    PHASE_ID,
     PUSH,
     STAND,
     Jump,
@@ -22,6 +26,7 @@ from bruce_drake.systems.jump import (
     quintic,
     settle_time,
 )
+from bruce_drake.systems.jump_landing import CommandSelector, add_jump_side
 
 
 def test_quintic_meets_its_boundary_conditions():
@@ -71,12 +76,16 @@ def test_posture_keeps_feet_flat_and_com_over_the_feet(paper_model):
         assert abs(com[0] - mid[0]) < 1e-3
 
 
+def _standing_state(model):
+    return np.concatenate([model.q_nominal, np.zeros(model.plant.num_velocities())])
+
+
 def test_controller_crouches_then_flies_when_the_switches_open(paper_model):
     cfg = Jump()
     c = JumpController(paper_model, cfg)
     ctx = c.CreateDefaultContext()
     c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([paper_model.q_nominal_joints, np.zeros(10)]))
-    c.GetInputPort(ports.IMU).FixValue(ctx, [0, 0, 9.81, 0, 0, 0])
+    c.GetInputPort("estimated_state").FixValue(ctx, _standing_state(paper_model))
     contacts = c.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(4))
     sim = Simulator(c, ctx)
     sim.AdvanceTo(cfg.stand_time + 0.5 * cfg.crouch_time)
@@ -165,11 +174,9 @@ def _jump_on_fixed_inputs(model, cfg, contacts):
     c = JumpController(model, cfg)
     ctx = c.CreateDefaultContext()
     c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.concatenate([model.q_nominal_joints, np.zeros(10)]))
-    c.GetInputPort(ports.IMU).FixValue(ctx, [0, 0, 9.81, 0, 0, 0])
+    c.GetInputPort("estimated_state").FixValue(ctx, _standing_state(model))
     switches = c.GetInputPort(ports.CONTACTS).FixValue(ctx, contacts)
-    balance = ports.pack_command(model.q_nominal_joints, 0.0, 0.1, 7.0, 0.7)
-    c.GetInputPort("balance_command").FixValue(ctx, balance)
-    return c, ctx, switches, balance, Simulator(c, ctx)
+    return c, ctx, switches, Simulator(c, ctx)
 
 
 def _tick_until(sim, c, ctx, index, dt):
@@ -177,63 +184,113 @@ def _tick_until(sim, c, ctx, index, dt):
         sim.AdvanceTo(ctx.get_time() + dt)
 
 
-def test_balance_command_takes_over_two_ticks_after_the_handover(paper_model):
+def test_balance_flag_is_set_two_ticks_after_the_handover(paper_model):
     """The MHPC's plug: once landed with the feet flat (all four switches),
-    balance_command is forwarded, from two ticks after the handover (the
-    balance controller reads the handover a tick later, and its command is
-    read a tick after that); until then the jump's own lowered gains."""
+    the phase output marks the handover, and two ticks later its balance
+    flag (the landing reference sees the handover a tick later, and the
+    MHPC's command of that tick is the first one to use); the controller's
+    own command stays its landing on the lowered gains."""
     cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01)
-    c, ctx, _, balance, sim = _jump_on_fixed_inputs(paper_model, cfg, np.ones(4))  # never leaves
+    c, ctx, _, sim = _jump_on_fixed_inputs(paper_model, cfg, np.ones(4))  # never leaves
     sim.AdvanceTo(0.02)
-    assert c.GetOutputPort("diagnostics").Eval(ctx)[0] == PUSH
-    assert c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP][0] == cfg.kp_push  # its own until landed
+    phase = c.GetOutputPort("phase").Eval(ctx)
+    assert phase[PHASE_ID] == PUSH and phase[PHASE_BALANCE] == 0.0 and phase[PHASE_HANDOVER_TIME] == -1.0
     dt = 1.0 / cfg.rate_hz
     _tick_until(sim, c, ctx, 8, dt)
     diag = c.GetOutputPort("diagnostics").Eval(ctx)
+    phase = c.GetOutputPort("phase").Eval(ctx)
     # Landed where it stands, feet flat: the handover is the touchdown tick.
     assert diag[0] == LAND and diag[8] == pytest.approx(ctx.get_time()) and diag[8] == diag[5]
+    assert phase[PHASE_ID] == LAND and phase[PHASE_HANDOVER_TIME] == diag[8]
     for _ in range(2):
-        np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_land, rtol=1e-6)
+        assert c.GetOutputPort("phase").Eval(ctx)[PHASE_BALANCE] == 0.0
         sim.AdvanceTo(ctx.get_time() + dt)
-    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    assert ctx.get_time() == pytest.approx(diag[8] + 2 * dt)
+    assert c.GetOutputPort("phase").Eval(ctx)[PHASE_BALANCE] == 1.0
+    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx)[ports.KP], cfg.kp_land, rtol=1e-6)
     sim.AdvanceTo(ctx.get_time() + cfg.land_time + cfg.recover_time)  # and on in stand-again
-    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    assert c.GetOutputPort("phase").Eval(ctx)[PHASE_BALANCE] == 1.0
+
+
+def test_command_selector_passes_the_jump_command_until_the_balance_flag():
+    selector = CommandSelector()
+    ctx = selector.CreateDefaultContext()
+    jump = ports.pack_command(np.full(10, 0.1), 0.0, 0.2, 40.0, 0.8)
+    balance = ports.pack_command(np.full(10, -0.1), 0.0, 0.3, 0.0, 0.05)
+    selector.GetInputPort("jump_command").FixValue(ctx, jump)
+    selector.GetInputPort("balance_command").FixValue(ctx, balance)
+    phase = selector.GetInputPort("phase").FixValue(ctx, [LAND, 0.0, 1.3])  # handed over, not yet balancing
+    np.testing.assert_array_equal(selector.GetOutputPort(ports.COMMAND).Eval(ctx), jump)
+    phase.GetMutableData().set_value([LAND, 1.0, 1.3])
+    np.testing.assert_array_equal(selector.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
 
 
 def test_handover_waits_for_the_feet_to_be_flat(paper_model):
     cfg = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01, mhpc_handover_timeout=0.2)
-    c, ctx, switches, balance, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])  # on toes
+    c, ctx, switches, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])  # on toes
     dt = 1.0 / cfg.rate_hz
     _tick_until(sim, c, ctx, 5, dt)
     touchdown = ctx.get_time()
     sim.AdvanceTo(touchdown + 0.1)
     diag = c.GetOutputPort("diagnostics").Eval(ctx)
     assert diag[0] == LAND and diag[8] == -1.0  # not flat yet: the joint PD lands
-    assert not np.allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    assert c.GetOutputPort("phase").Eval(ctx)[PHASE_BALANCE] == 0.0
     switches.GetMutableData().set_value(np.ones(4))  # the heels come down
     sim.AdvanceTo(ctx.get_time() + 3 * dt)
-    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == pytest.approx(touchdown + 0.1 + dt, abs=1.01 * dt)
-    np.testing.assert_allclose(c.GetOutputPort(ports.COMMAND).Eval(ctx), balance)
+    phase = c.GetOutputPort("phase").Eval(ctx)
+    assert phase[PHASE_HANDOVER_TIME] == pytest.approx(touchdown + 0.1 + dt, abs=1.01 * dt)
+    assert phase[PHASE_BALANCE] == 1.0
     # With a flat time, the four switches must stay closed that long without a break.
     cfg_flat = Jump(stand_time=0.0, crouch_time=0.01, no_liftoff_timeout=0.01, mhpc_handover_timeout=0.5,
                     mhpc_handover_flat_time=0.05)
-    c, ctx, switches, _, sim = _jump_on_fixed_inputs(paper_model, cfg_flat, [1.0, 0.0, 1.0, 0.0])  # on toes
+    c, ctx, switches, sim = _jump_on_fixed_inputs(paper_model, cfg_flat, [1.0, 0.0, 1.0, 0.0])  # on toes
     _tick_until(sim, c, ctx, 5, dt)
     sim.AdvanceTo(ctx.get_time() + 0.03)
     switches.GetMutableData().set_value(np.ones(4))  # flat for a moment
     sim.AdvanceTo(ctx.get_time() + 0.02)
     switches.GetMutableData().set_value([1.0, 0.0, 1.0, 0.0])  # rocks onto the toes again
     sim.AdvanceTo(ctx.get_time() + 2 * dt)
-    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == -1.0
+    assert c.GetOutputPort("phase").Eval(ctx)[PHASE_HANDOVER_TIME] == -1.0
     switches.GetMutableData().set_value(np.ones(4))
     t_flat = ctx.get_time()
     _tick_until(sim, c, ctx, 8, dt)
-    assert c.GetOutputPort("diagnostics").Eval(ctx)[8] == pytest.approx(t_flat + 0.05, abs=2.01 * dt)
+    assert c.GetOutputPort("phase").Eval(ctx)[PHASE_HANDOVER_TIME] == pytest.approx(t_flat + 0.05, abs=2.01 * dt)
     # Never flat: the handover comes at the timeout.
-    c, ctx, _, _, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])
+    c, ctx, _, sim = _jump_on_fixed_inputs(paper_model, cfg, [1.0, 0.0, 1.0, 0.0])
     _tick_until(sim, c, ctx, 8, dt)
     diag = c.GetOutputPort("diagnostics").Eval(ctx)
     assert diag[8] - diag[5] == pytest.approx(cfg.mhpc_handover_timeout, abs=1.01 * dt)
+
+
+def test_pitch_estimate_is_the_state_ports(paper_model):
+    """The diagnostics' base pitch is the estimated state's (no filter of its own)."""
+    c, ctx, _, sim = _jump_on_fixed_inputs(paper_model, Jump(), np.ones(4))
+    x = _standing_state(paper_model)
+    q0 = paper_model.base_q_start
+    x[q0 : q0 + 4] = [np.cos(0.05), 0.0, np.sin(0.05), 0.0]  # pitched 0.1 rad
+    c.GetInputPort("estimated_state").FixValue(ctx, x)
+    sim.AdvanceTo(0.01)
+    assert c.GetOutputPort("diagnostics").Eval(ctx)[6] == pytest.approx(0.1, abs=1e-12)
+
+
+# A jump that lifts off at about 0.55 s and hands over to the MHPC at about 1 s.
+_SHORT_JUMP = ["controller.stand_time=0.05", "controller.crouch_time=0.25", "outputs.recording=false"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("landing", ["joint_pd", "mhpc"])
+def test_jump_runs_alike_from_fresh_contexts(landing):
+    """One jump diagram, three runs through the landing (two fresh contexts,
+    then the first re-initialized): the same logs."""
+    scenario = load_scenario("examples/jump.yaml", [*_SHORT_JUMP, f"controller.landing_balance={landing}"])
+    diagram = SideDiagram(scenario, add_jump_side)
+    first, second, again = fresh_context_runs(diagram, 1.2 if landing == "mhpc" else 0.7)
+    diag = first["diagnostics"].data()
+    assert diag[4, -1] > 0 and diag[5, -1] > diag[4, -1]  # lifted off and landed
+    if landing == "mhpc":
+        assert diag[8, -1] > diag[5, -1]  # and handed over
+    assert_same_logs(first, second)
+    assert_same_logs(first, again)
 
 
 def test_settle_time_is_from_touchdown_to_staying_at_rest():
@@ -257,30 +314,28 @@ def _connections(diagram) -> dict:
 
 
 def test_mhpc_landing_is_wired_behind_the_jump_controller():
-    from bruce_drake.station import build_station
-
     scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc", "state_source=ground_truth"])
-    station = build_station(scenario, log=True)
-    diagram = station.diagram
-    mhpc = diagram.GetSubsystemByName("landing_mhpc")
-    assert station.controller.landing_mhpc is mhpc
-    assert "mhpc_diagnostics" in station.loggers
-    # The jump controller's balance_command comes from the MHPC's command.
-    connections = _connections(diagram)
-    assert connections[("controller", "balance_command")] == ("landing_mhpc", ports.COMMAND)
-    assert connections[("landing_mhpc", "estimated_state")] == ("robot", ports.TRUE_STATE)
-    assert connections[("landing_reference", "jump_diagnostics")] == ("controller", "diagnostics")
-    # The robot is still driven by the jump controller.
+    side_diagram = SideDiagram(scenario, add_jump_side)
+    assert "mhpc_diagnostics" in side_diagram.side.loggers
+    connections = _connections(side_diagram.diagram)
+    # The robot is driven by the selector: the jump's command, then the MHPC's.
+    assert connections[("robot", ports.COMMAND)] == ("command_selector", ports.COMMAND)
+    assert connections[("command_selector", "jump_command")] == ("controller", ports.COMMAND)
+    assert connections[("command_selector", "balance_command")] == ("landing_mhpc", ports.COMMAND)
+    assert connections[("command_selector", "phase")] == ("controller", "phase")
+    assert connections[("landing_reference", "phase")] == ("controller", "phase")
+    # Everything that reads the floating-base state reads the state port given.
+    for system in ("controller", "landing_reference", "landing_mhpc"):
+        assert connections[(system, "estimated_state")] == ("robot", ports.TRUE_STATE)
+
+
+def test_joint_pd_landing_drives_the_robot_from_the_controller():
+    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=joint_pd"])
+    side_diagram = SideDiagram(scenario, add_jump_side)
+    connections = _connections(side_diagram.diagram)
     assert connections[("robot", ports.COMMAND)] == ("controller", ports.COMMAND)
-
-
-def test_mhpc_landing_reads_the_estimator_by_default():
-    from bruce_drake.station import build_station
-
-    station = build_station(load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc",
-                                                                 "state_source=estimator"]), log=False)
-    connections = _connections(station.diagram)
-    assert connections[("landing_mhpc", "estimated_state")] == ("estimator", "estimated_state")
+    assert connections[("controller", "estimated_state")] == ("estimator", "estimated_state")
+    assert not side_diagram.side.loggers
 
 
 def test_bad_landing_mhpc_value_names_its_key():

@@ -11,11 +11,10 @@ from bruce_drake.models.joints import NUM_CONTACTS
 from bruce_drake.run import run_scenario
 from bruce_drake.systems.jump import FLIGHT, LAND, PUSH, Jump
 from bruce_drake.systems.jump_landing import JumpLandingReference
-from bruce_drake.systems.mhpc import GRAVITY
 
 
-def _diag(phase, liftoff=-1.0, touchdown=-1.0, handover=-1.0):
-    return np.array([phase, 0, 0, 0, liftoff, touchdown, 0, 0, handover], float)
+def _phase(phase, handover=-1.0):
+    return np.array([phase, 0.0, handover])
 
 
 @pytest.fixture
@@ -30,9 +29,9 @@ def landing(paper_model):
     x = np.concatenate([m.q_nominal, v])
     state = ref.GetInputPort("estimated_state").FixValue(ctx, x)
     contacts = ref.GetInputPort(ports.CONTACTS).FixValue(ctx, np.ones(NUM_CONTACTS))
-    diag = ref.GetInputPort("jump_diagnostics").FixValue(ctx, _diag(PUSH))
+    phase = ref.GetInputPort("phase").FixValue(ctx, _phase(PUSH))
     com = m.com_position(m.q_nominal)
-    return ref, ctx, state, contacts, diag, com, cfg
+    return ref, ctx, state, contacts, phase, com, cfg
 
 
 def _unpack(ref, ctx):
@@ -49,18 +48,19 @@ def test_before_liftoff_all_closed_and_the_com_held(landing):
     np.testing.assert_allclose(rpy, 0.0, atol=1e-6)
 
 
-def test_in_flight_no_contact_and_the_com_ballistic(landing):
-    ref, ctx, _, contacts, diag, com, _ = landing
+def test_in_flight_no_contact_and_the_com_ballistic(landing, paper_model):
+    ref, ctx, _, contacts, phase, com, _ = landing
+    g = paper_model.gravity
     contacts.GetMutableData().set_value(np.zeros(NUM_CONTACTS))
-    diag.GetMutableData().set_value(_diag(FLIGHT, liftoff=0.0))
+    phase.GetMutableData().set_value(_phase(FLIGHT))
     ctx.SetTime(0.01)
     x_d, contact, _, feet = _unpack(ref, ctx)
     assert not ref.landed(ctx)
     assert np.all(contact == 0)
     k = ref.dt * np.arange(ref.ns + 1)
-    np.testing.assert_allclose(x_d[:, 2], com[2] - 0.3 * k - 0.5 * GRAVITY * k**2, atol=1e-9)
+    np.testing.assert_allclose(x_d[:, 2], com[2] - 0.3 * k - 0.5 * g * k**2, atol=1e-9)
     np.testing.assert_allclose(x_d[:, 0], com[0] + 0.05 * k, atol=1e-9)
-    np.testing.assert_allclose(x_d[:, 5], ref.mass * (-0.3 - GRAVITY * k), atol=1e-9)
+    np.testing.assert_allclose(x_d[:, 5], ref.mass * (-0.3 - g * k), atol=1e-9)
     # The swing targets are the feet where they are: sole centres on the ground.
     np.testing.assert_allclose(feet[:, 2], 0.0, atol=1e-6)
 
@@ -68,9 +68,9 @@ def test_in_flight_no_contact_and_the_com_ballistic(landing):
 def test_landed_before_the_handover_the_com_is_held(landing):
     """Touchdown on the toes (the heels' switches open): the jump's joint PD
     lands, the reference holds the CoM with the contacts closed."""
-    ref, ctx, _, contacts, diag, com, _ = landing
+    ref, ctx, _, contacts, phase, com, _ = landing
     contacts.GetMutableData().set_value([1.0, 0.0, 1.0, 0.0])
-    diag.GetMutableData().set_value(_diag(LAND, liftoff=0.0, touchdown=0.06))
+    phase.GetMutableData().set_value(_phase(LAND))
     ctx.SetTime(0.1)
     x_d, contact, _, _ = _unpack(ref, ctx)
     assert not ref.landed(ctx)
@@ -80,9 +80,9 @@ def test_landed_before_the_handover_the_com_is_held(landing):
 
 
 def test_after_the_handover_all_closed_and_the_com_brought_to_rest_over_the_feet(landing, paper_model):
-    ref, ctx, _, _, diag, com, cfg = landing
+    ref, ctx, _, _, phase, com, cfg = landing
     t0 = 0.1
-    diag.GetMutableData().set_value(_diag(LAND, liftoff=0.0, touchdown=0.06, handover=t0 - 0.002))
+    phase.GetMutableData().set_value(_phase(LAND, handover=t0 - 0.002))
     ctx.SetTime(t0)
     x_d, contact, _, _ = _unpack(ref, ctx)  # the first tick it sees the handover: computed from the inputs
     assert ref.landed(ctx) and np.all(contact == 1)

@@ -1,17 +1,20 @@
-"""Seesaw: SO(3) helpers, attitude filter, ground observer, leveling law, IK
+"""Seesaw: SO(3) helpers, attitude observer, ground observer, leveling law, IK
 posture, the board scene, and a shortened run asserting the pass condition."""
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from side_harness import SideDiagram, assert_same_logs, fresh_context_runs
 
 from bruce_drake import ports
 from bruce_drake.config import Sim, load_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y, rot_z
-from bruce_drake.rotations import roll_pitch, so3_exp, so3_log, tilt_only
+from bruce_drake.rotations import quat_to_R, roll_pitch, so3_exp, so3_log, tilt_only
 from bruce_drake.run import run_scenario
-from bruce_drake.systems.attitude import AttitudeFilter
+from bruce_drake.systems.attitude import AttitudeObserver
 from bruce_drake.systems.scene import SeesawBoard
-from bruce_drake.systems.seesaw import SeesawPosture, So3Observer, So3Pid, average_rotation
+from bruce_drake.systems.seesaw import SeesawPosture, So3Observer, So3Pid, add_seesaw_side, average_rotation
 from bruce_drake.systems.sim_bruce import SimBruce
 
 
@@ -26,30 +29,80 @@ def test_exp_log_round_trip_and_tilt():
     np.testing.assert_allclose(average_rotation([rot_y(0.1), rot_y(0.3)]), rot_y(0.2), atol=1e-12)
 
 
-def test_attitude_filter_levels_on_the_accelerometer_and_coasts_in_free_fall():
-    f = AttitudeFilter(k_accel=2.0, R0=rot_y(0.2))
-    for _ in range(2000):  # 4 s at rest, upright: the specific force points up
-        f.update([0.0, 0.0, 9.81], [0.0, 0.0, 0.0], 0.002)
-    pitch0 = roll_pitch(f.R)[1]
-    assert abs(pitch0) < 1e-3
-    for _ in range(100):  # free fall while turning: gyro only
-        f.update([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], 0.002)
-    assert roll_pitch(f.R)[1] == pytest.approx(pitch0 + 0.2, abs=1e-9)
+class _TurningImu(LeafSystem):
+    """What the IMU of a base turning about y at a constant ``rate`` from
+    pitch ``pitch0`` reads at rest otherwise: gravity's specific force in the
+    base frame, and the rate."""
+
+    def __init__(self, rate: float, pitch0: float, gravity: float):
+        super().__init__()
+        self.rate, self.pitch0, self.g = rate, pitch0, gravity
+        self.DeclareVectorOutputPort(ports.IMU, 6, self._calc)
+
+    def pitch(self, t: float) -> float:
+        return self.pitch0 + self.rate * t
+
+    def _calc(self, context, output: BasicVector):
+        R = rot_y(self.pitch(context.get_time()))
+        output.SetFromVector([*(R.T @ [0.0, 0.0, self.g]), 0.0, self.rate, 0.0])
+
+
+def _observer_pitch(observer, context) -> float:
+    return roll_pitch(quat_to_R(*observer.GetOutputPort("orientation").Eval(context)))[1]
+
+
+def test_attitude_observer_tracks_a_constant_rotation_rate_alike_from_fresh_contexts(paper_model):
+    builder = DiagramBuilder()
+    imu = builder.AddSystem(_TurningImu(rate=0.1, pitch0=0.05, gravity=paper_model.gravity))
+    observer = builder.AddSystem(AttitudeObserver(paper_model, rate_hz=500.0, k_accel=0.3))
+    builder.Connect(imu.get_output_port(), observer.GetInputPort(ports.IMU))
+    diagram = builder.Build()
+    pitches = []
+    for _ in range(2):
+        context = diagram.CreateDefaultContext()
+        Simulator(diagram, context).AdvanceTo(10.0)
+        pitches.append(_observer_pitch(observer, observer.GetMyContextFromRoot(context)))
+    assert pitches[0] == pitches[1]
+    # Started level, 0.05 rad off: the accelerometer pulls the error away
+    # (exp(-0.3 * 10) of it is left) while the gyro carries the turn.
+    assert pitches[0] == pytest.approx(imu.pitch(10.0), abs=0.05 * np.exp(-3.0) + 1e-3)
+
+
+def test_attitude_observer_coasts_on_the_gyro_in_free_fall_and_waits_for_the_first_sample(paper_model):
+    observer = AttitudeObserver(paper_model, rate_hz=500.0, k_accel=2.0)
+    context = observer.CreateDefaultContext()
+    reading = observer.GetInputPort(ports.IMU).FixValue(context, np.zeros(6))
+    simulator = Simulator(observer, context)
+    simulator.AdvanceTo(0.1)  # no sample yet: level, no turn
+    assert _observer_pitch(observer, context) == 0.0
+    reading.GetMutableData().set_value([0.0, 0.0, 1e-3, 0.0, 1.0, 0.0])  # free fall while turning
+    simulator.AdvanceTo(0.3)
+    assert _observer_pitch(observer, context) == pytest.approx(0.2, abs=2.01 * 0.002)
+
+
+def test_attitude_observer_learns_a_gyro_bias(paper_model):
+    observer = AttitudeObserver(paper_model, rate_hz=500.0, k_accel=0.3, k_bias=0.1)
+    context = observer.CreateDefaultContext()
+    # Standing still, the gyro off by 0.01 rad/s in pitch.
+    observer.GetInputPort(ports.IMU).FixValue(context, [0.0, 0.0, paper_model.gravity, 0.0, 0.01, 0.0])
+    Simulator(observer, context).AdvanceTo(40.0)
+    assert observer.gyro_bias(context)[1] == pytest.approx(0.01, rel=0.05)
+    assert abs(np.degrees(_observer_pitch(observer, context))) < 0.1
 
 
 def test_ground_observer_converges_and_follows_a_turning_board_without_lag():
     obs = So3Observer(16.0, 64.0)
+    R, w = np.eye(3), np.zeros(3)
     for _ in range(1000):
-        obs.update(rot_y(0.15), 0.002)
-    np.testing.assert_allclose(obs.R, rot_y(0.15), atol=1e-6)
+        R, w = obs.step(R, w, rot_y(0.15), 0.002)
+    np.testing.assert_allclose(R, rot_y(0.15), atol=1e-6)
     rate = 0.3
     for k in range(2000):
-        obs.update(rot_y(0.15 + rate * 0.002 * k), 0.002)
-    assert abs(roll_pitch(obs.R)[1] - (0.15 + rate * 0.002 * 1999)) < 1e-3  # type 2: no ramp lag
-    assert obs.w[1] == pytest.approx(rate, rel=1e-2)
-    R = obs.R.copy()
-    obs.update(None, 0.1)  # no measurement: coasts on the rate
-    assert roll_pitch(obs.R)[1] == pytest.approx(roll_pitch(R)[1] + rate * 0.1, abs=1e-3)
+        R, w = obs.step(R, w, rot_y(0.15 + rate * 0.002 * k), 0.002)
+    assert abs(roll_pitch(R)[1] - (0.15 + rate * 0.002 * 1999)) < 1e-3  # type 2: no ramp lag
+    assert w[1] == pytest.approx(rate, rel=1e-2)
+    R_coast, _ = obs.step(R, w, None, 0.1)  # no measurement: coasts on the rate
+    assert roll_pitch(R_coast)[1] == pytest.approx(roll_pitch(R)[1] + rate * 0.1, abs=1e-3)
 
 
 def test_integral_law_levels_a_body_whose_posture_sags():
@@ -57,18 +110,19 @@ def test_integral_law_levels_a_body_whose_posture_sags():
     joint PD under load, the estimate's error); the integral removes it."""
     pid = So3Pid(kp=0.0, ki=4.0, kd=0.0, limit_rad=np.radians(10.0))
     sag = rot_y(np.radians(3.0)) @ rot_x(np.radians(-1.0))
-    R_cmd = np.eye(3)
+    R_cmd, integral = np.eye(3), np.zeros(3)
     for _ in range(3000):
         R_body = rot_z(0.4) @ R_cmd @ sag  # yaw is ignored by the law
-        R_cmd = pid.update(R_body, np.zeros(3), 0.002)
+        R_cmd, integral = pid.step(integral, R_body, np.zeros(3), 0.002)
     roll, pitch = roll_pitch(rot_z(0.4) @ R_cmd @ sag)
     assert abs(roll) < 1e-3 and abs(pitch) < 1e-3
 
 
 def test_integral_is_clamped():
     pid = So3Pid(kp=0.0, ki=4.0, kd=0.0, limit_rad=np.radians(5.0))
+    integral = np.zeros(3)
     for _ in range(5000):
-        R_cmd = pid.update(rot_y(0.5), np.zeros(3), 0.002)
+        R_cmd, integral = pid.step(integral, rot_y(0.5), np.zeros(3), 0.002)
     assert np.degrees(abs(roll_pitch(R_cmd)[1])) == pytest.approx(5.0, abs=1e-6)
 
 
@@ -178,9 +232,14 @@ def test_scene_config_is_checked_by_key():
     assert type(flat.robot.scene).__name__ == "FlatGround"
 
 
-def test_attitude_filter_learns_a_gyro_bias():
-    f = AttitudeFilter(k_accel=0.3, k_bias=0.1)
-    for _ in range(int(40.0 / 0.002)):  # standing still, the gyro off by 0.01 rad/s in pitch
-        f.update([0.0, 0.0, 9.81], [0.0, 0.01, 0.0], 0.002)
-    assert f.gyro_bias[1] == pytest.approx(0.01, rel=0.05)
-    assert abs(np.degrees(roll_pitch(f.R)[1])) < 0.1
+@pytest.mark.slow
+def test_seesaw_runs_alike_from_fresh_contexts():
+    """One seesaw diagram, three runs of 1 s (two fresh contexts, then the
+    first re-initialized): the same logs, the attitude observer's, the
+    ground observer's and the integral's state being in the context."""
+    scenario = load_scenario("examples/seesaw.yaml", ["outputs.recording=false"])
+    diagram = SideDiagram(scenario, add_seesaw_side)
+    first, second, again = fresh_context_runs(diagram, 1.0)
+    assert np.abs(first["diagnostics"].data()[1]).max() > np.radians(2.0)  # the board estimate moved
+    assert_same_logs(first, second)
+    assert_same_logs(first, again)

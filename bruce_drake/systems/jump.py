@@ -56,35 +56,42 @@ The ankles stay under the hips at their standing y, shifted along x so that
 the CoM stays over the middle of the feet as the legs fold (precomputed
 over dz on the model, refined when pitched).
 
-Landing balance is joint PD here (``landing_balance: joint_pd``). The
-MHPC plugs in through the optional ``balance_command`` input: when it is
-connected, the controller forwards it instead of its own command from two
-ticks after the handover (below) on: until then its own landing on the
-lowered gains takes the impact; the balance controller sees the handover in
-these diagnostics a tick later and its command, a state output, is read a
-tick after that. With ``landing_balance: mhpc`` the station wires the MHPC
-and its landing reference (bruce_drake/systems/jump_landing.py); the
+Landing balance is joint PD here (``landing_balance: joint_pd``). With
+``landing_balance: mhpc`` the MHPC balances the robot after the handover
+(bruce_drake/systems/jump_landing.py: its landing reference, and a
+CommandSelector between this controller's command and the MHPC's); the
 joint-PD landing is then the impact phase only (its gain ramp back to the
-stance gains is not reached when the feet get flat sooner).
+stance gains is not reached when the feet get flat sooner). The handover
+is the first tick after touchdown on which all four switches have been
+closed for ``mhpc_handover_flat_time`` without a break, or
+``mhpc_handover_timeout`` after touchdown.
 
 @system{ JumpController,
-    @input_port{joint_state} @input_port{contacts} @input_port{imu}
-    @input_port{balance_command (optional)},
-    @output_port{command} @output_port{diagnostics} }
+    @input_port{joint_state} @input_port{contacts} @input_port{estimated_state},
+    @output_port{command} @output_port{phase} @output_port{diagnostics} }
 
-The imu is read only for the diagnostics (base pitch estimate of a
-complementary filter); the trajectory is open loop, as in the paper.
+``estimated_state`` (plant q, v: 33) is read only for the diagnostics (the
+base pitch estimate); the trajectory is open loop, as in the paper.
 
-diagnostics (9): [phase (0 stand, 1 crouch, 2 push, 3 flight, 4 land,
-5 stand again), dz_des m, dz_des' m/s, feed-forward force scale (1 = weight),
-liftoff time s (-1 before), touchdown time s (-1 before), base pitch
-estimate rad (IMU), planned body pitch rad, balance handover time s (-1
-before)]. The handover is the first tick after touchdown on which all four
-switches have been closed for ``mhpc_handover_flat_time`` without a break,
-or ``mhpc_handover_timeout`` after touchdown.
+phase (3), the signal the landing's systems act on: [phase id (0 stand,
+1 crouch, 2 push, 3 flight, 4 land, 5 stand again), balance (1 once the
+balance controller's command is to drive the robot, 0 before), handover
+time s (-1 before)]. Balance is set two ticks after the handover: the
+landing reference sees the handover a tick after it is marked (this is a
+state output) and the MHPC's command of that tick is the first one that
+follows the landing reference.
+
+diagnostics (9): [phase id, dz_des m, dz_des' m/s, feed-forward force scale
+(1 = weight), liftoff time s (-1 before), touchdown time s (-1 before), base
+pitch estimate rad (estimated_state), planned body pitch rad, balance
+handover time s (-1 before)].
+
+:class:`JumpReport` turns a finished run's logs into the jump's figures
+and its plot.
 """
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -95,16 +102,18 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, SIDES
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_y
 from bruce_drake.plotting import pyplot, save_figure
-from bruce_drake.rotations import roll_pitch
-from bruce_drake.systems.attitude import AttitudeFilter
+from bruce_drake.rotations import quat_to_R, roll_pitch, tilt_angle
+from bruce_drake.sides import Logs, Report
 from bruce_drake.systems.baseline import StandingGravityCompensation
-from bruce_drake.systems.mhpc import Mhpc
+from bruce_drake.systems.mhpc import DIAG, Mhpc
 
 N = NUM_JOINTS
-GRAVITY = 9.81
 STAND, CROUCH, PUSH, FLIGHT, LAND, STAND_AGAIN = range(6)
 KNEE_R, KNEE_L = 3, 8  # stack joint order: knee, then ankle, of each leg
 PHASE_NAMES = ("stand", "crouch", "push", "flight", "land", "stand_again")
+# The phase output (see the module docstring).
+PHASE_ID, PHASE_BALANCE, PHASE_HANDOVER_TIME = 0, 1, 2
+PHASE_SIZE = 3
 
 
 @dataclass
@@ -143,9 +152,8 @@ class Jump:
     # the ground without angular momentum (see the module docstring).
     zero_takeoff_momentum: bool = False
     pitch_time: float = 0.05
-    attitude_k_accel: float = 2.0  # 1/s, complementary filter gain (diagnostics)
-    # 'joint_pd' (this module) or 'mhpc': from the tick after touchdown the
-    # MHPC below balances the robot (bruce_drake/systems/jump_landing.py).
+    # 'joint_pd' (this module) or 'mhpc': from the handover on the MHPC
+    # below balances the robot (bruce_drake/systems/jump_landing.py).
     landing_balance: str = "joint_pd"
     # mhpc landing: the landing above on the lowered kp_land/kd_land takes
     # the impact; the MHPC takes over once all four switches are closed after
@@ -376,8 +384,6 @@ def _estimator_figures(logs: dict, model: BruceModel, liftoff: float, first_cont
 class JumpController(LeafSystem):
     """See the module docstring for the phases and ports."""
 
-    name = "jump"
-
     def __init__(self, model: BruceModel, cfg: Jump):
         super().__init__()
         self._cfg = cfg
@@ -387,35 +393,34 @@ class JumpController(LeafSystem):
             a, b = self._posture.angular_momentum_rates(cfg.push_extension)
             rate = -a * cfg.takeoff_velocity / b
         self._plan = JumpPlan(cfg, rate)
-        self._gravity = StandingGravityCompensation(model) if cfg.feedforward else None
+        self._gravity = (StandingGravityCompensation(model, limit_nm=model.params.motor_torque_peak)
+                         if cfg.feedforward else None)
+        self._g = model.gravity
+        self._quat = slice(model.base_q_start, model.base_q_start + 4)
         self._dt = 1.0 / cfg.rate_hz
         self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
         self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, NUM_CONTACTS)
-        self._imu = self.DeclareVectorInputPort(ports.IMU, 6)
-        self._attitude = AttitudeFilter(cfg.attitude_k_accel)
-        self._attitude_started = False
-        self._balance = self.DeclareVectorInputPort("balance_command", 5 * N)
-        self.landing_mhpc = None  # set by add_jump_mhpc_landing: its figures go in the summary
+        nx = model.plant.num_positions() + model.plant.num_velocities()
+        self._state = self.DeclareVectorInputPort("estimated_state", nx)
         q0, _ = self._posture.joints(0.0)
         self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
+        self._phase = self.DeclareDiscreteState(np.array([STAND, 0.0, -1.0]))
         self._diag = self.DeclareDiscreteState(np.array([STAND, 0, 0, 0, -1, -1, 0, 0, -1], float))
         self._flat_since = self.DeclareDiscreteState(np.array([-1.0]))  # all four switches closed since (s)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort(ports.COMMAND, self._command)
+        self.DeclareStateOutputPort("phase", self._phase)
         self.DeclareStateOutputPort("diagnostics", self._diag)
 
     # --- one control tick -------------------------------------------------
     def _update(self, context, discrete_state):
         cfg, plan = self._cfg, self._plan
         t = context.get_time()
-        _, _, _, _, t_liftoff, t_touchdown, _, _, t_handover = context.get_discrete_state(self._diag).get_value()
-        imu = self._imu.Eval(context)
-        if not self._attitude_started and np.linalg.norm(imu[:3]) > 0.5 * GRAVITY:
-            self._attitude.reset(imu[:3])  # the sense board's first sample is in
-            self._attitude_started = True
-        if self._attitude_started and np.all(np.isfinite(imu)):
-            self._attitude.update(imu[:3], imu[3:], self._dt)
-        _, pitch_estimate = roll_pitch(self._attitude.R)
+        _, _, _, _, t_liftoff, t_touchdown, pitch_estimate, _, t_handover = \
+            context.get_discrete_state(self._diag).get_value()
+        quat = self._state.Eval(context)[self._quat]
+        if np.all(np.isfinite(quat)) and np.linalg.norm(quat) > 0:
+            _, pitch_estimate = roll_pitch(quat_to_R(*(quat / np.linalg.norm(quat))))
         closed = self._contacts.Eval(context) > 0.5
         if t_liftoff < 0 and t > plan.t_push and not closed.any():
             t_liftoff = t
@@ -428,7 +433,8 @@ class JumpController(LeafSystem):
         discrete_state.set_value(self._flat_since, [flat_since])
         flat = flat_since >= 0 and t - flat_since >= cfg.mhpc_handover_flat_time - 1e-9
         if t_touchdown >= 0 and t_handover < 0 and (flat or t - t_touchdown >= cfg.mhpc_handover_timeout):
-            t_handover = t  # the feet are flat (or it is time): the balance command takes over
+            t_handover = t  # the feet are flat (or it is time): the balance controller takes over
+        balance = t_handover >= 0 and t > t_handover + 1.5 * self._dt
 
         kp, kd = cfg.kp, cfg.kd
         knee, kneed = 0.0, 0.0
@@ -449,7 +455,7 @@ class JumpController(LeafSystem):
             phase, dz, dzd, dzdd, pitch, pitchd = plan.stance(t)
             if phase == PUSH:
                 kp, kd = cfg.kp_push, cfg.kd_push
-            force_scale = max(0.0, 1.0 + dzdd / GRAVITY)
+            force_scale = max(0.0, 1.0 + dzdd / self._g)
 
         q_des, _ = self._posture.joints(dz, pitch)
         q_ahead, _ = self._posture.joints(dz + dzd * self._dt, pitch + pitchd * self._dt)
@@ -462,54 +468,67 @@ class JumpController(LeafSystem):
         tau_ff = np.zeros(N)
         if self._gravity is not None and force_scale > 0:
             tau_ff = force_scale * self._gravity.torques(q_des)
-        command = ports.pack_command(q_des, v_des, tau_ff, kp, kd)
-        # The balance controller reads t_handover from the diagnostics (a
-        # state output) on the next tick, and its command (a state output too)
-        # is read here a tick after that.
-        if t_handover >= 0 and t > t_handover + 1.5 * self._dt and self._balance.HasValue(context):
-            command = self._balance.Eval(context)
-        discrete_state.set_value(self._command, command)
+        discrete_state.set_value(self._command, ports.pack_command(q_des, v_des, tau_ff, kp, kd))
+        discrete_state.set_value(self._phase, np.array([phase, float(balance), t_handover]))
         discrete_state.set_value(self._diag, np.array([phase, dz, dzd, force_scale, t_liftoff, t_touchdown,
                                                        pitch_estimate, pitch, t_handover]))
 
-    # --- reporting (called by the runner) ---------------------------------
-    def summarize_diagnostics(self, diag: np.ndarray) -> dict:
-        liftoff, touchdown = diag[-1, 4], diag[-1, 5]
-        return {
+
+class JumpReport(Report):
+    """The jump's figures and its plot from a finished run.
+
+    ``model``: the controller's model, whose kinematics draw the lowest
+    sole point in the plot (the figures use the simulated robot's model,
+    which :meth:`summarize` is given). ``mhpc_log``: with the MHPC landing,
+    the name of its diagnostics log (its fallbacks before and after
+    touchdown are counted here; its own figures are the MhpcReport's).
+    """
+
+    def __init__(self, model: BruceModel, mhpc_log: str | None = None):
+        self.model = model
+        self.mhpc_log = mhpc_log
+
+    @staticmethod
+    def _lowest_sole(logs: Logs, model: BruceModel) -> tuple[np.ndarray, np.ndarray]:
+        """Times and the lowest contact point's height [m] in the logged true state."""
+        state = logs[ports.TRUE_STATE].data().T
+        nq = model.plant.num_positions()
+        return (logs[ports.TRUE_STATE].sample_times(),
+                np.array([model.contact_positions(x[:nq])[:, 2].min() for x in state]))
+
+    def summarize(self, logs: Logs, robot_model: BruceModel) -> dict:
+        """The events of the jump (from its diagnostics) and its ground-truth
+        figures (evaluation only): CoM rise, foot clearance (lowest contact
+        point during flight), peak contact force at landing, and whether the
+        robot ended up standing."""
+        from bruce_drake.run import FALL_TILT_DEG
+
+        sim_model = robot_model
+        diag = logs["diagnostics"].data().T
+        liftoff, touchdown, handover = diag[-1, 4], diag[-1, 5], diag[-1, 8]
+        out = {
             "jump_liftoff": bool(liftoff >= 0),
             "jump_liftoff_time_s": float(liftoff),
             "jump_touchdown_time_s": float(touchdown),
             "jump_flight_time_s": float(touchdown - liftoff) if liftoff >= 0 and touchdown >= 0 else 0.0,
             "jump_final_phase": PHASE_NAMES[int(diag[-1, 0])],
-            "jump_balance_handover_after_touchdown_s": float(diag[-1, 8] - touchdown) if diag[-1, 8] >= 0 else -1.0,
+            "jump_balance_handover_after_touchdown_s": float(handover - touchdown) if handover >= 0 else -1.0,
         }
-
-    def summarize_logs(self, logs: dict, sim_model: BruceModel) -> dict:
-        """Ground-truth figures of the jump (evaluation only): CoM rise,
-        foot clearance (lowest contact point during flight), peak contact
-        force at landing, and whether the robot ended up standing."""
-        from bruce_drake.run import FALL_TILT_DEG, _tilt_deg
-
         state = logs[ports.TRUE_STATE].data().T
         com = logs[ports.TRUE_COM].data().T
         forces = logs[ports.TRUE_CONTACT_FORCES]
-        t = logs[ports.TRUE_STATE].sample_times()
+        t, sole_min = self._lowest_sole(logs, sim_model)
         nq = sim_model.plant.num_positions()
-        sole_min = np.array([sim_model.contact_positions(x[:nq])[:, 2].min() for x in state])
-        self._sole_trace = (t, sole_min)  # for save_plots, which the runner calls next
-        diag = logs["diagnostics"].data().T
-        touchdown = diag[-1, 5]
-        liftoff = diag[-1, 4]
         t_com = logs[ports.TRUE_COM].sample_times()
         z_liftoff = float(np.interp(liftoff, t_com, com[:, 2])) if liftoff >= 0 else float(com[0, 2])
-        out = {
+        out.update({
             "jump_com_rise_m": float(com[:, 2].max() - com[0, 2]),  # above standing
             "jump_com_rise_above_liftoff_m": float(com[:, 2].max() - z_liftoff),
             "jump_com_rise_above_crouch_m": float(com[:, 2].max() - com[t_com < liftoff, 2].min()) if liftoff > 0 else 0.0,
             "jump_com_vz_at_liftoff_mps": float(np.interp(liftoff, t_com, com[:, 5])) if liftoff >= 0 else 0.0,
             "jump_foot_clearance_m": float(sole_min.max()),
             "jump_foot_clearance_time_s": float(t[int(np.argmax(sole_min))]),
-        }
+        })
         f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
         total = np.linalg.norm(f.sum(axis=1), axis=1)
         # From the first contact after liftoff (the switches report touchdown
@@ -534,9 +553,9 @@ class JumpController(LeafSystem):
         out["jump_landing_impulse_n_s"] = float(total[window].sum() * dt_log)
         late = after & (t_f >= t0 + IMPACT_WINDOW_S)
         out["jump_landing_peak_force_after_impact_n"] = float(total[late].max()) if late.any() else 0.0
-        out["jump_landing_peak_force_body_weights"] = out["jump_landing_peak_force_n"] / (sim_model.mass * GRAVITY)
-        quat = state[:, sim_model.base_q_start : sim_model.base_q_start + 4]
-        tilt = _tilt_deg(quat)
+        out["jump_landing_peak_force_body_weights"] = out["jump_landing_peak_force_n"] / (sim_model.mass *
+                                                                                          sim_model.gravity)
+        tilt = np.degrees(tilt_angle(state[:, sim_model.base_q_start : sim_model.base_q_start + 4]))
         out["jump_max_tilt_deg"] = float(tilt.max())
         final_tilt = float(tilt[-1])
         out["jump_final_tilt_deg"] = final_tilt
@@ -546,23 +565,16 @@ class JumpController(LeafSystem):
         feet_final = sim_model.contact_positions(state[-1, :nq]).mean(axis=0)
         out["jump_final_com_to_feet_centre_xy_m"] = float(np.linalg.norm(com[-1, :2] - feet_final[:2]))
         if "estimated_state" in logs:
-            out.update(_estimator_figures(logs, sim_model, liftoff, t0, diag[-1, 8]))
-        if self.landing_mhpc is not None and "mhpc_diagnostics" in logs:
-            out.update(self._mhpc_figures(logs["mhpc_diagnostics"], touchdown))
+            out.update(_estimator_figures(logs, sim_model, liftoff, t0, handover))
+        if self.mhpc_log is not None:
+            log = logs[self.mhpc_log]
+            count, td = log.data()[DIAG["fallback_count"]], log.sample_times()
+            before = count[td < touchdown]
+            out["mhpc_fallback_count_before_touchdown"] = int(before[-1]) if len(before) else 0
+            out["mhpc_fallback_count_after_touchdown"] = int(count[-1]) - out["mhpc_fallback_count_before_touchdown"]
         return out
 
-    def _mhpc_figures(self, log, touchdown: float) -> dict:
-        from bruce_drake.systems.mhpc import DIAG
-
-        d, td = log.data().T, log.sample_times()
-        out = self.landing_mhpc.summarize_diagnostics(d)
-        count = d[:, DIAG["fallback_count"]]
-        before = count[td < touchdown]
-        out["mhpc_fallback_count_before_touchdown"] = int(before[-1]) if len(before) else 0
-        out["mhpc_fallback_count_after_touchdown"] = int(count[-1]) - out["mhpc_fallback_count_before_touchdown"]
-        return out
-
-    def save_plots(self, logs: dict, out) -> list[str]:
+    def save_plots(self, logs: Logs, out: Path) -> list[str]:
         plt = pyplot()
 
         com = logs[ports.TRUE_COM]
@@ -573,8 +585,8 @@ class JumpController(LeafSystem):
         c = com.data().T
         axes[0].plot(t, 1e3 * (c[:, 2] - c[0, 2]), label="CoM height (true)")
         axes[0].plot(diag.sample_times(), 1e3 * diag.data()[1], "--", label="dz plan (base over feet)")
-        if getattr(self, "_sole_trace", None) is not None:
-            axes[0].plot(self._sole_trace[0], 1e3 * self._sole_trace[1], label="lowest sole point (true)")
+        t_sole, sole_min = self._lowest_sole(logs, self.model)
+        axes[0].plot(t_sole, 1e3 * sole_min, label="lowest sole point (true)")
         axes[0].set_ylabel("height change [mm]")
         f = forces.data().T.reshape(-1, NUM_CONTACTS, 3)
         for i, name in enumerate(CONTACT_NAMES):
@@ -584,9 +596,12 @@ class JumpController(LeafSystem):
         axes[2].set_yticks(range(len(PHASE_NAMES)), PHASE_NAMES)
         axes[2].set_xlabel("time [s]")
         last = diag.data()[:, -1]
+        events = [(last[5], ":", "touchdown")]
+        if self.mhpc_log is not None:
+            events.append((last[8], "-.", "balance handover"))
         for ax in axes:
-            for t_event, style, label in ((last[5], ":", "touchdown"), (last[8], "-.", "balance handover")):
-                if t_event >= 0 and (self.landing_mhpc is not None or label == "touchdown"):
+            for t_event, style, label in events:
+                if t_event >= 0:
                     ax.axvline(t_event, color="gray", linestyle=style, label=label if ax is axes[2] else None)
             ax.grid(True)
             ax.legend(loc="upper right", fontsize=8)

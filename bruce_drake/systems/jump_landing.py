@@ -1,22 +1,22 @@
-"""The jump's landing on the MHPC (``Jump.landing_balance: mhpc``).
+"""The jump's landing on the MHPC (``Jump.landing_balance: mhpc``), and the jump side.
 
 The landing is split as the paper puts it, "lowered gains and the MHPC for
 balance": the jump controller's own landing on the lowered joint-PD gains
 (``kp_land``/``kd_land``) takes the impact; once all four foot switches are
 closed after touchdown (the feet flat; for ``mhpc_handover_flat_time``, 0 by
 default; at the latest ``mhpc_handover_timeout`` after touchdown) the jump
-controller marks the
-handover in its diagnostics and, two ticks later, forwards the MHPC's
-command from its ``balance_command`` input (see
-bruce_drake/systems/jump.py). The MHPC's command is torque control with a
-little damping (``Jump.mhpc.kp_motor``/``kd_motor``). Handing over at
-touchdown instead (tried) gave the same impact, since the first contact
-step comes before any controller can act, but a harder heel strike 15 ms
-later (about 180 N against the joint PD's 70-80 N) and more body pitch.
+controller marks the handover on its ``phase`` output and, two ticks later,
+sets its balance flag there, from which on the :class:`CommandSelector`
+drives the robot with the MHPC's command (see bruce_drake/systems/jump.py).
+The MHPC's command is torque control with a little damping
+(``Jump.mhpc.kp_motor``/``kd_motor``). Handing over at touchdown instead
+gives the same impact, since the first contact step comes before any
+controller can act, but a harder heel strike 15 ms later (about 180 N
+against the joint PD's 70-80 N) and more body pitch.
 
 :class:`JumpLandingReference` is the MHPC's behaviour block during a jump:
-it turns the jump controller's diagnostics, the foot switches and the state
-the MHPC reads into the MHPC's ``reference`` vector
+it turns the jump controller's phase, the foot switches and the state the
+MHPC reads into the MHPC's ``reference`` vector
 (:class:`bruce_drake.systems.mhpc.ReferenceLayout`).
 
 * From the handover on: all four contacts closed over the whole horizon;
@@ -28,8 +28,7 @@ the MHPC reads into the MHPC's ``reference`` vector
   the base upright at its yaw at the handover. These values are latched in
   the discrete state on the first tick the handover is seen; on that tick
   the output computes them from the inputs, so the MHPC's command of that
-  very tick (the first one the jump controller forwards) already follows
-  the landing reference.
+  very tick already follows the landing reference.
 * Before the handover the output is ignored but keeps the QP well posed,
   so that the MHPC does not fail while the feet are in the air and its warm
   start is a solution of a nearby problem at the handover: with any switch
@@ -39,28 +38,40 @@ the MHPC reads into the MHPC's ``reference`` vector
   forces), the feet held where they are.
 
 @system{ JumpLandingReference,
-    @input_port{estimated_state} @input_port{contacts} @input_port{jump_diagnostics},
+    @input_port{estimated_state} @input_port{contacts} @input_port{phase},
     @output_port{reference} }
 
 * ``estimated_state`` (plant q, v: 33): the same state port the MHPC reads
   (the estimator's estimate, or ground truth per ``state_source``).
 * ``contacts`` (4): the foot switches (1 closed).
-* ``jump_diagnostics`` (9): the JumpController's ``diagnostics`` (the
-  handover time is its last entry, -1 before).
+* ``phase`` (3): the JumpController's ``phase`` output (its handover time,
+  -1 before).
 
-:func:`add_jump_mhpc_landing` adds this block and an MHPC and feeds the
-MHPC's command into the jump controller's ``balance_command``.
+@system{ CommandSelector,
+    @input_port{jump_command} @input_port{balance_command} @input_port{phase},
+    @output_port{command} }
+
+:func:`add_jump_side` builds the jump side for either ``landing_balance``.
 """
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput
 
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS
-from bruce_drake.systems.jump import Jump, eval_poly, quintic
-from bruce_drake.systems.mhpc import GRAVITY, MhpcController, ReferenceLayout
+from bruce_drake.sides import ControllerSide, Reports, SideInputs
+from bruce_drake.systems.jump import (
+    PHASE_BALANCE,
+    PHASE_HANDOVER_TIME,
+    PHASE_SIZE,
+    Jump,
+    JumpController,
+    JumpReport,
+    eval_poly,
+    quintic,
+)
+from bruce_drake.systems.mhpc import MhpcReport, ReferenceLayout, add_mhpc_controller
 
 NC = NUM_CONTACTS
 # Latched at the handover: [handover time (-1 before), CoM p0 (3), CoM v0 (3), target (3), yaw, feet (6)]
@@ -81,6 +92,7 @@ class JumpLandingReference(LeafSystem):
         plant = model.plant
         self._ctx = plant.CreateDefaultContext()
         self.mass = plant.CalcTotalMass(self._ctx)
+        self._g = np.array([0.0, 0.0, -model.gravity])
         r0 = model.contact_positions(model.q_nominal)
         # The standing CoM relative to the middle of the four contact points.
         self.standing_offset = model.com_position(model.q_nominal) - r0.mean(axis=0)
@@ -89,7 +101,7 @@ class JumpLandingReference(LeafSystem):
         nx = plant.num_positions() + plant.num_velocities()
         self._state = self.DeclareVectorInputPort("estimated_state", nx)
         self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, NC)
-        self._diag = self.DeclareVectorInputPort("jump_diagnostics", 9)
+        self._phase = self.DeclareVectorInputPort("phase", PHASE_SIZE)
         latch = np.zeros(_LATCH_SIZE)
         latch[_T] = -1.0
         self._latch = self.DeclareDiscreteState(latch)
@@ -116,8 +128,8 @@ class JumpLandingReference(LeafSystem):
 
     def landed(self, context) -> bool:
         """Whether the landing reference applies: from the jump controller's
-        balance handover on (its diagnostics)."""
-        return bool(self._diag.Eval(context)[8] >= 0)
+        balance handover on."""
+        return bool(self._phase.Eval(context)[PHASE_HANDOVER_TIME] >= 0)
 
     def _handover_latch(self, context):
         """The latched handover values, or those of this tick if it is the
@@ -172,7 +184,7 @@ class JumpLandingReference(LeafSystem):
         if np.any(self._contacts.Eval(context) > 0.5):
             x_d[:, 0:3] = com
             return self.layout.pack(x_d, self._closed, (0.0, 0.0, yaw), soles)
-        g = np.array([0.0, 0.0, -GRAVITY])
+        g = self._g
         k = self._k_dt[:, None]
         x_d[:, 0:3] = com + vcom * k + 0.5 * g * k**2
         x_d[:, 3:6] = self.mass * (vcom + g * k)
@@ -182,23 +194,54 @@ class JumpLandingReference(LeafSystem):
         output.SetFromVector(self.reference(context))
 
 
-def add_jump_mhpc_landing(builder, robot, model: BruceModel, jump_controller, jump: Jump, state_port,
-                          log_period: float = 0.004):
-    """Adds the landing reference and the MHPC (named 'landing_mhpc') behind
-    ``jump_controller`` and connects the MHPC's command to its
-    ``balance_command``. Returns the MHPC; the jump controller keeps it as
-    ``landing_mhpc`` (its summary adds the MHPC's figures) and logs its
-    diagnostics as 'mhpc_diagnostics'."""
-    mhpc = builder.AddNamedSystem("landing_mhpc", MhpcController(model, jump.mhpc))
-    reference = builder.AddNamedSystem("landing_reference", JumpLandingReference(model, jump))
-    builder.Connect(state_port, reference.GetInputPort("estimated_state"))
-    builder.Connect(state_port, mhpc.GetInputPort("estimated_state"))
+class CommandSelector(LeafSystem):
+    """The robot's command during a jump: the jump controller's until the
+    ``phase`` input's balance flag is set, the balance controller's from
+    then on. No state and no delay: both commands are state outputs of
+    sampled controllers, passed through as they are."""
+
+    def __init__(self):
+        super().__init__()
+        size = ports.ROBOT_INPUTS[ports.COMMAND]
+        self._jump = self.DeclareVectorInputPort("jump_command", size)
+        self._balance = self.DeclareVectorInputPort("balance_command", size)
+        self._phase = self.DeclareVectorInputPort("phase", PHASE_SIZE)
+        self.DeclareVectorOutputPort(ports.COMMAND, size, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        balance = self._phase.Eval(context)[PHASE_BALANCE] > 0.5
+        output.SetFromVector((self._balance if balance else self._jump).Eval(context))
+
+
+def add_jump_side(inputs: SideInputs, config: Jump) -> ControllerSide:
+    """The jump side. The JumpController (``controller``) reads the robot's
+    joint state and switches and the state port (for its diagnostics). With
+    ``landing_balance: mhpc`` it adds the landing reference
+    (``landing_reference``), the MHPC on the state port (``landing_mhpc``,
+    its diagnostics logged as ``mhpc_diagnostics``) and the CommandSelector
+    (``command_selector``) whose output is the side's command."""
+    builder, robot, model = inputs.builder, inputs.robot, inputs.model
+    controller = builder.AddNamedSystem("controller", JumpController(model, config))
+    for name in (ports.JOINT_STATE, ports.CONTACTS):
+        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(inputs.state, controller.GetInputPort("estimated_state"))
+    diagnostics = controller.GetOutputPort("diagnostics")
+    if config.landing_balance != "mhpc":
+        return ControllerSide("jump", controller.GetOutputPort(ports.COMMAND), diagnostics, report=JumpReport(model))
+
+    reference = builder.AddNamedSystem("landing_reference", JumpLandingReference(model, config))
+    builder.Connect(inputs.state, reference.GetInputPort("estimated_state"))
     builder.Connect(robot.GetOutputPort(ports.CONTACTS), reference.GetInputPort(ports.CONTACTS))
-    builder.Connect(jump_controller.GetOutputPort("diagnostics"), reference.GetInputPort("jump_diagnostics"))
-    builder.Connect(reference.get_output_port(), mhpc.GetInputPort("reference"))
-    builder.Connect(mhpc.GetOutputPort(ports.COMMAND), jump_controller.GetInputPort("balance_command"))
-    jump_controller.landing_mhpc = mhpc
-    jump_controller.landing_reference = reference
-    jump_controller.extra_loggers = {
-        "mhpc_diagnostics": LogVectorOutput(mhpc.GetOutputPort("diagnostics"), builder, log_period)}
-    return mhpc
+    builder.Connect(controller.GetOutputPort("phase"), reference.GetInputPort("phase"))
+    mhpc = add_mhpc_controller(builder, model, config.mhpc, inputs.state, reference.GetOutputPort("reference"),
+                               name="landing_mhpc")
+    selector = builder.AddNamedSystem("command_selector", CommandSelector())
+    builder.Connect(controller.GetOutputPort(ports.COMMAND), selector.GetInputPort("jump_command"))
+    builder.Connect(mhpc.GetOutputPort(ports.COMMAND), selector.GetInputPort("balance_command"))
+    builder.Connect(controller.GetOutputPort("phase"), selector.GetInputPort("phase"))
+    log = "mhpc_diagnostics"
+    return ControllerSide(
+        "jump", selector.GetOutputPort(ports.COMMAND), diagnostics,
+        loggers={log: inputs.log(mhpc.GetOutputPort("diagnostics"))},
+        report=Reports(parts=(JumpReport(model, mhpc_log=log), MhpcReport(mhpc, log=log))),
+        close=(mhpc.close,))

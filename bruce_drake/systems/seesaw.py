@@ -2,13 +2,15 @@
 
 Each tick (``rate_hz``):
 
-1. Base attitude R_WB from the IMU (complementary filter on SO(3),
-   :class:`~bruce_drake.systems.attitude.AttitudeFilter`; a low
-   accelerometer gain, since an IMU 0.4 m above a board that swings reads
-   the swing's accelerations as tilt), started level:
-   the robot is put down upright. (Levelling it on the first accelerometer
-   samples is worse: they carry the settling jolt, and an IMU 0.4 m above
-   the feet of a robot that is starting to tip reads the tipping as tilt.)
+1. Base attitude R_WB from the IMU
+   (:class:`~bruce_drake.systems.attitude.AttitudeObserver`, its own
+   system before the controller: the estimator's foot points move with the
+   board, which puts its orientation degrees off). A low accelerometer
+   gain, since an IMU 0.4 m above a board that swings reads the swing's
+   accelerations as tilt; started level: the robot is put down upright.
+   (Levelling it on the first accelerometer samples is worse: they carry
+   the settling jolt, and an IMU 0.4 m above the feet of a robot that is
+   starting to tip reads the tipping as tilt.)
 2. Ground orientation. With the feet flat on the board, the board's
    attitude is the base attitude composed with the leg kinematics:
    its pitch from R_WB R_BF(q) (both feet averaged on SO(3)), its roll
@@ -42,22 +44,28 @@ Each tick (``rate_hz``):
    (:class:`~bruce_drake.models.leg_kinematics.LegKinematics`); the
    actuators' PD tracks the result, gravity compensated.
 
-The MHPC (issue 3) can replace steps 3-4 later: the ground estimate is
-in the diagnostics, and the same optional ``balance_command`` input as
-the jump's lets a station forward its command once it is connected.
+The ground observer's estimate and rate and the leveling integral are
+discrete state of the controller, beside its command.
 
 @system{ SeesawController,
     @input_port{joint_state} @input_port{imu} @input_port{contacts}
-    @input_port{balance_command (optional)},
+    @input_port{orientation},
     @output_port{command} @output_port{diagnostics} }
+
+``orientation`` (4): R_WB as a quaternion [w, x, y, z], from the
+AttitudeObserver; ``imu`` gives the body rate for ``kd_level``.
 
 diagnostics (10): [ground roll, ground pitch (estimate) rad, body roll,
 body pitch (IMU estimate) rad, integral of the roll and pitch error rad s,
 commanded body roll and pitch rad, leg IK clipped (0/1), raw ground pitch
 (R_WB R_BF before the filter) rad].
+
+:func:`add_seesaw_side` builds the side: the AttitudeObserver (named
+``attitude``) and the controller (named ``controller``).
 """
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
@@ -67,12 +75,12 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS, SIDES
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y
 from bruce_drake.plotting import pyplot, save_figure
-from bruce_drake.rotations import roll_pitch, so3_exp, so3_log, tilt_only
-from bruce_drake.systems.attitude import AttitudeFilter
+from bruce_drake.rotations import quat_to_R, roll_pitch, so3_exp, so3_log, tilt_only
+from bruce_drake.sides import ControllerSide, Logs, Report, SideInputs
+from bruce_drake.systems.attitude import AttitudeObserver
 from bruce_drake.systems.baseline import StandingGravityCompensation
 
 N = NUM_JOINTS
-GRAVITY = 9.81
 
 
 @dataclass
@@ -119,40 +127,40 @@ class So3Observer:
 
     (a second-order, type-2 loop: a board turning at a constant rate is
     followed without lag; w is the board's angular velocity estimate, in
-    its own frame). Without a measurement (None) it coasts on w."""
+    its own frame). Without a measurement (None) it coasts on w. The gains
+    only: the estimate (R, w) is the caller's state."""
 
-    def __init__(self, kp: float, ki: float, R0=None):
+    def __init__(self, kp: float, ki: float):
         self.kp, self.ki = kp, ki
-        self.R = np.eye(3) if R0 is None else np.asarray(R0, float).copy()
-        self.w = np.zeros(3)
 
-    def update(self, R_measured, dt: float) -> np.ndarray:
-        e = np.zeros(3) if R_measured is None else so3_log(self.R.T @ R_measured)
-        self.w += self.ki * dt * e
-        self.R = self.R @ so3_exp((self.w + self.kp * e) * dt)
-        return self.R
+    def step(self, R, w, R_measured, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(R, w) after ``dt``."""
+        e = np.zeros(3) if R_measured is None else so3_log(R.T @ R_measured)
+        w = w + self.ki * dt * e
+        return R @ so3_exp((w + self.kp * e) * dt), w
 
 
 class So3Pid:
     """PID on SO(3) for a tilt: from the measured attitude R (yaw ignored)
     to the commanded attitude Exp(-(kp e + ki z + kd w)), e = Log(tilt(R)),
-    z the integral of e (clamped so |ki z| <= limit)."""
+    z the integral of e (clamped so |ki z| <= limit). The gains only: the
+    integral is the caller's state."""
 
     def __init__(self, kp: float, ki: float, kd: float, limit_rad: float):
         self.kp, self.ki, self.kd = kp, ki, kd
         self.limit = limit_rad
-        self.integral = np.zeros(3)
 
-    def update(self, R_WB, w_W, dt: float) -> np.ndarray:
+    def step(self, integral, R_WB, w_W, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(commanded attitude, integral after ``dt``)."""
         e = so3_log(tilt_only(R_WB))
         e[2] = 0.0  # tilt only: no yaw error
-        self.integral += e * dt
+        integral = integral + e * dt
         if self.ki > 0:
-            norm = np.linalg.norm(self.ki * self.integral)
+            norm = np.linalg.norm(self.ki * integral)
             if norm > self.limit:
-                self.integral *= self.limit / norm
-        u = self.kp * e + self.ki * self.integral + self.kd * np.asarray(w_W, float) * [1.0, 1.0, 0.0]
-        return so3_exp(-u)
+                integral = integral * (self.limit / norm)
+        u = self.kp * e + self.ki * integral + self.kd * np.asarray(w_W, float) * [1.0, 1.0, 0.0]
+        return so3_exp(-u), integral
 
 
 class SeesawPosture:
@@ -193,25 +201,25 @@ class SeesawPosture:
 class SeesawController(LeafSystem):
     """See the module docstring for the law and the ports."""
 
-    name = "seesaw"
-
     def __init__(self, model: BruceModel, cfg: Seesaw):
         super().__init__()
         self._cfg = cfg
         self._dt = 1.0 / cfg.rate_hz
         self._posture = SeesawPosture(model)
-        self._gravity = StandingGravityCompensation(model) if cfg.gravity_compensation else None
-        self._attitude = AttitudeFilter(cfg.attitude_k_accel, k_bias=cfg.attitude_k_bias)
+        self._gravity = (StandingGravityCompensation(model, limit_nm=model.params.motor_torque_peak)
+                         if cfg.gravity_compensation else None)
         self._pid = So3Pid(cfg.kp_level, cfg.ki_level, cfg.kd_level, np.radians(cfg.integral_limit_deg))
-        self._ground = So3Observer(cfg.k_ground, cfg.ki_ground)
-        self._R_WG = np.eye(3)
+        self._observer = So3Observer(cfg.k_ground, cfg.ki_ground)
         self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
         self._imu = self.DeclareVectorInputPort(ports.IMU, 6)
         self._contacts = self.DeclareVectorInputPort(ports.CONTACTS, 4)
-        self._balance = self.DeclareVectorInputPort("balance_command", 5 * N)
+        self._orientation = self.DeclareVectorInputPort("orientation", 4)
         q0 = model.q_nominal_joints
         self._command = self.DeclareDiscreteState(ports.pack_command(q0, 0, 0, cfg.kp, cfg.kd))
         self._diag = self.DeclareDiscreteState(10)
+        # The ground estimate R^_WG (row-major) and its rate w (ground frame).
+        self._ground = self.DeclareDiscreteState(np.concatenate([np.eye(3).ravel(), np.zeros(3)]))
+        self._integral = self.DeclareDiscreteState(3)  # of the leveling error, rad s
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort(ports.COMMAND, self._command)
         self.DeclareStateOutputPort("diagnostics", self._diag)
@@ -225,65 +233,64 @@ class SeesawController(LeafSystem):
             return  # hold the last command (a broken reading)
         if np.linalg.norm(imu[:3]) == 0.0:
             return  # the sense board's first sample is not in yet
-        R_WB = self._attitude.update(imu[:3], imu[3:], dt)
+        R_WB = quat_to_R(*self._orientation.Eval(context))
         # Ground from IMU and legs: feet flat on the board.
         R_WG_raw = self._posture.ground_from_feet(R_WB, q)
         flat = bool(np.all(self._contacts.Eval(context) > 0.5))
-        self._ground.update(R_WG_raw if flat else None, dt)
-        self._R_WG = self._ground.R
-        R_WB_cmd = self._pid.update(R_WB, R_WB @ imu[3:], dt)
-        q_des, clipped = self._posture.joints(self._R_WG, R_WB_cmd)
+        ground = context.get_discrete_state(self._ground).get_value()
+        R_WG, w_G = self._observer.step(ground[:9].reshape(3, 3), ground[9:], R_WG_raw if flat else None, dt)
+        integral = context.get_discrete_state(self._integral).get_value()
+        R_WB_cmd, integral = self._pid.step(integral, R_WB, R_WB @ imu[3:], dt)
+        q_des, clipped = self._posture.joints(R_WG, R_WB_cmd)
         tau = self._gravity.torques(q_des) if self._gravity is not None else np.zeros(N)
-        command = ports.pack_command(q_des, 0.0, tau, cfg.kp, cfg.kd)
-        if self._balance.HasValue(context):
-            command = self._balance.Eval(context)
-        discrete_state.set_value(self._command, command)
-        ground, body, cmd = roll_pitch(self._R_WG), roll_pitch(R_WB), roll_pitch(R_WB_cmd)
-        discrete_state.set_value(self._diag, np.array([*ground, *body, *self._pid.integral[:2], *cmd,
+        discrete_state.set_value(self._command, ports.pack_command(q_des, 0.0, tau, cfg.kp, cfg.kd))
+        discrete_state.set_value(self._ground, np.concatenate([R_WG.ravel(), w_G]))
+        discrete_state.set_value(self._integral, integral)
+        ground, body, cmd = roll_pitch(R_WG), roll_pitch(R_WB), roll_pitch(R_WB_cmd)
+        discrete_state.set_value(self._diag, np.array([*ground, *body, *integral[:2], *cmd,
                                                        float(clipped), roll_pitch(R_WG_raw)[1]]))
 
-    # --- reporting (called by the runner) ---------------------------------
-    def summarize_diagnostics(self, diag: np.ndarray) -> dict:
-        return {"seesaw_ik_clipped_fraction": float(diag[:, 8].mean())}
 
-    def summarize_logs(self, logs: dict, sim_model: BruceModel, settle_s: float = 1.0) -> dict:
-        """Ground-truth figures (evaluation only): body pitch and roll error
-        from level after ``settle_s``, board swing, ground-estimate error."""
-        from pydrake.common.eigen_geometry import Quaternion
-        from pydrake.math import RotationMatrix
+def _body_roll_pitch(state: np.ndarray, model: BruceModel) -> np.ndarray:
+    """(n, 2) roll and pitch [rad] of the base in logged plant states."""
+    q0 = model.base_q_start
+    return np.array([roll_pitch(quat_to_R(*(x[q0 : q0 + 4] / np.linalg.norm(x[q0 : q0 + 4])))) for x in state])
 
-        from bruce_drake.rotations import roll_pitch as rp
 
+class SeesawReport(Report):
+    """The seesaw's figures (ground truth, evaluation only) and its plot."""
+
+    def __init__(self, settle_s: float = 1.0):
+        self.settle_s = settle_s
+
+    def summarize(self, logs: Logs, robot_model: BruceModel) -> dict:
+        """The IK clipping, and from ``settle_s`` on the body pitch and roll
+        error from level, the board swing, the ground-estimate error."""
+        diag = logs["diagnostics"]
+        out = {"seesaw_ik_clipped_fraction": float(diag.data()[8].mean())}
         state = logs[ports.TRUE_STATE].data().T
         t = logs[ports.TRUE_STATE].sample_times()
-        q0 = sim_model.base_q_start
-        angles = np.array([rp(RotationMatrix(Quaternion(x[q0 : q0 + 4] / np.linalg.norm(x[q0 : q0 + 4]))).matrix())
-                           for x in state])
-        after = t >= settle_s
-        out = {
+        angles = _body_roll_pitch(state, robot_model)
+        after = t >= self.settle_s
+        out.update({
             "seesaw_body_pitch_error_max_deg": float(np.degrees(np.abs(angles[after, 1]).max())),
             "seesaw_body_pitch_error_rms_deg": float(np.degrees(np.sqrt(np.mean(angles[after, 1] ** 2)))),
             "seesaw_body_roll_error_max_deg": float(np.degrees(np.abs(angles[after, 0]).max())),
             "seesaw_body_roll_error_rms_deg": float(np.degrees(np.sqrt(np.mean(angles[after, 0] ** 2)))),
-        }
+        })
         if "true_board" in logs:
             board = logs["true_board"].data().T[:, 0]
             out["seesaw_board_swing_deg"] = float(np.degrees(board.max() - board.min()) / 2)
-            diag = logs["diagnostics"]
             est = np.interp(logs["true_board"].sample_times(), diag.sample_times(), diag.data()[1])
-            sel = logs["true_board"].sample_times() >= settle_s
+            sel = logs["true_board"].sample_times() >= self.settle_s
             out["seesaw_ground_estimate_error_max_deg"] = float(np.degrees(np.abs(est - board)[sel].max()))
         return out
 
-    def save_plots(self, logs: dict, out) -> list[str]:
+    def save_plots(self, logs: Logs, out: Path) -> list[str]:
         plt = pyplot()
-        from pydrake.common.eigen_geometry import Quaternion
-        from pydrake.math import RotationMatrix
-
         state = logs[ports.TRUE_STATE]
-        x = state.data().T
-        angles = np.degrees([roll_pitch(RotationMatrix(Quaternion(s[:4] / np.linalg.norm(s[:4]))).matrix())
-                             for s in x])
+        # The floating base comes first in the plant's q (quaternion [w, x, y, z]).
+        angles = np.degrees([roll_pitch(quat_to_R(*(s[:4] / np.linalg.norm(s[:4])))) for s in state.data().T])
         diag = logs["diagnostics"]
         fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
         if "true_board" in logs:
@@ -304,3 +311,20 @@ class SeesawController(LeafSystem):
             ax.legend(loc="upper right", fontsize=8)
         save_figure(fig, out / "seesaw_angles.png", "seesaw: board and body angles")
         return ["seesaw_angles.png"]
+
+
+def add_seesaw_side(inputs: SideInputs, config: Seesaw) -> ControllerSide:
+    """The seesaw side: the AttitudeObserver (``attitude``) on the robot's
+    IMU, and the SeesawController (``controller``) on the robot's joint
+    state, IMU and switches and the observer's orientation. It reads no
+    floating-base state port (see the module docstring)."""
+    builder, robot, model = inputs.builder, inputs.robot, inputs.model
+    attitude = builder.AddNamedSystem("attitude", AttitudeObserver(model, config.rate_hz, config.attitude_k_accel,
+                                                                   config.attitude_k_bias))
+    builder.Connect(robot.GetOutputPort(ports.IMU), attitude.GetInputPort(ports.IMU))
+    controller = builder.AddNamedSystem("controller", SeesawController(model, config))
+    for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
+        builder.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(attitude.GetOutputPort("orientation"), controller.GetInputPort("orientation"))
+    return ControllerSide("seesaw", controller.GetOutputPort(ports.COMMAND), controller.GetOutputPort("diagnostics"),
+                          report=SeesawReport())
