@@ -62,26 +62,14 @@ class SideDiagram:
         return {name: logger.FindLog(context) for name, logger in self.loggers.items()}
 
 
-def differing_logs(a: dict, b: dict, wall_clock: dict | None = None, until: float = np.inf) -> list[str]:
-    """Names of the logs that differ between two runs in a sample before
-    ``until``, but for the rows ``wall_clock`` names per log (measured
-    compute times)."""
-    assert a.keys() == b.keys()
-    differ = []
-    for name in a:
-        t = a[name].sample_times()
-        if not np.array_equal(t, b[name].sample_times()):
-            differ.append(name)
-            continue
-        rows = np.setdiff1d(np.arange(a[name].data().shape[0]), (wall_clock or {}).get(name, []))
-        if not np.array_equal(a[name].data()[np.ix_(rows, t < until)], b[name].data()[np.ix_(rows, t < until)]):
-            differ.append(name)
-    return differ
-
-
 def assert_same_logs(a: dict, b: dict, wall_clock: dict | None = None) -> None:
-    """The two runs' logs are identical, sample for sample (see differing_logs)."""
-    assert differing_logs(a, b, wall_clock) == []
+    """The two runs' logs are identical, sample for sample, but for the rows
+    ``wall_clock`` names per log (measured compute times)."""
+    assert a.keys() == b.keys()
+    for name in a:
+        assert np.array_equal(a[name].sample_times(), b[name].sample_times()), name
+        rows = np.setdiff1d(np.arange(a[name].data().shape[0]), (wall_clock or {}).get(name, []))
+        assert np.array_equal(a[name].data()[rows], b[name].data()[rows]), name
 
 
 def fresh_context_runs(diagram: SideDiagram, duration: float) -> list[dict]:

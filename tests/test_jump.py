@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from side_harness import SideDiagram, assert_same_logs, differing_logs, fresh_context_runs
+from side_harness import SideDiagram, assert_same_logs, fresh_context_runs
 
 from bruce_drake import ports
 from bruce_drake.config import load_scenario
@@ -288,17 +288,10 @@ def test_jump_runs_alike_from_fresh_contexts(landing):
     first, second, again = fresh_context_runs(diagram, 1.2 if landing == "mhpc" else 0.7)
     diag = first["diagnostics"].data()
     assert diag[4, -1] > 0 and diag[5, -1] > diag[4, -1]  # lifted off and landed
-    wall_clock = {"mhpc_diagnostics": [i for name, i in DIAG.items() if "time" in name]}
     if landing == "mhpc":
-        handover = diag[8, -1]
-        assert handover > diag[5, -1]
-        # The jump side up to the MHPC's command driving the robot (the MHPC
-        # solves from the start; its own figures aside).
-        until = handover + 2.0 / scenario.controller.rate_hz
-        for other in (second, again):
-            assert set(differing_logs(first, other, wall_clock, until)) <= {"mhpc_diagnostics"}
-        if differing_logs(first, second, wall_clock):
-            pytest.xfail("the MHPC's OSQP workspace (warm start, adapted rho) outlives a context (systems/mhpc.py)")
+        assert diag[8, -1] > diag[5, -1]  # and handed over to the MHPC
+    # The MHPC's measured compute times aside.
+    wall_clock = {"mhpc_diagnostics": [i for name, i in DIAG.items() if "time" in name]}
     assert_same_logs(first, second, wall_clock)
     assert_same_logs(first, again, wall_clock)
 
@@ -346,6 +339,17 @@ def test_joint_pd_landing_drives_the_robot_from_the_controller():
     assert connections[("robot", ports.COMMAND)] == ("controller", ports.COMMAND)
     assert connections[("controller", "estimated_state")] == ("estimator", "estimated_state")
     assert not side_diagram.side.loggers
+
+
+def test_the_station_builds_the_jump_side_on_the_estimator_by_default():
+    from bruce_drake.station import build_station
+
+    station = build_station(load_scenario("examples/jump.yaml", ["outputs.recording=false"]), log=True)
+    assert station.side.name == "jump" and "mhpc_diagnostics" in station.loggers
+    connections = _connections(station.diagram)
+    assert connections[("robot", ports.COMMAND)] == ("command_selector", ports.COMMAND)
+    for system in ("controller", "landing_reference", "landing_mhpc"):
+        assert connections[(system, "estimated_state")] == ("estimator", "estimated_state")
 
 
 def test_bad_landing_mhpc_value_names_its_key():

@@ -232,6 +232,18 @@ def test_scene_config_is_checked_by_key():
     assert type(flat.robot.scene).__name__ == "FlatGround"
 
 
+def test_the_station_puts_the_attitude_observer_before_the_seesaw_controller():
+    from bruce_drake.station import build_station
+
+    station = build_station(load_scenario("examples/seesaw.yaml", ["outputs.recording=false"]), log=False)
+    connections = {(dst.get_name(), dst.get_input_port(i).get_name()): (src.get_name(),
+                                                                       src.get_output_port(o).get_name())
+                   for (dst, i), (src, o) in station.diagram.connection_map().items()}
+    assert connections[("attitude", ports.IMU)] == ("robot", ports.IMU)
+    assert connections[("controller", "orientation")] == ("attitude", "orientation")
+    assert connections[("robot", ports.COMMAND)] == ("controller", ports.COMMAND)
+
+
 @pytest.mark.slow
 def test_seesaw_runs_alike_from_fresh_contexts():
     """One seesaw diagram, three runs of 1 s (two fresh contexts, then the
