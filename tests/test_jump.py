@@ -2,13 +2,14 @@
 
 import numpy as np
 import pytest
+from fresh_context import assert_same_runs, runs_from_fresh_contexts
 from pydrake.systems.analysis import Simulator
-from side_harness import SideDiagram, assert_same_logs, fresh_context_runs
 
 from bruce_drake import ports
 from bruce_drake.config import load_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.run import run_scenario
+from bruce_drake.station import build_station
 from bruce_drake.systems.jump import (
     CROUCH,
     FLIGHT,
@@ -26,8 +27,7 @@ from bruce_drake.systems.jump import (
     quintic,
     settle_time,
 )
-from bruce_drake.systems.jump_landing import CommandSelector, add_jump_side
-from bruce_drake.systems.mhpc import DIAG
+from bruce_drake.systems.jump_landing import CommandSelector
 
 
 def test_quintic_meets_its_boundary_conditions():
@@ -284,16 +284,16 @@ def test_jump_runs_alike_from_fresh_contexts(landing):
     """One jump diagram, three runs through the landing (two fresh contexts,
     then the first re-initialized): the same logs."""
     scenario = load_scenario("examples/jump.yaml", [*_SHORT_JUMP, f"controller.landing_balance={landing}"])
-    diagram = SideDiagram(scenario, add_jump_side)
-    first, second, again = fresh_context_runs(diagram, 1.2 if landing == "mhpc" else 0.7)
-    diag = first["diagnostics"].data()
+    station = build_station(scenario)
+    try:
+        runs = runs_from_fresh_contexts(station, 1.2 if landing == "mhpc" else 0.7)
+    finally:
+        station.close()
+    _, diag = runs[0]["diagnostics"]
     assert diag[4, -1] > 0 and diag[5, -1] > diag[4, -1]  # lifted off and landed
     if landing == "mhpc":
         assert diag[8, -1] > diag[5, -1]  # and handed over to the MHPC
-    # The MHPC's measured compute times aside.
-    wall_clock = {"mhpc_diagnostics": [i for name, i in DIAG.items() if "time" in name]}
-    assert_same_logs(first, second, wall_clock)
-    assert_same_logs(first, again, wall_clock)
+    assert_same_runs(runs)
 
 
 def test_settle_time_is_from_touchdown_to_staying_at_rest():
@@ -317,10 +317,11 @@ def _connections(diagram) -> dict:
 
 
 def test_mhpc_landing_is_wired_behind_the_jump_controller():
-    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc", "state_source=ground_truth"])
-    side_diagram = SideDiagram(scenario, add_jump_side)
-    assert "mhpc_diagnostics" in side_diagram.side.loggers
-    connections = _connections(side_diagram.diagram)
+    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=mhpc", "state_source=ground_truth",
+                                                    "outputs.recording=false"])
+    station = build_station(scenario, log=True)
+    assert station.side.name == "jump" and "mhpc_diagnostics" in station.loggers
+    connections = _connections(station.diagram)
     # The robot is driven by the selector: the jump's command, then the MHPC's.
     assert connections[("robot", ports.COMMAND)] == ("command_selector", ports.COMMAND)
     assert connections[("command_selector", "jump_command")] == ("controller", ports.COMMAND)
@@ -332,24 +333,17 @@ def test_mhpc_landing_is_wired_behind_the_jump_controller():
         assert connections[(system, "estimated_state")] == ("robot", ports.TRUE_STATE)
 
 
-def test_joint_pd_landing_drives_the_robot_from_the_controller():
-    scenario = load_scenario("examples/jump.yaml", ["controller.landing_balance=joint_pd"])
-    side_diagram = SideDiagram(scenario, add_jump_side)
-    connections = _connections(side_diagram.diagram)
-    assert connections[("robot", ports.COMMAND)] == ("controller", ports.COMMAND)
-    assert connections[("controller", "estimated_state")] == ("estimator", "estimated_state")
-    assert not side_diagram.side.loggers
-
-
-def test_the_station_builds_the_jump_side_on_the_estimator_by_default():
-    from bruce_drake.station import build_station
-
-    station = build_station(load_scenario("examples/jump.yaml", ["outputs.recording=false"]), log=True)
-    assert station.side.name == "jump" and "mhpc_diagnostics" in station.loggers
-    connections = _connections(station.diagram)
-    assert connections[("robot", ports.COMMAND)] == ("command_selector", ports.COMMAND)
-    for system in ("controller", "landing_reference", "landing_mhpc"):
-        assert connections[(system, "estimated_state")] == ("estimator", "estimated_state")
+def test_jump_side_reads_the_estimator_by_default():
+    for landing, command in (("mhpc", "command_selector"), ("joint_pd", "controller")):
+        scenario = load_scenario("examples/jump.yaml", [f"controller.landing_balance={landing}",
+                                                        "outputs.recording=false"])
+        station = build_station(scenario, log=True)
+        connections = _connections(station.diagram)
+        assert connections[("robot", ports.COMMAND)] == (command, ports.COMMAND)
+        readers = ("controller", "landing_reference", "landing_mhpc") if landing == "mhpc" else ("controller",)
+        for system in readers:
+            assert connections[(system, "estimated_state")] == ("estimator", "estimated_state")
+        assert ("mhpc_diagnostics" in station.loggers) == (landing == "mhpc")
 
 
 def test_bad_landing_mhpc_value_names_its_key():

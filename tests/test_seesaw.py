@@ -3,18 +3,19 @@ posture, the board scene, and a shortened run asserting the pass condition."""
 
 import numpy as np
 import pytest
+from fresh_context import assert_same_runs, runs_from_fresh_contexts
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from side_harness import SideDiagram, assert_same_logs, fresh_context_runs
 
 from bruce_drake import ports
 from bruce_drake.config import Sim, load_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y, rot_z
 from bruce_drake.rotations import quat_to_R, roll_pitch, so3_exp, so3_log, tilt_only
 from bruce_drake.run import run_scenario
+from bruce_drake.station import build_station
 from bruce_drake.systems.attitude import AttitudeObserver
 from bruce_drake.systems.scene import SeesawBoard
-from bruce_drake.systems.seesaw import SeesawPosture, So3Observer, So3Pid, add_seesaw_side, average_rotation
+from bruce_drake.systems.seesaw import SeesawPosture, So3Observer, So3Pid, average_rotation
 from bruce_drake.systems.sim_bruce import SimBruce
 
 
@@ -233,8 +234,6 @@ def test_scene_config_is_checked_by_key():
 
 
 def test_the_station_puts_the_attitude_observer_before_the_seesaw_controller():
-    from bruce_drake.station import build_station
-
     station = build_station(load_scenario("examples/seesaw.yaml", ["outputs.recording=false"]), log=False)
     connections = {(dst.get_name(), dst.get_input_port(i).get_name()): (src.get_name(),
                                                                        src.get_output_port(o).get_name())
@@ -249,9 +248,8 @@ def test_seesaw_runs_alike_from_fresh_contexts():
     """One seesaw diagram, three runs of 1 s (two fresh contexts, then the
     first re-initialized): the same logs, the attitude observer's, the
     ground observer's and the integral's state being in the context."""
-    scenario = load_scenario("examples/seesaw.yaml", ["outputs.recording=false"])
-    diagram = SideDiagram(scenario, add_seesaw_side)
-    first, second, again = fresh_context_runs(diagram, 1.0)
-    assert np.abs(first["diagnostics"].data()[1]).max() > np.radians(2.0)  # the board estimate moved
-    assert_same_logs(first, second)
-    assert_same_logs(first, again)
+    station = build_station(load_scenario("examples/seesaw.yaml", ["outputs.recording=false"]))
+    runs = runs_from_fresh_contexts(station, 1.0)
+    _, diag = runs[0]["diagnostics"]
+    assert np.abs(diag[1]).max() > np.radians(2.0)  # the board estimate moved
+    assert_same_runs(runs)

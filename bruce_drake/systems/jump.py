@@ -393,8 +393,7 @@ class JumpController(LeafSystem):
             a, b = self._posture.angular_momentum_rates(cfg.push_extension)
             rate = -a * cfg.takeoff_velocity / b
         self._plan = JumpPlan(cfg, rate)
-        self._gravity = (StandingGravityCompensation(model, limit_nm=model.params.motor_torque_peak)
-                         if cfg.feedforward else None)
+        self._gravity = StandingGravityCompensation(model) if cfg.feedforward else None
         self._g = model.gravity
         self._quat = slice(model.base_q_start, model.base_q_start + 4)
         self._dt = 1.0 / cfg.rate_hz

@@ -206,8 +206,7 @@ class SeesawController(LeafSystem):
         self._cfg = cfg
         self._dt = 1.0 / cfg.rate_hz
         self._posture = SeesawPosture(model)
-        self._gravity = (StandingGravityCompensation(model, limit_nm=model.params.motor_torque_peak)
-                         if cfg.gravity_compensation else None)
+        self._gravity = StandingGravityCompensation(model) if cfg.gravity_compensation else None
         self._pid = So3Pid(cfg.kp_level, cfg.ki_level, cfg.kd_level, np.radians(cfg.integral_limit_deg))
         self._observer = So3Observer(cfg.k_ground, cfg.ki_ground)
         self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
