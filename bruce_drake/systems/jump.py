@@ -98,6 +98,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from bruce_drake import ports
+from bruce_drake.evaluation import FALL_TILT_DEG
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, SIDES
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_y
@@ -500,8 +501,6 @@ class JumpReport(Report):
         figures (evaluation only): CoM rise, foot clearance (lowest contact
         point during flight), peak contact force at landing, and whether the
         robot ended up standing."""
-        from bruce_drake.run import FALL_TILT_DEG
-
         sim_model = robot_model
         diag = logs["diagnostics"].data().T
         liftoff, touchdown, handover = diag[-1, 4], diag[-1, 5], diag[-1, 8]
