@@ -24,8 +24,9 @@ from bruce_drake.sides import ControllerSide, Report, SideInputs
 from bruce_drake.systems.baseline import add_damping_side, add_impedance_side
 from bruce_drake.systems.estimator import ContactSwitchEstimator
 from bruce_drake.systems.jump import Jump
+from bruce_drake.systems.jump_landing import add_jump_side
 from bruce_drake.systems.mhpc import add_mhpc_side
-from bruce_drake.systems.seesaw import Seesaw
+from bruce_drake.systems.seesaw import Seesaw, add_seesaw_side
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
 
 
@@ -99,37 +100,9 @@ def _walk_side(inputs: SideInputs, config: Walk) -> ControllerSide:
                           report=_LegacyReport(walker))
 
 
-def _jump_side(inputs: SideInputs, config: Jump) -> ControllerSide:
-    from bruce_drake.systems.jump import JumpController
-
-    b, robot = inputs.builder, inputs.robot
-    controller = b.AddNamedSystem("controller", JumpController(inputs.model, config))
-    for name in (ports.JOINT_STATE, ports.CONTACTS, ports.IMU):
-        b.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
-    loggers, close = {}, ()
-    if config.landing_balance == "mhpc":
-        from bruce_drake.systems.jump_landing import add_jump_mhpc_landing
-
-        mhpc = add_jump_mhpc_landing(b, robot, inputs.model, controller, config, inputs.state, inputs.log_period)
-        loggers, close = dict(controller.extra_loggers), (mhpc.close,)
-    return ControllerSide("jump", controller.GetOutputPort(ports.COMMAND), controller.GetOutputPort("diagnostics"),
-                          loggers, _LegacyReport(controller), close)
-
-
-def _seesaw_side(inputs: SideInputs, config: Seesaw) -> ControllerSide:
-    from bruce_drake.systems.seesaw import SeesawController
-
-    b, robot = inputs.builder, inputs.robot
-    controller = b.AddNamedSystem("controller", SeesawController(inputs.model, config))
-    for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
-        b.Connect(robot.GetOutputPort(name), controller.GetInputPort(name))
-    return ControllerSide("seesaw", controller.GetOutputPort(ports.COMMAND), controller.GetOutputPort("diagnostics"),
-                          report=_LegacyReport(controller))
-
-
 CONTROLLER_FACTORIES: dict[type, Callable[[SideInputs, object], ControllerSide]] = {
     Impedance: add_impedance_side, Damping: add_damping_side, Mhpc: add_mhpc_side, Walk: _walk_side,
-    Jump: _jump_side, Seesaw: _seesaw_side,
+    Jump: add_jump_side, Seesaw: add_seesaw_side,
 }
 
 
