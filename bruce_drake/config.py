@@ -22,11 +22,12 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from bruce_drake.systems.estimator import EstimatorConfig
 from bruce_drake.systems.jump import Jump
-from bruce_drake.systems.mhpc import Mhpc, MhpcGains, MhpcWeights
+from bruce_drake.systems.mhpc import Mhpc
 from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.scene import FlatGround, SeesawBoard
 from bruce_drake.systems.seesaw import Seesaw
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
+from bruce_drake.systems.walking.config import Walk
 
 
 class ConfigError(ValueError):
@@ -200,101 +201,6 @@ class Damping:
     sinks to the ground. The safe state, and the first step of bring-up."""
 
     kd: float = 0.5
-
-
-@dataclass
-class Walk:
-    """Walking (issue 6): footsteps from a velocity command, LIPM CoM MPC,
-    cycloidal swing, leg IK; see bruce_drake/systems/walking. ``mode``
-    'open_loop' (joint targets tracked by the actuator PD, as in the paper)
-    or 'closed_loop' (the MHPC tracks the plan; needs the MHPC). Gains are
-    motor-side. Times in s, lengths in m, angles in rad."""
-
-    mode: str = "open_loop"
-    rate_hz: float = 500.0
-    velocity: list[float] = field(default_factory=lambda: [0.1, 0.0, 0.0])  # vx, vy, yaw rate
-    walk_duration: float = 20.0  # time spent stepping
-    start_time: float = 0.6  # standing (double support) before the first step
-    swing_duration: float = 0.24
-    double_support_duration: float = 0.04
-    step_width: float = 0.10  # lateral foot spacing; 0: as the robot stands
-    swing_apex: float = 0.035
-    com_height: float = 0.0  # LIPM height; 0: the standing CoM height
-    max_step_length: float = 0.20
-    min_step_width: float = 0.04
-    max_step_width: float = 0.20
-    max_turn_per_step: float = 0.35
-    mpc_dt: float = 0.04
-    mpc_horizon: float = 1.2
-    zmp_margin: float = 0.005
-    # Stiffer than the standing baseline: a swinging foot is light, so a
-    # motor-side kd of 1.0 needs the simulator's time step at 0.5 ms (at
-    # 1 ms the explicit PD on the reflected rotor inertia chatters above
-    # kd ~ 0.5, see examples/walk.yaml).
-    kp: float = 80.0
-    kd: float = 1.0
-    feedforward: bool = True  # planned contact forces as joint torques
-    # the feed-forward from the inverse dynamics of the planned motion (legs'
-    # inertia, angular momentum); false: statics of the planned contact forces
-    # only (worse: over 4 s of walk.yaml steps up to 17 mm off, 7 cm drift)
-    feedforward_dynamics: bool = True
-    # plan the CoP with the legs' dynamics: passes over the plan that measure
-    # how far the whole robot's CoP lies from the LIPM's (0: the plain LIPM).
-    # Unset: 1 in open loop, 0 in closed loop (the MHPC's plan as it was).
-    whole_body_cop_passes: Optional[int] = None
-    # closed_loop: the MHPC that tracks the plan (its reference is the plan's).
-    # Tuned for walking, unlike standing: a horizon step of one gait quantum
-    # (mpc_dt, 0.04 s; the standing 0.1 s holds the whole-body step's forces
-    # over most of a 0.04 s double support and past liftoff, and the lateral
-    # CoM falls behind the plan step after step), a stiff CoM task (kp 900,
-    # kd 60, weight 10: in double support it must remove the lateral CoM
-    # error the line feet cannot correct in single support; with kp 400,
-    # kd 40 that error still grew slowly, by about 30 % a step pair, and the
-    # robot fell after 8 s), and a swing-foot task weighing 100 (it follows
-    # the cycloid's position, velocity and acceleration). Keep horizon_dt at
-    # mpc_dt if that changes.
-    mhpc: Mhpc = field(default_factory=lambda: Mhpc(
-        horizon_steps=6, horizon_dt=0.04, weights=MhpcWeights(swing_foot=100.0, com=10.0),
-        gains=MhpcGains(com_kp=900.0, com_kd=60.0)))
-    # closed_loop: a swinging leg follows the walking IK's joint targets with
-    # the joint PD (kp, kd above) instead of the MHPC's torques. Off: it was
-    # a workaround for the MHPC's earlier position-only swing task (over the
-    # 2 m walk it doubled the CoM tracking error and tilted the body by 10
-    # deg); the swing task now follows the swing trajectory itself.
-    swing_leg_pd: bool = False
-    # closed_loop: how far below the ground the swing-foot target ends [m]
-    # (it sinks by depth * s^2 over the swing's phase s): the foot lands
-    # moving down and makes contact by the planned touchdown.
-    touchdown_depth: float = 0.002
-    # closed_loop: track the plan relative to the stance foot where the state
-    # puts it, the footholds chained by leg odometry (true), or in the state's
-    # world as it is (false); see bruce_drake/systems/walking/closed_loop.py
-    # StanceFootAnchor. The estimator's world position and yaw drift (tens
-    # of mm, degrees over a 2 m walk), the feet relative to its CoM do not.
-    # Unset: true when the MHPC reads the estimator, false on ground truth
-    # (whose world is the plan's).
-    anchor_to_stance_foot: Optional[bool] = None
-
-    def validate(self) -> list[tuple[str, str]]:
-        """(key, message) for every bad value; empty when all is well."""
-        bad = []
-        if self.mode not in ("open_loop", "closed_loop"):
-            bad.append(("mode", f"expected 'open_loop' or 'closed_loop', got '{self.mode}'"))
-        if len(self.velocity) != 3:
-            bad.append(("velocity", f"expected [vx, vy, yaw_rate], got {self.velocity}"))
-        for key in ("swing_duration", "double_support_duration", "mpc_dt", "mpc_horizon", "swing_apex",
-                    "max_step_length", "max_step_width", "kp"):
-            if not getattr(self, key) > 0:
-                bad.append((key, f"must be > 0, got {getattr(self, key)}"))
-        if not 0 < self.min_step_width < self.max_step_width:
-            bad.append(("min_step_width", "must be > 0 and below max_step_width"))
-        if self.whole_body_cop_passes is not None and self.whole_body_cop_passes < 0:
-            bad.append(("whole_body_cop_passes", f"must be >= 0, got {self.whole_body_cop_passes}"))
-        for key in ("walk_duration", "start_time", "touchdown_depth"):
-            if getattr(self, key) < 0:
-                bad.append((key, f"must be >= 0, got {getattr(self, key)}"))
-        bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]
-        return bad
 
 
 @dataclass

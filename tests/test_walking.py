@@ -1,21 +1,30 @@
-"""Walking controller and a shortened open-loop walk (whole diagram)."""
+"""Walking planner and trackers, and shortened walks (whole diagram)."""
 
 import json
 
 import numpy as np
 import pytest
+from walking_harness import build_walk
 
 from bruce_drake import ports
 from bruce_drake.config import ConfigError, Walk, load_scenario
 from bruce_drake.run import run_scenario
-from bruce_drake.station import build_station
-from bruce_drake.systems.walking.controller import (
+from bruce_drake.sides import SideInputs
+from bruce_drake.systems.walking.config import WalkingParams
+from bruce_drake.systems.walking.planner import (
+    DIAGNOSTIC_FIELDS,
     DIAGNOSTIC_SIZE,
     REFERENCE_FIELDS,
     REFERENCE_SIZE,
-    WalkingController,
-    WalkingParams,
+    WalkingPlanner,
 )
+from bruce_drake.systems.walking.tracker import TRACKER_DIAGNOSTIC_SIZE, OpenLoopTracker
+from bruce_drake.systems.walking.whole_body import PlannedContactFeedforward, PlannedMotion
+
+
+@pytest.fixture(scope="module")
+def planner(paper_model):
+    return WalkingPlanner(paper_model, WalkingParams(walk_duration=1.0))
 
 
 @pytest.fixture(scope="module")
@@ -51,33 +60,57 @@ def test_short_walk_does_not_fall_and_moves_forward(short_walk):
         assert (out / png).stat().st_size > 10_000
 
 
-def test_controller_outputs_and_initial_command(paper_model):
-    c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
-    ctx = c.CreateDefaultContext()
+def test_planner_and_tracker_outputs_and_initial_command(paper_model, planner):
+    tracker = OpenLoopTracker(paper_model, planner.params, planner.initial_plan)
+    ctx = tracker.CreateDefaultContext()
     q0 = paper_model.q_nominal_joints
-    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.r_[q0, np.zeros(10)])
-    cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
+    tracker.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.r_[q0, np.zeros(10)])
+    plan_ctx = planner.CreateDefaultContext()
+    tracker.GetInputPort("plan").FixValue(ctx, planner.GetOutputPort("plan").Eval(plan_ctx))
+    cmd = tracker.GetOutputPort(ports.COMMAND).Eval(ctx)
     np.testing.assert_allclose(cmd[ports.Q_DES], q0, atol=2e-3)
     # One update: the IK reproduces the standing posture the plan starts from.
-    state = ctx.get_mutable_state()
-    c.CalcForcedUnrestrictedUpdate(ctx, state)
-    cmd = c.GetOutputPort(ports.COMMAND).Eval(ctx)
+    tracker.CalcForcedDiscreteVariableUpdate(ctx, ctx.get_mutable_state().get_mutable_discrete_state())
+    cmd = tracker.GetOutputPort(ports.COMMAND).Eval(ctx)
     np.testing.assert_allclose(cmd[ports.Q_DES], q0, atol=2e-3)
     assert np.abs(cmd[ports.V_DES]).max() < 0.1
     # Standing on both feet, the feed-forward carries the weight (knees work).
     assert np.abs(cmd[ports.TAU_FF]).max() > 0.3
-    ref = c.GetOutputPort("reference").Eval(ctx)
+    assert tracker.GetOutputPort("diagnostics").Eval(ctx).tolist() == [1.0] * TRACKER_DIAGNOSTIC_SIZE
+    ref = planner.GetOutputPort("reference").Eval(plan_ctx)
     assert len(ref) == REFERENCE_SIZE
     np.testing.assert_allclose(ref[REFERENCE_FIELDS["contacts"]], 1.0)
     np.testing.assert_allclose(ref[REFERENCE_FIELDS["com"]], paper_model.com_position(paper_model.q_nominal),
                                atol=1e-6)
-    assert len(c.GetOutputPort("diagnostics").Eval(ctx)) == DIAGNOSTIC_SIZE
-    plan = c.GetOutputPort("plan").Eval(ctx)
+    assert len(planner.GetOutputPort("diagnostics").Eval(plan_ctx)) == DIAGNOSTIC_SIZE
+    plan = planner.GetOutputPort("plan").Eval(plan_ctx)
     step = plan.gait.steps[0]
     t_mid = 0.5 * (step.t_liftoff + step.t_touchdown)
     assert plan.contacts(t_mid)[step.side] is False
     pose, _ = plan.foot(step.side, t_mid)
-    assert pose[2] == pytest.approx(c.params.swing_apex)
+    assert pose[2] == pytest.approx(planner.params.swing_apex)
+
+
+def test_plan_output_is_the_new_plan_at_an_mpc_sample(planner):
+    """At an MPC sample the plan port already gives the new plan (a tracker
+    ticking then tracks it), and the planner's update keeps it."""
+    ctx = planner.CreateDefaultContext()
+    held = planner.GetOutputPort("plan").Eval(ctx)
+    ctx.SetTime(0.5 * planner.mpc.dt)
+    assert planner.GetOutputPort("plan").Eval(ctx) is held
+    ctx.SetTime(planner.mpc.dt)
+    new = planner.GetOutputPort("plan").Eval(ctx)
+    assert new is not held and new.solution.t0 == pytest.approx(planner.mpc.dt)
+    planner.CalcForcedUnrestrictedUpdate(ctx, ctx.get_mutable_state())
+    kept = planner.GetOutputPort("plan").Eval(ctx)
+    assert kept.solution.t0 == new.solution.t0
+    np.testing.assert_array_equal(kept.solution.zmp, new.solution.zmp)
+    d = planner.GetOutputPort("diagnostics").Eval(ctx)
+    np.testing.assert_allclose(d[DIAGNOSTIC_FIELDS["com_plan"]], new.com(planner.mpc.dt)[0])
+    # The same plan from another context: a solve depends on its arguments only.
+    other = planner.CreateDefaultContext()
+    other.SetTime(planner.mpc.dt)
+    np.testing.assert_array_equal(planner.GetOutputPort("plan").Eval(other).solution.zmp, new.solution.zmp)
 
 
 def test_walk_config_checks():
@@ -88,14 +121,13 @@ def test_walk_config_checks():
     assert isinstance(load_scenario("examples/walk.yaml").controller, Walk)
 
 
-def test_closed_loop_reference_follows_the_plan(paper_model):
+def test_closed_loop_reference_follows_the_plan(paper_model, planner):
     from bruce_drake.systems.mhpc import Mhpc
     from bruce_drake.systems.walking.closed_loop import MhpcWalkingReference
 
-    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
     config = Mhpc()
-    adapter = MhpcWalkingReference(walker, config)
-    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
+    plan = planner.initial_plan
+    adapter = MhpcWalkingReference(paper_model, plan, config)
     step = plan.gait.steps[0]
     ref = adapter.reference(plan, step.t_liftoff - 0.05)
     x_d, contact, rpy, foot = adapter.layout.unpack(ref)
@@ -108,33 +140,21 @@ def test_closed_loop_reference_follows_the_plan(paper_model):
     assert foot.shape == (2, 3)
 
 
-def test_closed_loop_walk_builds(tmp_path):
-    scenario = load_scenario("examples/walk.yaml", ["controller.mode=closed_loop"])
-    station = build_station(scenario)
-    assert "walk_diagnostics" in station.loggers
-    assert station.controller.HasInputPort("reference")
-
-
-def test_com_state_input_replans_from_the_estimate(paper_model):
-    c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
-    ctx = c.CreateDefaultContext()
-    q0 = paper_model.q_nominal_joints
-    c.GetInputPort(ports.JOINT_STATE).FixValue(ctx, np.r_[q0, np.zeros(10)])
+def test_com_state_input_replans_from_the_estimate(paper_model, planner):
+    ctx = planner.CreateDefaultContext()
     com0 = paper_model.com_position(paper_model.q_nominal)
-    c.GetInputPort("com_state").FixValue(ctx, np.r_[com0 + [0.0, 0.01, 0.0], 0.0, 0.05, 0.0])
-    ctx.SetTime(c.mpc.dt)  # the next MPC sample
-    c.CalcForcedUnrestrictedUpdate(ctx, ctx.get_mutable_state())
-    plan = c.GetOutputPort("plan").Eval(ctx)
-    assert plan.solution.t0 == pytest.approx(c.mpc.dt)
+    planner.GetInputPort("com_state").FixValue(ctx, np.r_[com0 + [0.0, 0.01, 0.0], 0.0, 0.05, 0.0])
+    ctx.SetTime(planner.mpc.dt)  # the next MPC sample
+    planner.CalcForcedUnrestrictedUpdate(ctx, ctx.get_mutable_state())
+    plan = planner.GetOutputPort("plan").Eval(ctx)
+    assert plan.solution.t0 == pytest.approx(planner.mpc.dt)
     np.testing.assert_allclose(plan.solution.x0[1], [com0[1] + 0.01, 0.05])
 
 
 def test_planned_contact_forces_carry_the_weight_at_the_planned_cop(paper_model):
-    from bruce_drake.systems.walking.controller import PlannedContactFeedforward
-
     ff = PlannedContactFeedforward(paper_model)
     feet = {"r": np.array([0.04, -0.05, 0.0, 0.0]), "l": np.array([0.04, 0.05, 0.0, 0.0])}
-    weight = paper_model.mass * 9.81
+    weight = paper_model.mass * paper_model.gravity
     centre = 0.04 + 0.5 * (paper_model.params.toe[0] + paper_model.params.heel[0])
     # Double support, CoP midway: half on each foot, toe and heel alike.
     F = ff.forces(feet, {"r": True, "l": True}, [centre, 0.0], [0.0, 0.0])
@@ -159,23 +179,24 @@ def test_walk_mhpc_config_is_checked():
 
 
 def test_closed_loop_walk_anchors_on_the_estimator_only():
-    def systems(overrides):
-        station = build_station(load_scenario("examples/walk_closed.yaml", overrides))
-        return {system.get_name() for system in station.diagram.GetSystems()}
+    from bruce_drake.systems.walking.side import anchor_to_stance_foot
 
-    assert "walking_anchor" not in systems(["state_source=ground_truth"])  # ground truth: the plan's world
-    assert "walking_anchor" in systems([])  # the example reads the estimator
-    assert "walking_anchor" in systems(["controller.anchor_to_stance_foot=true"])
-    assert "walking_anchor" not in systems(["state_source=estimator", "controller.anchor_to_stance_foot=false"])
+    def anchored(state_source, overrides=()):
+        config = load_scenario("examples/walk_closed.yaml", list(overrides)).controller
+        return anchor_to_stance_foot(SideInputs(None, None, None, None, state_source), config)
+
+    assert not anchored("ground_truth")  # ground truth: the plan's world
+    assert anchored("estimator")  # the example reads the estimator
+    assert anchored("ground_truth", ["controller.anchor_to_stance_foot=true"])
+    assert not anchored("estimator", ["controller.anchor_to_stance_foot=false"])
 
 
-def test_swing_leg_takes_the_walking_command(paper_model):
+def test_swing_leg_takes_the_walking_command(planner):
     from bruce_drake.systems.walking.closed_loop import SwingLegJointPd
 
-    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
-    blend = SwingLegJointPd(walker)
+    plan = planner.initial_plan
+    blend = SwingLegJointPd(plan)
     ctx = blend.CreateDefaultContext()
-    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
     step = plan.gait.steps[0]
     mhpc_cmd, walk_cmd = np.zeros(50), np.arange(50.0)
     blend.GetInputPort("mhpc_command").FixValue(ctx, mhpc_cmd)
@@ -193,9 +214,6 @@ def test_swing_leg_takes_the_walking_command(paper_model):
 
 
 def test_dynamic_feedforward_at_rest_is_the_statics(paper_model):
-
-    from bruce_drake.systems.walking.controller import PlannedContactFeedforward
-
     ff = PlannedContactFeedforward(paper_model)
     m = paper_model
     q = m.q_nominal_joints
@@ -219,8 +237,6 @@ def test_dynamic_feedforward_at_rest_is_the_statics(paper_model):
 
 
 def test_dynamic_feedforward_carries_a_swinging_legs_inertia(paper_model):
-    from bruce_drake.systems.walking.controller import PlannedContactFeedforward
-
     ff = PlannedContactFeedforward(paper_model)
     m = paper_model
     q = m.q_nominal_joints
@@ -248,26 +264,23 @@ def test_dynamic_feedforward_carries_a_swinging_legs_inertia(paper_model):
     assert np.all(np.isfinite(swing))
 
 
-def test_commanded_rates_are_those_of_the_targets(paper_model):
-
-    c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
-    plan = c.GetOutputPort("plan").Eval(c.CreateDefaultContext())
+def test_commanded_rates_are_those_of_the_targets(paper_model, planner):
+    c = PlannedMotion(paper_model)
+    plan = planner.initial_plan
     step = plan.gait.steps[0]
     t = 0.5 * (step.t_liftoff + step.t_touchdown)
     q_guess = paper_model.q_nominal_joints
-    q0, v, vd, X, V, A, _, reachable = c._planned_motion(plan, t, q_guess)
-    q1 = c._planned_motion(plan, t + 0.004, q_guess)[0]
+    q0, v, vd, X, V, A, _, reachable = c.motion(plan, t, q_guess)
+    q1 = c.motion(plan, t + 0.004, q_guess)[0]
     assert reachable
     np.testing.assert_allclose((q1 - q0) / 0.004, v + 0.002 * vd, atol=0.02)
     swing = slice(0, 5) if step.side == "r" else slice(5, 10)
     assert np.abs(v[swing]).max() > 0.5  # the swing leg moves
-    X1 = c._planned_motion(plan, t + 0.004, q_guess)[3]
+    X1 = c.motion(plan, t + 0.004, q_guess)[3]
     np.testing.assert_allclose((X1.translation() - X.translation()) / 0.004, V[3:] + 0.002 * A[3:], atol=2e-3)
 
 
 def test_whole_body_cop_of_a_robot_at_rest_is_under_its_com(paper_model):
-    from bruce_drake.systems.walking.controller import PlannedContactFeedforward
-
     m = paper_model
     ff = PlannedContactFeedforward(m)
     X_WB = m.base_pose(m.q_nominal)
@@ -277,16 +290,16 @@ def test_whole_body_cop_of_a_robot_at_rest_is_under_its_com(paper_model):
     a = np.r_[0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
     cop = ff.whole_body_cop(m.q_nominal_joints, np.zeros(10), np.zeros(10), X_WB, np.zeros(6), a)
     z_c = m.com_position(m.q_nominal)[2]
-    assert cop[0] == pytest.approx(m.com_position(m.q_nominal)[0] - z_c / 9.81, abs=1e-6)
+    assert cop[0] == pytest.approx(m.com_position(m.q_nominal)[0] - z_c / m.gravity, abs=1e-6)
     a = np.r_[0.0, 0.0, 0.0, 0.0, 1.0, 0.0]  # and sideways
     cop = ff.whole_body_cop(m.q_nominal_joints, np.zeros(10), np.zeros(10), X_WB, np.zeros(6), a)
-    assert cop[1] == pytest.approx(m.com_position(m.q_nominal)[1] - z_c / 9.81, abs=1e-6)
+    assert cop[1] == pytest.approx(m.com_position(m.q_nominal)[1] - z_c / m.gravity, abs=1e-6)
 
 
-def test_plan_carries_the_legs_cop_offset(paper_model):
-    plain = WalkingController(paper_model, WalkingParams(walk_duration=1.0, whole_body_cop_passes=0))
+def test_plan_carries_the_legs_cop_offset(paper_model, planner):
+    plain = WalkingPlanner(paper_model, WalkingParams(walk_duration=1.0, whole_body_cop_passes=0))
     assert plain.cop_offset_max == 0.0 and plain.mpc.cop_offset(1.0) == pytest.approx([0.0, 0.0])
-    c = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
+    c = planner
     # The swinging legs move the CoP the robot needs by millimetres to centimetres.
     assert 0.003 < c.cop_offset_max < 0.05
     step = c.gait.steps[1]
@@ -295,7 +308,7 @@ def test_plan_carries_the_legs_cop_offset(paper_model):
 
 
 def test_whole_body_cop_passes_default_by_mode():
-    from bruce_drake.systems.walking.factory import walking_params
+    from bruce_drake.systems.walking.config import walking_params
 
     assert walking_params(load_scenario("examples/walk.yaml").controller).whole_body_cop_passes == 1
     closed = load_scenario("examples/walk.yaml", ["controller.mode=closed_loop"]).controller
@@ -307,14 +320,13 @@ def test_whole_body_cop_passes_default_by_mode():
         load_scenario("examples/walk.yaml", ["controller.whole_body_cop_passes=-1"])
 
 
-def test_swing_reference_follows_the_cycloid_into_the_ground(paper_model):
+def test_swing_reference_follows_the_cycloid_into_the_ground(paper_model, planner):
     from bruce_drake.systems.mhpc import Mhpc
     from bruce_drake.systems.walking.closed_loop import MhpcWalkingReference
 
-    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
     depth = 0.004
-    adapter = MhpcWalkingReference(walker, Mhpc(), touchdown_depth=depth)
-    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
+    plan = planner.initial_plan
+    adapter = MhpcWalkingReference(paper_model, plan, Mhpc(), touchdown_depth=depth)
     step = plan.gait.steps[0]
     T = step.t_touchdown - step.t_liftoff
     centre = 0.5 * (paper_model.params.toe[0] + paper_model.params.heel[0])
@@ -373,18 +385,17 @@ def _moved_state(model, yaw, shift, u=(0.0, 0.0, 0.0), wz=0.0, q_joints=None):
     return np.r_[q, model.make_v([0.0, 0.0, wz], np.asarray(u, float), np.zeros(10))], X
 
 
-def test_anchored_reference_moves_with_the_stance_foot(paper_model):
+def test_anchored_reference_moves_with_the_stance_foot(paper_model, planner):
     """A state whose robot stands where the plan has it, but shifted and
     turned in the state's world (the estimator's world drifted) and sliding:
     the anchored reference is the plan carried along by the same motion."""
     from bruce_drake.systems.mhpc import Mhpc
     from bruce_drake.systems.walking.closed_loop import MhpcWalkingReference, StanceFootAnchor
 
-    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
-    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
-    anchor_system = StanceFootAnchor(walker)
+    plan = planner.initial_plan
+    anchor_system = StanceFootAnchor(paper_model, plan)
     odo = anchor_system.CreateDefaultContext().get_discrete_state(0).get_value()
-    adapter = MhpcWalkingReference(walker, Mhpc(horizon_steps=4, horizon_dt=0.04))
+    adapter = MhpcWalkingReference(paper_model, plan, Mhpc(horizon_steps=4, horizon_dt=0.04))
     step = plan.gait.steps[0]
     t = step.t_liftoff + 0.1  # the other foot stands where it started
     x0, _ = _moved_state(paper_model, 0.0, [0.0, 0.0, 0.0])
@@ -411,7 +422,7 @@ def test_anchored_reference_moves_with_the_stance_foot(paper_model):
     np.testing.assert_allclose(y1, y0 + yaw)
 
 
-def test_leg_odometry_places_the_new_stance_foot_by_the_kinematics(paper_model):
+def test_leg_odometry_places_the_new_stance_foot_by_the_kinematics(paper_model, planner):
     """When the stance foot changes, the new one is placed relative to the
     old by the state's kinematics, whatever the state's world: a foot that
     landed off the plan is off the plan in the odometry (so the next step
@@ -419,9 +430,8 @@ def test_leg_odometry_places_the_new_stance_foot_by_the_kinematics(paper_model):
     does not jump at the switch."""
     from bruce_drake.systems.walking.closed_loop import StanceFootAnchor
 
-    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
-    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
-    anchor_system = StanceFootAnchor(walker)
+    plan = planner.initial_plan
+    anchor_system = StanceFootAnchor(paper_model, plan)
     odo0 = anchor_system.CreateDefaultContext().get_discrete_state(0).get_value()
     first, second = plan.gait.steps[0], plan.gait.steps[1]
     stance = "l" if first.side == "r" else "r"
@@ -454,13 +464,12 @@ def test_leg_odometry_places_the_new_stance_foot_by_the_kinematics(paper_model):
         np.testing.assert_allclose(carried(before, np.array(point)), carried(after, np.array(point)), atol=1e-9)
 
 
-def test_anchor_of_a_non_finite_state_is_the_identity(paper_model):
+def test_anchor_of_a_non_finite_state_is_the_identity(paper_model, planner):
     from bruce_drake.systems.walking.closed_loop import StanceFootAnchor
 
-    walker = WalkingController(paper_model, WalkingParams(walk_duration=1.0))
-    anchor_system = StanceFootAnchor(walker)
+    plan = planner.initial_plan
+    anchor_system = StanceFootAnchor(paper_model, plan)
     ctx = anchor_system.CreateDefaultContext()
-    plan = walker.GetOutputPort("plan").Eval(walker.CreateDefaultContext())
     anchor_system.GetInputPort("plan").FixValue(ctx, plan)
     x = np.r_[paper_model.q_nominal, np.zeros(16)]
     x[4] = np.nan
@@ -495,3 +504,64 @@ def test_short_closed_loop_walk_on_the_estimator_places_its_feet(tmp_path):
     assert s["footstep_error_world_max_m"] <= 0.005
     assert s["com_tracking_rms_m"] <= 0.005
     assert s["switches_saw_every_touchdown"] is True
+
+
+def _same_runs(walk, duration: float, timing_columns=()):
+    """Simulates one walking diagram from two fresh contexts; asserts that
+    the logs are identical (the planner's wall-clock solve times aside)."""
+    (_, first), (_, second) = walk.run(duration), walk.run(duration)
+    for name in ("true_state", ports.COMMAND, "walk_diagnostics", "estimated_state"):
+        a, b = np.array(first[name].data()), np.array(second[name].data())
+        if name == "walk_diagnostics":
+            a, b = (np.delete(x, np.r_[DIAGNOSTIC_FIELDS["mpc_solve_time_ms"]], axis=0) for x in (a, b))
+        assert a.shape == b.shape and a.shape[1] > 0, name
+        assert np.array_equal(a, b), name
+    np.testing.assert_array_equal(first["true_state"].sample_times(), second["true_state"].sample_times())
+    return first
+
+
+@pytest.mark.slow
+def test_open_loop_walk_is_the_same_from_two_fresh_contexts():
+    """One open-loop diagram, two fresh contexts, past the first liftoff."""
+    walk = build_walk(load_scenario("examples/walk.yaml", ["controller.walk_duration=1.0"]))
+    logs = _same_runs(walk, 0.9)
+    swing = np.array(logs["walk_diagnostics"].data())[DIAGNOSTIC_FIELDS["swing_side"]]
+    assert np.any(swing != 0.0)  # the first step started
+    np.testing.assert_array_equal(logs["diagnostics"].data(), walk.run(0.9)[1]["diagnostics"].data())
+
+
+@pytest.fixture(scope="module")
+def closed_walk():
+    walk = build_walk(load_scenario("examples/walk_closed.yaml", ["controller.walk_duration=1.0"]))
+    yield walk
+    for close in walk.side.close:
+        close()
+
+
+@pytest.mark.slow
+def test_closed_loop_walk_is_the_same_from_two_fresh_contexts(closed_walk):
+    """One closed-loop diagram (on the estimator, anchored), two fresh
+    contexts, past the first liftoff."""
+    logs = _same_runs(closed_walk, 0.8)
+    swing = np.array(logs["walk_diagnostics"].data())[DIAGNOSTIC_FIELDS["swing_side"]]
+    assert np.any(swing != 0.0)
+
+
+def test_closed_loop_diagram_runs_no_open_loop_tracker(closed_walk):
+    """Closed loop computes nothing it discards: planner, reference, anchor
+    and the MHPC, no tracker."""
+    systems = {s.get_name(): s for s in closed_walk.diagram.GetSystems()}
+    assert not any(isinstance(s, OpenLoopTracker) for s in systems.values())
+    assert {"walking_plan", "walking_reference", "walking_anchor", "controller"} <= set(systems)
+    assert systems["controller"].HasInputPort("reference")
+    assert "walk_diagnostics" in closed_walk.side.loggers
+
+
+def test_closed_loop_with_swing_leg_pd_runs_the_tracker():
+    walk = build_walk(load_scenario("examples/walk_closed.yaml", ["controller.walk_duration=1.0",
+                                                                  "controller.swing_leg_pd=true"]))
+    systems = {s.get_name(): s for s in walk.diagram.GetSystems()}
+    assert isinstance(systems["walking_tracker"], OpenLoopTracker)
+    assert walk.side.command.get_system().get_name() == "swing_leg_pd"
+    for close in walk.side.close:
+        close()

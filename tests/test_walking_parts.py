@@ -117,7 +117,7 @@ def test_lipm_mpc_keeps_the_zmp_in_the_support(command):
     timing = GaitTiming()
     plan = plan_footsteps(FEET, command, 1.5, timing, step_width=0.10)
     sole = SoleGeometry(0.05, -0.035)
-    mpc = LipmMpc(plan, sole, com_height=0.2945)
+    mpc = LipmMpc(plan, sole, com_height=0.2945, gravity=9.81)
     x0 = np.array([[0.0485, 0.0], [0.0, 0.0]])
     zmp = x0[:, 0].copy()
     t, worst, states = 0.0, 0.0, []
@@ -143,7 +143,7 @@ def test_lipm_mpc_keeps_the_offset_cop_in_the_support():
     timing = GaitTiming()
     plan = plan_footsteps(FEET, (0.1, 0, 0), 1.5, timing, step_width=0.10)
     sole = SoleGeometry(0.05, -0.035)
-    mpc = LipmMpc(plan, sole, com_height=0.2945)
+    mpc = LipmMpc(plan, sole, com_height=0.2945, gravity=9.81)
     # A whole-body CoP 8 mm to the side of the LIPM's in every single support
     # (as a swinging leg puts it), alternating with the side that swings.
     times = np.arange(0.0, plan.end_time + 1.0, mpc.dt) + 0.5 * mpc.dt

@@ -1,6 +1,6 @@
 """Closed-loop walking: the MHPC tracks the walking plan.
 
-:class:`MhpcWalkingReference` turns the WalkingController's ``plan`` into
+:class:`MhpcWalkingReference` turns the WalkingPlanner's ``plan`` into
 the MHPC's ``reference`` vector (:class:`bruce_drake.systems.mhpc.ReferenceLayout`):
 per horizon step k = 0 .. N_s the planned CoM and linear momentum m c' at
 t + k dt (angular momentum zero), the planned contact schedule at t + k dt,
@@ -35,26 +35,19 @@ that the CoM, the swing foot and the base yaw are tracked relative to the
 foot the robot stands on: the estimate's position, velocity and yaw errors
 cancel in the difference, what is left depends on the joint encoders, the
 gyro and the tilt. The odometry keeps what the plan's world gave on ground
-truth: a step that lands off the plan is made up for by the next one (with
-the planned stance foot as the anchor instead, each step's lag at touchdown,
-about 2 mm, was carried on: the 2 m walk on the estimator came up 0.15 m
-short). ``add_closed_loop_walk(anchor=True)`` adds it (the station does so
-per ``Walk.anchor_to_stance_foot``).
+truth: a step that lands off the plan is made up for by the next one
+(anchored to the planned stance foot instead, each step's lag at touchdown,
+about 2 mm, would be carried on). The walking side adds it per
+``Walk.anchor_to_stance_foot`` (:mod:`bruce_drake.systems.walking.side`).
 
 @system{ StanceFootAnchor, @input_port{plan} @input_port{estimated_state}, @output_port{anchor} }
 
-:func:`add_closed_loop_walk` wires WalkingController -> MhpcWalkingReference
--> MhpcController; the MHPC's command drives the robot. The walking plan
-itself stays open loop (its LIPM MPC replans from its own prediction):
-replanning it from the measured CoM (its ``com_state`` input) was tried and
-let the plan follow the robot's errors instead of correcting them (the
-robot fell within 3 s). Optionally (``swing_leg_pd``, off by default) a leg
-in swing follows the open-loop mode's joint targets instead
-(:class:`SwingLegJointPd`); that was a workaround for the MHPC's earlier
-position-only swing task and is not needed with the trajectory task. The
-MHPC reads the station's state port (the estimator's estimate by default;
-ground truth with ``state_source: ground_truth``, as examples/walk_closed.yaml
-sets it).
+The walking plan itself stays open loop (its LIPM MPC replans from its own
+prediction): replanned from the measured CoM, the plan follows the robot's
+errors instead of correcting them. Optionally (``Walk.swing_leg_pd``, off by
+default) a leg in swing follows the open-loop tracker's joint targets
+instead (:class:`SwingLegJointPd`); the MHPC's swing task follows the swing
+trajectory itself, so it is not needed.
 """
 
 import math
@@ -62,14 +55,14 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput
 
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS
-from bruce_drake.systems.mhpc import Mhpc, MhpcController, ReferenceLayout
-from bruce_drake.systems.walking.controller import WalkingController
+from bruce_drake.rotations import yaw as yaw_of
+from bruce_drake.systems.mhpc import Mhpc, ReferenceLayout
 from bruce_drake.systems.walking.gait import SIDES
+from bruce_drake.systems.walking.planner import WalkingPlan
 
 ANCHOR_SIZE = 11  # [odometry point (3), state point (3), yaw offset, point velocity (3), yaw rate]
 
@@ -101,17 +94,17 @@ class StanceFootAnchor(LeafSystem):
     is the old foot's anchor carried to it).
     """
 
-    def __init__(self, controller: WalkingController, period: float = 0.002):
+    def __init__(self, model: BruceModel, initial_plan: WalkingPlan, period: float = 0.002):
         super().__init__()
         if not period > 0:
             raise ValueError(f"StanceFootAnchor: period must be > 0, got {period}")
-        m = controller._model
+        m = model
         self._model, self._plant = m, m.plant
         self._ctx = m.plant.CreateDefaultContext()
         p = m.params
         self._centre = np.array([0.5 * (p.toe[0] + p.heel[0]), 0.0, 0.5 * (p.toe[2] + p.heel[2])])
         self._centre_x = self._centre[0]
-        gait = controller.gait
+        gait = initial_plan.gait
         odo0 = np.zeros(7)  # [r: x, y, yaw, l: x, y, yaw, stance side (0 r, 1 l)]
         for i, side in enumerate(SIDES):
             f = np.asarray(gait.initial_feet[side], float)
@@ -119,8 +112,7 @@ class StanceFootAnchor(LeafSystem):
             odo0[3 * i + 2] = f[2]
         odo0[6] = SIDES.index(("l" if gait.steps[0].side == "r" else "r") if gait.steps else "r")
         self._odo = self.DeclareDiscreteState(odo0)
-        plan0 = controller.GetOutputPort("plan").Allocate().get_value()
-        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(initial_plan))
         n = m.plant.num_positions() + m.plant.num_velocities()
         self._state = self.DeclareVectorInputPort("estimated_state", n)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
@@ -137,7 +129,7 @@ class StanceFootAnchor(LeafSystem):
         R = X.rotation().matrix()
         r = R @ self._centre
         w = V.rotational()
-        return X.translation() + r, V.translational() + np.cross(w, r), math.atan2(R[1, 0], R[0, 0]), w[2]
+        return X.translation() + r, V.translational() + np.cross(w, r), yaw_of(R), w[2]
 
     def odometry(self, plan, x, t: float, odo) -> np.ndarray:
         """The odometry state after an update at t (see the class docstring)."""
@@ -209,12 +201,12 @@ def anchor_point(anchor, p, v=None, lookahead: float = 0.0):
 class MhpcWalkingReference(LeafSystem):
     """See the module docstring."""
 
-    def __init__(self, controller: WalkingController, config: Mhpc, touchdown_depth: float = 0.002,
+    def __init__(self, model: BruceModel, initial_plan: WalkingPlan, config: Mhpc, touchdown_depth: float = 0.002,
                  difference_step: float = 1e-3):
         super().__init__()
         self.layout = ReferenceLayout(config.horizon_steps)
         self.ns, self.dt = config.horizon_steps, config.horizon_dt
-        m = controller._model
+        m = model
         self.mass = m.plant.CalcTotalMass(m.plant.CreateDefaultContext())
         p = m.params
         self._centre_x = 0.5 * (p.toe[0] + p.heel[0])  # sole centre ahead of the sole point
@@ -224,8 +216,7 @@ class MhpcWalkingReference(LeafSystem):
         if not touchdown_depth >= 0:
             raise ValueError(f"MhpcWalkingReference: touchdown_depth must be >= 0, got {touchdown_depth}")
         self.touchdown_depth = touchdown_depth
-        plan0 = controller.GetOutputPort("plan").Allocate().get_value()
-        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(initial_plan))
         self._anchor = self.DeclareVectorInputPort("anchor", ANCHOR_SIZE)
         self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
 
@@ -293,23 +284,22 @@ class MhpcWalkingReference(LeafSystem):
 
 class SwingLegJointPd(LeafSystem):
     """The MHPC's command, with each leg the plan says is swinging handed to
-    the open-loop mode's command for that leg instead: its leg-IK joint
-    targets (relative to the planned base), PD gains and feed-forward -- a
-    joint-space swing-foot task. (IK relative to the measured base pose was
-    tried and made the paper robot fall: its light body follows the swing
-    leg's reaction, and the loop through the base destabilizes.)
+    the open-loop tracker's command for that leg instead: its leg-IK joint
+    targets (relative to the planned base, not the measured one: the paper
+    robot's light body follows the swing leg's reaction, and a loop through
+    the measured base destabilizes), PD gains and feed-forward -- a
+    joint-space swing-foot task.
 
     @system{ SwingLegJointPd, @input_port{mhpc_command} @input_port{walk_command}
         @input_port{plan}, @output_port{command} }
     """
 
-    def __init__(self, walker: WalkingController):
+    def __init__(self, initial_plan: WalkingPlan):
         super().__init__()
         n = ports.N
         self._mhpc = self.DeclareVectorInputPort("mhpc_command", 5 * n)
         self._walk = self.DeclareVectorInputPort("walk_command", 5 * n)
-        plan0 = walker.GetOutputPort("plan").Allocate().get_value()
-        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(plan0))
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(initial_plan))
         self._legs = {"r": np.arange(0, 5), "l": np.arange(5, 10)}
         self.DeclareVectorOutputPort(ports.COMMAND, 5 * n, self._calc)
 
@@ -322,46 +312,3 @@ class SwingLegJointPd(LeafSystem):
                 idx = np.concatenate([self._legs[side] + j * ports.N for j in range(5)])
                 cmd[idx] = walk[idx]
         output.SetFromVector(cmd)
-
-
-def add_closed_loop_walk(builder, robot, model: BruceModel, walker: WalkingController, config: Mhpc,
-                         log_period: float = 0.004, swing_leg_pd: bool = False,
-                         state_port=None, touchdown_depth: float = 0.002, anchor: bool = False):
-    """Adds the walking plan source, the reference adapter and the MHPC;
-    returns the MHPC (whose ``command`` the caller connects to the robot).
-    ``anchor``: the reference follows the stance foot in the state
-    (:class:`StanceFootAnchor`) instead of the plan's world."""
-    walker = builder.AddNamedSystem("walking_plan", walker)
-    builder.Connect(robot.GetOutputPort(ports.JOINT_STATE), walker.GetInputPort(ports.JOINT_STATE))
-    adapter = builder.AddNamedSystem("walking_reference", MhpcWalkingReference(walker, config, touchdown_depth))
-    builder.Connect(walker.GetOutputPort("plan"), adapter.GetInputPort("plan"))
-    mhpc = builder.AddNamedSystem("controller", MhpcController(model, config))
-    builder.Connect(adapter.get_output_port(), mhpc.GetInputPort("reference"))
-    state_port = state_port or robot.GetOutputPort(ports.TRUE_STATE)
-    builder.Connect(state_port, mhpc.GetInputPort("estimated_state"))
-    if anchor:
-        anchor_system = builder.AddNamedSystem("walking_anchor", StanceFootAnchor(walker, 1.0 / config.rate_hz))
-        builder.Connect(walker.GetOutputPort("plan"), anchor_system.GetInputPort("plan"))
-        builder.Connect(state_port, anchor_system.GetInputPort("estimated_state"))
-        builder.Connect(anchor_system.get_output_port(), adapter.GetInputPort("anchor"))
-    # The run's logs: the plan's diagnostics as well, so that the walk is
-    # judged as in open loop (the MHPC's own diagnostics stay 'diagnostics').
-    mhpc.walker = walker
-    if swing_leg_pd:
-        blend = builder.AddNamedSystem("swing_leg_pd", SwingLegJointPd(walker))
-        builder.Connect(mhpc.GetOutputPort(ports.COMMAND), blend.GetInputPort("mhpc_command"))
-        builder.Connect(walker.GetOutputPort(ports.COMMAND), blend.GetInputPort("walk_command"))
-        builder.Connect(walker.GetOutputPort("plan"), blend.GetInputPort("plan"))
-        mhpc.command_source = blend
-    mhpc.extra_loggers = {"walk_diagnostics": LogVectorOutput(walker.GetOutputPort("diagnostics"), builder,
-                                                              log_period)}
-    mhpc_plots = mhpc.save_plots
-
-    def summarize_logs(logs, robot_model):
-        return walker.summarize_logs({**logs, "diagnostics": logs["walk_diagnostics"]}, robot_model)
-
-    def save_plots(logs, out):
-        return mhpc_plots(logs, out) + walker.save_plots({**logs, "diagnostics": logs["walk_diagnostics"]}, out)
-
-    mhpc.summarize_logs, mhpc.save_plots = summarize_logs, save_plots
-    return mhpc

@@ -22,6 +22,11 @@ planned -- how well the body follows the plan over the feet it stands on).
 Touchdowns "seen by the switches": for every planned step, a switch of the
 swinging foot opens during the swing and closes again between mid-swing and
 0.1 s after the planned touchdown.
+
+:class:`WalkReport` is the walking side's report: the figures of
+:func:`evaluate_walk` and the plots of :func:`plot_walk`, from the planner's
+diagnostics (and, open loop, the tracker's) logged under the names it is
+given.
 """
 
 from dataclasses import dataclass, field
@@ -31,7 +36,12 @@ import numpy as np
 from bruce_drake import ports
 from bruce_drake.models.joints import CONTACT_NAMES
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.rotations import quat_to_R, tilt_angle, yaw
+from bruce_drake.sides import Report
 from bruce_drake.systems.walking.gait import rot2, wrap_angle
+from bruce_drake.systems.walking.planner import DIAGNOSTIC_FIELDS as D
+from bruce_drake.systems.walking.planner import WalkingPlanner
+from bruce_drake.systems.walking.tracker import TRACKER_DIAGNOSTIC_FIELDS
 
 TOUCHDOWN_WINDOW_S = 0.1
 
@@ -59,14 +69,16 @@ def _feet_poses(robot_model, q) -> dict:
         X = frame.CalcPoseInWorld(ctx)
         p = X.multiply([0.0, 0.0, -m.params.foot_height])
         R = X.rotation().matrix()
-        out[s] = np.array([p[0], p[1], np.arctan2(R[1, 0], R[0, 0])])
+        out[s] = np.array([p[0], p[1], yaw(R)])
     return out
 
 
-def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
-    from bruce_drake.systems.walking.controller import DIAGNOSTIC_FIELDS as D
-
-    gait = controller.gait
+def evaluate_walk(planner: WalkingPlanner, logs: dict, robot_model, plan_log: str = "walk_diagnostics",
+                  tracker_log: str | None = None) -> WalkEvaluation:
+    """The walk's figures: ``plan_log`` names the planner's diagnostics
+    log, ``tracker_log`` the open-loop tracker's (None: no tracker ran, and
+    ``ik_always_reachable`` is not reported)."""
+    gait = planner.gait
     timing = gait.timing
     state_log = logs[ports.TRUE_STATE]
     t_state, x = state_log.sample_times(), state_log.data().T
@@ -101,7 +113,7 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
 
     s = {"walk_steps_planned": len(gait.steps), "walk_steps_evaluated": len(step_err),
          # the largest per-sample offset of the whole-body CoP from the LIPM's the plan allowed for
-         "plan_cop_offset_max_m": float(getattr(controller, "cop_offset_max", 0.0))}
+         "plan_cop_offset_max_m": planner.cop_offset_max}
     if step_err:
         s.update({
             "footstep_error_step_max_m": max(step_err),
@@ -138,14 +150,14 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
         s["switch_touchdown_delay_max_abs_s"] = float(np.max(np.abs(delays)))
 
     # CoM: plan vs ground truth, speed.
-    com_log, d_log = logs[ports.TRUE_COM], logs["diagnostics"]
+    com_log, d_log = logs[ports.TRUE_COM], logs[plan_log]
     t_com, com = com_log.sample_times(), com_log.data().T
     diag = d_log.data().T
     n = min(len(t_com), len(diag))
     plan_c = diag[:n, D["com_plan"]]
     err = com[:n, :3] - plan_c
     err[:, :2] -= offset
-    valid = t_com[:n] > 1.5 / controller.params.rate_hz  # the first tick fills the diagnostics
+    valid = t_com[:n] > 1.5 / planner.params.rate_hz  # the first tick fills the diagnostics
     eh = np.linalg.norm(err[valid, :2], axis=1)
     # The same, relative to where the feet actually rest: the body's motion over
     # its feet, without the drift of the feet themselves (open loop, nothing
@@ -189,36 +201,38 @@ def evaluate_walk(controller, logs: dict, robot_model) -> WalkEvaluation:
             "planned_distance_m": float(np.linalg.norm(moved_plan)),
         })
     m = robot_model
-    quat = x[:, m.base_q_start:m.base_q_start + 4]
-    tilt = np.degrees(np.arccos(np.clip(1.0 - 2.0 * (quat[:, 1] ** 2 + quat[:, 2] ** 2), -1.0, 1.0)))
+    tilt = np.degrees(tilt_angle(x[:, m.base_q_start:m.base_q_start + 4]))
     low = x[:, m.base_q_start + 6] < 0.5 * m.params.standing_base_height
     fallen = np.where((tilt > 45.0) | low)[0]  # the fall criterion of bruce_drake.run
     s["fall_time_s"] = float(t_state[fallen[0]]) if fallen.size else None
     qb = x[-1, m.base_q_start:m.base_q_start + 4]
-    w, qx, qy, qz = qb / np.linalg.norm(qb)
-    yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    s["final_yaw_rad"] = float(yaw)
+    final_yaw = yaw(quat_to_R(*(qb / np.linalg.norm(qb))))
+    s["final_yaw_rad"] = final_yaw
     s["planned_final_yaw_rad"] = float(diag[n - 1, D["base_yaw_plan"]][0])
-    s["final_yaw_error_rad"] = float(wrap_angle(yaw - s["planned_final_yaw_rad"]))
+    s["final_yaw_error_rad"] = float(wrap_angle(final_yaw - s["planned_final_yaw_rad"]))
     solve_ms = diag[valid[: len(diag)], D["mpc_solve_time_ms"]].ravel()
     s.update({
         "mpc_solve_time_mean_ms": float(solve_ms.mean()),
         "mpc_solve_time_max_ms": float(solve_ms.max()),
         "mpc_all_solved": bool(np.all(diag[valid[: len(diag)], D["mpc_ok"]] > 0.5)),
-        "ik_always_reachable": bool(np.all(diag[valid[: len(diag)], D["ik_reachable"]] > 0.5)),
     })
+    if tracker_log is not None:
+        tracker = logs[tracker_log].data().T
+        ok = tracker[valid[: len(tracker)], TRACKER_DIAGNOSTIC_FIELDS["ik_reachable"]]
+        s["ik_always_reachable"] = bool(np.all(ok > 0.5))
     return WalkEvaluation(s, np.array(planned).reshape(-1, 3), np.array(measured).reshape(-1, 3), sides,
                           step_err, world_err)
 
 
-def plot_walk(controller, logs: dict, out) -> list[str]:
+def plot_walk(planner: WalkingPlanner, logs: dict, out, ev: WalkEvaluation | None = None,
+              plan_log: str = "walk_diagnostics") -> list[str]:
+    """The CoM against its plan and the footsteps (planned and, with an
+    evaluation, measured) and their placement errors."""
     plt = pyplot()
-
-    from bruce_drake.systems.walking.controller import DIAGNOSTIC_FIELDS as D
 
     name = "walk"
     written = []
-    com_log, d_log = logs[ports.TRUE_COM], logs["diagnostics"]
+    com_log, d_log = logs[ports.TRUE_COM], logs[plan_log]
     t, com = com_log.sample_times(), com_log.data().T
     diag = d_log.data().T
     n = min(len(t), len(diag))
@@ -238,10 +252,9 @@ def plot_walk(controller, logs: dict, out) -> list[str]:
     save_figure(fig, out / "com_vs_plan.png", "walk: CoM vs plan")
     written.append("com_vs_plan.png")
 
-    ev = getattr(controller, "last_evaluation", None)
     fig, (ax, ax_err) = plt.subplots(2, 1, figsize=(9, 9), gridspec_kw={"height_ratios": [2, 1]})
-    gait = controller.gait
-    heel, toe = controller.sole.back, controller.sole.front
+    gait = planner.gait
+    heel, toe = planner.sole.back, planner.sole.front
     colours = {"r": "tab:red", "l": "tab:blue"}
 
     def foot(pose, style, colour, label=None):
@@ -279,3 +292,23 @@ def plot_walk(controller, logs: dict, out) -> list[str]:
     plt.close(fig)
     written.append("footsteps.png")
     return written
+
+
+class WalkReport(Report):
+    """The walk's figures and plots (see the module docstring): the
+    planner's diagnostics logged as ``plan_log``, the open-loop tracker's
+    as ``tracker_log`` (None in closed loop). The plots show the measured
+    footsteps of the last :meth:`summarize` (``evaluation``), which needs
+    the simulated robot's model that ``save_plots`` is not given."""
+
+    def __init__(self, planner: WalkingPlanner, plan_log: str = "walk_diagnostics",
+                 tracker_log: str | None = None):
+        self._planner, self._plan_log, self._tracker_log = planner, plan_log, tracker_log
+        self.evaluation: WalkEvaluation | None = None
+
+    def summarize(self, logs, robot_model) -> dict:
+        self.evaluation = evaluate_walk(self._planner, logs, robot_model, self._plan_log, self._tracker_log)
+        return self.evaluation.summary
+
+    def save_plots(self, logs, out) -> list[str]:
+        return plot_walk(self._planner, logs, out, self.evaluation, self._plan_log)

@@ -43,7 +43,13 @@ the support.
 The CoM plan follows from the initial CoM state and the CoPs by the exact
 LIPM solution. The QP's Hessian is constant and its constraint matrix has a
 fixed pattern, so the OSQP workspace is set up once and each replan only
-updates the linear cost, the support rows' values and the bounds.
+changes the linear cost, the support rows' values and the bounds. A solve
+depends on its arguments only: each one sets up its own OSQP workspace
+(about a millisecond, once per MPC sample) and starts from the warm start
+it is given (the previous plan's primal and dual solution, carried in the
+plan), not from what an earlier solve left in a shared workspace (its
+iterates and its adapted step size), so that one planner gives the same
+plans in every Context.
 """
 
 import time
@@ -55,7 +61,6 @@ import scipy.sparse as sp
 
 from bruce_drake.systems.walking.gait import GaitPlan, rot2
 
-GRAVITY = 9.81
 MAX_EDGES = 8
 
 
@@ -145,6 +150,8 @@ class MpcSolution:
     zmp: np.ndarray  # N x 2
     status: str
     solve_time_s: float
+    qp_x: np.ndarray = None  # the QP's primal and dual solution: the next solve's warm start
+    qp_y: np.ndarray = None
 
     @property
     def horizon_end(self) -> float:
@@ -176,16 +183,16 @@ class MpcSolution:
 class LipmMpc:
     """The CoM MPC of a walk (see the module docstring).
 
-    ``solve(t0, x0, zmp_prev)`` plans from time t0 (a multiple of dt) and the
-    CoM state x0 (rows x, y; columns position, velocity) and returns an
-    :class:`MpcSolution`.
+    ``solve(t0, x0, zmp_prev, warm)`` plans from time t0 (a multiple of dt)
+    and the CoM state x0 (rows x, y; columns position, velocity) and returns
+    an :class:`MpcSolution`. ``gravity`` [m/s^2]: the magnitude of g.
     """
 
-    def __init__(self, gait: GaitPlan, sole: SoleGeometry, com_height: float,
+    def __init__(self, gait: GaitPlan, sole: SoleGeometry, com_height: float, gravity: float,
                  dt: float = 0.04, horizon: float = 1.2, weights: MpcWeights | None = None,
                  preview: float = 1.2):
         self.gait, self.sole = gait, sole
-        self.omega = np.sqrt(GRAVITY / com_height)
+        self.omega = np.sqrt(gravity / com_height)
         self.dt = dt
         self.N = N = int(round(horizon / dt))
         self.n_preview = int(round(preview / dt))
@@ -225,9 +232,9 @@ class LipmMpc:
         self._n_dyn = 2 * N
         self._l = np.concatenate([np.zeros(2 * N), -np.inf * np.ones(N * M)])
         self._u = np.concatenate([np.zeros(2 * N), np.ones(N * M)])
-        self._solver = osqp.OSQP()
-        self._solver.setup(self._P, np.zeros(4 * N), A, self._l, self._u, verbose=False, polishing=False,
-                           eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, warm_starting=True)
+        self._A = A
+        self._settings = dict(verbose=False, polishing=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000,
+                              warm_starting=True)
         self._hull_cache = {}
         self._support_cache = {}
         self._offset_t = None
@@ -321,8 +328,9 @@ class LipmMpc:
         return 0.5 * (feet["r"][2] + feet["l"][2])
 
     # --- solve -------------------------------------------------------------
-    def solve(self, t0: float, x0: np.ndarray, zmp_prev: np.ndarray) -> MpcSolution:
-        """Plans from t0 and the CoM state x0 (rows x, y; columns c, c')."""
+    def solve(self, t0: float, x0: np.ndarray, zmp_prev: np.ndarray, warm: MpcSolution | None = None) -> MpcSolution:
+        """Plans from t0 and the CoM state x0 (rows x, y; columns c, c'),
+        warm-started from the QP solution of ``warm`` (cold without)."""
         N, M, w = self.N, MAX_EDGES, self.w
         start = time.perf_counter()
         x0 = np.asarray(x0, float)
@@ -347,14 +355,20 @@ class LipmMpc:
         u[self._n_dyn:] = u_sup.ravel()
         self._A_data[self._sup_pos[0]] = A_x.ravel()
         self._A_data[self._sup_pos[1]] = A_y.ravel()
-        self._solver.update(q=q, Ax=self._A_data, l=l, u=u)
-        res = self._solver.solve(raise_error=False)
+        A = sp.csc_matrix((self._A_data, self._A.indices, self._A.indptr), shape=self._A.shape)
+        solver = osqp.OSQP()
+        solver.setup(self._P, q, A, l, u, **self._settings)
+        if warm is not None and warm.qp_x is not None:
+            solver.warm_start(x=warm.qp_x, y=warm.qp_y)
+        res = solver.solve(raise_error=False)
         status = res.info.status
         if res.x is None or not np.all(np.isfinite(res.x)) or status not in ("solved", "solved inaccurate"):
             zmp = ref.copy()  # keep going on the reference; the status says what happened
+            qp_x = qp_y = None
         else:
             zmp = np.column_stack([res.x[:N], res.x[N:2 * N]])
-        return MpcSolution(t0, self.dt, self.omega, x0.copy(), zmp, status, time.perf_counter() - start)
+            qp_x, qp_y = res.x.copy(), res.y.copy()
+        return MpcSolution(t0, self.dt, self.omega, x0.copy(), zmp, status, time.perf_counter() - start, qp_x, qp_y)
 
     def support_violation(self, t: float, p) -> float:
         """How far [m] a CoP p lies outside the support at t (0 inside)."""

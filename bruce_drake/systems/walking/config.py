@@ -1,0 +1,150 @@
+"""The ``Walk`` config (the scenario's ``controller: !Walk``) and the
+parameters the walking systems are built from."""
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from bruce_drake.systems.mhpc import Mhpc, MhpcGains, MhpcWeights
+from bruce_drake.systems.walking.gait import GaitTiming, StepLimits
+from bruce_drake.systems.walking.lipm_mpc import MpcWeights
+
+
+@dataclass
+class Walk:
+    """Walking: footsteps from a velocity command, LIPM CoM MPC, cycloidal
+    swing, leg IK; see bruce_drake/systems/walking. ``mode`` 'open_loop'
+    (joint targets tracked by the actuator PD, as in the paper) or
+    'closed_loop' (the MHPC tracks the plan). Gains are motor-side. Times in
+    s, lengths in m, angles in rad."""
+
+    mode: str = "open_loop"
+    rate_hz: float = 500.0
+    velocity: list[float] = field(default_factory=lambda: [0.1, 0.0, 0.0])  # vx, vy, yaw rate
+    walk_duration: float = 20.0  # time spent stepping
+    start_time: float = 0.6  # standing (double support) before the first step
+    swing_duration: float = 0.24
+    double_support_duration: float = 0.04
+    step_width: float = 0.10  # lateral foot spacing; 0: as the robot stands
+    swing_apex: float = 0.035
+    com_height: float = 0.0  # LIPM height; 0: the standing CoM height
+    max_step_length: float = 0.20
+    min_step_width: float = 0.04
+    max_step_width: float = 0.20
+    max_turn_per_step: float = 0.35
+    mpc_dt: float = 0.04
+    mpc_horizon: float = 1.2
+    zmp_margin: float = 0.005
+    # Stiffer than the standing baseline: a swinging foot is light, so a
+    # motor-side kd of 1.0 needs the simulator's time step at 0.5 ms (at
+    # 1 ms the explicit PD on the reflected rotor inertia chatters above
+    # kd ~ 0.5, see examples/walk.yaml).
+    kp: float = 80.0
+    kd: float = 1.0
+    feedforward: bool = True  # planned contact forces as joint torques
+    # The feed-forward from the inverse dynamics of the planned motion (the
+    # legs' inertia, angular momentum); false: the statics of the planned
+    # contact forces only, which leaves the swing's torques to the PD (steps
+    # land short).
+    feedforward_dynamics: bool = True
+    # Plan the CoP with the legs' dynamics: passes over the plan that measure
+    # how far the whole robot's CoP lies from the LIPM's (0: the plain LIPM).
+    # Unset: 1 in open loop, 0 in closed loop (the MHPC's whole-body model
+    # carries the legs itself).
+    whole_body_cop_passes: Optional[int] = None
+    # closed_loop: the MHPC that tracks the plan (its reference is the plan's).
+    # Tuned for walking, unlike standing: a horizon step of one gait quantum
+    # (mpc_dt: a longer step holds the whole-body step's forces over the
+    # double support and past liftoff, and the lateral CoM falls behind the
+    # plan), a stiff CoM task (in double support it must remove the lateral
+    # CoM error the line feet cannot correct in single support) and a
+    # swing-foot task weighing 100 (it follows the cycloid's position,
+    # velocity and acceleration). Keep horizon_dt at mpc_dt if that changes.
+    mhpc: Mhpc = field(default_factory=lambda: Mhpc(
+        horizon_steps=6, horizon_dt=0.04, weights=MhpcWeights(swing_foot=100.0, com=10.0),
+        gains=MhpcGains(com_kp=900.0, com_kd=60.0)))
+    # closed_loop: a swinging leg follows the open-loop tracker's joint
+    # targets with the joint PD (kp, kd above) instead of the MHPC's torques.
+    # Off: the MHPC's swing task follows the swing trajectory itself, and
+    # the joint PD on a swinging leg disturbs the body.
+    swing_leg_pd: bool = False
+    # closed_loop: how far below the ground the swing-foot target ends [m]
+    # (it sinks by depth * s^2 over the swing's phase s): the foot lands
+    # moving down and makes contact by the planned touchdown.
+    touchdown_depth: float = 0.002
+    # closed_loop: track the plan relative to the stance foot where the state
+    # puts it, the footholds chained by leg odometry (true), or in the state's
+    # world as it is (false); see bruce_drake/systems/walking/closed_loop.py
+    # StanceFootAnchor. The estimator's world position and yaw drift (tens
+    # of mm, degrees over a 2 m walk), the feet relative to its CoM do not.
+    # Unset: true when the MHPC reads the estimator, false on ground truth
+    # (whose world is the plan's).
+    anchor_to_stance_foot: Optional[bool] = None
+
+    def validate(self) -> list[tuple[str, str]]:
+        """(key, message) for every bad value; empty when all is well."""
+        bad = []
+        if self.mode not in ("open_loop", "closed_loop"):
+            bad.append(("mode", f"expected 'open_loop' or 'closed_loop', got '{self.mode}'"))
+        if len(self.velocity) != 3:
+            bad.append(("velocity", f"expected [vx, vy, yaw_rate], got {self.velocity}"))
+        for key in ("swing_duration", "double_support_duration", "mpc_dt", "mpc_horizon", "swing_apex",
+                    "max_step_length", "max_step_width", "kp"):
+            if not getattr(self, key) > 0:
+                bad.append((key, f"must be > 0, got {getattr(self, key)}"))
+        if not 0 < self.min_step_width < self.max_step_width:
+            bad.append(("min_step_width", "must be > 0 and below max_step_width"))
+        if self.whole_body_cop_passes is not None and self.whole_body_cop_passes < 0:
+            bad.append(("whole_body_cop_passes", f"must be >= 0, got {self.whole_body_cop_passes}"))
+        for key in ("walk_duration", "start_time", "touchdown_depth"):
+            if getattr(self, key) < 0:
+                bad.append((key, f"must be >= 0, got {getattr(self, key)}"))
+        bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]
+        return bad
+
+
+@dataclass
+class WalkingParams:
+    """What the planner and the open-loop tracker are built from
+    (:func:`walking_params` makes it from a :class:`Walk`)."""
+
+    velocity: tuple = (0.1, 0.0, 0.0)  # vx, vy [m/s] (body frame), yaw rate [rad/s]
+    walk_duration: float = 20.0  # s of stepping
+    timing: GaitTiming = None
+    limits: StepLimits = None
+    step_width: float = 0.10  # lateral foot spacing [m]; 0: as the robot stands
+    swing_apex: float = 0.035  # m
+    com_height: float = 0.0  # LIPM height [m]; 0: the standing CoM height
+    mpc_horizon: float = 1.2  # s
+    mpc_weights: MpcWeights = None
+    zmp_margin: float = 0.005  # m, kept from toe and heel
+    zmp_half_width: float = 0.002  # m, lateral tolerance of the line foot
+    kp: float = 80.0  # motor-side N m/rad
+    kd: float = 1.0  # motor-side N m s/rad
+    feedforward: bool = True
+    feedforward_dynamics: bool = True  # inverse dynamics of the planned motion; False: statics only
+    whole_body_cop_passes: int = 1  # plan the CoP with the legs' dynamics: passes (0: plain LIPM)
+    rate_hz: float = 500.0
+
+    def __post_init__(self):
+        self.timing = self.timing or GaitTiming()
+        self.limits = self.limits or StepLimits()
+        self.mpc_weights = self.mpc_weights or MpcWeights()
+
+
+def whole_body_cop_passes(c: Walk) -> int:
+    """As configured; unset, 1 in open loop and 0 in closed loop."""
+    if c.whole_body_cop_passes is not None:
+        return int(c.whole_body_cop_passes)
+    return 1 if c.mode == "open_loop" else 0
+
+
+def walking_params(c: Walk) -> WalkingParams:
+    """WalkingParams from a :class:`Walk`."""
+    timing = GaitTiming(c.start_time, c.swing_duration, c.double_support_duration, c.mpc_dt)
+    limits = StepLimits(max_step_length=c.max_step_length, min_width=c.min_step_width,
+                        max_width=c.max_step_width, max_turn=c.max_turn_per_step)
+    return WalkingParams(velocity=tuple(c.velocity), walk_duration=c.walk_duration, timing=timing, limits=limits,
+                         step_width=c.step_width, swing_apex=c.swing_apex, com_height=c.com_height,
+                         mpc_horizon=c.mpc_horizon, zmp_margin=c.zmp_margin, kp=c.kp, kd=c.kd,
+                         feedforward=c.feedforward, feedforward_dynamics=c.feedforward_dynamics,
+                         whole_body_cop_passes=whole_body_cop_passes(c), rate_hz=c.rate_hz)

@@ -1,0 +1,253 @@
+"""WalkingPlanner: the walking pattern generator as a sampled LeafSystem.
+
+Footsteps from the velocity command, the LIPM MPC for the CoM, cycloidal
+swing feet: the plan, replanned every MPC sample from its own predicted
+state (so the CoM plan stays smooth and deterministic). A tracker follows
+it: the open-loop tracker (:mod:`bruce_drake.systems.walking.tracker`, the
+leg IK and a feed-forward for the actuators' PD, as in the paper) or the
+MHPC (:mod:`bruce_drake.systems.walking.closed_loop`).
+
+The CoM plan takes the legs into account: at construction, passes over the
+plan (``whole_body_cop_passes``) measure how far the CoP the whole robot
+needs, moving as planned, lies from the LIPM's (1.4-1.8 cm at most per MPC
+sample, sideways, with a leg swinging) and the MPC keeps that CoP, not the
+LIPM's, on the line foot (:meth:`LipmMpc.set_cop_offset`): a line foot has
+no roll moment, so a side step on the plain LIPM rolls the robot over its
+stance foot's heel-toe line.
+
+@system{ WalkingPlanner,
+    @input_port{com_state (optional)},
+    @output_port{plan} @output_port{reference} @output_port{diagnostics} }
+
+``plan``: the :class:`WalkingPlan` in effect at the context's time (the
+plan held in state, or at an MPC sample the new one made from it, so that
+a tracker ticking at that instant tracks the new plan); it samples the CoM
+plan, the contact schedule and the feet at any time of the MPC horizon.
+The periodic update (``rate_hz``) keeps it as the state, with
+``reference`` (``REFERENCE_FIELDS``, the instantaneous targets) and
+``diagnostics`` (``DIAGNOSTIC_FIELDS``, the planner's figures) at that
+tick, held until the next.
+``com_state`` (6, optional: CoM position and velocity in world, from an
+estimator): when connected, the MPC replans from it (its horizontal part)
+instead of its own prediction. Replanning the plan from the measured CoM
+lets the plan follow the robot's errors instead of correcting them: the
+closed-loop walk leaves it unconnected.
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from bruce_drake.models.description import BruceModel
+from bruce_drake.rotations import yaw as yaw_of
+from bruce_drake.systems.walking.config import WalkingParams
+from bruce_drake.systems.walking.gait import SIDES, GaitPlan, plan_footsteps
+from bruce_drake.systems.walking.lipm_mpc import LipmMpc, MpcSolution, SoleGeometry
+from bruce_drake.systems.walking.swing import swing_pose
+from bruce_drake.systems.walking.whole_body import PlannedContactFeedforward, PlannedMotion
+
+
+def _layout(fields):
+    out, i = {}, 0
+    for name, size in fields:
+        out[name] = slice(i, i + size)
+        i += size
+    return out, i
+
+
+# Instantaneous reference for a tracker (world frame, SI).
+REFERENCE_FIELDS, REFERENCE_SIZE = _layout([
+    ("com", 3), ("com_velocity", 3), ("com_acceleration", 3), ("zmp", 2),
+    ("base_yaw", 1), ("base_yaw_rate", 1),
+    ("contacts", 4),  # planned contact of r_toe, r_heel, l_toe, l_heel (1/0)
+    ("r_foot", 4), ("r_foot_velocity", 4),  # sole point (x, y, z) and yaw
+    ("l_foot", 4), ("l_foot_velocity", 4),
+])
+DIAGNOSTIC_FIELDS, DIAGNOSTIC_SIZE = _layout([
+    ("com_plan", 3), ("com_velocity_plan", 3), ("zmp_plan", 2),
+    ("contact_plan", 2),  # r, l
+    ("step_index", 1),  # index of the step swinging (or about to), -1 before the first
+    ("swing_side", 1),  # +1 left, -1 right, 0 double support
+    ("r_foot_plan", 4), ("l_foot_plan", 4),
+    ("base_yaw_plan", 1), ("mpc_solve_time_ms", 1), ("mpc_ok", 1),
+])
+
+
+class WalkingPlan:
+    """The walk's plan at one instant: footsteps, contact schedule and the
+    CoM plan of the current MPC solution; samples any time of the horizon.
+    Immutable; a new one is made every replan."""
+
+    def __init__(self, gait: GaitPlan, solution: MpcSolution, com_height: float, apex: float):
+        self.gait, self.solution = gait, solution
+        self.com_height, self.apex = com_height, apex
+
+    def __deepcopy__(self, memo):
+        # Immutable: Drake copies abstract state values; sharing is safe and
+        # avoids deep-copying the whole footstep plan every tick.
+        return self
+
+    @property
+    def horizon_end(self) -> float:
+        return self.solution.horizon_end
+
+    def com(self, t: float):
+        """CoM position, velocity, acceleration (3 each) and the CoP (2) at t."""
+        c, cd, a, p = self.solution.state_at(t)
+        return np.r_[c, self.com_height], np.r_[cd, 0.0], np.r_[a, 0.0], p
+
+    def contacts(self, t: float) -> dict:
+        return self.gait.contact(t)
+
+    def foot(self, side: str, t: float):
+        """Sole point (x, y, z) and yaw of a foot, and their rates, at t."""
+        step = self.gait.step_at(t)
+        if step is not None and step.side == side:
+            return swing_pose(step.start, step.target, self.apex, t, step.t_liftoff, step.t_touchdown)
+        f = self.gait.feet_at(t)[side]
+        return np.array([f[0], f[1], 0.0, f[2]]), np.zeros(4)
+
+    def base_yaw(self, t: float):
+        (pr, vr), (pl, vl) = self.foot("r", t), self.foot("l", t)
+        return 0.5 * (pr[3] + pl[3]), 0.5 * (vr[3] + vl[3])
+
+
+class WalkingPlanner(LeafSystem):
+    """See the module docstring for ports.
+
+    Built once per walk: ``gait`` (the footstep plan), ``sole``, ``mpc``,
+    ``com_height``, ``cop_offset_max`` (the largest per-sample offset of the
+    whole-body CoP from the LIPM's the plan allows for) and
+    ``initial_plan`` are fixed at construction."""
+
+    def __init__(self, model: BruceModel, params: WalkingParams | None = None):
+        super().__init__()
+        self._model = m = model
+        self.params = p = params or WalkingParams()
+        ctx = m.plant.CreateDefaultContext()
+        q0 = m.q_nominal
+        # The plan's world: the robot standing in its nominal posture at the origin.
+        m.plant.SetPositions(ctx, q0)
+        feet = {}
+        for s in SIDES:
+            X = m.foot_frames[s].CalcPoseInWorld(ctx)
+            sole = X.multiply([0.0, 0.0, -m.params.foot_height])
+            feet[s] = np.array([sole[0], sole[1], yaw_of(X.rotation().matrix())])
+        com0 = m.com_position(q0, ctx)
+        self.com_height = p.com_height if p.com_height > 0 else float(com0[2])
+        width = p.step_width if p.step_width > 0 else None
+        timing = p.timing.rounded() if p.timing.quantum > 0 else p.timing
+        self.gait = plan_footsteps(feet, p.velocity, p.walk_duration, timing, p.limits, width)
+        heel_x, toe_x = m.params.heel[0], m.params.toe[0]
+        self.sole = SoleGeometry(toe_x, heel_x, p.zmp_margin, p.zmp_half_width)
+        self.mpc = LipmMpc(self.gait, self.sole, self.com_height, m.gravity, dt=timing.quantum,
+                           horizon=p.mpc_horizon, weights=p.mpc_weights)
+        x0 = np.column_stack([com0[:2], np.zeros(2)])
+        first = self.mpc.solve(0.0, x0, com0[:2])
+        self.cop_offset_max = 0.0
+        for _ in range(p.whole_body_cop_passes):
+            self._set_whole_body_cop_offset(WalkingPlan(self.gait, first, self.com_height, p.swing_apex))
+            first = self.mpc.solve(0.0, x0, com0[:2])
+        self.initial_plan = WalkingPlan(self.gait, first, self.com_height, p.swing_apex)
+
+        # Optional: [CoM position (3), velocity (3)] from an estimator; when
+        # connected, the MPC replans from it instead of its own prediction.
+        self._com_state = self.DeclareVectorInputPort("com_state", 6)
+        self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self.initial_plan))
+        self._ref_index = self.DeclareDiscreteState(self.reference(self.initial_plan, 0.0))
+        self._diag_index = self.DeclareDiscreteState(self.diagnostics(self.initial_plan, 0.0))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / p.rate_hz, 0.0, self._update)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # one tick on demand (tests, tools)
+        self._plan = self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(self.initial_plan),
+                                                    self._calc_plan)
+        self.DeclareStateOutputPort("reference", self._ref_index)
+        self.DeclareStateOutputPort("diagnostics", self._diag_index)
+
+    def _set_whole_body_cop_offset(self, plan: WalkingPlan) -> None:
+        """Runs the plan as the planner will (the MPC replanning from its own
+        prediction every sample) and gives the MPC, per sample, the mean
+        offset of the whole-body CoP of the planned motion from the LIPM's
+        CoP (:meth:`PlannedContactFeedforward.whole_body_cop`), at four
+        instants in the sample. BRUCE's legs are heavy: a swinging leg moves
+        the CoP the robot needs by up to 3 cm sideways, which a line foot
+        (no roll moment) cannot give; planned with the offset, the LIPM's
+        CoP moves instead."""
+        motion, dynamics = PlannedMotion(self._model), PlannedContactFeedforward(self._model)
+        dt = self.mpc.dt
+        n = int(np.ceil((self.gait.end_time + 0.5) / dt))
+        q = self._model.q_nominal_joints.copy()
+        times, offsets = [], []
+        for k in range(n):
+            t0 = k * dt
+            plan = self.replan(plan, t0, None)
+            d = np.zeros(2)
+            for frac in (0.125, 0.375, 0.625, 0.875):
+                t = t0 + frac * dt
+                q, v, vd, X, V, A, _, _ = motion.motion(plan, t, q)
+                d += dynamics.whole_body_cop(q, v, vd, X, V, A) - plan.com(t)[3]
+            times.append(t0 + 0.5 * dt)
+            offsets.append(0.25 * d)
+        offsets = np.array(offsets)
+        self.cop_offset_max = float(np.abs(offsets).max()) if len(offsets) else 0.0
+        self.mpc.set_cop_offset(times, offsets)
+
+    def replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
+        """A new plan if t reached the next MPC sample, else ``plan`` (a
+        function of its arguments)."""
+        sol = plan.solution
+        if t < sol.t0 + sol.dt - 1e-9:
+            return plan
+        t0 = sol.t0 + sol.dt * np.floor((t - sol.t0) / sol.dt + 1e-9)
+        k = int(round((t0 - sol.t0) / sol.dt))
+        zmp_prev = sol.zmp[min(k - 1, len(sol.zmp) - 1)]
+        if com_state is None:  # from the plan's own prediction
+            c, cd, _, _ = sol.state_at(t0)
+        else:  # from the estimated CoM (its horizontal part)
+            c, cd = np.asarray(com_state[:2], float), np.asarray(com_state[3:5], float)
+        sol = self.mpc.solve(t0, np.column_stack([c, cd]), zmp_prev, warm=sol)
+        return WalkingPlan(self.gait, sol, self.com_height, self.params.swing_apex)
+
+    def reference(self, plan: WalkingPlan, t: float) -> np.ndarray:
+        """The reference at t (``REFERENCE_FIELDS``)."""
+        contact = plan.contacts(t)
+        c, cd, a, zmp = plan.com(t)
+        yaw, yaw_rate = plan.base_yaw(t)
+        ref = np.zeros(REFERENCE_SIZE)
+        F = REFERENCE_FIELDS
+        ref[F["com"]], ref[F["com_velocity"]], ref[F["com_acceleration"]], ref[F["zmp"]] = c, cd, a, zmp
+        ref[F["base_yaw"]], ref[F["base_yaw_rate"]] = yaw, yaw_rate
+        ref[F["contacts"]] = [contact["r"], contact["r"], contact["l"], contact["l"]]
+        for s in SIDES:
+            pose, vel = plan.foot(s, t)
+            ref[F[f"{s}_foot"]], ref[F[f"{s}_foot_velocity"]] = pose, vel
+        return ref
+
+    def diagnostics(self, plan: WalkingPlan, t: float) -> np.ndarray:
+        """The planner's figures at t (``DIAGNOSTIC_FIELDS``)."""
+        contact = plan.contacts(t)
+        c, cd, _, zmp = plan.com(t)
+        step = self.gait.step_at(t)
+        nxt = self.gait.next_step_after(t)
+        d = np.zeros(DIAGNOSTIC_SIZE)
+        D = DIAGNOSTIC_FIELDS
+        d[D["com_plan"]], d[D["com_velocity_plan"]], d[D["zmp_plan"]] = c, cd, zmp
+        d[D["contact_plan"]] = [contact["r"], contact["l"]]
+        d[D["step_index"]] = nxt.index if nxt is not None else len(self.gait.steps)
+        d[D["swing_side"]] = 0.0 if step is None else (1.0 if step.side == "l" else -1.0)
+        d[D["r_foot_plan"]], d[D["l_foot_plan"]] = plan.foot("r", t)[0], plan.foot("l", t)[0]
+        d[D["base_yaw_plan"]] = plan.base_yaw(t)[0]
+        d[D["mpc_solve_time_ms"]] = 1e3 * plan.solution.solve_time_s
+        d[D["mpc_ok"]] = float(plan.solution.status == "solved")
+        return d
+
+    def _calc_plan(self, context, output):
+        held: WalkingPlan = context.get_abstract_state(self._plan_index).get_value()
+        com_state = self._com_state.Eval(context) if self._com_state.HasValue(context) else None
+        output.set_value(self.replan(held, context.get_time(), com_state))
+
+    def _update(self, context, state):
+        t = context.get_time()
+        plan = self._plan.Eval(context)
+        state.get_mutable_abstract_state(self._plan_index).set_value(plan)
+        state.get_mutable_discrete_state(self._ref_index).set_value(self.reference(plan, t))
+        state.get_mutable_discrete_state(self._diag_index).set_value(self.diagnostics(plan, t))
