@@ -12,10 +12,10 @@
 # after 73 steps, final yaw 0.008 rad off, CoM tracking 1.4 cm RMS in the
 # world (1.6 mm relative to the feet), tilt below 0.6 deg, 73/73 touchdowns
 # seen by the switches.
-# With the statics-only feed-forward and the plain LIPM (the earlier
-# controller) the stance leg's PD lagged ~8 mrad at hip pitch and ankle,
-# every step landed ~2.5 mm short and the robot covered 1.79 m of 1.99 m
-# (20 cm drift).
+# With the statics-only feed-forward (controller.feedforward_dynamics=false)
+# and the plain LIPM (controller.whole_body_cop_passes=0) the stance leg's PD
+# lags ~8 mrad at hip pitch and ankle, every step lands ~2.5 mm short and the
+# robot covers 1.79 m of 1.99 m (20 cm drift).
 # bruce_op with these feet 0.10 m apart falls (see examples/walk_bruce_op.yaml,
 # which walks it with the feet 0.14 m apart).
 #   turn:      --set controller.velocity=[0.0,0.0,0.3]   (examples/walk_turn.yaml)

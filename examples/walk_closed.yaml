@@ -4,7 +4,7 @@
 # contact schedule and swing-foot trajectories (position, velocity and
 # acceleration of each sole, kept flat at the planned yaw), here reading the
 # state estimator's estimate, as on the robot. The MHPC's walking tuning (a 0.04 s horizon step, a
-# stiff CoM task) is the Walk config's default (bruce_drake/config.py).
+# stiff CoM task) is the Walk config's default (bruce_drake/systems/walking/config.py).
 # On ground truth (--set state_source=ground_truth), measured (summary.json,
 # 22 s): no fall, the CoM moves 2.016 m of the
 # 2.016 m planned (0.0999 m/s), footstep placement error relative to the stance
