@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from fresh_context import TIMING_COLUMNS, assert_same_runs, runs_from_fresh_contexts
 from walking_harness import build_walk
 
 from bruce_drake import ports
@@ -506,28 +507,24 @@ def test_short_closed_loop_walk_on_the_estimator_places_its_feet(tmp_path):
     assert s["switches_saw_every_touchdown"] is True
 
 
-def _same_runs(walk, duration: float, timing_columns=()):
-    """Simulates one walking diagram from two fresh contexts; asserts that
-    the logs are identical (the planner's wall-clock solve times aside)."""
-    (_, first), (_, second) = walk.run(duration), walk.run(duration)
-    for name in ("true_state", ports.COMMAND, "walk_diagnostics", "estimated_state"):
-        a, b = np.array(first[name].data()), np.array(second[name].data())
-        if name == "walk_diagnostics":
-            a, b = (np.delete(x, np.r_[DIAGNOSTIC_FIELDS["mpc_solve_time_ms"]], axis=0) for x in (a, b))
-        assert a.shape == b.shape and a.shape[1] > 0, name
-        assert np.array_equal(a, b), name
-    np.testing.assert_array_equal(first["true_state"].sample_times(), second["true_state"].sample_times())
-    return first
+def _same_runs(walk, duration: float):
+    """Simulates one walking diagram from two fresh contexts and once more
+    after re-initializing the first; asserts that every log is the same
+    (wall-clock solve times aside). Returns the first run's logs."""
+    timing = {"walk_diagnostics": list(np.r_[DIAGNOSTIC_FIELDS["mpc_solve_time_ms"]])}
+    if walk.scenario.controller.mode == "closed_loop":
+        timing["diagnostics"] = TIMING_COLUMNS["diagnostics"]  # the MHPC's
+    runs = runs_from_fresh_contexts(walk, duration)
+    assert_same_runs(runs, timing)
+    return runs[0]
 
 
 @pytest.mark.slow
-def test_open_loop_walk_is_the_same_from_two_fresh_contexts():
-    """One open-loop diagram, two fresh contexts, past the first liftoff."""
+def test_open_loop_walk_is_the_same_from_fresh_contexts():
+    """One open-loop diagram, fresh contexts, past the first liftoff."""
     walk = build_walk(load_scenario("examples/walk.yaml", ["controller.walk_duration=1.0"]))
     logs = _same_runs(walk, 0.9)
-    swing = np.array(logs["walk_diagnostics"].data())[DIAGNOSTIC_FIELDS["swing_side"]]
-    assert np.any(swing != 0.0)  # the first step started
-    np.testing.assert_array_equal(logs["diagnostics"].data(), walk.run(0.9)[1]["diagnostics"].data())
+    assert np.any(logs["walk_diagnostics"][1][DIAGNOSTIC_FIELDS["swing_side"]] != 0.0)  # the first step started
 
 
 @pytest.fixture(scope="module")
@@ -539,12 +536,11 @@ def closed_walk():
 
 
 @pytest.mark.slow
-def test_closed_loop_walk_is_the_same_from_two_fresh_contexts(closed_walk):
-    """One closed-loop diagram (on the estimator, anchored), two fresh
+def test_closed_loop_walk_is_the_same_from_fresh_contexts(closed_walk):
+    """One closed-loop diagram (on the estimator, anchored), fresh
     contexts, past the first liftoff."""
     logs = _same_runs(closed_walk, 0.8)
-    swing = np.array(logs["walk_diagnostics"].data())[DIAGNOSTIC_FIELDS["swing_side"]]
-    assert np.any(swing != 0.0)
+    assert np.any(logs["walk_diagnostics"][1][DIAGNOSTIC_FIELDS["swing_side"]] != 0.0)
 
 
 def test_closed_loop_diagram_runs_no_open_loop_tracker(closed_walk):

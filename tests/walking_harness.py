@@ -1,10 +1,10 @@
 """A walking diagram built as the station builds one (robot block,
-estimator, the walking side), for tests that need one diagram and several
-contexts."""
+estimator, the walking side, the same logs), without the station: it has
+what :mod:`fresh_context` reads of a station (scenario, diagram, robot,
+loggers) and the side itself."""
 
 from dataclasses import dataclass
 
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from bruce_drake import ports
@@ -23,18 +23,6 @@ class WalkDiagram:
     robot: SimBruce
     side: ControllerSide
     loggers: dict
-
-    def run(self, duration: float):
-        """Simulates a fresh default context for ``duration`` s; returns the
-        context and the logs (name -> VectorLog, owned by the context)."""
-        context = self.diagram.CreateDefaultContext()
-        init = self.scenario.initial_state
-        robot_context = self.robot.GetMyMutableContextFromRoot(context)
-        self.robot.set_standing_state(robot_context, init.drop_height, init.base_offset, init.base_velocity)
-        simulator = Simulator(self.diagram, context)
-        simulator.Initialize()
-        simulator.AdvanceTo(duration)
-        return context, {name: logger.FindLog(context) for name, logger in self.loggers.items()}
 
 
 def build_walk(scenario: Scenario) -> WalkDiagram:

@@ -233,8 +233,10 @@ class LipmMpc:
         self._l = np.concatenate([np.zeros(2 * N), -np.inf * np.ones(N * M)])
         self._u = np.concatenate([np.zeros(2 * N), np.ones(N * M)])
         self._A = A
+        # A fixed rho-adaptation interval (an interval of 0 would be chosen
+        # from the measured setup time: a solve would depend on the machine).
         self._settings = dict(verbose=False, polishing=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000,
-                              warm_starting=True)
+                              warm_starting=True, adaptive_rho=1, adaptive_rho_interval=50)
         self._hull_cache = {}
         self._support_cache = {}
         self._offset_t = None
