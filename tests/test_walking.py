@@ -45,8 +45,8 @@ def test_short_walk_does_not_fall_and_moves_forward(short_walk):
     assert s["planned_com_displacement_m"][0] > 0.18  # about 0.2 m in 2 s at 0.1 m/s
     # Open loop, the robot covers the plan: the inverse-dynamics feed-forward
     # lets the joint PD track, so steps are not shortened one by one (with the
-    # statics-only feed-forward each step fell ~2.5 mm short and a 2 m walk
-    # drifted 20 cm).
+    # statics-only feed-forward each step falls ~2.5 mm short and a 2 m walk
+    # drifts 20 cm).
     assert abs(s["com_displacement_m"][0] - s["planned_com_displacement_m"][0]) < 0.02
     assert abs(s["com_displacement_m"][1]) < 0.02
     assert s["achieved_speed_m_s"] > 0.09

@@ -53,7 +53,7 @@ plans in every Context.
 """
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import osqp
@@ -152,6 +152,9 @@ class MpcSolution:
     solve_time_s: float
     qp_x: np.ndarray = None  # the QP's primal and dual solution: the next solve's warm start
     qp_y: np.ndarray = None
+    # The states at the sample boundaries, propagated once when first asked
+    # for (a solution is not changed after it is made).
+    _boundary: list = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def horizon_end(self) -> float:
@@ -161,13 +164,21 @@ class MpcSolution:
         """Planned CoM (x, y), velocity and acceleration at t (clamped to the horizon)."""
         tau = min(max(t - self.t0, 0.0), self.dt * len(self.zmp) - 1e-12)
         k = int(tau // self.dt)
-        x = self.x0.copy()
-        for j in range(k):  # short horizon: propagate sample by sample
-            c, cd = lipm_propagate((x[:, 0], x[:, 1]), self.zmp[j], self.omega, self.dt)
-            x = np.column_stack([c, cd])
+        x = self._state_at_boundary(k)
         c, cd = lipm_propagate((x[:, 0], x[:, 1]), self.zmp[k], self.omega, tau - k * self.dt)
         acc = self.omega ** 2 * (c - self.zmp[k])
         return c, cd, acc, self.zmp[k]
+
+    def _state_at_boundary(self, k: int) -> np.ndarray:
+        """The state (rows x, y; columns c, c') at the start of sample k."""
+        if self._boundary is None:
+            x = self.x0.copy()
+            self._boundary = [x]
+            for p in self.zmp[:-1]:
+                c, cd = lipm_propagate((x[:, 0], x[:, 1]), p, self.omega, self.dt)
+                x = np.column_stack([c, cd])
+                self._boundary.append(x)
+        return self._boundary[k]
 
     def sample_states(self) -> np.ndarray:
         """States at the sample boundaries, (N + 1) x 4: [c_x, c_y, c'_x, c'_y]."""

@@ -154,8 +154,9 @@ class WalkingPlanner(LeafSystem):
         # connected, the MPC replans from it instead of its own prediction.
         self._com_state = self.DeclareVectorInputPort("com_state", 6)
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self.initial_plan))
-        self._ref_index = self.DeclareDiscreteState(self.reference(self.initial_plan, 0.0))
-        self._diag_index = self.DeclareDiscreteState(self.diagnostics(self.initial_plan, 0.0))
+        ref0, diag0 = self.outputs(self.initial_plan, 0.0)
+        self._ref_index = self.DeclareDiscreteState(ref0)
+        self._diag_index = self.DeclareDiscreteState(diag0)
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / p.rate_hz, 0.0, self._update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # one tick on demand (tests, tools)
         self._plan = self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(self.initial_plan),
@@ -207,25 +208,22 @@ class WalkingPlanner(LeafSystem):
         sol = self.mpc.solve(t0, np.column_stack([c, cd]), zmp_prev, warm=sol)
         return WalkingPlan(self.gait, sol, self.com_height, self.params.swing_apex)
 
-    def reference(self, plan: WalkingPlan, t: float) -> np.ndarray:
-        """The reference at t (``REFERENCE_FIELDS``)."""
+    def outputs(self, plan: WalkingPlan, t: float):
+        """The reference (``REFERENCE_FIELDS``) and the diagnostics
+        (``DIAGNOSTIC_FIELDS``) at t."""
         contact = plan.contacts(t)
         c, cd, a, zmp = plan.com(t)
-        yaw, yaw_rate = plan.base_yaw(t)
+        feet = {s: plan.foot(s, t) for s in SIDES}
+        yaw = 0.5 * (feet["r"][0][3] + feet["l"][0][3])  # as plan.base_yaw
+        yaw_rate = 0.5 * (feet["r"][1][3] + feet["l"][1][3])
         ref = np.zeros(REFERENCE_SIZE)
         F = REFERENCE_FIELDS
         ref[F["com"]], ref[F["com_velocity"]], ref[F["com_acceleration"]], ref[F["zmp"]] = c, cd, a, zmp
         ref[F["base_yaw"]], ref[F["base_yaw_rate"]] = yaw, yaw_rate
         ref[F["contacts"]] = [contact["r"], contact["r"], contact["l"], contact["l"]]
         for s in SIDES:
-            pose, vel = plan.foot(s, t)
-            ref[F[f"{s}_foot"]], ref[F[f"{s}_foot_velocity"]] = pose, vel
-        return ref
+            ref[F[f"{s}_foot"]], ref[F[f"{s}_foot_velocity"]] = feet[s]
 
-    def diagnostics(self, plan: WalkingPlan, t: float) -> np.ndarray:
-        """The planner's figures at t (``DIAGNOSTIC_FIELDS``)."""
-        contact = plan.contacts(t)
-        c, cd, _, zmp = plan.com(t)
         step = self.gait.step_at(t)
         nxt = self.gait.next_step_after(t)
         d = np.zeros(DIAGNOSTIC_SIZE)
@@ -234,11 +232,11 @@ class WalkingPlanner(LeafSystem):
         d[D["contact_plan"]] = [contact["r"], contact["l"]]
         d[D["step_index"]] = nxt.index if nxt is not None else len(self.gait.steps)
         d[D["swing_side"]] = 0.0 if step is None else (1.0 if step.side == "l" else -1.0)
-        d[D["r_foot_plan"]], d[D["l_foot_plan"]] = plan.foot("r", t)[0], plan.foot("l", t)[0]
-        d[D["base_yaw_plan"]] = plan.base_yaw(t)[0]
+        d[D["r_foot_plan"]], d[D["l_foot_plan"]] = feet["r"][0], feet["l"][0]
+        d[D["base_yaw_plan"]] = yaw
         d[D["mpc_solve_time_ms"]] = 1e3 * plan.solution.solve_time_s
         d[D["mpc_ok"]] = float(plan.solution.status == "solved")
-        return d
+        return ref, d
 
     def _calc_plan(self, context, output):
         held: WalkingPlan = context.get_abstract_state(self._plan_index).get_value()
@@ -249,5 +247,6 @@ class WalkingPlanner(LeafSystem):
         t = context.get_time()
         plan = self._plan.Eval(context)
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
-        state.get_mutable_discrete_state(self._ref_index).set_value(self.reference(plan, t))
-        state.get_mutable_discrete_state(self._diag_index).set_value(self.diagnostics(plan, t))
+        ref, diag = self.outputs(plan, t)
+        state.get_mutable_discrete_state(self._ref_index).set_value(ref)
+        state.get_mutable_discrete_state(self._diag_index).set_value(diag)

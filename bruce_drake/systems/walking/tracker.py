@@ -61,10 +61,6 @@ class OpenLoopTracker(LeafSystem):
         self.DeclareStateOutputPort(ports.COMMAND, self._cmd_index)
         self.DeclareStateOutputPort("diagnostics", self._diag_index)
 
-    def planned_motion(self, plan: WalkingPlan, t: float, q_prev):
-        """See :meth:`PlannedMotion.motion`."""
-        return self._motion.motion(plan, t, q_prev)
-
     def tick(self, plan: WalkingPlan, t: float, q_prev, q_meas):
         """Command and diagnostics at t (a function of its arguments).
         ``q_prev``: the last commanded joint targets (the IK's guess);
