@@ -18,9 +18,7 @@ PACKAGE = Path(bruce_drake.__file__).parent
 # Function-level imports that close a circle, each in a module whose owner is
 # removing it; delete an entry with its import. The test fails if one is gone
 # (so the list only shrinks) or if any other circle appears.
-KNOWN_FUNCTION_LEVEL = {
-    ("bruce_drake.systems.walking.controller", "bruce_drake.systems.walking.evaluation"),  # report hooks
-}
+KNOWN_FUNCTION_LEVEL: set[tuple[str, str]] = set()
 
 
 def _modules() -> dict[str, Path]:
