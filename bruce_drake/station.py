@@ -20,7 +20,7 @@ from pydrake.systems.primitives import VectorLogSink
 from bruce_drake import ports
 from bruce_drake.config import Damping, Hardware, Impedance, Mhpc, Scenario, Sim, Walk, controller_model_config
 from bruce_drake.models.description import BruceModel, make_bruce_plant
-from bruce_drake.sides import ControllerSide, Report, SideInputs
+from bruce_drake.sides import ControllerSide, SideInputs
 from bruce_drake.systems.baseline import add_damping_side, add_impedance_side
 from bruce_drake.systems.estimator import ContactSwitchEstimator
 from bruce_drake.systems.jump import Jump
@@ -28,6 +28,7 @@ from bruce_drake.systems.jump_landing import add_jump_side
 from bruce_drake.systems.mhpc import add_mhpc_side
 from bruce_drake.systems.seesaw import Seesaw, add_seesaw_side
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
+from bruce_drake.systems.walking.side import add_walk_side
 
 
 @dataclass
@@ -57,51 +58,8 @@ class Station:
             close()
 
 
-class _LegacyReport(Report):
-    """Transitional: the report hooks of controllers not yet returning a side."""
-
-    def __init__(self, controller, mhpc=None):
-        self._c, self._mhpc = controller, mhpc
-
-    def summarize(self, logs, robot_model):
-        out = {}
-        c = self._c
-        if "diagnostics" in logs and "summarize_diagnostics" in type(c).__dict__:
-            out.update(c.summarize_diagnostics(logs["diagnostics"].data().T))
-        if "summarize_logs" in type(c).__dict__ or "summarize_logs" in c.__dict__:
-            out.update(c.summarize_logs(logs, robot_model))
-        return out
-
-    def save_plots(self, logs, out):
-        c = self._c
-        if "save_plots" in type(c).__dict__ or "save_plots" in c.__dict__:
-            return c.save_plots(logs, out)
-        return []
-
-
-def _walk_side(inputs: SideInputs, config: Walk) -> ControllerSide:
-    from bruce_drake.systems.walking.closed_loop import add_closed_loop_walk
-    from bruce_drake.systems.walking.controller import WalkingController
-    from bruce_drake.systems.walking.factory import walking_params
-
-    b, robot, model = inputs.builder, inputs.robot, inputs.model
-    walker = WalkingController(model, walking_params(config))
-    if config.mode == "closed_loop":
-        anchor = config.anchor_to_stance_foot
-        anchor = inputs.state_source != "ground_truth" if anchor is None else bool(anchor)
-        mhpc = add_closed_loop_walk(b, robot, model, walker, config.mhpc, inputs.log_period, config.swing_leg_pd,
-                                    state_port=inputs.state, touchdown_depth=config.touchdown_depth, anchor=anchor)
-        source = mhpc.__dict__.get("command_source", mhpc)
-        return ControllerSide("mhpc", source.GetOutputPort(ports.COMMAND), mhpc.GetOutputPort("diagnostics"),
-                              dict(mhpc.extra_loggers), _LegacyReport(mhpc), close=(mhpc.close,))
-    walker = b.AddNamedSystem("controller", walker)
-    b.Connect(robot.GetOutputPort(ports.JOINT_STATE), walker.GetInputPort(ports.JOINT_STATE))
-    return ControllerSide("walk", walker.GetOutputPort(ports.COMMAND), walker.GetOutputPort("diagnostics"),
-                          report=_LegacyReport(walker))
-
-
 CONTROLLER_FACTORIES: dict[type, Callable[[SideInputs, object], ControllerSide]] = {
-    Impedance: add_impedance_side, Damping: add_damping_side, Mhpc: add_mhpc_side, Walk: _walk_side,
+    Impedance: add_impedance_side, Damping: add_damping_side, Mhpc: add_mhpc_side, Walk: add_walk_side,
     Jump: add_jump_side, Seesaw: add_seesaw_side,
 }
 

@@ -49,3 +49,27 @@ def test_gravity_compensation_saturates_at_the_parameter_limit(weak_model):
     g = StandingGravityCompensation(weak_model)
     tau_m = Transmission().M_inv_T @ g.torques(weak_model.q_nominal_joints)
     assert np.abs(tau_m).max() == pytest.approx(LIMIT)
+
+
+def test_walking_feedforward_saturates_at_the_parameter_limit(weak_model):
+    """The open-loop walk's inverse-dynamics feed-forward: standing on both
+    feet it would need more than the weak motors give; it gets LIMIT."""
+    from bruce_drake.models.transmission import Transmission
+    from bruce_drake.systems.walking.whole_body import PlannedContactFeedforward
+
+    m = weak_model
+    ff = PlannedContactFeedforward(m)
+    X_WB = m.base_pose(m.q_nominal)
+    com = m.com_position(m.q_nominal)
+    ctx = m.plant.CreateDefaultContext()
+    m.plant.SetPositions(ctx, m.q_nominal)
+    feet = {}
+    for s in ("r", "l"):
+        X = m.foot_frames[s].CalcPoseInWorld(ctx)
+        sole = X.multiply([0.0, 0.0, -m.params.foot_height])
+        feet[s] = np.array([sole[0], sole[1], 0.0, 0.0])
+    zero = np.zeros(10)
+    tau = ff.dynamic_torques(m.q_nominal_joints, zero, zero, X_WB, np.zeros(6), np.zeros(6), feet,
+                             {"r": True, "l": True}, com[:2], np.zeros(2))
+    tau_m = Transmission().M_inv_T @ tau
+    assert np.abs(tau_m).max() == pytest.approx(LIMIT)

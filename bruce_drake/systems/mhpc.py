@@ -246,13 +246,6 @@ class MhpcController(LeafSystem):
         if self._worker is not None:
             self._worker.close()
 
-    # Transitional, until the walking and jump sides use MhpcReport directly.
-    def summarize_diagnostics(self, diag: np.ndarray) -> dict:
-        return MhpcReport(self).summarize_diagnostics(diag)
-
-    def save_plots(self, logs, out) -> list[str]:
-        return MhpcReport(self).save_plots(logs, out)
-
 
 class CentroidalReference(LeafSystem):
     """Behaviour block for standing, push recovery and CoM tracking.
