@@ -18,6 +18,8 @@ def _load(args):
 def cmd_run(args) -> int:
     scenario = _load(args)
     out = Path(args.out) if args.out else Path("runs") / Path(args.scenario).stem
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a directory")
     print(f"bruce-drake: running '{scenario.name}' for {scenario.duration:.2f} s -> {out}/", flush=True)
     from bruce_drake.run import run_scenario
 
@@ -44,7 +46,13 @@ def cmd_driver(args) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="bruce-drake", description="BRUCE biped simulation and control on Drake")
+    # --debug before or after the command; given nowhere, False.
+    debug = argparse.ArgumentParser(add_help=False)
+    debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show the traceback of an error")
+    parser = argparse.ArgumentParser(prog="bruce-drake", description="BRUCE biped simulation and control on Drake",
+                                     parents=[debug])
+    parser.set_defaults(debug=False)
     sub = parser.add_subparsers(dest="command", required=True)
 
     def scenario_args(p):
@@ -53,17 +61,17 @@ def main(argv=None) -> int:
                        help="override one key, e.g. --set robot.friction=0.6 (repeatable)")
         p.add_argument("--duration", type=float, help="override the scenario duration [s]")
 
-    run = sub.add_parser("run", help="simulate a scenario and write its run directory")
+    run = sub.add_parser("run", parents=[debug], help="simulate a scenario and write its run directory")
     scenario_args(run)
     run.add_argument("--out", help="run directory (default runs/<scenario name>)")
     run.add_argument("--quiet", action="store_true", help="no progress indication")
     run.set_defaults(func=cmd_run)
 
-    show = sub.add_parser("show-config", help="print the resolved scenario")
+    show = sub.add_parser("show-config", parents=[debug], help="print the resolved scenario")
     scenario_args(show)
     show.set_defaults(func=cmd_show_config)
 
-    driver = sub.add_parser("driver", help="run the BRUCE-CAN driver process (status/command over LCM)")
+    driver = sub.add_parser("driver", parents=[debug], help="run the BRUCE-CAN driver process (status/command over LCM)")
     driver.add_argument("--config", required=True,
                         help="scenario with robot: !Hardware, or a bare Hardware YAML file")
     driver.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
@@ -77,8 +85,21 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except ConfigError as e:
+        if args.debug:
+            raise
         print(f"bruce-drake: configuration error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print("bruce-drake: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # a failure past validation: a message, the traceback only when asked for
+        if args.debug:
+            raise
+        print(f"bruce-drake: error: {type(e).__name__}: {e}\n(run with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

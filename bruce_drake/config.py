@@ -16,17 +16,27 @@ Only what differs from the defaults needs to be written; ``bruce-drake
 show-config`` prints the resolved configuration.
 """
 
+import copy
 import dataclasses
-import re
+import textwrap
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional, Union
 
-import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from bruce_drake.config_schema import ConfigError, TaggedLoader, check_schema, positive, read_checked
+from bruce_drake.config_schema import (
+    ConfigError,
+    TaggedLoader,
+    check_schema,
+    nonfinite,
+    positive,
+    read_checked,
+    read_yaml,
+)
 from bruce_drake.hardware.config import CanBus, Hardware, HardwareEmulator
+from bruce_drake.models.builder import body_names
 from bruce_drake.models.config import ModelConfig
 from bruce_drake.systems.baseline import Damping, Impedance
 from bruce_drake.systems.estimator import EstimatorConfig
@@ -198,30 +208,62 @@ class Scenario:
     state_source: str = "estimator"
 
     def validate(self) -> None:
-        """Raises ConfigError naming the key of the first bad value."""
-        self.robot.validate("robot")
+        """Raises ConfigError with one message per problem: every number that
+        is not finite, then the first bad value of each section."""
+        problems = nonfinite(self)
+        if problems:  # the sections' rules assume finite numbers
+            raise ConfigError(*problems)
+        for check in self._section_checks():
+            try:
+                check()
+            except ConfigError as e:
+                problems += e.problems
+        if problems:
+            raise ConfigError(*problems)
+
+    def _section_checks(self):
+        bodies = body_names() + (["board"] if isinstance(self.robot, Sim) and isinstance(
+            self.robot.scene, SeesawBoard) else [])
+        checks = [lambda: self.robot.validate("robot"), self._validate_controller, self._validate_run,
+                  lambda: self.estimator.validate("estimator"), lambda: self.initial_state.validate("initial_state"),
+                  lambda: self.outputs.validate("outputs")]
         if self.controller_model is not None:
-            self.controller_model.validate("controller_model")
+            checks.append(lambda: self.controller_model.validate("controller_model"))
+        checks += [lambda i=i, push=push: push.validate(f"pushes[{i}]", bodies) for i, push in enumerate(self.pushes)]
+        return checks
+
+    def _validate_controller(self) -> None:
         controller = self.controller
         if isinstance(controller, _PAIR_VALIDATED):
             for key, message in controller.validate():
                 raise ConfigError(f"controller.{key}: {message}")
             positive(controller, "controller", ("rate_hz",))
+            _gains_nonnegative(controller, "controller")
         else:
             controller.validate("controller")
+
+    def _validate_run(self) -> None:
         if not self.duration > 0:
-            raise ConfigError(f"duration: must be > 0, got {self.duration}")
+            raise ConfigError(f"duration: must be > 0 s, got {self.duration}")
         if self.realtime_rate < 0:
-            raise ConfigError(f"realtime_rate: must be >= 0, got {self.realtime_rate}")
+            raise ConfigError(f"realtime_rate: must be >= 0 (0: as fast as possible), got {self.realtime_rate}")
         if self.state_source not in STATE_SOURCES:
             raise ConfigError(f"state_source: expected one of {', '.join(STATE_SOURCES)}, got '{self.state_source}'")
         if self.state_source == "ground_truth" and not isinstance(self.robot, Sim):
             raise ConfigError("state_source: 'ground_truth' exists only in simulation (robot: !Sim)")
-        self.estimator.validate("estimator")
-        self.initial_state.validate("initial_state")
-        for i, push in enumerate(self.pushes):
-            push.validate(f"pushes[{i}]")
-        self.outputs.validate("outputs")
+        if self.pushes and isinstance(self.robot, Hardware) and not self.robot.emulator.enabled:
+            raise ConfigError("pushes: only a simulated robot is pushed (robot: !Sim, or the hardware emulator)")
+
+
+def _gains_nonnegative(section, prefix: str) -> None:
+    """The rule for the gains of the controllers validated by (key, message)
+    pairs: every key named as a gain (kp, kd, kp_*, kd_*, ki_*, k_*, *_kp,
+    *_kd) is >= 0: a negative gain pushes away from its target."""
+    for f in dataclasses.fields(section):
+        name, value = f.name, getattr(section, f.name)
+        gain = name in ("kp", "kd") or name.startswith(("kp_", "kd_", "ki_", "k_")) or name.endswith(("_kp", "_kd"))
+        if gain and isinstance(value, (int, float)) and not isinstance(value, bool) and not value >= 0:
+            raise ConfigError(f"{prefix}.{name}: a gain, must be >= 0, got {value}")
 
 
 def controller_model_config(scenario: "Scenario") -> ModelConfig:
@@ -235,16 +277,24 @@ def _drake_message(e: Exception) -> str:
     return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
 
 
+def _parse(text: str, source: str) -> Scenario:
+    read_checked(text, source, Scenario)
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+    except Exception as e:  # what the pre-check let through is still the user's input: no traceback
+        raise ConfigError(f"{source}: {_drake_message(e)}") from None
+
+
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Loads and validates a scenario; raises ConfigError naming file and key."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"scenario file not found: {path}")
-    read_checked(path.read_text(), str(path), Scenario)
     try:
-        scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=Scenario())
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise ConfigError(f"{path}: {_drake_message(e)}") from None
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: cannot be read ({e})") from None
+    scenario = _parse(text, str(path))
     for item in overrides or []:
         apply_override(scenario, item)
     scenario.validate()
@@ -252,11 +302,7 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
 
 
 def loads_scenario(text: str, source: str = "<scenario>") -> Scenario:
-    read_checked(text, source, Scenario)
-    try:
-        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise ConfigError(_drake_message(e)) from None
+    scenario = _parse(text, source)
     scenario.validate()
     return scenario
 
@@ -264,68 +310,68 @@ def loads_scenario(text: str, source: str = "<scenario>") -> Scenario:
 def apply_override(scenario: Scenario, item: str) -> None:
     """Applies one ``key.path=value`` (list items by index: ``pushes.0.time``).
 
-    The value is parsed as YAML and must fit the type of the key it replaces.
+    The value is YAML, read by the rules of the scenario file (Drake's
+    loader, after the same pre-check): ``1e6`` and ``.inf`` are numbers, a
+    section takes a mapping (``robot.imu={rate_hz: 500}`` changes only the
+    keys given) and a tagged one its tag (``controller=!Damping {kd: 1}``).
     """
     if "=" not in item:
         raise ConfigError(f"--set '{item}': expected key.path=value")
     key, text = item.split("=", 1)
-    parts = [p for p in re.split(r"\.", key.strip()) if p]
+    key = key.strip()
+    parts = [p for p in key.split(".") if p]
     if not parts:
         raise ConfigError(f"--set '{item}': empty key")
-    obj = scenario
+    obj, hint = scenario, Scenario
     for depth, part in enumerate(parts[:-1]):
-        obj = _child(obj, part, ".".join(parts[: depth + 1]))
+        obj, hint = _child(obj, hint, part, ".".join(parts[: depth + 1]))
     leaf = parts[-1]
-    old = _child(obj, leaf, key)
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise ConfigError(f"--set {key}: value '{text}' is not valid YAML ({e})") from None
-    value = _coerce(old, value, key)
+    old, leaf_hint = _child(obj, hint, leaf, key)
+    value = _parse_value(text, leaf_hint, old, key)
     if isinstance(obj, list):
         obj[int(leaf)] = value
     else:
         setattr(obj, leaf, value)
 
 
-def _child(obj, part, key):
+def _child(obj, hint, part, key):
+    """The item ``part`` of ``obj`` (a dataclass or a list of type ``hint``) and its type."""
     if isinstance(obj, list):
         try:
-            return obj[int(part)]
+            index = int(part)
+            if index < 0:
+                raise IndexError(index)
+            return obj[index], typing.get_args(hint)[0]
         except (ValueError, IndexError):
-            raise ConfigError(f"--set {key}: no list item '{part}'") from None
+            raise ConfigError(f"--set {key}: no list item '{part}' (the list has {len(obj)})") from None
     if not dataclasses.is_dataclass(obj) or part not in {f.name for f in dataclasses.fields(obj)}:
         known = ", ".join(f.name for f in dataclasses.fields(obj)) if dataclasses.is_dataclass(obj) else "none"
         raise ConfigError(f"--set {key}: unknown key '{part}' (known here: {known})")
+    child_hint = typing.get_type_hints(type(obj))[part]
     value = getattr(obj, part)
     if value is None:  # an unset optional section: setting one of its keys creates it
-        import typing
-
-        options = [a for a in typing.get_args(typing.get_type_hints(type(obj))[part]) if dataclasses.is_dataclass(a)]
+        options = [a for a in typing.get_args(child_hint) if dataclasses.is_dataclass(a)]
         if len(options) == 1:
             value = options[0]()
             setattr(obj, part, value)
-    return value
+    return value, child_hint
 
 
-def _coerce(old, value, key):
-    if dataclasses.is_dataclass(old):
-        raise ConfigError(f"--set {key}: is a section; set one of its keys instead")
-    if isinstance(old, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"--set {key}: expected true/false, got '{value}'")
-        return value
-    if isinstance(old, float) and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(old, int) and isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if isinstance(old, str) and isinstance(value, (str, int, float)):
-        return str(value)
-    if isinstance(old, list) and isinstance(value, list):
-        return value
-    if old is None:
-        return value
-    raise ConfigError(f"--set {key}: expected a value like '{old}', got '{value}'")
+def _parse_value(text: str, hint, old, key: str):
+    """``text`` read as the YAML value of a key of type ``hint`` (now ``old``)."""
+    if isinstance(old, list) and typing.get_origin(hint) is not list:  # the Optional[list] case
+        hint = next(a for a in typing.get_args(hint) if typing.get_origin(a) is list)
+    document = "value:\n" + textwrap.indent(text, "  ") if text.strip() else "value: ''"
+    raw = read_yaml(document, f"--set {key}")
+    try:
+        check_schema(raw["value"] if isinstance(raw, dict) else raw, hint, key)
+    except ConfigError as e:
+        raise ConfigError(f"--set {e}") from None
+    leaf = dataclasses.make_dataclass("Override", [("value", hint, dataclasses.field(default=None))])
+    try:
+        return yaml_load_typed(schema=leaf, data=document, defaults=leaf(copy.deepcopy(old))).value
+    except Exception as e:  # as in _parse
+        raise ConfigError(f"--set {key}: {_drake_message(e)}") from None
 
 
 def dump_scenario(scenario: Scenario) -> str:

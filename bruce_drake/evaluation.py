@@ -16,6 +16,7 @@ Controller-independent: the baseline and the MHPC are judged the same way.
 import numpy as np
 
 from bruce_drake.rotations import tilt_angle
+from bruce_drake.sides import ABSENT
 
 # A run fell when the base tilted beyond this or sank below this fraction of
 # its nominal standing height.
@@ -81,6 +82,8 @@ def tracking(t, com, reference_com, frequency_hz=None, axis=1, t_start=0.0) -> d
     (n, 3) from ``t_start`` on; with a sway frequency, amplitude ratio and
     phase lag [deg] along ``axis``."""
     sel = t >= t_start
+    if not sel.any():
+        return {ABSENT: {"tracking": f"no sample after t_start = {t_start} s"}}
     e = com[sel, :3] - reference_com[sel]
     out = {"tracking_rms_error_m": [float(x) for x in np.sqrt(np.mean(e ** 2, axis=0))],
            "tracking_max_error_m": [float(x) for x in np.abs(e).max(axis=0)]}

@@ -20,6 +20,7 @@ from bruce_drake import estimator_report, ports
 from bruce_drake.config import Scenario, Sim, dump_scenario
 from bruce_drake.evaluation import FALL_HEIGHT_FRACTION, FALL_TILT_DEG, behaviour_figures, tilt_deg
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.sides import ABSENT, merge_figures
 from bruce_drake.station import Station, build_station
 
 
@@ -43,6 +44,10 @@ def summarize(station: Station, context, wall_time_s: float, sim_time_s: float) 
     logs = _logs(station, context)
     m = station.robot.state_model  # laid out as true_state
     summary = _run_figures(station, wall_time_s, sim_time_s)
+    if len(logs[ports.TRUE_STATE].sample_times()) == 0:
+        # Too short for even one logged sample: nothing to evaluate.
+        summary[ABSENT] = {"run": f"no logged sample (outputs.log_period {station.scenario.outputs.log_period} s)"}
+        return summary
     state = logs[ports.TRUE_STATE].data().T
     quat = state[:, m.base_q_start : m.base_q_start + 4]
     base_z = state[:, m.base_q_start + 6]
@@ -58,13 +63,23 @@ def summarize(station: Station, context, wall_time_s: float, sim_time_s: float) 
     summary["com_final_m"] = [float(x) for x in com[-1, :3]]
     tau = logs[ports.APPLIED_TORQUE].data().T
     summary["max_abs_joint_torque_nm"] = float(np.abs(tau).max())
-    summary.update(estimator_report.summarize(logs, m))
-    summary.update(behaviour_figures(station.scenario, logs))
-    summary.update(station.side.report.summarize(logs, m))
+    merge_figures(summary, estimator_report.summarize(logs, m))
+    merge_figures(summary, behaviour_figures(station.scenario, logs))
+    merge_figures(summary, _report_figures(station.side, lambda: station.side.report.summarize(logs, m)))
     for key, value in list(summary.items()):
         if isinstance(value, float) and not math.isfinite(value):
             raise RuntimeError(f"summary figure '{key}' is not finite ({value})")
     return summary
+
+
+def _report_figures(side, summarize) -> dict:
+    """The controller side's figures; a report that fails on the data of a
+    short run (a reduction over no samples) must not cost the run its
+    summary: its figures are then absent, with the reason."""
+    try:
+        return summarize()
+    except (ValueError, IndexError, ZeroDivisionError) as e:
+        return {ABSENT: {side.name: f"too little data for the controller's figures ({type(e).__name__}: {e})"}}
 
 
 def save_log(station: Station, context, path: Path) -> None:
@@ -122,7 +137,11 @@ def save_plots(station: Station, context, out: Path) -> list[str]:
     save_figure(fig, out / "contact_forces.png", f"{station.scenario.name}: contact forces")
     written.append("contact_forces.png")
     written += estimator_report.save_plots(logs, station.robot.model, out, station.scenario.name)
-    written += station.side.report.save_plots(logs, out)
+    try:
+        written += station.side.report.save_plots(logs, out)
+    except (ValueError, IndexError, ZeroDivisionError) as e:  # as in _report_figures
+        print(f"bruce-drake: {station.side.name} plots skipped, too little data ({type(e).__name__}: {e})",
+              file=sys.stderr)
     return written
 
 
@@ -236,7 +255,7 @@ def _simulate(station: Station, out: Path | None, meshcat, progress: bool) -> di
             station.visualizer.PublishRecording()
             (out / "recording.html").write_text(meshcat.StaticHtml())
         save_log(station, context, out / "log.npz")
-        if scenario.outputs.plots:
+        if scenario.outputs.plots and "run" not in summary.get(ABSENT, {}):
             summary["plots"] = save_plots(station, context, out)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

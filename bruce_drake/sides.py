@@ -50,6 +50,20 @@ class SideInputs:
 Logs = Mapping[str, VectorLog]
 
 
+# The summary key naming the figure groups a run was too short for, each with
+# the reason: a short run's summary is still valid, with those figures absent.
+ABSENT = "absent_figures"
+
+
+def merge_figures(into: dict, figures: dict) -> dict:
+    """Adds ``figures`` to ``into`` (returned), the ABSENT reasons of both kept."""
+    absent = {**into.get(ABSENT, {}), **figures.get(ABSENT, {})}
+    into.update(figures)
+    if absent:
+        into[ABSENT] = absent
+    return into
+
+
 class Report:
     """Figures and plots a side adds to a finished run; this one adds none.
 
@@ -75,7 +89,7 @@ class Reports(Report):
     def summarize(self, logs: Logs, robot_model: BruceModel) -> dict:
         out = {}
         for part in self.parts:
-            out.update(part.summarize(logs, robot_model))
+            merge_figures(out, part.summarize(logs, robot_model))
         return out
 
     def save_plots(self, logs: Logs, out: Path) -> list[str]:

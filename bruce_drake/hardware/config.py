@@ -6,6 +6,7 @@ The emulator's simulated robot is configured as ``robot: !Sim`` is
 """
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Optional
 
 from bruce_drake.config_schema import ConfigError, positive
@@ -14,6 +15,8 @@ from bruce_drake.models.config import ModelConfig
 from bruce_drake.systems.sim_config import Sim
 
 NODES = (*ACTUATOR_NODES, SENSE_NODE)
+# DrakeLcm's providers: UDP multicast (the robot), in-process (tests), log file.
+LCM_SCHEMES = ("udpm", "memq", "file")
 
 
 @dataclass
@@ -33,7 +36,19 @@ class CanBus:
     log: str = ""  # write every frame to this python-can log file (.log, .asc, .blf, .csv); '' = off
 
     def validate(self, prefix: str) -> None:
+        import can
+
+        if self.interface not in can.interfaces.VALID_INTERFACES:
+            raise ConfigError(f"{prefix}.interface: python-can has no interface '{self.interface}' (known: "
+                              f"{', '.join(sorted(can.interfaces.VALID_INTERFACES))})")
+        if not self.channel.strip():
+            raise ConfigError(f"{prefix}.channel: must name a channel (e.g. can0), got '{self.channel}'")
         positive(self, prefix, ("bitrate",))
+        if self.log:
+            suffix = Path(self.log.removesuffix(".gz")).suffix.lower()
+            if suffix not in can.io.logger.MESSAGE_WRITERS:
+                raise ConfigError(f"{prefix}.log: python-can writes no '{suffix}' files (known: "
+                                  f"{', '.join(sorted(can.io.logger.MESSAGE_WRITERS))}), got '{self.log}'")
         for node in self.nodes:
             if node not in NODES:
                 raise ConfigError(f"{prefix}.nodes: unknown node {node} (actuators 1-10, sense board 20)")
@@ -122,6 +137,16 @@ class Hardware:
         if self.reply_deadline_s >= 1.0 / self.rate_hz:
             raise ConfigError(f"{prefix}.reply_deadline_s: {self.reply_deadline_s} must be shorter than the "
                               f"period 1/rate_hz = {1.0 / self.rate_hz}")
+        scheme = self.lcm_url.split("://", 1)[0] if "://" in self.lcm_url else ""
+        if scheme not in LCM_SCHEMES:
+            raise ConfigError(f"{prefix}.lcm_url: expected <provider>://..., the provider one of "
+                              f"{', '.join(LCM_SCHEMES)}, got '{self.lcm_url}'")
+        for key in ("command_channel", "status_channel"):
+            if not getattr(self, key).strip():
+                raise ConfigError(f"{prefix}.{key}: must name an LCM channel, got '{getattr(self, key)}'")
+        if self.command_channel == self.status_channel:
+            raise ConfigError(f"{prefix}.status_channel: must differ from command_channel "
+                              f"('{self.command_channel}')")
         if self.start_guard_s < 0:
             raise ConfigError(f"{prefix}.start_guard_s: must be >= 0, got {self.start_guard_s}")
         self.model.validate(f"{prefix}.model")

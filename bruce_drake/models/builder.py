@@ -34,6 +34,11 @@ def link_name(side: str, part: str) -> str:
     return f"{side}_{part}"
 
 
+def body_names() -> list[str]:
+    """The names of BRUCE's bodies in a plant built by :func:`add_bruce`."""
+    return ["base"] + [link_name(side, _CHILD[joint]) for side in SIDES for joint in LEG_JOINTS]
+
+
 def _mirror(v, side):
     v = list(v)
     if side == "l":

@@ -4,6 +4,8 @@ into :class:`~bruce_drake.models.params.RobotParams`."""
 import copy
 from dataclasses import dataclass
 
+import yaml
+
 from bruce_drake.config_schema import ConfigError
 from bruce_drake.models.params import RobotParams, load_params
 
@@ -19,6 +21,12 @@ class ModelConfig:
     def validate(self, prefix: str) -> None:
         if not self.body_mass_scale > 0:
             raise ConfigError(f"{prefix}.body_mass_scale: must be > 0, got {self.body_mass_scale}")
+        # Loaded now, so that a missing or broken parameter file is reported
+        # before the run rather than when the plant is built.
+        try:
+            load_params(self.params)
+        except (OSError, ValueError, RuntimeError, TypeError, yaml.YAMLError) as e:
+            raise ConfigError(f"{prefix}.params: {str(e).strip().splitlines()[0]}") from None
 
 
 def resolve_params(model: ModelConfig) -> RobotParams:

@@ -108,6 +108,7 @@ from bruce_drake.config_schema import ConfigError
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.rotations import R_to_quat, skew, so3_exp
+from bruce_drake.sides import ABSENT
 
 NX = 27  # error-state dimension
 EP, EV, ETH, ED, EBA, EBG = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 21), slice(21, 24), slice(24, 27))
@@ -211,7 +212,12 @@ class EstimatorConfig:
         for key in ("debounce_ticks", "init_ticks", "frozen_ticks", "reanchor_ticks"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"{prefix}.{key}: must be >= 1, got {getattr(self, key)}")
-        for key in ("accel_bias_walk", "gyro_bias_walk", "foothold_walk", "ground_std_m"):
+        for key in ("stuck_closed_height_m", "stuck_closed_speed", "stuck_open_height_m", "stuck_open_speed",
+                    "joint_speed_limit"):
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
+        for key in ("accel_bias_walk", "gyro_bias_walk", "foothold_walk", "ground_std_m", "joint_limit_margin",
+                    "initial_height_above_ground_m"):
             if getattr(self, key) < 0:
                 raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
         for key, n in (("accel_bias", 3), ("gyro_bias", 3), ("initial_base_xy", 2)):
@@ -839,10 +845,13 @@ def estimation_figures(t, true_state, estimated_state, model: BruceModel, health
     (yaw included); position drift is the change of the position error from
     the first sample kept (absolute position is a convention at start).
     ``health``: (N, HEALTH_SIZE) samples; the fraction of samples with each
-    raised flag is reported.
+    raised flag is reported. Without a sample after ``settle_s`` the
+    figures are absent, and ``absent_figures`` says why.
     """
     t = np.asarray(t)
     keep = t >= settle_s
+    if not keep.any():
+        return {ABSENT: {"estimator": f"no sample after the first {settle_s} s (initialization)"}}
     X, Y = np.asarray(true_state)[keep], np.asarray(estimated_state)[keep]
     qs, nq, vs = model.base_q_start, model.plant.num_positions(), model.base_v_start
     qa, qb = X[:, qs : qs + 4], Y[:, qs : qs + 4]

@@ -47,7 +47,7 @@ the structure. Two backends solve the same QP:
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Optional
 
 import numpy as np
@@ -60,6 +60,7 @@ from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.rotations import quat_to_R, rpy_to_R
 
+MAX_MU = 2.0  # as the simulator's friction range: beyond any real contact pair
 OSQP_INFTY = 1e30  # OSQP treats bounds beyond this as infinite
 N = NUM_JOINTS
 NC = NUM_CONTACTS
@@ -185,6 +186,24 @@ class Mhpc:
                 bad.append((key, f"must be > 0, got {value}"))
         if self.motor_torque_limit is not None and not self.motor_torque_limit > 0:
             bad.append(("motor_torque_limit", f"must be > 0, got {self.motor_torque_limit}"))
+        if not 0 < self.mu <= MAX_MU:
+            bad.append(("mu", f"must be in (0, {MAX_MU}] (a Coulomb coefficient), got {self.mu}"))
+        nonnegative = {"kp_motor": self.kp_motor, "kd_motor": self.kd_motor, "fallback_kp": self.fallback_kp,
+                       "fallback_kd": self.fallback_kd, "osqp.eps_rel": self.osqp.eps_rel,
+                       "osqp.adaptive_rho_interval": self.osqp.adaptive_rho_interval,
+                       "reference.sway_amplitude": self.reference.sway_amplitude,
+                       "reference.sway_frequency": self.reference.sway_frequency,
+                       "reference.sway_start": self.reference.sway_start}
+        for section, values in (("weights", self.weights), ("gains", self.gains)):
+            for f in fields(values):  # every weight and gain: a cost or a stiffness, never negative
+                value = getattr(values, f.name)
+                for v in value if isinstance(value, list) else [value]:
+                    nonnegative[f"{section}.{f.name}"] = min(v, nonnegative.get(f"{section}.{f.name}", v))
+        for key, value in nonnegative.items():
+            if not value >= 0:
+                bad.append((key, f"must be >= 0, got {value}"))
+        if not self.osqp.rho > 0:
+            bad.append(("osqp.rho", f"must be > 0, got {self.osqp.rho}"))
         if self.horizon_steps < 2:
             bad.append(("horizon_steps", f"must be >= 2, got {self.horizon_steps}"))
         if not 0 <= self.normal_force_min <= self.normal_force_max:

@@ -38,13 +38,24 @@ class Push:
             raise ValueError("'force'/'impulse' must be 3 finite numbers")
         return f
 
-    def validate(self, prefix: str) -> None:
+    def validate(self, prefix: str, bodies: list[str]) -> None:
+        """``bodies``: the names of the bodies a push may act on."""
+        if not self.duration > 0:
+            raise ConfigError(f"{prefix}.duration: must be > 0 s, got {self.duration}")
+        for key in ("force", "impulse"):
+            value = getattr(self, key)
+            if value is not None and len(value) != 3:
+                raise ConfigError(f"{prefix}.{key}: expected 3 values (world x, y, z), got {len(value)}")
         try:
             self.force_vector()
         except ValueError as e:
             raise ConfigError(f"{prefix}: {e}") from None
         if self.time < 0:
             raise ConfigError(f"{prefix}.time: must be >= 0, got {self.time}")
+        if len(self.point) != 3:
+            raise ConfigError(f"{prefix}.point: expected 3 values (body frame), got {len(self.point)}")
+        if self.body not in bodies:
+            raise ConfigError(f"{prefix}.body: no body '{self.body}' (bodies: {', '.join(bodies)})")
 
 
 class PushSchedule(LeafSystem):

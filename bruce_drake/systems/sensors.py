@@ -39,6 +39,7 @@ class ImuConfig:
         for key in ("accel_bias", "gyro_bias"):
             if len(getattr(self, key)) != 3:
                 raise ConfigError(f"{prefix}.{key}: expected 3 values, got {len(getattr(self, key))}")
+        _seed(self, prefix)
 
 
 @dataclass
@@ -68,6 +69,13 @@ class EncoderConfig:
         for key in ("resolution_rad", "velocity_noise_std"):
             if getattr(self, key) < 0:
                 raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
+        _seed(self, prefix)
+
+
+def _seed(section, prefix: str) -> None:
+    # numpy's seed sequences take non-negative integers only.
+    if section.seed < 0:
+        raise ConfigError(f"{prefix}.seed: must be >= 0, got {section.seed}")
 
 
 class ContactForceReader(LeafSystem):

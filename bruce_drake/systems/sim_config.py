@@ -14,6 +14,10 @@ from bruce_drake.systems.scene import FlatGround, SeesawBoard
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
 
 DISCRETE_CONTACT_APPROXIMATIONS = ("lagged", "sap", "similar")
+# Coulomb friction of real contact pairs lies well inside this (rubber on
+# concrete is about 1); beyond it the discrete contact solvers misbehave.
+FRICTION_RANGE = (0.0, 2.0)
+MAX_TIME_STEP = 0.01  # s: coarser steps cannot resolve the 500 Hz control
 
 
 @dataclass
@@ -37,7 +41,13 @@ class Sim:
     scene: Union[FlatGround, SeesawBoard] = field(default_factory=FlatGround)
 
     def validate(self, prefix: str) -> None:
-        positive(self, prefix, ("time_step", "friction", "penetration_allowance", "stiction_tolerance"))
+        positive(self, prefix, ("time_step", "penetration_allowance", "stiction_tolerance"))
+        if not 0 < self.time_step <= MAX_TIME_STEP:
+            raise ConfigError(f"{prefix}.time_step: must be in (0, {MAX_TIME_STEP}] s, got {self.time_step}")
+        lo, hi = FRICTION_RANGE
+        if not lo < self.friction <= hi:
+            raise ConfigError(f"{prefix}.friction: must be in ({lo}, {hi}] (a Coulomb coefficient), "
+                              f"got {self.friction}")
         if self.discrete_contact_approximation not in DISCRETE_CONTACT_APPROXIMATIONS:
             raise ConfigError(f"{prefix}.discrete_contact_approximation: expected 'lagged', 'sap' or "
                               f"'similar', got '{self.discrete_contact_approximation}'")

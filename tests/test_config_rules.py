@@ -1,0 +1,190 @@
+"""Every input checked before the run: one message per problem, naming the
+key, the value and what is allowed; and the pre-check agrees with Drake's
+loader on what a number, an integer, a bool and a string are."""
+
+from dataclasses import dataclass, field
+
+import pytest
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+from bruce_drake.config import ConfigError, Scenario, apply_override, load_scenario, loads_scenario
+from bruce_drake.config_schema import check_schema, read_yaml
+
+
+@pytest.mark.parametrize("text,message", [
+    # every number finite
+    ("duration: .nan", "duration: must be a finite number, got nan"),
+    ("robot: !Sim {friction: .inf}", "robot.friction: must be a finite number, got inf"),
+    ("controller: !Impedance {kp: .nan}", "controller.kp: must be a finite number"),
+    ("initial_state: {base_offset: [0, .inf, 0]}", "initial_state.base_offset[1]: must be a finite number"),
+    ("robot: !Hardware {homing_offsets: [0, 0, 0, 0, 0, 0, 0, 0, 0, .nan]}", "robot.homing_offsets[9]"),
+    ("controller: !Mhpc {weights: {com_position: [1, .inf, 1]}}", "controller.weights.com_position[1]"),
+    ("controller: !Jump {kp: .nan}", "controller.kp: must be a finite number"),
+    # signs and ranges
+    ("robot: !Sim {friction: 3}", "robot.friction: must be in (0.0, 2.0]"),
+    ("robot: !Sim {friction: 0}", "robot.friction: must be in (0.0, 2.0]"),
+    ("robot: !Sim {time_step: 0.5}", "robot.time_step: must be in (0, 0.01]"),
+    ("controller: !Impedance {kd: -0.1}", "controller.kd: must be >= 0"),
+    ("controller: !Mhpc {mu: 5}", "controller.mu: must be in (0, 2.0]"),
+    ("controller: !Mhpc {gains: {com_kd: -1}}", "controller.gains.com_kd: must be >= 0"),
+    ("controller: !Mhpc {weights: {linear_momentum: [1, -1, 1]}}", "controller.weights.linear_momentum"),
+    ("controller: !Mhpc {fallback_kd: -1}", "controller.fallback_kd: must be >= 0"),
+    ("controller: !Mhpc {osqp: {rho: 0}}", "controller.osqp.rho: must be > 0"),
+    ("controller: !Seesaw {ki_level: -1}", "controller.ki_level: must be >= 0"),
+    ("controller: !Walk {kd: -1}", "controller.kd: a gain, must be >= 0"),
+    ("pushes: [{time: 1, duration: 0, force: [1, 0, 0]}]", "pushes[0].duration: must be > 0 s"),
+    ("pushes: [{time: 1, force: [1, 0]}]", "pushes[0].force: expected 3 values"),
+    ("pushes: [{time: 1, force: [1, 0, 0], point: [0, 0]}]", "pushes[0].point: expected 3 values"),
+    ("robot: !Sim {imu: {seed: -1}}", "robot.imu.seed: must be >= 0"),
+    ("robot: !Sim {encoder: {seed: -3}}", "robot.encoder.seed: must be >= 0"),
+    ("estimator: {stuck_open_speed: 0}", "estimator.stuck_open_speed: must be > 0"),
+    ("estimator: {joint_limit_margin: -1}", "estimator.joint_limit_margin: must be >= 0"),
+    ("realtime_rate: -1", "realtime_rate: must be >= 0"),
+    # names resolved
+    ("pushes: [{time: 1, force: [1, 0, 0], body: torso}]", "pushes[0].body: no body 'torso' (bodies: base,"),
+    ("robot: !Sim {model: {params: no_such_file.yaml}}", "robot.model.params: robot model 'no_such_file.yaml'"),
+    ("controller_model: {params: bruce_xl}", "controller_model.params: robot model 'bruce_xl'"),
+    ("controller: !Stand {}", "controller: unknown type !Stand"),
+    ("robot: !Hardware {buses: [{interface: socketcann}]}", "robot.buses[0].interface: python-can has no interface"),
+    ("robot: !Hardware {buses: [{channel: ''}]}", "robot.buses[0].channel: must name a channel"),
+    ("robot: !Hardware {buses: [{log: frames.xyz}]}", "robot.buses[0].log: python-can writes no '.xyz' files"),
+    ("robot: !Hardware {lcm_url: 'http://x'}", "robot.lcm_url: expected <provider>://"),
+    ("robot: !Hardware {status_channel: BRUCE_COMMAND}", "robot.status_channel: must differ"),
+    ("robot: !Hardware {}\npushes: [{time: 1, force: [1, 0, 0]}]", "pushes: only a simulated robot is pushed"),
+    # structure
+    ("duration: 1\nduration: 2", "key 'duration' is given twice"),
+    ("robot: !Sim {friction: 0.5, friction: 0.6}", "key 'friction' is given twice"),
+    ("robot: !Sim", "robot: a tag (!Sim) must be followed by a mapping"),
+    ("initial_state:", "initial_state: expected a mapping of InitialState keys"),
+    ("outputs: !Outputs {}", "outputs: takes no tag"),
+    ("pushes: [~]", "pushes[0]: expected a mapping of Push keys"),
+    ("", "<top level>: expected a mapping of Scenario keys"),
+    ("name: 3", "name: expected a string, got '3' (quote it"),
+    ("[" * 2000, "not valid YAML"),
+])
+def test_each_kind_of_bad_value_is_named(text, message):
+    with pytest.raises(ConfigError) as err:
+        loads_scenario(text)
+    assert message in str(err.value)
+
+
+def test_every_problem_is_reported_once():
+    with pytest.raises(ConfigError) as err:
+        loads_scenario("duration: -1\nrobot: !Sim {friction: 3}\npushes: [{time: -1, force: [1, 0, 0]}]\n"
+                       "outputs: {log_period: 0}")
+    keys = sorted(p.split(":")[0] for p in err.value.problems)
+    assert keys == ["duration", "outputs.log_period", "pushes[0].time", "robot.friction"]
+    with pytest.raises(ConfigError) as err:
+        loads_scenario("duration: .nan\nrealtime_rate: .inf")
+    assert len(err.value.problems) == 2
+
+
+def test_every_example_is_valid():
+    from pathlib import Path
+
+    for path in sorted(Path(__file__).parents[1].glob("examples/*.yaml")):
+        load_scenario(path)
+
+
+def test_push_bodies_are_the_plant_bodies():
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from bruce_drake.models.builder import add_bruce, body_names
+    from bruce_drake.models.params import load_params
+
+    plant = MultibodyPlant(0.0)
+    instance = add_bruce(plant, load_params("paper"))
+    assert sorted(body_names()) == sorted(plant.get_body(i).name() for i in plant.GetBodyIndices(instance))
+
+
+# ------------------------------------------------------------ the loader agrees with Drake's
+@dataclass
+class _Scalars:
+    f: float = 0.0
+    i: int = 0
+    b: bool = False
+    s: str = ""
+    fl: list[float] = field(default_factory=list)
+
+
+SPELLINGS = ["1e6", "1E6", "-1.5e-3", "+1", ".5", "-.5", "1.", "1_000", "0x1f", "0b11", "010", "0o10", "1:30",
+             ".inf", "-.inf", ".NaN", "inf", "nan", "Infinity", "'2.5'", '"7"', "'1e3'", "~", "null", "true",
+             "True", "yes", "off", "'true'", "'yes'", "y", "1,5", "1e", "abc", "''", "[1]", "{a: 1}", "2.0", "2.5",
+             "99999999999999999999", "!!str 3", "!!float 1", "- 1", "[1e6, .inf]", "[1, x]"]
+
+
+def _drake_accepts(key, text):
+    try:
+        yaml_load_typed(schema=_Scalars, data=f"{key}: {text}", defaults=_Scalars())
+        return True
+    except (RuntimeError, ValueError, TypeError, yaml.YAMLError):
+        return False
+
+
+def _ours_accepts(key, text):
+    try:
+        check_schema(read_yaml(f"{key}: {text}", "<test>"), _Scalars)
+        return True
+    except ConfigError:
+        return False
+
+
+# The one deliberate difference: where a list is expected, Drake iterates a
+# string's characters ('"12"' loads as [1.0, 2.0]); the pre-check refuses a string.
+STRING_AS_LIST = {'"7"', "''", "!!str 3"}
+
+
+@pytest.mark.parametrize("key", ["f", "i", "b", "s", "fl"])
+def test_precheck_accepts_what_drake_accepts(key):
+    disagree = {t for t in SPELLINGS if _drake_accepts(key, t) != _ours_accepts(key, t)}
+    assert disagree == (STRING_AS_LIST if key == "fl" else set())
+
+
+def test_numbers_in_every_spelling_drake_takes():
+    s = loads_scenario("duration: 1e1\nrobot: !Sim {friction: '0.5', time_step: 5E-4}\n"
+                       "pushes: [{time: 1_0, force: [1e1, -.5, 0x10]}]")
+    assert (s.duration, s.robot.friction, s.robot.time_step) == (10.0, 0.5, 5e-4)
+    assert s.pushes[0].time == 10.0 and s.pushes[0].force == [10.0, -0.5, 16.0]
+
+
+@pytest.mark.parametrize("item,check", [
+    ("duration=1e1", lambda s: s.duration == 10.0),
+    ("robot.friction='0.5'", lambda s: s.robot.friction == 0.5),
+    ("robot.imu.seed=3.0", lambda s: s.robot.imu.seed == 3),
+    ("outputs.plots=off", lambda s: s.outputs.plots is False),
+    ("robot.imu={rate_hz: 500}", lambda s: s.robot.imu.rate_hz == 500.0 and s.robot.imu.seed == 0),
+    ("controller=!Damping {kd: 1}", lambda s: s.controller.kd == 1.0),
+    ("pushes=[{time: 1, force: [1, 0, 0]}]", lambda s: s.pushes[0].force == [1.0, 0.0, 0.0]),
+    ("robot.imu.accel_bias=[0, 0, 1e-2]", lambda s: s.robot.imu.accel_bias == [0.0, 0.0, 0.01]),
+])
+def test_overrides_read_values_as_the_file_does(item, check):
+    s = Scenario()
+    apply_override(s, item)
+    s.validate()
+    assert check(s)
+
+
+@pytest.mark.parametrize("item,message", [
+    ("duration=", "--set duration: expected a number, got ''"),
+    ("duration=abc", "--set duration: expected a number, got 'abc'"),
+    ("name=3", "--set name: expected a string"),
+    ("robot.imu.seed=1.5", "--set robot.imu.seed: expected an integer"),
+    ("robot.imu={rate: 5}", "robot.imu.rate: unknown key"),
+    ("robot.imu={rate_hz: 1, rate_hz: 2}", "key 'rate_hz' is given twice"),
+    ("controller=!Nope {}", "unknown type !Nope"),
+    ("pushes.-1.time=1", "no list item '-1'"),
+])
+def test_bad_overrides_are_named(item, message):
+    with pytest.raises(ConfigError) as err:
+        apply_override(Scenario(), item)
+    assert message in str(err.value)
+
+
+def test_non_finite_overrides_fail_validation(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("{}\n")
+    for item, key in (("robot.friction=.inf", "robot.friction"), ("duration=nan", "duration"),
+                      ("controller=!Impedance {kp: .nan}", "controller.kp")):
+        with pytest.raises(ConfigError, match=key):
+            load_scenario(path, [item])
