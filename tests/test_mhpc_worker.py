@@ -203,3 +203,26 @@ def test_reinitialized_simulation_keeps_working(model, reference):
         assert np.all(np.isfinite(cmd)) and ctrl.worker.alive
     finally:
         ctrl.close()
+
+
+def test_worker_ignores_modules_in_the_users_directory(model, reference, tmp_path, monkeypatch):
+    """A script of the user's named like a standard-library module, in the
+    directory bruce-drake runs from, is not imported into the worker: the
+    worker solves, within its usual time, and stops when closed."""
+    from bruce_drake.systems.mhpc_worker import MhpcWorker
+
+    marker = tmp_path / "imported"
+    for name in ("bisect", "random", "queue"):
+        (tmp_path / f"{name}.py").write_text(f"open({str(marker)!r}, 'a').write('{name}\\n')\n"
+                                             "raise SystemExit('shadowing module imported')\n")
+    monkeypatch.chdir(tmp_path)
+    nw = MhpcController(model, Mhpc()).qp.warm_size
+    worker = MhpcWorker(model.params, Mhpc(), timeout=30.0, startup_timeout=60.0, warm_size=nw)
+    try:
+        worker.submit(state(model), reference, np.zeros(nw))
+        solution = worker.result()
+        assert worker.alive and np.all(np.isfinite(solution))
+    finally:
+        worker.close()
+    assert worker.process.wait(timeout=10) is not None
+    assert not marker.exists(), marker.read_text()

@@ -32,7 +32,11 @@ bruce_drake.systems.mhpc_worker FD``: no fork of a process that may hold
 threads such as Meshcat's, and no re-import of the caller's main script as
 multiprocessing's spawn would do); it exits when its end of the socket
 closes, and :meth:`MhpcWorker.close` (also run when the owner is garbage
-collected or the interpreter exits) ends it.
+collected or the interpreter exits) ends it. It starts without the current
+directory on its import path (Python's ``-P``; on 3.10, which lacks it, in
+the package's own directory): ``python -m`` would otherwise put the user's
+directory first, and a script there named like a standard-library module
+(``bisect.py``, ``random.py``) would be imported into the worker instead.
 """
 
 import os
@@ -44,6 +48,7 @@ import sys
 import time
 import traceback
 import weakref
+from pathlib import Path
 
 import numpy as np
 
@@ -173,6 +178,17 @@ def _shutdown(process, sock):
             process.wait(timeout=2.0)
 
 
+# -P keeps the working directory off sys.path; Python 3.10 has no -P, so
+# there the worker starts in the directory that holds the bruce_drake
+# package (on the path already, and ours).
+_SAFE_PATH = sys.version_info >= (3, 11)
+_WORKER_CWD = None if _SAFE_PATH else str(Path(__file__).resolve().parents[2])
+
+
+def _isolated_python() -> list[str]:
+    return [sys.executable, "-P"] if _SAFE_PATH else [sys.executable]
+
+
 class WorkerLost(RuntimeError):
     """The worker died, hung past its timeout, or raised."""
 
@@ -193,9 +209,9 @@ class MhpcWorker:
                  warm_size: int = 0):
         self._sock, child = socket.socketpair()
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")  # small dense algebra: one core
-        self.process = subprocess.Popen([sys.executable, "-m", "bruce_drake.systems.mhpc_worker",
+        self.process = subprocess.Popen([*_isolated_python(), "-m", "bruce_drake.systems.mhpc_worker",
                                          str(child.fileno())], pass_fds=(child.fileno(),), env=env,
-                                        stdin=subprocess.DEVNULL)
+                                        stdin=subprocess.DEVNULL, cwd=_WORKER_CWD)
         child.close()
         blob = pickle.dumps((params, config, transmission, warm_size))
         self._sock.sendall(len(blob).to_bytes(8, "little") + blob)
