@@ -15,7 +15,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from bruce_drake import ports
 from bruce_drake.config_schema import ConfigError, positive
-from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
+from bruce_drake.models.joints import CONTACT_NAMES, JOINT_NAMES, NUM_CONTACTS, NUM_JOINTS
 
 
 @dataclass
@@ -268,3 +268,118 @@ class JointEncoders(LeafSystem):
         if self._config.velocity_noise_std > 0:
             x[NUM_JOINTS:] += self._noise.sample(round(context.get_time() / self._period))
         output.SetFromVector(x)
+
+
+# ---------------------------------------------------------------- fault injection
+SWITCH_FAULTS = ("switch_open", "switch_closed", "switch_chatter")
+IMU_FAULTS = ("imu_frozen", "imu_saturated")
+ENCODER_FAULTS = ("encoder_frozen", "encoder_jump")
+FAULT_KINDS = SWITCH_FAULTS + IMU_FAULTS + ENCODER_FAULTS
+# Full scale of the ISM330DHCX as the sense board configures it (+-4 g,
+# +-500 deg/s): where a saturated IMU's readings sit.
+IMU_FULL_SCALE = (4 * 9.80665, 8.7266)
+
+
+@dataclass
+class SensorFault:
+    """A sensor fault injected from ``start_time`` [s] on (``robot.faults``).
+
+    ``kind``: 'switch_open' (the switches of ``contacts`` read open: dead),
+    'switch_closed' (stuck closed), 'switch_chatter' (they toggle every
+    ``period`` s), 'imu_frozen' (the last sample before the fault repeated),
+    'imu_saturated' (every axis at full scale), 'encoder_frozen' (``joint``'s
+    position and velocity held), 'encoder_jump' (``joint``'s position offset
+    by ``jump_rad``)."""
+
+    kind: str = "switch_open"
+    start_time: float = 0.0
+    contacts: list[str] = field(default_factory=lambda: list(CONTACT_NAMES))
+    joint: str = ""
+    period: float = 0.02
+    jump_rad: float = 0.1
+
+    def validate(self, prefix: str) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise ConfigError(f"{prefix}.kind: expected one of {', '.join(FAULT_KINDS)}, got '{self.kind}'")
+        if self.start_time < 0:
+            raise ConfigError(f"{prefix}.start_time: must be >= 0 s, got {self.start_time}")
+        if self.kind in SWITCH_FAULTS:
+            unknown = [c for c in self.contacts if c not in CONTACT_NAMES]
+            if unknown or not self.contacts:
+                raise ConfigError(f"{prefix}.contacts: expected some of {', '.join(CONTACT_NAMES)}, "
+                                  f"got {self.contacts}")
+        if self.kind in ENCODER_FAULTS and self.joint not in JOINT_NAMES:
+            raise ConfigError(f"{prefix}.joint: expected one of {', '.join(JOINT_NAMES)}, got '{self.joint}'")
+        if self.kind == "switch_chatter" and not self.period > 0:
+            raise ConfigError(f"{prefix}.period: must be > 0 s, got {self.period}")
+
+
+class SensorFaults(LeafSystem):
+    """Applies :class:`SensorFault` s to the simulated sensors' readings.
+
+    @system{ SensorFaults,
+        @input_port{imu_in} @input_port{contacts_in} @input_port{joint_state_in},
+        @output_port{imu} @output_port{contacts} @output_port{joint_state} }
+
+    A frozen sensor repeats what it read last before its fault: that reading
+    is kept in discrete state, sampled every ``period`` s (the sense rate)
+    until the fault starts.
+    """
+
+    def __init__(self, faults: list[SensorFault], period: float):
+        super().__init__()
+        for i, fault in enumerate(faults):
+            fault.validate(f"faults[{i}]")
+        self._faults = list(faults)
+        self._imu = self.DeclareVectorInputPort("imu_in", 6)
+        self._contacts = self.DeclareVectorInputPort("contacts_in", NUM_CONTACTS)
+        self._joints = self.DeclareVectorInputPort("joint_state_in", 2 * NUM_JOINTS)
+        self._held = self.DeclareDiscreteState(6 + 2 * NUM_JOINTS)  # the last healthy imu, joint state
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._hold)
+        self.DeclareVectorOutputPort(ports.IMU, 6, self._output_imu)
+        self.DeclareVectorOutputPort(ports.CONTACTS, NUM_CONTACTS, self._output_contacts)
+        self.DeclareVectorOutputPort(ports.JOINT_STATE, 2 * NUM_JOINTS, self._output_joints)
+
+    def _active(self, context, kinds):
+        t = context.get_time()
+        return [f for f in self._faults if f.kind in kinds and t >= f.start_time]
+
+    def _hold(self, context, discrete_state):
+        held = discrete_state.get_mutable_vector(self._held).get_mutable_value()
+        t = context.get_time()
+        # Held until a freeze starts; the sample at the start time itself is the fault's.
+        if not any(f.kind == "imu_frozen" and t >= f.start_time for f in self._faults):
+            held[:6] = self._imu.Eval(context)
+        if not any(f.kind == "encoder_frozen" and t >= f.start_time for f in self._faults):
+            held[6:] = self._joints.Eval(context)
+
+    def _output_imu(self, context, output: BasicVector):
+        y = self._imu.Eval(context).copy()
+        for fault in self._active(context, IMU_FAULTS):
+            if fault.kind == "imu_frozen":
+                y = context.get_discrete_state(self._held).get_value()[:6].copy()
+            else:
+                y = np.repeat(IMU_FULL_SCALE, 3)
+        output.SetFromVector(y)
+
+    def _output_contacts(self, context, output: BasicVector):
+        y = self._contacts.Eval(context).copy()
+        for fault in self._active(context, SWITCH_FAULTS):
+            if fault.kind == "switch_chatter":
+                value = float(int((context.get_time() - fault.start_time) / fault.period) % 2 == 0)
+            else:
+                value = 1.0 if fault.kind == "switch_closed" else 0.0
+            for name in fault.contacts:
+                y[CONTACT_NAMES.index(name)] = value
+        output.SetFromVector(y)
+
+    def _output_joints(self, context, output: BasicVector):
+        y = self._joints.Eval(context).copy()
+        held = context.get_discrete_state(self._held).get_value()[6:]
+        for fault in self._active(context, ENCODER_FAULTS):
+            j = JOINT_NAMES.index(fault.joint)
+            if fault.kind == "encoder_frozen":
+                y[j], y[NUM_JOINTS + j] = held[j], held[NUM_JOINTS + j]
+            else:
+                y[j] += fault.jump_rad
+        output.SetFromVector(y)

@@ -36,7 +36,7 @@ from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators
 from bruce_drake.systems.pushes import Push, PushSchedule
 from bruce_drake.systems.scene import BoardDrive, BoardReader, SeesawBoard, add_seesaw
-from bruce_drake.systems.sensors import ContactForceReader, JointEncoders, SenseBoard
+from bruce_drake.systems.sensors import ContactForceReader, JointEncoders, SenseBoard, SensorFaults
 from bruce_drake.systems.sim_config import Sim
 
 
@@ -119,9 +119,9 @@ class SimBruce(Diagram):
         if config.encoder.resolution_rad > 0 or config.encoder.velocity_noise_std > 0:
             encoders = builder.AddNamedSystem("encoders", JointEncoders(config.encoder, config.time_step))
             builder.Connect(joints.get_output_port(), encoders.get_input_port())
-            builder.ExportOutput(encoders.get_output_port(), ports.JOINT_STATE)
+            joint_state = encoders.get_output_port()
         else:  # ideal encoders: no system in the loop
-            builder.ExportOutput(joints.get_output_port(), ports.JOINT_STATE)
+            joint_state = joints.get_output_port()
 
         # IMU: Drake's ideal sensors on the base; the sense board samples them.
         X_BS = m.imu_frame.GetFixedPoseInBodyFrame()
@@ -144,8 +144,15 @@ class SimBruce(Diagram):
         builder.Connect(accel.get_measurement_output_port(), sense.GetInputPort("specific_force"))
         builder.Connect(gyro.get_measurement_output_port(), sense.GetInputPort("angular_rate"))
         builder.Connect(plant.get_contact_results_output_port(), sense.GetInputPort("contact_results"))
-        builder.ExportOutput(sense.GetOutputPort(ports.IMU), ports.IMU)
-        builder.ExportOutput(sense.GetOutputPort(ports.CONTACTS), ports.CONTACTS)
+        sensed = {ports.JOINT_STATE: joint_state, ports.IMU: sense.GetOutputPort(ports.IMU),
+                  ports.CONTACTS: sense.GetOutputPort(ports.CONTACTS)}
+        if config.faults:
+            faults = builder.AddNamedSystem("sensor_faults", SensorFaults(config.faults, 1.0 / config.imu.rate_hz))
+            for name, port in list(sensed.items()):
+                builder.Connect(port, faults.GetInputPort(f"{name}_in"))
+                sensed[name] = faults.GetOutputPort(name)
+        for name, port in sensed.items():
+            builder.ExportOutput(port, name)
         forces = builder.AddNamedSystem("contact_forces", ContactForceReader(ids))
         builder.Connect(plant.get_contact_results_output_port(), forces.get_input_port())
         builder.ExportOutput(self.actuators.joint_torque_port, ports.APPLIED_TORQUE)

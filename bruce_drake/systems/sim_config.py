@@ -11,7 +11,7 @@ from typing import Union
 from bruce_drake.config_schema import ConfigError, positive
 from bruce_drake.models.config import ModelConfig
 from bruce_drake.systems.scene import FlatGround, SeesawBoard
-from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
+from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig, SensorFault
 
 DISCRETE_CONTACT_APPROXIMATIONS = ("lagged", "sap", "similar")
 # Coulomb friction of real contact pairs lies well inside this (rubber on
@@ -39,6 +39,9 @@ class Sim:
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     # What the robot stands on: !FlatGround {} or !SeesawBoard {...}.
     scene: Union[FlatGround, SeesawBoard] = field(default_factory=FlatGround)
+    # Sensor faults injected into the readings the robot block reports (not
+    # into the ground truth): [{kind: switch_open, start_time: 1.0}, ...].
+    faults: list[SensorFault] = field(default_factory=list)
 
     def validate(self, prefix: str) -> None:
         positive(self, prefix, ("time_step", "penetration_allowance", "stiction_tolerance"))
@@ -56,3 +59,5 @@ class Sim:
         self.contact_switch.validate(f"{prefix}.contact_switch")
         self.encoder.validate(f"{prefix}.encoder")
         self.scene.validate(f"{prefix}.scene")
+        for i, fault in enumerate(self.faults):
+            fault.validate(f"{prefix}.faults[{i}]")
