@@ -11,9 +11,13 @@ from typing import Union
 from bruce_drake.config_schema import ConfigError, positive
 from bruce_drake.models.config import ModelConfig
 from bruce_drake.systems.scene import FlatGround, SeesawBoard
-from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig
+from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig, SensorFault
 
 DISCRETE_CONTACT_APPROXIMATIONS = ("lagged", "sap", "similar")
+# Coulomb friction of real contact pairs lies well inside this (rubber on
+# concrete is about 1); beyond it the discrete contact solvers misbehave.
+FRICTION_RANGE = (0.0, 2.0)
+MAX_TIME_STEP = 0.01  # s: coarser steps cannot resolve the 500 Hz control
 
 
 @dataclass
@@ -35,9 +39,18 @@ class Sim:
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     # What the robot stands on: !FlatGround {} or !SeesawBoard {...}.
     scene: Union[FlatGround, SeesawBoard] = field(default_factory=FlatGround)
+    # Sensor faults injected into the readings the robot block reports (not
+    # into the ground truth): [{kind: switch_open, start_time: 1.0}, ...].
+    faults: list[SensorFault] = field(default_factory=list)
 
     def validate(self, prefix: str) -> None:
-        positive(self, prefix, ("time_step", "friction", "penetration_allowance", "stiction_tolerance"))
+        positive(self, prefix, ("time_step", "penetration_allowance", "stiction_tolerance"))
+        if not 0 < self.time_step <= MAX_TIME_STEP:
+            raise ConfigError(f"{prefix}.time_step: must be in (0, {MAX_TIME_STEP}] s, got {self.time_step}")
+        lo, hi = FRICTION_RANGE
+        if not lo < self.friction <= hi:
+            raise ConfigError(f"{prefix}.friction: must be in ({lo}, {hi}] (a Coulomb coefficient), "
+                              f"got {self.friction}")
         if self.discrete_contact_approximation not in DISCRETE_CONTACT_APPROXIMATIONS:
             raise ConfigError(f"{prefix}.discrete_contact_approximation: expected 'lagged', 'sap' or "
                               f"'similar', got '{self.discrete_contact_approximation}'")
@@ -46,3 +59,5 @@ class Sim:
         self.contact_switch.validate(f"{prefix}.contact_switch")
         self.encoder.validate(f"{prefix}.encoder")
         self.scene.validate(f"{prefix}.scene")
+        for i, fault in enumerate(self.faults):
+            fault.validate(f"{prefix}.faults[{i}]")
