@@ -13,7 +13,7 @@ from bruce_drake.config import CanBus, ConfigError, Hardware, HardwareEmulator, 
 from bruce_drake.hardware.bruce_hardware import open_driver
 from bruce_drake.hardware.clock import ManualClock
 from bruce_drake.hardware.driver import DriverState
-from bruce_drake.hardware.driver_process import DriverProcess, load_hardware
+from bruce_drake.hardware.driver_process import DrakeLcmLink, DriverProcess, load_hardware
 from bruce_drake.hardware.emulator import ActuatorState, HeldPhysics
 from bruce_drake.hardware.lcm_bridge import command_to_lcm
 
@@ -27,7 +27,7 @@ def make_process(**kw):
     clock = ManualClock(50.0)
     lcm = DrakeLcm("memq://")
     driver, emulator = open_driver(hw, clock, emulator_physics=HeldPhysics(Q))
-    return DriverProcess(hw, driver, lcm, emulator), clock, lcm
+    return DriverProcess(hw, driver, DrakeLcmLink(lcm), emulator), clock, lcm
 
 
 def test_run_publishes_status_takes_the_latest_command_and_damps_at_the_end():
@@ -36,16 +36,19 @@ def test_run_publishes_status_takes_the_latest_command_and_damps_at_the_end():
     lcm.Subscribe(process.hw.status_channel, statuses.append)
     command = ports.pack_command(Q, 0.0, 0.0, 40.0, 1.0)
 
-    def sleep(dt):  # a controller answering every tick, twice: only the latest counts
+    seq = [0]
+
+    def sleep(dt):  # a controller answering every tick, twice: only the newest counts
         clock.advance(dt)
-        for seq in (1, 2):
-            lcm.Publish(process.hw.command_channel, command_to_lcm(command, 0, seq).encode())
+        for _ in range(2):
+            seq[0] += 1
+            lcm.Publish(process.hw.command_channel, command_to_lcm(command, 0, seq[0]).encode())
         lcm.HandleSubscriptions(0)
 
     process.run(duration=0.4, clock=clock, sleep=sleep)
     assert process.ticks == 200 and process.skipped == 0
     assert len(statuses) == 200
-    assert process.driver.status().command_seq == 2
+    assert process.driver.status().command_seq == seq[0] - 2  # the newest of the last tick (its sleep read two more)
     assert process.driver.counters.missing == 0
     assert process.driver.state == DriverState.DAMP and process.driver.damp_reason == "driver closed"
     assert all(s == ActuatorState.DAMP for s in process.emulator.state)
@@ -59,7 +62,7 @@ def test_damping_on_exception_and_ctrl_c_in_the_loop(exc):
     def sleep(dt):
         clock.advance(dt)
         lcm.Publish(process.hw.command_channel,
-                    command_to_lcm(ports.pack_command(Q, 0.0, 0.0, 40.0, 1.0), 0, calls[0]).encode())
+                    command_to_lcm(ports.pack_command(Q, 0.0, 0.0, 40.0, 1.0), 0, calls[0] + 1).encode())
         calls[0] += 1
         if calls[0] == 20:
             raise exc

@@ -16,7 +16,7 @@ from bruce_drake.config import CanBus, Hardware, HardwareEmulator, Sim
 from bruce_drake.hardware.bruce_hardware import BruceHardware, open_driver
 from bruce_drake.hardware.clock import ManualClock
 from bruce_drake.hardware.driver import DriverState
-from bruce_drake.hardware.driver_process import DriverProcess
+from bruce_drake.hardware.driver_process import DrakeLcmLink, DriverProcess
 from bruce_drake.hardware.emulator import HeldPhysics
 from bruce_drake.systems.sim_bruce import SimBruce
 
@@ -107,7 +107,7 @@ def test_lcm_mode_block_and_driver_process_over_memq():
     diagram, simulator = _stand(block, q0, 0.1)
     clock = ManualClock(10.0)
     driver, emulator = open_driver(hw, clock, emulator_physics=HeldPhysics(q0))
-    process = DriverProcess(hw, driver, lcm, emulator)
+    process = DriverProcess(hw, driver, DrakeLcmLink(lcm), emulator)
     period = 1.0 / hw.rate_hz
     for k in range(1, 40):
         simulator.AdvanceTo(k * period)  # publishes the command

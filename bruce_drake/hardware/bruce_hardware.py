@@ -166,23 +166,29 @@ class StatusDecoder(LeafSystem):
 class CommandEncoder(LeafSystem):
     """The command vector -> lcmt_bruce_command (utime from the context time).
 
+    The sequence number is the publish tick's index, ``round(t * rate_hz) + 1``:
+    it advances with the diagram's time and with nothing else, so an unchanged
+    command from a live controller still advances (the output is cached while
+    its inputs hold) and a diagram whose time stops repeats its seq, which
+    the driver treats as a frozen controller.
+
     @system{ CommandEncoder, @input_port{command}, @output_port{lcmt_bruce_command} }
     """
 
-    def __init__(self):
+    def __init__(self, rate_hz: float):
         super().__init__()
         from bruce_drake.hardware.lcm_bridge import command_to_lcm
         from bruce_drake.hardware.lcmtypes import lcmt_bruce_command
 
         self._to_lcm = command_to_lcm
-        self._seq = 0
+        self._rate_hz = rate_hz
         self.command_port = self.DeclareVectorInputPort(ports.COMMAND, 5 * N)
         self.DeclareAbstractOutputPort("lcmt_bruce_command", lambda: AbstractValue.Make(lcmt_bruce_command()),
                                        self._calc)
 
     def _calc(self, context, output):
-        self._seq += 1
-        output.set_value(self._to_lcm(self.command_port.Eval(context), int(context.get_time() * 1e6), self._seq))
+        t = context.get_time()
+        output.set_value(self._to_lcm(self.command_port.Eval(context), int(t * 1e6), int(round(t * self._rate_hz)) + 1))
 
 
 class BruceHardware(Diagram):
@@ -222,7 +228,7 @@ class BruceHardware(Diagram):
                 channel=config.status_channel, lcm_type=lcmt_bruce_status, lcm=iface, use_cpp_serializer=False))
             decoder = builder.AddNamedSystem("status_decoder", StatusDecoder())
             builder.Connect(sub.get_output_port(), decoder.get_input_port())
-            encoder = builder.AddNamedSystem("command_encoder", CommandEncoder())
+            encoder = builder.AddNamedSystem("command_encoder", CommandEncoder(config.rate_hz))
             pub = builder.AddNamedSystem("command_publisher", LcmPublisherSystem.Make(
                 channel=config.command_channel, lcm_type=lcmt_bruce_command, lcm=iface,
                 publish_period=1.0 / config.rate_hz, use_cpp_serializer=False))

@@ -2,9 +2,9 @@
 
 One :meth:`BruceCanDriver.cycle`:
 
-1. host watchdogs (while ENABLED): the command input silent for longer than
-   ``command_timeout_s``, or any actuator's newest valid reply older than
-   ``max_reply_age_s`` -> DAMP;
+1. host watchdogs (while ENABLED): no advancing command for longer than
+   ``command_timeout_s`` (silent, or repeating an old sequence number), or
+   any actuator's newest valid reply older than ``max_reply_age_s`` -> DAMP;
 2. sends SYNC and one JOINT_CMD per actuator, all with this cycle's 4-bit seq;
 3. calls the ``service`` hook (the emulator in tests; nothing on the robot);
 4. collects replies until every node has answered or ``reply_deadline_s``
@@ -71,6 +71,22 @@ class DriverState(enum.IntEnum):
     DAMP = 2
 
 
+class Reason(enum.IntEnum):
+    """Why the last state transition happened; values equal lcmt_bruce_status.REASON_*."""
+
+    NONE = 0  # no transition yet
+    OPERATOR = 1  # enable, disable, damp or clear asked for (operator channel, CLI, API)
+    ESTOP = 2  # operator e-stop, or an NMT DAMP frame from another node on the bus
+    COMMAND_TIMEOUT = 3  # no command for command_timeout_s
+    COMMAND_STALLED = 4  # commands arrive but their sequence number does not advance
+    BAD_COMMAND = 5  # non-finite or malformed command
+    REPLY_TIMEOUT = 6  # an actuator's newest reply older than max_reply_age_s
+    SENSE_TIMEOUT = 7  # the sense board's newest IMU frames too old
+    NODE_FAULT = 8  # fault bits in a reply or a health frame
+    BUS_ERROR = 9  # a frame could not be sent
+    CLOSED = 10  # the driver shut down
+
+
 @dataclass
 class DriverSettings:
     """What the driver needs from the configuration, in arrays.
@@ -134,6 +150,7 @@ class Counters:
     missing: int = 0
     clamped: int = 0
     commands_rejected: int = 0
+    commands_stale: int = 0  # commands whose seq did not advance (repeated, replayed), ignored
     ticks_skipped: int = 0
 
 
@@ -155,6 +172,8 @@ class DriverStatus:
     imu_age: float
     command_seq: int
     damp_reason: str
+    reason: Reason  # of the last transition
+    reason_text: str
     counters: Counters
 
 
@@ -197,6 +216,7 @@ class BruceCanDriver:
         self._M, self._Minv_T = self.tx.M, self.tx.M_inv_T
         self.state = DriverState.DISABLED
         self.damp_reason = ""
+        self.reason, self.reason_text = Reason.NONE, ""
         self.counters = Counters()
         self._seq = 0
         # Newest valid reply per motor: motor side.
@@ -218,6 +238,7 @@ class BruceCanDriver:
         self._modes: Optional[np.ndarray] = None
         self._command_time = -math.inf
         self._command_seq = -1
+        self._stale_since_accept = 0
         self._enabled_at = -math.inf
         self._hold_p = np.zeros(N)
         kp, kd = s.kp_register, s.kd_register
@@ -233,18 +254,33 @@ class BruceCanDriver:
         ``modes``: optional per-motor protocol.Mode (10); IMPEDANCE by default.
         A non-finite value is a controller fault: the command is refused and
         the driver latches DAMP.
+
+        ``seq`` (>= 0: a sequenced source such as LCM; -1: the in-process
+        diagram, whose command is fresh by construction): while ENABLED it must
+        exceed the last accepted one; a repeated or older command is counted
+        (``commands_stale``) and ignored, so a frozen controller or a replay
+        does not keep the watchdog fed. While not ENABLED nothing is applied,
+        so any seq but the last one re-baselines (a restarted controller
+        starts again from 1); the same seq again is still stale.
         """
+        if seq >= 0 and (seq == self._command_seq
+                         or (self.state == DriverState.ENABLED and seq < self._command_seq)):
+            self.counters.commands_stale += 1
+            self._stale_since_accept += 1
+            return False
         c = np.asarray(command, dtype=float)
         if c.shape != (5 * N,) or not np.all(np.isfinite(c)):
             self.counters.commands_rejected += 1
-            self.damp("non-finite or malformed command" if c.size == 5 * N else f"command of shape {c.shape}")
+            self.damp("non-finite or malformed command" if c.size == 5 * N else f"command of shape {c.shape}",
+                      Reason.BAD_COMMAND)
             return False
         if modes is not None:
             modes = np.asarray(modes, dtype=np.int64)
             if modes.shape != (N,) or np.any((modes < 0) | (modes > 2)):
                 self.counters.commands_rejected += 1
-                self.damp(f"command with invalid modes {modes}")
+                self.damp(f"command with invalid modes {modes}", Reason.BAD_COMMAND)
                 return False
+        self._stale_since_accept = 0
         self._command = c
         self._modes = modes
         self._command_time = self.clock()
@@ -257,14 +293,31 @@ class BruceCanDriver:
         if reason:
             raise DriverError(f"ENABLE refused: {reason}")
         if not self._send_nmt(P.NmtCommand.ENABLE):
-            self.damp("ENABLE could not be sent (bus off?)")
+            self.damp("ENABLE could not be sent (bus off?)", Reason.BUS_ERROR)
             raise DriverError("ENABLE could not be sent (bus off?); the driver is in DAMP")
         self.state = DriverState.ENABLED
+        self._transition(Reason.OPERATOR, "enabled")
         self._enabled_at = self.clock()
         self._hold_p = self._p.copy()
-        # A command older than the enable is not one to act on.
+        # A command older than the enable is not one to act on (the start guard
+        # holds the pose until the next); its arrival still counts for the
+        # command watchdog, so a controller already running keeps it fed.
         self._command = None
-        self._command_time = -math.inf
+
+    @property
+    def command_seq(self) -> int:
+        """The seq of the last accepted command (-1: none yet)."""
+        return self._command_seq
+
+    @property
+    def command(self) -> Optional[np.ndarray]:
+        """The command being applied (a copy; None before the first after ENABLE)."""
+        return None if self._command is None else self._command.copy()
+
+    def has_fresh_command(self) -> bool:
+        """An advancing command came within ``command_timeout_s``: enabling now
+        would not trip the command watchdog for lack of one."""
+        return self.clock() - self._command_time <= self.settings.command_timeout_s
 
     def enable_refusal(self) -> str:
         """Why :meth:`enable` would refuse now ('' when it would not)."""
@@ -287,14 +340,20 @@ class BruceCanDriver:
         if self.state == DriverState.ENABLED:
             self._send_nmt(P.NmtCommand.DISABLE)
             self.state = DriverState.DISABLED
+            self._transition(Reason.OPERATOR, "disabled")
 
-    def damp(self, reason: str) -> None:
-        """Latches DAMP (all actuators damping) and says why; idempotent."""
+    def damp(self, reason: str, code: Reason = Reason.OPERATOR) -> None:
+        """Latches DAMP (all actuators damping) and says why; idempotent (the
+        first reason is kept: it is the one that explains the rest)."""
         if self.state == DriverState.DAMP:
             return
         self.state = DriverState.DAMP
         self.damp_reason = reason
+        self._transition(code, reason)
         self._send_nmt(P.NmtCommand.DAMP)
+
+    def _transition(self, code: Reason, text: str) -> None:
+        self.reason, self.reason_text = code, text
 
     def clear(self) -> None:
         """DAMP -> DISABLED by CLEAR_FAULT; ENABLE is then needed to move again."""
@@ -303,11 +362,12 @@ class BruceCanDriver:
         self._send_nmt(P.NmtCommand.CLEAR_FAULT)
         self.state = DriverState.DISABLED
         self.damp_reason = ""
+        self._transition(Reason.OPERATOR, "cleared")
 
     def close(self) -> None:
         """Damping on the way out (every path: normal, exception, Ctrl-C)."""
         try:
-            self.damp(self.damp_reason or "driver closed")
+            self.damp(self.damp_reason or "driver closed", Reason.CLOSED)
             self._send_nmt(P.NmtCommand.DAMP)  # again, in case DAMP was entered before a bus recovered
             self._send_frames(P.encode_joint_commands(self._seq, _ALL_DAMP, _ZEROS, _ZEROS, _ZEROS, _ZEROS))
         finally:
@@ -335,7 +395,7 @@ class BruceCanDriver:
         self._got[:] = False
         self._got_accel = self._got_gyro = False
         if not self._send_frames(frames) and self.state != DriverState.DAMP:
-            self.damp("send failed (bus off?)")
+            self.damp("send failed (bus off?)", Reason.BUS_ERROR)
         if self.service is not None:
             self.service()
         self._collect(now + s.reply_deadline_s)
@@ -347,16 +407,20 @@ class BruceCanDriver:
         guard_over = now - self._enabled_at >= s.start_guard_s
         if guard_over and not now - self._command_time <= s.command_timeout_s:
             silent = now - self._command_time
-            self.damp(f"command input silent for {silent:.3f} s" if math.isfinite(silent)
-                      else "command input silent: no command since ENABLE")
+            if self._stale_since_accept:
+                self.damp(f"command seq {self._command_seq} has not advanced for {silent:.3f} s "
+                          f"({self._stale_since_accept} repeated or older commands ignored)", Reason.COMMAND_STALLED)
+            else:
+                self.damp(f"command input silent for {silent:.3f} s" if math.isfinite(silent)
+                          else "command input silent: no command since ENABLE", Reason.COMMAND_TIMEOUT)
             return
         age = now - self._reply_time
         worst = int(np.argmax(age))
         if not age[worst] <= s.max_reply_age_s:
-            self.damp(f"node {worst + 1}: newest reply {age[worst]:.4f} s old")
+            self.damp(f"node {worst + 1}: newest reply {age[worst]:.4f} s old", Reason.REPLY_TIMEOUT)
             return
         if not now - min(self._accel_time, self._gyro_time) <= s.max_reply_age_s:
-            self.damp("sense board: no fresh IMU frame")
+            self.damp("sense board: no fresh IMU frame", Reason.SENSE_TIMEOUT)
 
     def _joint_frames(self, now: float) -> list[P.Frame]:
         seq = self._seq
@@ -464,7 +528,7 @@ class BruceCanDriver:
             self._fault[i] = int(value.fault)
             self._reply_time[i] = self.clock()
             if value.fault and self.state == DriverState.ENABLED:
-                self.damp(f"node {node} reports {P.Fault(value.fault)!r}")
+                self.damp(f"node {node} reports {P.Fault(value.fault)!r}", Reason.NODE_FAULT)
         elif kind is P.FrameKind.IMU_ACCEL:
             if value.seq != self._seq or self._got_accel:
                 c.stale += 1
@@ -484,11 +548,11 @@ class BruceCanDriver:
         elif kind is P.FrameKind.JOINT_HEALTH:
             self._health[node] = value
             if value.fault and self.state == DriverState.ENABLED:
-                self.damp(f"node {node} health reports {P.Fault(value.fault)!r}")
+                self.damp(f"node {node} health reports {P.Fault(value.fault)!r}", Reason.NODE_FAULT)
         elif kind is P.FrameKind.NMT:
             # We do not hear our own frames: an NMT is someone else's, e.g. an e-stop button.
             if value.command == P.NmtCommand.DAMP:
-                self.damp(f"e-stop frame on the bus (target {value.target_node})")
+                self.damp(f"e-stop frame on the bus (target {value.target_node})", Reason.ESTOP)
         else:  # JOINT_CMD or SYNC from another host: not ours to act on
             c.rejected += 1
 
@@ -516,6 +580,8 @@ class BruceCanDriver:
             imu_age=now - min(self._accel_time, self._gyro_time),
             command_seq=self._command_seq,
             damp_reason=self.damp_reason,
+            reason=self.reason,
+            reason_text=self.reason_text,
             counters=replace(self.counters),
         )
 

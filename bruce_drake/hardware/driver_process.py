@@ -1,10 +1,20 @@
 """The driver process, ``bruce-drake driver --config hw.yaml``.
 
 Runs the CAN cycle at ``rate_hz`` on a :class:`~bruce_drake.hardware.clock.Ticker`
-(overrun ticks are skipped and counted, never replayed), takes only the
-latest ``lcmt_bruce_command`` each tick, and publishes ``lcmt_bruce_status``.
-Damping goes out on every way out: the end of the run, an exception,
-Ctrl-C (KeyboardInterrupt) and SIGTERM.
+(overrun ticks are skipped and counted, never replayed) and publishes
+``lcmt_bruce_status`` every tick. Damping goes out on every way out: the end
+of the run, an exception, Ctrl-C (KeyboardInterrupt) and SIGTERM.
+
+Command intake, each tick: every queued ``lcmt_bruce_command`` is read (the
+LCM queue is drained, so the newest wins whatever the URL's transport
+delivers per call) and only the one with the highest sequence number goes
+to the driver, which ignores and counts one that does not advance (see
+:meth:`BruceCanDriver.set_command`). A message that does not decode is
+counted ``commands_rejected``.
+
+The LCM end is python-lcm's ``lcm.LCM`` (``handle_timeout`` dispatches one
+message per call and returns 0 when none is queued); a DrakeLcm shared with
+an in-process diagram (``memq://`` in tests) goes through :class:`DrakeLcmLink`.
 
 The configuration is a scenario file with ``robot: !Hardware {...}`` or a
 bare Hardware mapping. With ``emulator.enabled`` the emulated robot runs in
@@ -16,12 +26,31 @@ from __future__ import annotations
 import signal
 import time
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Callable
 
 from bruce_drake.config_schema import ConfigError, read_checked, read_yaml
 from bruce_drake.hardware.clock import Ticker
 from bruce_drake.hardware.config import Hardware
 from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState
+
+# Bounds one tick's intake: a flood of messages cannot hold the cycle.
+_MAX_MESSAGES_PER_TICK = 256
+
+
+class DrakeLcmLink:
+    """python-lcm's calls (subscribe, publish, handle_timeout) over a DrakeLcm."""
+
+    def __init__(self, lcm):
+        self._lcm = lcm
+
+    def subscribe(self, channel: str, handler: Callable[[str, bytes], None]) -> None:
+        self._lcm.Subscribe(channel, lambda data: handler(channel, data))
+
+    def publish(self, channel: str, data: bytes) -> None:
+        self._lcm.Publish(channel, data)
+
+    def handle_timeout(self, timeout_ms: int) -> int:
+        return self._lcm.HandleSubscriptions(timeout_ms)
 
 
 class DriverProcess:
@@ -30,48 +59,62 @@ class DriverProcess:
     Args:
         hw: the Hardware configuration (channels, rate, auto_enable).
         driver: a BruceCanDriver (see ``open_driver``).
-        lcm: a DrakeLcm (``memq://`` in tests; shared with the diagram there).
+        lcm: an ``lcm.LCM`` (or a :class:`DrakeLcmLink`).
     """
 
     def __init__(self, hw: Hardware, driver: BruceCanDriver, lcm, emulator=None):
         from bruce_drake.hardware.lcmtypes import lcmt_bruce_command
 
         self.hw, self.driver, self.lcm, self.emulator = hw, driver, lcm, emulator
-        self._latest: Optional[bytes] = None
         self._command_type = lcmt_bruce_command
+        self._newest = None  # the decoded command with the highest seq of this tick's intake
         self._seq = 0
         self.commands_received = 0
         self.ticks = 0
         self.skipped = 0
         self._auto_enable = hw.auto_enable
-        lcm.Subscribe(hw.command_channel, self._on_command)
+        lcm.subscribe(hw.command_channel, self._on_command)
 
-    def _on_command(self, data: bytes) -> None:
-        self._latest = data  # only the newest counts; older ones are dropped unread
+    def _on_command(self, channel: str, data: bytes) -> None:
         self.commands_received += 1
+        try:
+            msg = self._command_type.decode(data)
+        except ValueError:
+            self.driver.counters.commands_rejected += 1
+            return
+        if self._newest is None or msg.seq > self._newest.seq:
+            superseded, self._newest = self._newest, msg
+        else:
+            superseded = msg
+        # Superseded within a tick is normal (the controller ran faster than
+        # this tick); not above the driver's last accepted seq is a repeat or replay.
+        if superseded is not None and superseded.seq <= self.driver.command_seq:
+            self.driver.counters.commands_stale += 1
+
+    def _drain(self) -> None:
+        for _ in range(_MAX_MESSAGES_PER_TICK):
+            if self.lcm.handle_timeout(0) <= 0:
+                return
 
     def step(self) -> None:
         from bruce_drake.hardware.lcm_bridge import command_from_lcm, status_to_lcm
 
-        self.lcm.HandleSubscriptions(0)
+        self._drain()
         d = self.driver
-        if self._auto_enable and d.state == DriverState.DISABLED and not d.enable_refusal():
+        # Enable on the commands of earlier ticks, then take this tick's: enable()
+        # drops any command older than itself.
+        if (self._auto_enable and d.state == DriverState.DISABLED and d.has_fresh_command()
+                and not d.enable_refusal()):
             d.enable()
             self._auto_enable = False
-        if self._latest is not None:
-            data, self._latest = self._latest, None
-            try:
-                msg = self._command_type.decode(data)
-            except ValueError:
-                d.counters.commands_rejected += 1
-            else:
-                if d.state == DriverState.ENABLED:
-                    command, modes, seq = command_from_lcm(msg)
-                    d.set_command(command, seq=seq, modes=modes)
+        if self._newest is not None:
+            command, modes, seq = command_from_lcm(self._newest)
+            self._newest = None
+            d.set_command(command, seq=seq, modes=modes)
         status = d.cycle()
         status.counters.ticks_skipped = self.skipped
         self._seq += 1
-        self.lcm.Publish(self.hw.status_channel, status_to_lcm(status, int(time.time() * 1e6), self._seq).encode())
+        self.lcm.publish(self.hw.status_channel, status_to_lcm(status, int(time.time() * 1e6), self._seq).encode())
         self.ticks += 1
 
     def run(self, duration: float = float("inf"), clock: Callable[[], float] = time.monotonic,
@@ -121,7 +164,7 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
     ``clear``: the actuators may still be latched in DAMP from a previous run;
     send DAMP then CLEAR_FAULT first (DISABLED, faults cleared), so that
     ``enable`` can succeed. Both are deliberate operator choices."""
-    from pydrake.lcm import DrakeLcm
+    import lcm as lcm_module
 
     from bruce_drake.hardware.bruce_hardware import open_driver
 
@@ -132,7 +175,7 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
     if clear:
         driver.damp("clear requested at start")
         driver.clear()
-    process = DriverProcess(hw, driver, DrakeLcm(hw.lcm_url), emulator)
+    process = DriverProcess(hw, driver, lcm_module.LCM(hw.lcm_url), emulator)
 
     def on_sigterm(signum, frame):
         raise KeyboardInterrupt  # the same way out as Ctrl-C: damping in finally
@@ -140,7 +183,8 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
     signal.signal(signal.SIGTERM, on_sigterm)
     print(f"bruce-drake driver: {len(hw.buses)} bus(es), {hw.rate_hz:g} Hz, status on {hw.status_channel}, "
           f"commands from {hw.command_channel} ({hw.lcm_url}); "
-          + ("enabling when every node answers" if hw.auto_enable else "DISABLED (pass --enable to enable)"))
+          + ("enabling when every node answers and commands arrive" if hw.auto_enable
+             else "DISABLED (pass --enable to enable)"), flush=True)
     try:
         process.run(duration)
     except KeyboardInterrupt:
@@ -151,5 +195,6 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
     c = driver.counters
     print(f"stopped in {driver.state.name}{' (' + driver.damp_reason + ')' if driver.damp_reason else ''}: "
           f"{process.ticks} ticks, {process.skipped} skipped, sent {c.sent}, received {c.received}, "
-          f"stale {c.stale}, rejected {c.rejected}, bus errors {c.bus_errors}, missing {c.missing}")
+          f"stale {c.stale}, rejected {c.rejected}, bus errors {c.bus_errors}, missing {c.missing}, "
+          f"commands stale {c.commands_stale}", flush=True)
     return 0
