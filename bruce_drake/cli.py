@@ -1,4 +1,4 @@
-"""Command line: ``bruce-drake run``, ``bruce-drake show-config``, ``bruce-drake driver``."""
+"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``operator``."""
 
 import argparse
 import json
@@ -43,6 +43,13 @@ def cmd_driver(args) -> int:
                        enable=args.enable, clear=args.clear)
 
 
+def cmd_operator(args) -> int:
+    # One request to a running driver process; see docs/bringup.md.
+    from bruce_drake.hardware.operator import main as operator_main
+
+    return operator_main(args.request, args.config, args.lcm_url, args.wait)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="bruce-drake", description="BRUCE biped simulation and control on Drake")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -72,6 +79,15 @@ def main(argv=None) -> int:
     driver.add_argument("--clear", action="store_true",
                         help="first clear latched faults (DAMP, then CLEAR_FAULT), e.g. after a previous run")
     driver.set_defaults(func=cmd_driver)
+
+    from bruce_drake.hardware.operator import REQUESTS
+
+    operator = sub.add_parser("operator", help="ask a running driver to enable, disable, damp, clear or e-stop")
+    operator.add_argument("request", choices=REQUESTS)
+    operator.add_argument("--config", help="the driver's configuration (its LCM URL and channels; default: defaults)")
+    operator.add_argument("--lcm-url", help="override the LCM URL")
+    operator.add_argument("--wait", type=float, default=1.0, help="seconds to wait for the driver's answer")
+    operator.set_defaults(func=cmd_operator)
 
     args = parser.parse_args(argv)
     try:

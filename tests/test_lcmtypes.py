@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from bruce_drake.hardware import protocol
-from bruce_drake.hardware.lcmtypes import lcmt_bruce_command, lcmt_bruce_status, regenerate
+from bruce_drake.hardware.lcmtypes import lcmt_bruce_command, lcmt_bruce_operator, lcmt_bruce_status, regenerate
 from bruce_drake.models import joints
 
 
@@ -40,6 +40,17 @@ def _status():
     msg.imu_gyro = [0.01, 0.02, -0.03]
     msg.contacts = [True, False, False, True]
     msg.contacts_valid = True
+    msg.reason, msg.reason_text, msg.final = lcmt_bruce_status.REASON_REPLY_TIMEOUT, "node 4: newest reply", True
+    msg.node_age = [1e-3 * i for i in range(11)]
+    msg.operator_seq, msg.operator_reply = 1_797_000_000_000, "clear: DISABLED"
+    msg.replies_missing, msg.commands_stale, msg.commands_rejected = 3, 2, 1
+    return msg
+
+
+def _operator():
+    msg = lcmt_bruce_operator()
+    msg.utime, msg.seq = 5, 1_797_000_000_001
+    msg.request, msg.sender = lcmt_bruce_operator.REQUEST_ESTOP, "op@bench"
     return msg
 
 
@@ -48,7 +59,7 @@ def _fields(msg):
     return {name: list(v) if isinstance(v, (list, tuple)) else v for name in msg.__slots__ for v in [getattr(msg, name)]}
 
 
-@pytest.mark.parametrize("make", [_command, _status])
+@pytest.mark.parametrize("make", [_command, _status, _operator])
 def test_encode_decode_round_trip(make):
     msg = make()
     decoded = type(msg).decode(msg.encode())
@@ -59,9 +70,21 @@ def test_arrays_follow_joint_and_contact_naming():
     assert lcmt_bruce_command.NUM_JOINTS == lcmt_bruce_status.NUM_JOINTS == joints.NUM_JOINTS
     for msg in (lcmt_bruce_command(), lcmt_bruce_status()):
         for name, dims in zip(msg.__slots__, msg.__dimensions__):
-            if dims is not None and name not in ("imu_accel", "imu_gyro", "contacts"):
+            if dims is not None and name not in ("imu_accel", "imu_gyro", "contacts", "node_age"):
                 assert dims == [joints.NUM_JOINTS], name
     assert lcmt_bruce_status.__dimensions__[lcmt_bruce_status.__slots__.index("contacts")] == [joints.NUM_CONTACTS]
+    # Every BRUCE-CAN node: the actuators, then the sense board.
+    assert lcmt_bruce_status.__dimensions__[lcmt_bruce_status.__slots__.index("node_age")] == [
+        lcmt_bruce_status.NUM_NODES] == [len(protocol.ACTUATOR_NODES) + 1]
+
+
+def test_reason_and_state_constants_match_the_driver():
+    from bruce_drake.hardware.driver import DriverState, Reason
+
+    for reason in Reason:
+        assert getattr(lcmt_bruce_status, f"REASON_{reason.name}") == reason
+    assert lcmt_bruce_status.STATE_DAMPING == DriverState.DAMP
+    assert lcmt_bruce_status.STATE_ENABLED == DriverState.ENABLED
 
 
 def test_mode_constants_match_the_can_protocol():

@@ -108,6 +108,7 @@ class Hardware:
     lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"  # LCM default; tests use memq:// (in-process only)
     command_channel: str = "BRUCE_COMMAND"
     status_channel: str = "BRUCE_STATUS"
+    operator_channel: str = "BRUCE_OPERATOR"  # enable / disable / damp / clear / e-stop requests
     emulator: HardwareEmulator = field(default_factory=HardwareEmulator)
 
     def validate(self, prefix: str) -> None:

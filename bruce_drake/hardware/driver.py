@@ -170,6 +170,7 @@ class DriverStatus:
     contacts: np.ndarray  # (4) 1.0 closed
     contacts_valid: bool
     imu_age: float
+    node_age: np.ndarray  # (11) newest valid reply per node: actuators 1-10, then the sense board, s
     command_seq: int
     damp_reason: str
     reason: Reason  # of the last transition
@@ -578,6 +579,7 @@ class BruceCanDriver:
             contacts=self._contacts.copy(),
             contacts_valid=self._contacts_valid,
             imu_age=now - min(self._accel_time, self._gyro_time),
+            node_age=np.append(age, now - min(self._accel_time, self._gyro_time)),
             command_seq=self._command_seq,
             damp_reason=self.damp_reason,
             reason=self.reason,

@@ -12,6 +12,15 @@ to the driver, which ignores and counts one that does not advance (see
 :meth:`BruceCanDriver.set_command`). A message that does not decode is
 counted ``commands_rejected``.
 
+Operator requests (``lcmt_bruce_operator`` on ``operator_channel``, from
+``bruce-drake operator ...``) are acted on at run time, each seq once:
+enable arms the driver (it enables when every node answers fresh and
+fault-free and an advancing command has arrived, so either start order of
+driver and controller works), disable, damp, e-stop, clear. The answer goes
+out in every status (``operator_seq``, ``operator_reply``), with the driver
+state and the reason of its last transition. After closing, one more status
+goes out with ``final`` set, so a log that ends in DAMP says why.
+
 The LCM end is python-lcm's ``lcm.LCM`` (``handle_timeout`` dispatches one
 message per call and returns 0 when none is queued); a DrakeLcm shared with
 an in-process diagram (``memq://`` in tests) goes through :class:`DrakeLcmLink`.
@@ -31,7 +40,7 @@ from typing import Callable
 from bruce_drake.config_schema import ConfigError, read_checked, read_yaml
 from bruce_drake.hardware.clock import Ticker
 from bruce_drake.hardware.config import Hardware
-from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState
+from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState, Reason
 
 # Bounds one tick's intake: a flood of messages cannot hold the cycle.
 _MAX_MESSAGES_PER_TICK = 256
@@ -63,7 +72,7 @@ class DriverProcess:
     """
 
     def __init__(self, hw: Hardware, driver: BruceCanDriver, lcm, emulator=None):
-        from bruce_drake.hardware.lcmtypes import lcmt_bruce_command
+        from bruce_drake.hardware.lcmtypes import lcmt_bruce_command, lcmt_bruce_operator
 
         self.hw, self.driver, self.lcm, self.emulator = hw, driver, lcm, emulator
         self._command_type = lcmt_bruce_command
@@ -73,7 +82,13 @@ class DriverProcess:
         self.ticks = 0
         self.skipped = 0
         self._auto_enable = hw.auto_enable
+        self._operator_type = lcmt_bruce_operator
+        self._requests: list = []  # operator requests read this tick, in arrival order
+        self.operator_seq = 0
+        self.operator_reply = ""
+        self._closed = False
         lcm.subscribe(hw.command_channel, self._on_command)
+        lcm.subscribe(hw.operator_channel, self._on_operator)
 
     def _on_command(self, channel: str, data: bytes) -> None:
         self.commands_received += 1
@@ -91,31 +106,86 @@ class DriverProcess:
         if superseded is not None and superseded.seq <= self.driver.command_seq:
             self.driver.counters.commands_stale += 1
 
+    def _on_operator(self, channel: str, data: bytes) -> None:
+        try:
+            msg = self._operator_type.decode(data)
+        except ValueError:
+            self.operator_reply = "an operator message that does not decode was ignored"
+            return
+        latest = self._requests[-1].seq if self._requests else self.operator_seq
+        if msg.seq > latest:  # the same request again (sent a few times) or an older one: done already
+            self._requests.append(msg)
+
+    def _act(self, msg) -> None:
+        """One operator request; its answer in ``operator_reply``."""
+        d, op = self.driver, self._operator_type
+        who = f" ({msg.sender})" if msg.sender else ""
+        self.operator_seq = msg.seq
+        if msg.request == op.REQUEST_ENABLE:
+            if d.state == DriverState.DISABLED:
+                self._auto_enable = True
+                self.operator_reply = "enable armed: enabling when every node answers and commands arrive"
+            elif d.state == DriverState.ENABLED:
+                self.operator_reply = "enable: already ENABLED"
+            else:
+                self.operator_reply = f"enable refused: DAMP is latched ({d.damp_reason}); clear first"
+        elif msg.request == op.REQUEST_DISABLE:
+            self._auto_enable = False
+            d.disable()
+            self.operator_reply = f"disable: {d.state.name}"
+        elif msg.request in (op.REQUEST_DAMP, op.REQUEST_ESTOP):
+            self._auto_enable = False
+            estop = msg.request == op.REQUEST_ESTOP
+            d.damp(f"operator {'e-stop' if estop else 'damp'}{who}", Reason.ESTOP if estop else Reason.OPERATOR)
+            self.operator_reply = f"{'e-stop' if estop else 'damp'}: DAMP ({d.damp_reason})"
+        elif msg.request == op.REQUEST_CLEAR:
+            if d.state == DriverState.DAMP:
+                d.clear()
+                self.operator_reply = "clear: DISABLED (enable to move again)"
+            else:
+                self.operator_reply = f"clear: nothing latched ({d.state.name})"
+        else:
+            self.operator_reply = f"unknown operator request {msg.request} ignored"
+
     def _drain(self) -> None:
         for _ in range(_MAX_MESSAGES_PER_TICK):
             if self.lcm.handle_timeout(0) <= 0:
                 return
 
     def step(self) -> None:
-        from bruce_drake.hardware.lcm_bridge import command_from_lcm, status_to_lcm
+        from bruce_drake.hardware.lcm_bridge import command_from_lcm
 
         self._drain()
         d = self.driver
+        for msg in self._requests:
+            self._act(msg)
+        self._requests.clear()
         # Enable on the commands of earlier ticks, then take this tick's: enable()
         # drops any command older than itself.
-        if (self._auto_enable and d.state == DriverState.DISABLED and d.has_fresh_command()
-                and not d.enable_refusal()):
-            d.enable()
-            self._auto_enable = False
+        if self._auto_enable and d.state == DriverState.DISABLED:
+            refusal = d.enable_refusal() or ("" if d.has_fresh_command() else "no advancing command yet")
+            if not refusal:
+                d.enable()
+                self._auto_enable = False
+                if self.operator_seq:
+                    self.operator_reply = "enable: ENABLED"
+            elif self.operator_seq:
+                self.operator_reply = f"enable armed, waiting: {refusal}"
         if self._newest is not None:
             command, modes, seq = command_from_lcm(self._newest)
             self._newest = None
             d.set_command(command, seq=seq, modes=modes)
         status = d.cycle()
+        self._publish(status)
+        self.ticks += 1
+
+    def _publish(self, status, final: bool = False) -> None:
+        from bruce_drake.hardware.lcm_bridge import status_to_lcm
+
         status.counters.ticks_skipped = self.skipped
         self._seq += 1
-        self.lcm.publish(self.hw.status_channel, status_to_lcm(status, int(time.time() * 1e6), self._seq).encode())
-        self.ticks += 1
+        msg = status_to_lcm(status, int(time.time() * 1e6), self._seq, self.operator_seq, self.operator_reply, final)
+        self.lcm.publish(self.hw.status_channel, msg.encode())
 
     def run(self, duration: float = float("inf"), clock: Callable[[], float] = time.monotonic,
             sleep: Callable[[float], None] = time.sleep) -> None:
@@ -130,10 +200,17 @@ class DriverProcess:
             self.close()
 
     def close(self) -> None:
-        self.driver.close()
-        if self.emulator is not None:
-            self.emulator.service()
-            self.emulator.close()
+        """Damping, then the final status (``final`` set, the reason in it); once."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.driver.close()
+            if self.emulator is not None:
+                self.emulator.service()
+                self.emulator.close()
+        finally:
+            self._publish(self.driver.status(), final=True)
 
 
 def load_hardware(path: str | Path) -> Hardware:

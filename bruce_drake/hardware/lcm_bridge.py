@@ -34,9 +34,15 @@ def command_from_lcm(msg: lcmt_bruce_command):
     return command, (None if np.all(modes == Mode.IMPEDANCE) else modes), int(msg.seq)
 
 
-def status_to_lcm(status: DriverStatus, utime: int, seq: int) -> lcmt_bruce_status:
+def status_to_lcm(status: DriverStatus, utime: int, seq: int, operator_seq: int = 0, operator_reply: str = "",
+                  final: bool = False) -> lcmt_bruce_status:
+    """``operator_seq``/``operator_reply``: the driver process's answer to the
+    last operator request; ``final``: the status published after closing."""
     msg = lcmt_bruce_status()
     msg.utime, msg.seq = int(utime), int(seq)
+    msg.reason, msg.reason_text, msg.final = int(status.reason), status.reason_text, bool(final)
+    msg.node_age = np.minimum(status.node_age, 1e9).tolist()
+    msg.operator_seq, msg.operator_reply = int(operator_seq), operator_reply
     msg.command_seq = int(status.command_seq)
     msg.q = status.q.tolist()
     msg.v = status.v.tolist()
@@ -52,6 +58,7 @@ def status_to_lcm(status: DriverStatus, utime: int, seq: int) -> lcmt_bruce_stat
     msg.frames_sent, msg.frames_received = c.sent, c.received
     msg.replies_stale, msg.frames_rejected = c.stale, c.rejected
     msg.bus_errors, msg.ticks_skipped = c.bus_errors, c.ticks_skipped
+    msg.replies_missing, msg.commands_stale, msg.commands_rejected = c.missing, c.commands_stale, c.commands_rejected
     msg.imu_accel = status.imu[:3].tolist()
     msg.imu_gyro = status.imu[3:].tolist()
     msg.contacts = [bool(x > 0.5) for x in status.contacts]

@@ -8,9 +8,11 @@ driver live elsewhere; this package only defines the messages:
   v_des, tau_ff; motor-side kp_motor, kd_motor and mode per motor node;
   utime [us], seq.
 * ``lcmt_bruce_status`` — joint-space state, per-joint fault and reply age,
-  driver state and counters, IMU and foot contacts.
+  per-node reply age, driver state with the reason of its last transition,
+  the answer to the last operator request, counters, IMU and foot contacts.
+* ``lcmt_bruce_operator`` — enable, disable, damp, clear, e-stop; seq, sender.
 """
 
-from .bruce_lcm import lcmt_bruce_command, lcmt_bruce_status
+from .bruce_lcm import lcmt_bruce_command, lcmt_bruce_operator, lcmt_bruce_status
 
-__all__ = ["lcmt_bruce_command", "lcmt_bruce_status"]
+__all__ = ["lcmt_bruce_command", "lcmt_bruce_operator", "lcmt_bruce_status"]

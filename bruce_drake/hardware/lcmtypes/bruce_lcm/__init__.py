@@ -5,4 +5,5 @@ lcm-gen 1.5.3
 """
 
 from .lcmt_bruce_command import lcmt_bruce_command as lcmt_bruce_command
+from .lcmt_bruce_operator import lcmt_bruce_operator as lcmt_bruce_operator
 from .lcmt_bruce_status import lcmt_bruce_status as lcmt_bruce_status

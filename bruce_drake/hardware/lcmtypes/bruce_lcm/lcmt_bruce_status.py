@@ -15,11 +15,11 @@ class lcmt_bruce_status(object):
     hip roll, hip pitch, knee, ankle).
     """
 
-    __slots__ = ["utime", "seq", "command_seq", "q", "v", "tau", "fault", "reply_age", "driver_state", "frames_sent", "frames_received", "replies_stale", "frames_rejected", "bus_errors", "ticks_skipped", "imu_accel", "imu_gyro", "contacts", "contacts_valid"]
+    __slots__ = ["utime", "seq", "command_seq", "q", "v", "tau", "fault", "reply_age", "driver_state", "reason", "reason_text", "final", "node_age", "operator_seq", "operator_reply", "frames_sent", "frames_received", "replies_stale", "frames_rejected", "bus_errors", "ticks_skipped", "replies_missing", "commands_stale", "commands_rejected", "imu_accel", "imu_gyro", "contacts", "contacts_valid"]
 
-    __typenames__ = ["int64_t", "int32_t", "int32_t", "double", "double", "double", "int8_t", "double", "int8_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "double", "double", "boolean", "boolean"]
+    __typenames__ = ["int64_t", "int32_t", "int32_t", "double", "double", "double", "int8_t", "double", "int8_t", "int8_t", "string", "boolean", "double", "int64_t", "string", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "double", "double", "boolean", "boolean"]
 
-    __dimensions__ = [None, None, None, [10], [10], [10], [10], [10], None, None, None, None, None, None, None, [3], [3], [4], None]
+    __dimensions__ = [None, None, None, [10], [10], [10], [10], [10], None, None, None, None, [11], None, None, None, None, None, None, None, None, None, None, None, [3], [3], [4], None]
 
     NUM_JOINTS = 10
     STATE_DISABLED = 0
@@ -30,14 +30,27 @@ class lcmt_bruce_status(object):
     """ commands forwarded to the actuators """
     STATE_FAULT = 3
     """ watchdog or e-stop; latched until cleared """
+    REASON_NONE = 0
+    """
+    an actuator reports a fault
+    reason values: why the last transition happened (bruce_drake.hardware.driver.Reason)
+    """
+    REASON_OPERATOR = 1
+    REASON_ESTOP = 2
+    REASON_COMMAND_TIMEOUT = 3
+    REASON_COMMAND_STALLED = 4
+    REASON_BAD_COMMAND = 5
+    REASON_REPLY_TIMEOUT = 6
+    REASON_SENSE_TIMEOUT = 7
+    REASON_NODE_FAULT = 8
+    REASON_BUS_ERROR = 9
+    REASON_CLOSED = 10
+    NUM_NODES = 11
+    """ node_age: actuator nodes 1..10, then the sense board (node 20) """
 
     def __init__(self):
         self.utime = 0
-        """
-        an actuator reports a fault
-        LCM Type: int64_t
-        """
-
+        """ LCM Type: int64_t """
         self.seq = 0
         """
         time of this status [us]
@@ -87,9 +100,45 @@ class lcmt_bruce_status(object):
         LCM Type: int8_t
         """
 
-        self.frames_sent = 0
+        self.reason = 0
         """
         STATE_*
+        LCM Type: int8_t
+        """
+
+        self.reason_text = ""
+        """
+        REASON_* of the last transition
+        LCM Type: string
+        """
+
+        self.final = False
+        """
+        what happened, e.g. "node 4: newest reply 0.0112 s old"
+        LCM Type: boolean
+        """
+
+        self.node_age = [ 0.0 for dim0 in range(11) ]
+        """
+        the driver's last status: it has closed (damping)
+        LCM Type: double[11]
+        """
+
+        self.operator_seq = 0
+        """
+        age of the newest valid reply per node [s] (1e9: none yet)
+        LCM Type: int64_t
+        """
+
+        self.operator_reply = ""
+        """
+        seq of the last lcmt_bruce_operator request acted on
+        LCM Type: string
+        """
+
+        self.frames_sent = 0
+        """
+        what the driver did with it ("enable armed: ...", "refused: ...")
         counters since the driver started
         LCM Type: int64_t
         """
@@ -112,9 +161,27 @@ class lcmt_bruce_status(object):
 
         self.ticks_skipped = 0
         """ LCM Type: int64_t """
-        self.imu_accel = [ 0.0 for dim0 in range(3) ]
+        self.replies_missing = 0
         """
         driver ticks missed (skipped, never run late)
+        LCM Type: int64_t
+        """
+
+        self.commands_stale = 0
+        """
+        expected replies that did not come by the deadline
+        LCM Type: int64_t
+        """
+
+        self.commands_rejected = 0
+        """
+        commands whose seq did not advance (repeated, replayed), ignored
+        LCM Type: int64_t
+        """
+
+        self.imu_accel = [ 0.0 for dim0 in range(3) ]
+        """
+        commands that did not decode or were malformed
         LCM Type: double[3]
         """
 
@@ -150,7 +217,19 @@ class lcmt_bruce_status(object):
         buf.write(struct.pack('>10d', *self.tau[:10]))
         buf.write(struct.pack('>10b', *self.fault[:10]))
         buf.write(struct.pack('>10d', *self.reply_age[:10]))
-        buf.write(struct.pack(">bqqqqqq", self.driver_state, self.frames_sent, self.frames_received, self.replies_stale, self.frames_rejected, self.bus_errors, self.ticks_skipped))
+        buf.write(struct.pack(">bb", self.driver_state, self.reason))
+        __reason_text_encoded = self.reason_text.encode('utf-8')
+        buf.write(struct.pack('>I', len(__reason_text_encoded)+1))
+        buf.write(__reason_text_encoded)
+        buf.write(b"\0")
+        buf.write(struct.pack(">b", self.final))
+        buf.write(struct.pack('>11d', *self.node_age[:11]))
+        buf.write(struct.pack(">q", self.operator_seq))
+        __operator_reply_encoded = self.operator_reply.encode('utf-8')
+        buf.write(struct.pack('>I', len(__operator_reply_encoded)+1))
+        buf.write(__operator_reply_encoded)
+        buf.write(b"\0")
+        buf.write(struct.pack(">qqqqqqqqq", self.frames_sent, self.frames_received, self.replies_stale, self.frames_rejected, self.bus_errors, self.ticks_skipped, self.replies_missing, self.commands_stale, self.commands_rejected))
         buf.write(struct.pack('>3d', *self.imu_accel[:3]))
         buf.write(struct.pack('>3d', *self.imu_gyro[:3]))
         buf.write(struct.pack('>4b', *self.contacts[:4]))
@@ -175,7 +254,15 @@ class lcmt_bruce_status(object):
         self.tau = struct.unpack('>10d', buf.read(80))
         self.fault = struct.unpack('>10b', buf.read(10))
         self.reply_age = struct.unpack('>10d', buf.read(80))
-        self.driver_state, self.frames_sent, self.frames_received, self.replies_stale, self.frames_rejected, self.bus_errors, self.ticks_skipped = struct.unpack(">bqqqqqq", buf.read(49))
+        self.driver_state, self.reason = struct.unpack(">bb", buf.read(2))
+        __reason_text_len = struct.unpack('>I', buf.read(4))[0]
+        self.reason_text = buf.read(__reason_text_len)[:-1].decode('utf-8', 'replace')
+        self.final = bool(struct.unpack('b', buf.read(1))[0])
+        self.node_age = struct.unpack('>11d', buf.read(88))
+        self.operator_seq = struct.unpack(">q", buf.read(8))[0]
+        __operator_reply_len = struct.unpack('>I', buf.read(4))[0]
+        self.operator_reply = buf.read(__operator_reply_len)[:-1].decode('utf-8', 'replace')
+        self.frames_sent, self.frames_received, self.replies_stale, self.frames_rejected, self.bus_errors, self.ticks_skipped, self.replies_missing, self.commands_stale, self.commands_rejected = struct.unpack(">qqqqqqqqq", buf.read(72))
         self.imu_accel = struct.unpack('>3d', buf.read(24))
         self.imu_gyro = struct.unpack('>3d', buf.read(24))
         self.contacts = [bool(x) for x in struct.unpack('>4b', buf.read(4))]
@@ -185,7 +272,7 @@ class lcmt_bruce_status(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if lcmt_bruce_status in parents: return 0
-        tmphash = (0xa2e76c78f4882ed6) & 0xffffffffffffffff
+        tmphash = (0x3f41ed7077a0166d) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
