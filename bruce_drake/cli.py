@@ -1,4 +1,4 @@
-"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``operator``."""
+"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``emulate``, ``operator``."""
 
 import argparse
 import json
@@ -43,6 +43,13 @@ def cmd_driver(args) -> int:
                        enable=args.enable, clear=args.clear)
 
 
+def cmd_emulate(args) -> int:
+    # The emulated robot's nodes as their own process (the bench); see docs/bringup.md.
+    from bruce_drake.hardware.emulate_process import main as emulate_main
+
+    return emulate_main(args.config, duration=args.duration if args.duration is not None else float("inf"))
+
+
 def cmd_operator(args) -> int:
     # One request to a running driver process; see docs/bringup.md.
     from bruce_drake.hardware.operator import main as operator_main
@@ -79,6 +86,11 @@ def main(argv=None) -> int:
     driver.add_argument("--clear", action="store_true",
                         help="first clear latched faults (DAMP, then CLEAR_FAULT), e.g. after a previous run")
     driver.set_defaults(func=cmd_driver)
+
+    emulate = sub.add_parser("emulate", help="run the emulated actuators and sense board on the configured buses")
+    emulate.add_argument("--config", required=True, help="scenario with robot: !Hardware, or a bare Hardware file")
+    emulate.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    emulate.set_defaults(func=cmd_emulate)
 
     from bruce_drake.hardware.operator import REQUESTS
 

@@ -54,7 +54,9 @@ def test_sim_and_hardware_blocks_export_identical_contract_ports(sim_robot):
         block = BruceHardware(hw, lcm=DrakeLcm("memq://"), emulator_physics=HeldPhysics())
         hw_in, hw_out = port_list(block)
         assert hw_in == sim_in == list(ports.ROBOT_INPUTS.items())
-        assert hw_out == contract_out == list(ports.ROBOT_OUTPUTS.items())
+        # Over LCM the block also says how the driver is (hardware only, after the contract's ports).
+        extra = [("driver_state", 1), ("status_age", 1)] if mode == "lcm" else []
+        assert hw_out == contract_out + extra == list(ports.ROBOT_OUTPUTS.items()) + extra
         block.close()
 
 

@@ -11,9 +11,13 @@ Two modes (``robot: !Hardware {mode: ...}``):
 * ``in_process`` -- a :class:`CanDriverSystem` owns the CAN driver and runs
   one I/O cycle per period in a discrete update; outputs are held in discrete
   state (a zero-order hold, no algebraic loop with the controller).
-* ``lcm`` -- the block publishes ``lcmt_bruce_command`` and reads
-  ``lcmt_bruce_status`` (``LcmInterfaceSystem``, ``LcmPublisherSystem``,
-  ``LcmSubscriberSystem``) from a ``bruce-drake driver`` process.
+* ``lcm`` -- the block reads ``lcmt_bruce_status`` (``LcmInterfaceSystem``,
+  ``LcmSubscriberSystem``) from a ``bruce-drake driver`` process and
+  publishes ``lcmt_bruce_command`` (:class:`CommandPublisher`) only while
+  that status is fresh, so a controller started before the driver sends
+  nothing computed from an empty status. Two more outputs say how the
+  driver is: ``driver_state`` (lcmt_bruce_status.STATE_*; -1 before any
+  status) and ``status_age`` [s, wall clock; inf before any status].
 
 @system{ BruceHardware,
     @input_port{command},
@@ -156,6 +160,15 @@ class StatusDecoder(LeafSystem):
         self._status = self.DeclareAbstractInputPort("status", AbstractValue.Make(lcmt_bruce_status()))
         for name, n in _LAYOUT:
             self.DeclareVectorOutputPort(name, n, self._output(name))
+        self.DeclareVectorOutputPort(DRIVER_STATE, 1, self._driver_state)
+        self.DeclareVectorOutputPort(STATUS_AGE, 1, self._status_age)
+
+    def _driver_state(self, context, output: BasicVector):
+        msg = self._status.Eval(context)
+        output.SetAtIndex(0, float(msg.driver_state) if msg.utime > 0 else -1.0)
+
+    def _status_age(self, context, output: BasicVector):
+        output.SetAtIndex(0, status_age(self._status.Eval(context)))
 
     def _output(self, name):
         def calc(context, output: BasicVector):
@@ -163,32 +176,59 @@ class StatusDecoder(LeafSystem):
         return calc
 
 
-class CommandEncoder(LeafSystem):
-    """The command vector -> lcmt_bruce_command (utime from the context time).
+DRIVER_STATE = "driver_state"
+STATUS_AGE = "status_age"
+
+
+def status_age(msg) -> float:
+    """Wall-clock age of a status [s] (the driver stamps utime from the same
+    machine's clock); inf for the empty message before any has arrived."""
+    return time.time() - 1e-6 * msg.utime if msg.utime > 0 else float("inf")
+
+
+class CommandPublisher(LeafSystem):
+    """Publishes the command as lcmt_bruce_command every period, only while the
+    driver's status is fresh (younger than ``max_status_age_s``). While it
+    is not, nothing is published and it says so on stderr once a second: the
+    driver, without commands, holds DISABLED (or damps once ENABLED).
 
     The sequence number is the publish tick's index, ``round(t * rate_hz) + 1``:
     it advances with the diagram's time and with nothing else, so an unchanged
-    command from a live controller still advances (the output is cached while
-    its inputs hold) and a diagram whose time stops repeats its seq, which
-    the driver treats as a frozen controller.
+    command from a live controller still advances, and a diagram whose time
+    stops repeats its seq, which the driver treats as a frozen controller.
 
-    @system{ CommandEncoder, @input_port{command}, @output_port{lcmt_bruce_command} }
+    @system{ CommandPublisher, @input_port{command} @input_port{status} }
     """
 
-    def __init__(self, rate_hz: float):
+    def __init__(self, lcm, channel: str, status_channel: str, rate_hz: float, max_status_age_s: float):
         super().__init__()
         from bruce_drake.hardware.lcm_bridge import command_to_lcm
-        from bruce_drake.hardware.lcmtypes import lcmt_bruce_command
+        from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
 
+        self._lcm, self._channel, self._status_channel = lcm, channel, status_channel
         self._to_lcm = command_to_lcm
-        self._rate_hz = rate_hz
+        self._rate_hz, self._max_age = rate_hz, max_status_age_s
+        self._said_at = -float("inf")  # only throttles the waiting message; no control depends on it
         self.command_port = self.DeclareVectorInputPort(ports.COMMAND, 5 * N)
-        self.DeclareAbstractOutputPort("lcmt_bruce_command", lambda: AbstractValue.Make(lcmt_bruce_command()),
-                                       self._calc)
+        self.status_port = self.DeclareAbstractInputPort("status", AbstractValue.Make(lcmt_bruce_status()))
+        self.DeclarePeriodicPublishEvent(1.0 / rate_hz, 0.0, self._publish)
 
-    def _calc(self, context, output):
+    def _publish(self, context):
+        age = status_age(self.status_port.Eval(context))
+        if not age <= self._max_age:
+            now = time.monotonic()
+            if now - self._said_at >= 1.0:
+                self._said_at = now
+                import sys
+
+                sys.stderr.write(f"bruce_hardware: waiting for a fresh driver status on {self._status_channel} "
+                                 f"(newest {'none' if age == float('inf') else f'{age:.3f} s old'}); "
+                                 "no command sent\n")
+            return EventStatus.Succeeded()
         t = context.get_time()
-        output.set_value(self._to_lcm(self.command_port.Eval(context), int(t * 1e6), int(round(t * self._rate_hz)) + 1))
+        msg = self._to_lcm(self.command_port.Eval(context), int(t * 1e6), int(round(t * self._rate_hz)) + 1)
+        self._lcm.Publish(self._channel, msg.encode())
+        return EventStatus.Succeeded()
 
 
 class BruceHardware(Diagram):
@@ -218,9 +258,9 @@ class BruceHardware(Diagram):
                 builder.ExportOutput(sys.GetOutputPort(name), name)
         else:
             from pydrake.lcm import DrakeLcm
-            from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+            from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
-            from bruce_drake.hardware.lcmtypes import lcmt_bruce_command, lcmt_bruce_status
+            from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
 
             self.lcm = lcm if lcm is not None else DrakeLcm(config.lcm_url)
             iface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm=self.lcm))
@@ -228,13 +268,14 @@ class BruceHardware(Diagram):
                 channel=config.status_channel, lcm_type=lcmt_bruce_status, lcm=iface, use_cpp_serializer=False))
             decoder = builder.AddNamedSystem("status_decoder", StatusDecoder())
             builder.Connect(sub.get_output_port(), decoder.get_input_port())
-            encoder = builder.AddNamedSystem("command_encoder", CommandEncoder(config.rate_hz))
-            pub = builder.AddNamedSystem("command_publisher", LcmPublisherSystem.Make(
-                channel=config.command_channel, lcm_type=lcmt_bruce_command, lcm=iface,
-                publish_period=1.0 / config.rate_hz, use_cpp_serializer=False))
-            builder.Connect(encoder.get_output_port(), pub.get_input_port())
-            builder.ExportInput(encoder.command_port, ports.COMMAND)
+            pub = builder.AddNamedSystem("command_publisher", CommandPublisher(
+                self.lcm, config.command_channel, config.status_channel, config.rate_hz,
+                max_status_age_s=config.command_timeout_s))
+            builder.Connect(sub.get_output_port(), pub.status_port)
+            builder.ExportInput(pub.command_port, ports.COMMAND)
             for name, _ in _LAYOUT:
+                builder.ExportOutput(decoder.GetOutputPort(name), name)
+            for name in (DRIVER_STATE, STATUS_AGE):
                 builder.ExportOutput(decoder.GetOutputPort(name), name)
         builder.BuildInto(self)
         self.set_name("bruce_hardware")

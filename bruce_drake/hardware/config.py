@@ -21,7 +21,8 @@ class CanBus:
     """One CAN bus: a python-can interface and channel, and the nodes on it.
 
     ``interface`` is any python-can interface name ('socketcan' on the robot,
-    'virtual' in tests and with the emulator). ``nodes`` lists the BRUCE-CAN
+    'virtual' in tests and with the in-process emulator, 'udp_multicast' with
+    ``channel: GROUP[:PORT]`` between processes on one machine). ``nodes`` lists the BRUCE-CAN
     nodes wired to this bus (actuators 1-10, sense board 20); every node must
     be on exactly one bus.
     """
@@ -52,13 +53,16 @@ class HardwareEmulator:
     The emulated motors saturate at ``sim.model``'s ``motor_torque_peak``.
     """
 
-    enabled: bool = False
+    enabled: bool = False  # in the driver's process, on virtual buses; `bruce-drake emulate` runs it as its own
+    physics: str = "sim"  # 'sim': the simulated robot of `sim`; 'held': a robot held still in the standing pose
     sim: Sim = field(default_factory=Sim)
     encoder_offsets: list[float] = field(default_factory=lambda: [0.0] * 10)
     watchdog_s: float = 0.020  # actuator watchdog: no valid JOINT_CMD for this long -> DAMP (latched)
     damping_kd: float = 0.5  # the actuators' DAMP-mode register, N m s/rad motor side
 
     def validate(self, prefix: str) -> None:
+        if self.physics not in ("sim", "held"):
+            raise ConfigError(f"{prefix}.physics: expected 'sim' or 'held', got '{self.physics}'")
         self.sim.validate(f"{prefix}.sim")
         if len(self.encoder_offsets) != 10:
             raise ConfigError(f"{prefix}.encoder_offsets: expected 10 values, got {len(self.encoder_offsets)}")

@@ -41,6 +41,7 @@ from bruce_drake.systems.sim_config import Sim
 
 N = NUM_JOINTS
 _NOMINAL = Transmission()
+STANDING_Q = np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)  # the held robot's pose (joint space, rad)
 
 
 class ActuatorState(enum.IntEnum):
@@ -204,7 +205,9 @@ class BruceEmulator:
         """From a Hardware config with its ``emulator`` section; the physics is
         ``emulator.sim``'s simulated robot unless given."""
         emu = hw.emulator
-        return cls(transport, physics if physics is not None else PlantPhysics(emu.sim, pushes=pushes), clock,
+        if physics is None:
+            physics = HeldPhysics(STANDING_Q) if emu.physics == "held" else PlantPhysics(emu.sim, pushes=pushes)
+        return cls(transport, physics, clock,
                    kp_register=hw.kp_register, kd_register=hw.kd_register, damping_kd=emu.damping_kd,
                    watchdog_s=emu.watchdog_s, encoder_offsets=emu.encoder_offsets, record=record)
 
@@ -243,8 +246,9 @@ class BruceEmulator:
             self._t0 = t
         return t - self._t0
 
-    def service(self) -> int:
-        """Answers every frame waiting on the bus; returns how many it read."""
+    def service(self, first=None) -> int:
+        """Answers every frame waiting on the bus (after ``first``, a frame
+        already received, as :meth:`serve` has); returns how many it read."""
         now = self.clock()
         t = self._now()
         self._check_watchdogs(now)
@@ -256,7 +260,7 @@ class BruceEmulator:
         count = 0
         reading = None
         while True:
-            msg = self.transport.recv(0.0)
+            msg, first = (first, None) if first is not None else (self.transport.recv(0.0), None)
             if msg is None:
                 break
             count += 1
@@ -300,6 +304,14 @@ class BruceEmulator:
             else:
                 self._send_all(out)
         return count
+
+    def serve(self, until: Callable[[], bool], idle_s: float = 0.002) -> None:
+        """Answers frames as they arrive until ``until()`` is true (the
+        emulator as its own process): blocks for the first frame of a burst,
+        then services everything queued; without frames for ``idle_s`` it
+        services anyway, so the physics and the watchdogs move on."""
+        while not until():
+            self.service(self.transport.recv(idle_s))
 
     def _nmt(self, nmt: P.Nmt, now: float) -> None:
         targets = range(N) if nmt.target_node == P.ALL_NODES else (

@@ -1,0 +1,42 @@
+"""The emulator process, ``bruce-drake emulate --config bench.yaml``.
+
+The emulated actuators and sense board of the configuration's ``emulator``
+section (``physics: held`` or ``sim``) answering on its ``buses`` as the
+robot's nodes would, in a process of their own: on one machine the buses are
+python-can ``udp_multicast`` groups on the loopback, so the driver process
+and this one have the robot's process boundary between them. Either may
+start first. Ctrl-C or SIGTERM ends it (the actuators' state is not kept).
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+
+def main(config: str, duration: float = float("inf")) -> int:
+    from bruce_drake.hardware.driver_process import load_hardware
+    from bruce_drake.hardware.emulator import BruceEmulator
+    from bruce_drake.hardware.transport import CanTransport
+
+    hw = load_hardware(config)
+    transport = CanTransport.from_config(hw.buses)
+    emulator = BruceEmulator.from_config(hw, transport, time.monotonic)
+
+    def on_sigterm(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_sigterm)
+    buses = ", ".join(f"{b.interface} {b.channel}" for b in hw.buses)
+    print(f"bruce-drake emulate: actuators 1-10 and the sense board ({hw.emulator.physics} physics) on {buses}",
+          flush=True)
+    end = time.monotonic() + duration
+    try:
+        emulator.serve(lambda: time.monotonic() >= end)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.close()
+    states = sorted({s.name for s in emulator.state})
+    print(f"bruce-drake emulate: stopped; actuators {'/'.join(states)}, rx errors {emulator.rx_errors}", flush=True)
+    return 0

@@ -1,0 +1,68 @@
+"""python-can's udp_multicast interface on the loopback, the CAN between the
+driver and emulator processes of a bench: own frames are not heard back (so
+the driver neither counts its commands as rejected nor latches DAMP on its own
+NMT frame), and an interface the host lacks is a configuration error naming the key."""
+
+import os
+
+import can
+import pytest
+
+from bruce_drake.config import CanBus, ConfigError
+from bruce_drake.hardware.clock import ManualClock
+from bruce_drake.hardware.driver import BruceCanDriver, DriverSettings, DriverState
+from bruce_drake.hardware.emulator import STANDING_Q, BruceEmulator, HeldPhysics
+from bruce_drake.hardware.transport import ALL_BUS_NODES, CanTransport, open_bus
+
+pytest.importorskip("msgpack")  # python-can's udp_multicast needs it
+
+
+def group(k: int) -> str:
+    """A group and port of this test process only (other checkouts may run the same tests)."""
+    return f"239.74.{os.getpid() % 250}.{k}:{40000 + (os.getpid() * 7 + k) % 20000}"
+
+
+def test_own_frames_are_dropped_and_the_others_delivered():
+    ch = group(1)
+    a, b = open_bus("udp_multicast", ch), open_bus("udp_multicast", ch)
+    try:
+        a.send(can.Message(arbitration_id=0x080, data=b"\x05", is_extended_id=False))
+        got = b.recv(0.5)
+        assert got is not None and got.arbitration_id == 0x080 and bytes(got.data) == b"\x05"
+        assert a.recv(0.05) is None and a.echoes_dropped == 1
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_driver_and_emulator_over_udp_multicast_no_rejects_no_damp_from_own_nmt():
+    ch = group(2)
+    node_bus = {n: 0 for n in ALL_BUS_NODES}
+    clock = ManualClock(5.0)
+    emulator = BruceEmulator(CanTransport([open_bus("udp_multicast", ch)], node_bus), HeldPhysics(STANDING_Q),
+                             clock)
+    driver = BruceCanDriver(CanTransport([open_bus("udp_multicast", ch)], node_bus),
+                            DriverSettings(reply_deadline_s=0.02), clock, service=lambda: emulator.service(
+                                emulator.transport.recv(0.02)))
+    try:
+        for _ in range(5):
+            driver.cycle()
+            clock.advance(0.002)
+        driver.damp("test")
+        driver.clear()  # its own DAMP and CLEAR_FAULT frames come back on the multicast loop
+        for _ in range(5):
+            status = driver.cycle()
+            clock.advance(0.002)
+        assert status.state == DriverState.DISABLED, status.damp_reason
+        assert status.counters.rejected == 0 and status.counters.received > 0
+    finally:
+        driver.close()
+        emulator.close()
+
+
+@pytest.mark.parametrize("interface, channel", [("nosuchcan", "can1"), ("socketcan", "nosuchdev9")])
+def test_an_interface_the_host_lacks_is_a_configuration_error_naming_the_key(interface, channel):
+    # socketcan: no SocketCAN on this kernel, or (on a robot) no such device.
+    with pytest.raises(ConfigError, match=rf"robot.buses\[1\].interface: cannot open {interface}"):
+        CanTransport.from_config([CanBus(interface="virtual", channel="cfg_ok"),
+                                  CanBus(interface=interface, channel=channel)])
