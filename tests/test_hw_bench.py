@@ -1,0 +1,187 @@
+"""The bench as on the robot: three processes (emulator, driver, diagram) over
+UDP-multicast LCM (ttl=0) and python-can udp_multicast CAN on the loopback,
+for at most about 10 s, every process stopped by its id.
+
+Checked: commands reach the driver and advance (the newest each tick; no
+spurious stale count); the operator's enable -> damp -> clear -> enable
+without restarting; a replayed command ignored; a frozen controller
+(SIGSTOP) -> DAMP; the emulator killed -> DAMP within 50 ms, the reason in
+the published status. The loop rate and late (skipped) cycles are printed
+(run with -s to see them), not asserted: this machine's two cores are shared.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import lcm
+import numpy as np
+import pytest
+from lcm_loopback import channel, udpm_url
+
+from bruce_drake import ports
+from bruce_drake.hardware.driver import Reason
+from bruce_drake.hardware.lcm_bridge import command_to_lcm
+from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
+from bruce_drake.hardware.operator import request
+
+pytest.importorskip("msgpack")
+RATE_HZ = 250.0  # three Python processes on two shared cores; the robot runs 500
+
+
+def config(tmp_path, url):
+    pid = os.getpid()
+    text = textwrap.dedent(f"""\
+        name: bench_test
+        robot: !Hardware
+          mode: lcm
+          lcm_url: "{url}"
+          command_channel: {channel("CMD")}
+          status_channel: {channel("STATUS")}
+          operator_channel: {channel("OPERATOR")}
+          buses:
+            - {{interface: udp_multicast, channel: "239.74.{pid % 250}.200:{20000 + pid % 20000}"}}
+          rate_hz: {RATE_HZ}
+          reply_deadline_s: 0.002
+          max_reply_age_s: 0.020
+          command_timeout_s: 0.060
+          start_guard_s: 0.05
+          kp_register: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
+          kd_register: [0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8]
+          emulator: {{physics: held}}
+        controller: !Impedance {{kp: 40.0, kd: 0.8}}
+        duration: 9.0
+        outputs: {{recording: false, plots: false}}
+    """)
+    path = tmp_path / "bench.yaml"
+    path.write_text(text)
+    return path
+
+
+class Watch:
+    """The driver's status as it arrives (the test's own LCM end)."""
+
+    def __init__(self, url, status_channel):
+        self.lc = lcm.LCM(url)
+        self.statuses: list = []
+        self.lc.subscribe(status_channel, lambda c, d: self.statuses.append(
+            (time.time(), lcmt_bruce_status.decode(d))))
+
+    def until(self, cond, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.lc.handle_timeout(5)
+            if self.statuses and cond(self.statuses[-1][1]):
+                return self.statuses[-1][1]
+        return None
+
+    def latest(self):
+        while self.lc.handle_timeout(0) > 0:
+            pass
+        return self.statuses[-1][1]
+
+
+def stop(proc):
+    """SIGTERM (damping on the way out), then SIGKILL; by the process's id."""
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGCONT)
+        os.kill(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(3.0)
+        except subprocess.TimeoutExpired:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait(3.0)
+
+
+@pytest.mark.slow
+def test_three_processes_operator_faults_and_rates(tmp_path):
+    url = udpm_url()
+    cfg = config(tmp_path, url)
+    text = cfg.read_text()
+    status_ch = text.split("status_channel: ")[1].split()[0]
+    operator_ch = text.split("operator_channel: ")[1].split()[0]
+    command_ch = text.split("command_channel: ")[1].split()[0]
+    cli = [sys.executable, "-m", "bruce_drake.cli"]
+    procs = {}
+    t_start = time.monotonic()
+    try:
+        # The driver first, then the diagram, then the emulator: any order works.
+        procs["driver"] = subprocess.Popen(cli + ["driver", "--config", str(cfg), "--duration", "9.5"],
+                                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        procs["diagram"] = subprocess.Popen(cli + ["run", str(cfg), "--duration", "9.0", "--quiet",
+                                                   "--out", str(tmp_path / "run")],
+                                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        procs["emulator"] = subprocess.Popen(cli + ["emulate", "--config", str(cfg), "--duration", "9.5"],
+                                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        watch = Watch(url, status_ch)
+
+        def ask(name):
+            return request(name, url, operator_ch, status_ch, wait_s=1.0)
+
+        # Commands flow once the diagram has a fresh status (its start takes seconds).
+        first = watch.until(lambda s: s.command_seq > 0 and max(s.node_age) < 0.05, 7.0)
+        assert first is not None, f"no commands or no emulator replies: {watch.statuses[-1:] or 'no status'}"
+        answered, said = ask("enable")
+        assert answered, said
+        st = watch.until(lambda s: s.driver_state == lcmt_bruce_status.STATE_ENABLED, 1.0)
+        assert st is not None, watch.latest().operator_reply
+        time.sleep(0.3)
+        st = watch.latest()
+        assert st.driver_state == lcmt_bruce_status.STATE_ENABLED, st.reason_text
+        seq_then = st.command_seq
+        stale_then = st.commands_stale
+
+        # A replayed command (an old seq) is counted and ignored.
+        replay = lcm.LCM(url)
+        replay.publish(command_ch, command_to_lcm(ports.pack_command(np.zeros(10), 0.0, 0.0, 0.0, 0.0), 0, 1).encode())
+        time.sleep(0.1)
+        st = watch.latest()
+        assert st.commands_stale == stale_then + 1 and st.command_seq > seq_then
+        assert st.driver_state == lcmt_bruce_status.STATE_ENABLED, st.reason_text
+
+        # Operator: damp -> clear -> enable, without restarting anything.
+        assert ask("damp")[0]
+        assert watch.until(lambda s: s.driver_state == lcmt_bruce_status.STATE_DAMPING, 0.5).reason == Reason.OPERATOR
+        assert ask("clear")[0]
+        assert watch.until(lambda s: s.driver_state == lcmt_bruce_status.STATE_DISABLED, 0.5) is not None
+        assert ask("enable")[0]
+        assert watch.until(lambda s: s.driver_state == lcmt_bruce_status.STATE_ENABLED, 1.0) is not None
+
+        # A frozen controller: the diagram stopped (SIGSTOP) -> DAMP for lack of commands.
+        time.sleep(0.2)
+        t_freeze = time.time()
+        os.kill(procs["diagram"].pid, signal.SIGSTOP)
+        st = watch.until(lambda s: s.driver_state == lcmt_bruce_status.STATE_DAMPING, 1.0)
+        t_frozen_damp = watch.statuses[-1][0] - t_freeze
+        os.kill(procs["diagram"].pid, signal.SIGCONT)
+        assert st is not None and st.reason == Reason.COMMAND_TIMEOUT, st and st.reason_text
+        assert ask("clear")[0] and ask("enable")[0]
+        assert watch.until(lambda s: s.driver_state == lcmt_bruce_status.STATE_ENABLED, 1.5) is not None
+
+        # The emulator killed mid-run -> DAMP within 50 ms, the reason in the status.
+        time.sleep(0.2)
+        t_kill = time.time()
+        os.kill(procs["emulator"].pid, signal.SIGKILL)
+        st = watch.until(lambda s: s.driver_state == lcmt_bruce_status.STATE_DAMPING, 1.0)
+        assert st is not None
+        t_damp = 1e-6 * st.utime - t_kill
+        assert st.reason in (Reason.REPLY_TIMEOUT, Reason.SENSE_TIMEOUT), st.reason_text
+        assert t_damp < 0.050, f"DAMP {1e3 * t_damp:.1f} ms after the emulator was killed ({st.reason_text})"
+        stamps = np.array([1e-6 * s.utime for _, s in watch.statuses])
+        gaps = np.diff(stamps)
+        late = int(np.sum(gaps > 1.5 / RATE_HZ))
+        print(f"\nbench: {len(stamps)} statuses over {stamps[-1] - stamps[0]:.2f} s = "
+              f"{(len(stamps) - 1) / (stamps[-1] - stamps[0]):.0f} Hz of {RATE_HZ:g}; "
+              f"{late} late cycles (> 1.5 periods), longest gap {1e3 * gaps.max():.1f} ms; "
+              f"driver ticks skipped {st.ticks_skipped}; frozen controller -> DAMP "
+              f"{1e3 * t_frozen_damp:.0f} ms; emulator killed -> DAMP {1e3 * t_damp:.1f} ms ({st.reason_text})")
+    finally:
+        for name in ("emulator", "diagram", "driver"):
+            if name in procs:
+                stop(procs[name])
+        out = {name: p.stdout.read() for name, p in procs.items() if p.stdout}
+        print("\n".join(f"--- {n}:\n{o.strip()[-600:]}" for n, o in out.items()))
+    assert time.monotonic() - t_start < 20.0
