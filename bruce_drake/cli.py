@@ -1,4 +1,4 @@
-"""Command line: ``bruce-drake run``, ``bruce-drake show-config``, ``bruce-drake driver``."""
+"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``emulate``, ``operator``."""
 
 import argparse
 import json
@@ -45,6 +45,20 @@ def cmd_driver(args) -> int:
                        enable=args.enable, clear=args.clear)
 
 
+def cmd_emulate(args) -> int:
+    # The emulated robot's nodes as their own process (the bench); see docs/bringup.md.
+    from bruce_drake.hardware.emulate_process import main as emulate_main
+
+    return emulate_main(args.config, duration=args.duration if args.duration is not None else float("inf"))
+
+
+def cmd_operator(args) -> int:
+    # One request to a running driver process; see docs/bringup.md.
+    from bruce_drake.hardware.operator import main as operator_main
+
+    return operator_main(args.request, args.config, args.lcm_url, args.wait)
+
+
 def main(argv=None) -> int:
     # --debug before or after the command; given nowhere, False.
     debug = argparse.ArgumentParser(add_help=False)
@@ -80,6 +94,20 @@ def main(argv=None) -> int:
     driver.add_argument("--clear", action="store_true",
                         help="first clear latched faults (DAMP, then CLEAR_FAULT), e.g. after a previous run")
     driver.set_defaults(func=cmd_driver)
+
+    emulate = sub.add_parser("emulate", help="run the emulated actuators and sense board on the configured buses")
+    emulate.add_argument("--config", required=True, help="scenario with robot: !Hardware, or a bare Hardware file")
+    emulate.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    emulate.set_defaults(func=cmd_emulate)
+
+    from bruce_drake.hardware.operator import REQUESTS
+
+    operator = sub.add_parser("operator", help="ask a running driver to enable, disable, damp, clear or e-stop")
+    operator.add_argument("request", choices=REQUESTS)
+    operator.add_argument("--config", help="the driver's configuration (its LCM URL and channels; default: defaults)")
+    operator.add_argument("--lcm-url", help="override the LCM URL")
+    operator.add_argument("--wait", type=float, default=1.0, help="seconds to wait for the driver's answer")
+    operator.set_defaults(func=cmd_operator)
 
     args = parser.parse_args(argv)
     try:
