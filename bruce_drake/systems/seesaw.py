@@ -76,7 +76,7 @@ from bruce_drake.models.joints import NUM_JOINTS, SIDES
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y
 from bruce_drake.plotting import pyplot, save_figure
 from bruce_drake.rotations import quat_to_R, roll_pitch, so3_exp, so3_log, tilt_only
-from bruce_drake.sides import ControllerSide, Logs, Report, SideInputs
+from bruce_drake.sides import ABSENT, ControllerSide, Logs, Report, SideInputs
 from bruce_drake.systems.attitude import AttitudeObserver
 from bruce_drake.systems.baseline import StandingGravityCompensation
 
@@ -271,6 +271,9 @@ class SeesawReport(Report):
         t = logs[ports.TRUE_STATE].sample_times()
         angles = _body_roll_pitch(state, robot_model)
         after = t >= self.settle_s
+        if not after.any():
+            out[ABSENT] = {"seesaw": f"the run ends before the {self.settle_s} s the balance is given to settle"}
+            return out
         out.update({
             "seesaw_body_pitch_error_max_deg": float(np.degrees(np.abs(angles[after, 1]).max())),
             "seesaw_body_pitch_error_rms_deg": float(np.degrees(np.sqrt(np.mean(angles[after, 1] ** 2)))),
