@@ -1,0 +1,167 @@
+"""Per-tick cost of each behaviour's controller side against its period (prints figures; asserts nothing).
+
+  python benchmarks/control_budget.py [--only NAME ...] [--repeats 1]
+
+For each behaviour a shortened example is first simulated in closed loop
+(the station as ``bruce-drake run`` builds it, every robot output logged at
+the simulator's time step). Then the controller side alone is rebuilt --
+the estimator, the behaviour's planner, references, anchors and MHPC, its
+loggers: everything of the station except the robot block -- on a stand-in
+robot block that plays the logged robot outputs back (Drake
+TrajectorySources, zero-order hold: the value logged at t is the value the
+controller side read at t). The replay is advanced one controller period at
+a time and each period's wall time is the tick's cost: all the events of the
+side in that period (estimator ticks and IMU reads, planner, MHPC, anchor).
+A side whose MHPC solves in its worker process (``worker_process``) is
+timed as it runs, the wait for the worker included.
+
+Every figure is printed as median / p99 / max in ms, as a fraction of the
+behaviour's period, and as a ratio to the standing MHPC's median measured
+in the same run (the machine's speed drifts 2-3x; compare ratios).
+"""
+
+import argparse
+import dataclasses
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from bruce_drake import ports
+from bruce_drake.config import Sim, Walk, controller_model_config, load_scenario
+from bruce_drake.models.description import make_bruce_plant
+from bruce_drake.sides import SideInputs
+from bruce_drake.station import CONTROLLER_FACTORIES, add_estimator, build_station, state_port
+from bruce_drake.systems.sim_bruce import resolve_params
+
+# The outputs of the robot block a controller side may read.
+REPLAYED = (ports.JOINT_STATE, ports.IMU, ports.CONTACTS, ports.TRUE_STATE)
+WALK_SHORT = ["controller.walk_duration=1.68", "duration=2.6"]  # six steps of 0.28 s after 0.6 s standing
+
+
+@dataclass
+class Behaviour:
+    name: str
+    example: str
+    overrides: list[str] = field(default_factory=list)
+
+
+BEHAVIOURS = (
+    Behaviour("standing MHPC (reference)", "examples/push_recovery.yaml",
+              ["pushes=[]", "duration=2.0", "controller.compute_delay=0.0", "controller.worker_process=false"]),
+    Behaviour("push recovery (worker)", "examples/push_recovery.yaml",
+              ["duration=2.0", "pushes=[{time: 1.0, duration: 0.02, impulse: [0.36, 0.0, 0.0]}]"]),
+    Behaviour("walk closed, forward", "examples/walk_closed.yaml", WALK_SHORT),
+    Behaviour("walk closed, turn", "examples/walk_closed_turn.yaml", WALK_SHORT),
+    Behaviour("walk closed, side", "examples/walk_closed_side.yaml", WALK_SHORT),
+    Behaviour("walk open loop", "examples/walk.yaml", WALK_SHORT),
+    Behaviour("jump", "examples/jump.yaml", []),
+    Behaviour("seesaw", "examples/seesaw.yaml", ["duration=2.0"]),
+)
+
+
+def controller_period(scenario) -> float:
+    """The period of the side's main tick [s]: the MHPC's in closed-loop walking."""
+    c = scenario.controller
+    if isinstance(c, Walk) and c.mode == "closed_loop":
+        return 1.0 / c.mhpc.rate_hz
+    return 1.0 / c.rate_hz
+
+
+def record(scenario) -> dict:
+    """Simulates the scenario's station; every robot output at every simulator step."""
+    scenario = dataclasses.replace(scenario, outputs=dataclasses.replace(
+        scenario.outputs, log_period=scenario.robot.time_step, recording=False, plots=False))
+    station = build_station(scenario)
+    try:
+        simulator = Simulator(station.diagram)
+        context = simulator.get_mutable_context()
+        init = scenario.initial_state
+        station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(context), init.drop_height,
+                                         init.base_offset, init.base_velocity)
+        simulator.Initialize()
+        t0 = time.perf_counter()
+        simulator.AdvanceTo(scenario.duration)
+        wall = time.perf_counter() - t0
+        logs = {name: station.loggers[name].FindLog(context) for name in REPLAYED}
+        return {"wall": wall, "logs": {n: (log.sample_times().copy(), log.data().copy()) for n, log in logs.items()}}
+    finally:
+        station.close()
+
+
+class ReplayRobot(Diagram):
+    """A stand-in robot block: the logged outputs, by the contract's port names."""
+
+    def __init__(self, logs: dict):
+        super().__init__()
+        builder = DiagramBuilder()
+        for name, (t, data) in logs.items():
+            source = builder.AddNamedSystem(name, TrajectorySource(PiecewisePolynomial.ZeroOrderHold(t, data)))
+            builder.ExportOutput(source.get_output_port(), name)
+        builder.BuildInto(self)
+
+
+def replay(scenario, logs: dict, period: float) -> np.ndarray:
+    """The wall time [s] of each controller period of the side alone on the logged robot outputs."""
+    builder = DiagramBuilder()
+    robot = builder.AddNamedSystem("robot", ReplayRobot(logs))
+    model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
+    estimator = add_estimator(builder, scenario, robot, model)
+    state = state_port(scenario, robot, estimator)
+    inputs = SideInputs(builder, robot, model, state, scenario.state_source, scenario.outputs.log_period)
+    side = CONTROLLER_FACTORIES[type(scenario.controller)](inputs, scenario.controller)
+    diagram = builder.Build()
+    try:
+        simulator = Simulator(diagram)
+        simulator.Initialize()
+        end = logs[ports.JOINT_STATE][0][-1]
+        n = int(end / period)
+        ticks = np.zeros(n)
+        for k in range(1, n + 1):
+            t0 = time.perf_counter()
+            simulator.AdvanceTo(k * period)
+            ticks[k - 1] = time.perf_counter() - t0
+        return ticks[5:]  # the first ticks warm caches (and the worker's first reply)
+    finally:
+        for close in side.close:
+            close()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", nargs="*", help="behaviours whose name contains one of these words "
+                                                  "(the standing reference always runs)")
+    parser.add_argument("--repeats", type=int, default=1, help="replays per behaviour (ticks pooled)")
+    args = parser.parse_args()
+    chosen = [b for i, b in enumerate(BEHAVIOURS)
+              if i == 0 or not args.only or any(w in b.name for w in args.only)]
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; ticks are wall time per controller "
+          "period of the side alone on a logged closed-loop run")
+    rows = []
+    for b in chosen:
+        scenario = load_scenario(b.example, b.overrides)
+        assert isinstance(scenario.robot, Sim)
+        period = controller_period(scenario)
+        rec = record(scenario)
+        ticks = np.concatenate([replay(scenario, rec["logs"], period) for _ in range(args.repeats)])
+        rows.append((b, period, ticks, scenario.duration / rec["wall"]))
+    ref = np.median(rows[0][2])
+    print(f"\n{'behaviour':28s} {'period':>7s} {'median':>7s} {'p99':>7s} {'max':>7s}   "
+          f"{'median':>6s} {'p99':>6s} {'max':>6s}   {'median /':>9s}  {'closed loop':>11s}")
+    print(f"{'':28s} {'[ms]':>7s} {'[ms]':>7s} {'[ms]':>7s} {'[ms]':>7s}   {'(fraction of period)':>20s}   "
+          f"{'standing':>9s}  {'RTF':>11s}")
+    for b, period, ticks, rtf in rows:
+        med, p99, mx = np.median(ticks), np.percentile(ticks, 99), ticks.max()
+        print(f"{b.name:28s} {1e3 * period:7.2f} {1e3 * med:7.3f} {1e3 * p99:7.3f} {1e3 * mx:7.2f}   "
+              f"{med / period:6.2f} {p99 / period:6.2f} {mx / period:6.2f}   {med / ref:9.2f}  {rtf:11.2f}")
+    print(f"\n(reference: the standing MHPC tick, median {1e3 * ref:.3f} ms in this run; 'closed loop RTF': the "
+          "recording run's real-time factor, robot block included)")
+
+
+if __name__ == "__main__":
+    main()
