@@ -129,7 +129,8 @@ class StanceFootAnchor(LeafSystem):
         R = X.rotation().matrix()
         r = R @ self._centre
         w = V.rotational()
-        return X.translation() + r, V.translational() + np.cross(w, r), yaw_of(R), w[2]
+        w_cross_r = np.array([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]])
+        return X.translation() + r, V.translational() + w_cross_r, yaw_of(R), w[2]
 
     def odometry(self, plan, x, t: float, odo) -> np.ndarray:
         """The odometry state after an update at t (see the class docstring)."""
@@ -194,8 +195,18 @@ def anchor_point(anchor, p, v=None, lookahead: float = 0.0):
     p_out = anchor[3:6] + r + lookahead * anchor[7:10]
     if v is None:
         return p_out
-    w = np.array([0.0, 0.0, anchor[10]])
-    return p_out, R @ np.asarray(v, float) + anchor[7:10] + np.cross(w, r)
+    w_cross_r = anchor[10] * np.array([-r[1], r[0], 0.0])  # (0, 0, yaw rate) x r
+    return p_out, R @ np.asarray(v, float) + anchor[7:10] + w_cross_r
+
+
+def anchor_points(anchor, p, v, lookahead):
+    """:func:`anchor_point` of n points at once: p, v (n x 3), lookahead (n)."""
+    c, s = math.cos(anchor[6]), math.sin(anchor[6])
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    r = (p - anchor[0:3]) @ R.T
+    p_out = anchor[3:6] + r + np.outer(lookahead, anchor[7:10])
+    w_cross_r = anchor[10] * np.column_stack([-r[:, 1], r[:, 0], np.zeros(len(r))])
+    return p_out, v @ R.T + anchor[7:10] + w_cross_r
 
 
 class MhpcWalkingReference(LeafSystem):
@@ -206,6 +217,7 @@ class MhpcWalkingReference(LeafSystem):
         super().__init__()
         self.layout = ReferenceLayout(config.horizon_steps)
         self.ns, self.dt = config.horizon_steps, config.horizon_dt
+        self._k_dt = self.dt * np.arange(self.ns + 1)
         m = model
         self.mass = m.plant.CalcTotalMass(m.plant.CreateDefaultContext())
         p = m.params
@@ -258,14 +270,14 @@ class MhpcWalkingReference(LeafSystem):
         the anchor's, yaws and yaw rates offset by its."""
         x_d = np.zeros((self.ns + 1, 9))
         contact = np.zeros((self.ns, NUM_CONTACTS))
-        for k in range(self.ns + 1):
-            c, cd, _, _ = plan.com(t + k * self.dt)
-            if anchor is not None:
-                c, cd = anchor_point(anchor, c, cd, k * self.dt)
-            x_d[k, 0:3], x_d[k, 3:6] = c, self.mass * cd
-            if k < self.ns:
-                f = plan.contacts(t + k * self.dt)
-                contact[k] = [f["r"], f["r"], f["l"], f["l"]]
+        lookahead = self._k_dt
+        c, cd = plan.com_many(t + lookahead)
+        if anchor is not None:
+            c, cd = anchor_points(anchor, c, cd, lookahead)
+        x_d[:, 0:3], x_d[:, 3:6] = c, self.mass * cd
+        for k in range(self.ns):
+            f = plan.contacts(t + k * self.dt)
+            contact[k] = [f["r"], f["r"], f["l"], f["l"]]
         yaw, _ = plan.base_yaw(t)
         swing = [self.swing(plan, side, t) for side in ("r", "l")]
         if anchor is not None:

@@ -21,6 +21,7 @@ A foot pose is (x, y, yaw) of its *sole point*, the point of the sole under
 the ankle axis (foot frame (0, 0, -foot_height)), on the ground.
 """
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,6 +103,9 @@ class GaitPlan:
     timing: GaitTiming
     initial_feet: dict  # side -> (x, y, yaw)
     steps: list = field(default_factory=list)
+    # Touchdown times and the feet after each touchdown, made on first use.
+    _touchdowns: list = field(default=None, init=False, repr=False, compare=False)
+    _feet_after: list = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def end_time(self) -> float:
@@ -119,21 +123,26 @@ class GaitPlan:
         s = self.steps[k]
         return s if s.t_liftoff <= t < s.t_touchdown else None
 
+    def _landed(self, t: float) -> int:
+        """How many steps have touched down by t (the steps are in time
+        order; every tick asks, so by bisection, not by a walk along them)."""
+        if self._touchdowns is None or len(self._touchdowns) != len(self.steps):
+            self._touchdowns = [s.t_touchdown for s in self.steps]
+            feet = dict(self.initial_feet)
+            self._feet_after = [dict(feet)]
+            for s in self.steps:
+                feet[s.side] = s.target
+                self._feet_after.append(dict(feet))
+        return bisect.bisect_right(self._touchdowns, t)
+
     def feet_at(self, t: float) -> dict:
         """Pose of each foot on the ground at t (a swinging foot: its start)."""
-        feet = dict(self.initial_feet)
-        for s in self.steps:
-            if s.t_touchdown <= t:
-                feet[s.side] = s.target
-            else:
-                break
-        return feet
+        n = self._landed(t)
+        return dict(self._feet_after[n])
 
     def last_touchdown_before(self, t: float):
-        for s in reversed(self.steps):
-            if s.t_touchdown <= t:
-                return s
-        return None
+        n = self._landed(t)
+        return self.steps[n - 1] if n > 0 else None
 
     def contact(self, t: float) -> dict:
         """Planned contact of each foot at t (True: on the ground)."""
@@ -141,10 +150,8 @@ class GaitPlan:
         return {side: not (s is not None and s.side == side) for side in SIDES}
 
     def next_step_after(self, t: float):
-        for s in self.steps:
-            if s.t_touchdown > t:
-                return s
-        return None
+        n = self._landed(t)
+        return self.steps[n] if n < len(self.steps) else None
 
 
 def plan_footsteps(initial_feet: dict, command, duration: float, timing: GaitTiming,

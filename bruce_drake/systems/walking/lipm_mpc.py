@@ -155,6 +155,7 @@ class MpcSolution:
     # The states at the sample boundaries, propagated once when first asked
     # for (a solution is not changed after it is made).
     _boundary: list = field(default=None, init=False, repr=False, compare=False)
+    _boundary_array: np.ndarray = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def horizon_end(self) -> float:
@@ -169,6 +170,21 @@ class MpcSolution:
         acc = self.omega ** 2 * (c - self.zmp[k])
         return c, cd, acc, self.zmp[k]
 
+    def states_at(self, times: np.ndarray):
+        """:meth:`state_at` at several times at once: CoM (n x 2) and its
+        velocity (n x 2)."""
+        tau = np.clip(np.asarray(times, float) - self.t0, 0.0, self.dt * len(self.zmp) - 1e-12)
+        k = (tau // self.dt).astype(int)
+        self._state_at_boundary(0)
+        x = np.asarray(self._boundary_array)[k]  # n x 2 (x, y) x 2 (c, c')
+        p = self.zmp[k]
+        h = (self.omega * (tau - k * self.dt))[:, None]
+        ch, sh = np.cosh(h), np.sinh(h)
+        c0, cd0 = x[:, :, 0], x[:, :, 1]
+        c = p + (c0 - p) * ch + cd0 / self.omega * sh
+        cd = (c0 - p) * self.omega * sh + cd0 * ch
+        return c, cd
+
     def _state_at_boundary(self, k: int) -> np.ndarray:
         """The state (rows x, y; columns c, c') at the start of sample k."""
         if self._boundary is None:
@@ -178,6 +194,7 @@ class MpcSolution:
                 c, cd = lipm_propagate((x[:, 0], x[:, 1]), p, self.omega, self.dt)
                 x = np.column_stack([c, cd])
                 self._boundary.append(x)
+            self._boundary_array = np.array(self._boundary)
         return self._boundary[k]
 
     def sample_states(self) -> np.ndarray:

@@ -96,6 +96,12 @@ class WalkingPlan:
         c, cd, a, p = self.solution.state_at(t)
         return np.r_[c, self.com_height], np.r_[cd, 0.0], np.r_[a, 0.0], p
 
+    def com_many(self, times: np.ndarray):
+        """CoM positions and velocities (n x 3 each) at several times (:meth:`com`)."""
+        c, cd = self.solution.states_at(times)
+        n = len(c)
+        return np.column_stack([c, np.full(n, self.com_height)]), np.column_stack([cd, np.zeros(n)])
+
     def contacts(self, t: float) -> dict:
         return self.gait.contact(t)
 
@@ -154,15 +160,19 @@ class WalkingPlanner(LeafSystem):
         # connected, the MPC replans from it instead of its own prediction.
         self._com_state = self.DeclareVectorInputPort("com_state", 6)
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self.initial_plan))
-        ref0, diag0 = self.outputs(self.initial_plan, 0.0)
-        self._ref_index = self.DeclareDiscreteState(ref0)
-        self._diag_index = self.DeclareDiscreteState(diag0)
+        # The time of the last tick: ``reference`` and ``diagnostics`` are the
+        # held plan's at that time, computed when asked for (closed loop
+        # reads neither on its ticks: the logger samples the diagnostics).
+        self._tick_index = self.DeclareDiscreteState(1)
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / p.rate_hz, 0.0, self._update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # one tick on demand (tests, tools)
         self._plan = self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(self.initial_plan),
                                                     self._calc_plan)
-        self.DeclareStateOutputPort("reference", self._ref_index)
-        self.DeclareStateOutputPort("diagnostics", self._diag_index)
+        held = {self.all_state_ticket()}
+        self.DeclareVectorOutputPort("reference", REFERENCE_SIZE, lambda c, o: o.SetFromVector(self._held(c)[0]),
+                                     prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort("diagnostics", DIAGNOSTIC_SIZE,
+                                     lambda c, o: o.SetFromVector(self._held(c)[1]), prerequisites_of_calc=held)
 
     def _set_whole_body_cop_offset(self, plan: WalkingPlan) -> None:
         """Runs the plan as the planner will (the MPC replanning from its own
@@ -243,10 +253,12 @@ class WalkingPlanner(LeafSystem):
         com_state = self._com_state.Eval(context) if self._com_state.HasValue(context) else None
         output.set_value(self.replan(held, context.get_time(), com_state))
 
+    def _held(self, context):
+        """(reference, diagnostics) of the held plan at the last tick."""
+        plan = context.get_abstract_state(self._plan_index).get_value()
+        return self.outputs(plan, context.get_discrete_state(self._tick_index).GetAtIndex(0))
+
     def _update(self, context, state):
-        t = context.get_time()
         plan = self._plan.Eval(context)
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
-        ref, diag = self.outputs(plan, t)
-        state.get_mutable_discrete_state(self._ref_index).set_value(ref)
-        state.get_mutable_discrete_state(self._diag_index).set_value(diag)
+        state.get_mutable_discrete_state(self._tick_index).SetAtIndex(0, context.get_time())
