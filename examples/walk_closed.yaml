@@ -34,6 +34,7 @@ robot: !Sim
   model: {params: paper}
 controller: !Walk
   mode: closed_loop
+  plan_worker: true  # the next LIPM plan solved ahead in a worker process (the same plans, off the tick)
   velocity: [0.1, 0.0, 0.0]
   walk_duration: 20.2  # 72 steps of 0.28 s, 2.016 m planned (20.0 s: 71 steps, 1.988 m)
 duration: 22.0

@@ -13,6 +13,7 @@ robot: !Sim
   model: {params: paper}
 controller: !Walk
   mode: closed_loop
+  plan_worker: true  # the next LIPM plan solved ahead in a worker process (the same plans, off the tick)
   velocity: [0.0, 0.05, 0.0]
   step_width: 0.12  # a side step needs room: the narrow step is 0.12 - 0.05 * 0.28
   walk_duration: 4.0

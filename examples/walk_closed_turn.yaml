@@ -14,6 +14,7 @@ robot: !Sim
   model: {params: paper}
 controller: !Walk
   mode: closed_loop
+  plan_worker: true  # the next LIPM plan solved ahead in a worker process (the same plans, off the tick)
   velocity: [0.0, 0.0, 0.3]
   walk_duration: 8.0
 duration: 10.0

@@ -92,6 +92,40 @@ def test_planner_and_tracker_outputs_and_initial_command(paper_model, planner):
     assert pose[2] == pytest.approx(planner.params.swing_apex)
 
 
+def test_plans_made_ahead_in_the_worker_are_the_plans_made_in_process(paper_model):
+    """With ``plan_worker`` the next MPC solve is made ahead in a worker
+    process; the plans are the in-process ones, bit for bit, and a context
+    the worker did not see (here: a second one, stepped in turn) still gets
+    them (solved in-process)."""
+    import time
+
+    params = dict(walk_duration=0.6, whole_body_cop_passes=0)
+    plain = WalkingPlanner(paper_model, WalkingParams(**params))
+    ahead = WalkingPlanner(paper_model, WalkingParams(**params, plan_worker=True))
+    try:
+        contexts = [(plain, plain.CreateDefaultContext()), (ahead, ahead.CreateDefaultContext()),
+                    (ahead, ahead.CreateDefaultContext())]
+        for k in range(1, 121):
+            plans = []
+            for system, ctx in contexts:
+                ctx.SetTime(k / plain.params.rate_hz)
+                system.CalcForcedUnrestrictedUpdate(ctx, ctx.get_mutable_state())
+                plans.append(system.GetOutputPort("plan").Eval(ctx).solution)
+            for sol in plans[1:]:
+                np.testing.assert_array_equal(sol.zmp, plans[0].zmp)
+                np.testing.assert_array_equal(sol.qp_x, plans[0].qp_x)
+            time.sleep(0.001)  # give the worker its time (a real loop ticks far slower than this one)
+        assert ahead._ahead.wait_ready(60.0)
+        one = [(ahead, ahead.CreateDefaultContext())]
+        for k in range(1, 121):  # one context: the worker's plans are taken
+            one[0][1].SetTime(k / plain.params.rate_hz)
+            ahead.CalcForcedUnrestrictedUpdate(one[0][1], one[0][1].get_mutable_state())
+            ahead.GetOutputPort("plan").Eval(one[0][1])
+            time.sleep(0.005)
+        assert ahead._ahead.served > 0
+    finally:
+        ahead.close()
+
 def test_plan_output_is_the_new_plan_at_an_mpc_sample(planner):
     """At an MPC sample the plan port already gives the new plan (a tracker
     ticking then tracks it), and the planner's update keeps it."""

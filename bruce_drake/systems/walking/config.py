@@ -79,6 +79,10 @@ class Walk:
     # Unset: true when the MHPC reads the estimator, false on ground truth
     # (whose world is the plan's).
     anchor_to_stance_foot: Optional[bool] = None
+    # Solve the LIPM MPC's next plan ahead, in a worker process, while the
+    # current one is tracked (the same plans; the replan off the tick it is
+    # needed at). See bruce_drake/systems/walking/plan_worker.py.
+    plan_worker: bool = False
 
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
@@ -124,6 +128,7 @@ class WalkingParams:
     feedforward_dynamics: bool = True  # inverse dynamics of the planned motion; False: statics only
     whole_body_cop_passes: int = 1  # plan the CoP with the legs' dynamics: passes (0: plain LIPM)
     rate_hz: float = 500.0
+    plan_worker: bool = False  # solve the next MPC plan ahead in a worker process
 
     def __post_init__(self):
         self.timing = self.timing or GaitTiming()
@@ -147,4 +152,5 @@ def walking_params(c: Walk) -> WalkingParams:
                          step_width=c.step_width, swing_apex=c.swing_apex, com_height=c.com_height,
                          mpc_horizon=c.mpc_horizon, zmp_margin=c.zmp_margin, kp=c.kp, kd=c.kd,
                          feedforward=c.feedforward, feedforward_dynamics=c.feedforward_dynamics,
-                         whole_body_cop_passes=whole_body_cop_passes(c), rate_hz=c.rate_hz)
+                         whole_body_cop_passes=whole_body_cop_passes(c), rate_hz=c.rate_hz,
+                         plan_worker=c.plan_worker)

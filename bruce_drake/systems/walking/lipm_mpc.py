@@ -154,8 +154,7 @@ class MpcSolution:
     qp_y: np.ndarray = None
     # The states at the sample boundaries, propagated once when first asked
     # for (a solution is not changed after it is made).
-    _boundary: list = field(default=None, init=False, repr=False, compare=False)
-    _boundary_array: np.ndarray = field(default=None, init=False, repr=False, compare=False)
+    _boundary: np.ndarray = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def horizon_end(self) -> float:
@@ -175,8 +174,7 @@ class MpcSolution:
         velocity (n x 2)."""
         tau = np.clip(np.asarray(times, float) - self.t0, 0.0, self.dt * len(self.zmp) - 1e-12)
         k = (tau // self.dt).astype(int)
-        self._state_at_boundary(0)
-        x = np.asarray(self._boundary_array)[k]  # n x 2 (x, y) x 2 (c, c')
+        x = self.boundary_states()[k]  # n x 2 (x, y) x 2 (c, c')
         p = self.zmp[k]
         h = (self.omega * (tau - k * self.dt))[:, None]
         ch, sh = np.cosh(h), np.sinh(h)
@@ -187,15 +185,21 @@ class MpcSolution:
 
     def _state_at_boundary(self, k: int) -> np.ndarray:
         """The state (rows x, y; columns c, c') at the start of sample k."""
+        return self.boundary_states()[k]
+
+    def boundary_states(self) -> np.ndarray:
+        """The states at the starts of the samples (N x 2 x 2: rows x, y;
+        columns c, c'), propagated once when first asked for."""
         if self._boundary is None:
-            x = self.x0.copy()
-            self._boundary = [x]
-            for p in self.zmp[:-1]:
+            out = np.empty((len(self.zmp), 2, 2))
+            x = self.x0
+            out[0] = x
+            for k, p in enumerate(self.zmp[:-1]):
                 c, cd = lipm_propagate((x[:, 0], x[:, 1]), p, self.omega, self.dt)
-                x = np.column_stack([c, cd])
-                self._boundary.append(x)
-            self._boundary_array = np.array(self._boundary)
-        return self._boundary[k]
+                x = out[k + 1]
+                x[:, 0], x[:, 1] = c, cd
+            self._boundary = out
+        return self._boundary
 
     def sample_states(self) -> np.ndarray:
         """States at the sample boundaries, (N + 1) x 4: [c_x, c_y, c'_x, c'_y]."""

@@ -128,6 +128,7 @@ class WalkingPlanner(LeafSystem):
 
     def __init__(self, model: BruceModel, params: WalkingParams | None = None):
         super().__init__()
+        self._ahead = None
         self._model = m = model
         self.params = p = params or WalkingParams()
         ctx = m.plant.CreateDefaultContext()
@@ -155,6 +156,10 @@ class WalkingPlanner(LeafSystem):
             self._set_whole_body_cop_offset(WalkingPlan(self.gait, first, self.com_height, p.swing_apex))
             first = self.mpc.solve(0.0, x0, com0[:2])
         self.initial_plan = WalkingPlan(self.gait, first, self.com_height, p.swing_apex)
+        if p.plan_worker:
+            from bruce_drake.systems.walking.plan_worker import PlanAhead
+
+            self._ahead = PlanAhead(self.mpc)
 
         # Optional: [CoM position (3), velocity (3)] from an estimator; when
         # connected, the MPC replans from it instead of its own prediction.
@@ -202,12 +207,9 @@ class WalkingPlanner(LeafSystem):
         self.cop_offset_max = float(np.abs(offsets).max()) if len(offsets) else 0.0
         self.mpc.set_cop_offset(times, offsets)
 
-    def replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
-        """A new plan if t reached the next MPC sample, else ``plan`` (a
-        function of its arguments)."""
-        sol = plan.solution
-        if t < sol.t0 + sol.dt - 1e-9:
-            return plan
+    def _solve_arguments(self, sol: MpcSolution, t: float, com_state):
+        """The MPC solve's arguments (t0, x0, zmp_prev, warm) of a replan at
+        t from the plan of ``sol`` (t at or past its next sample)."""
         t0 = sol.t0 + sol.dt * np.floor((t - sol.t0) / sol.dt + 1e-9)
         k = int(round((t0 - sol.t0) / sol.dt))
         zmp_prev = sol.zmp[min(k - 1, len(sol.zmp) - 1)]
@@ -215,8 +217,25 @@ class WalkingPlanner(LeafSystem):
             c, cd, _, _ = sol.state_at(t0)
         else:  # from the estimated CoM (its horizontal part)
             c, cd = np.asarray(com_state[:2], float), np.asarray(com_state[3:5], float)
-        sol = self.mpc.solve(t0, np.column_stack([c, cd]), zmp_prev, warm=sol)
-        return WalkingPlan(self.gait, sol, self.com_height, self.params.swing_apex)
+        return t0, np.column_stack([c, cd]), zmp_prev, sol
+
+    def replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
+        """A new plan if t reached the next MPC sample, else ``plan`` (a
+        function of its arguments: a solution made ahead by the plan worker
+        is the one these arguments give)."""
+        sol = plan.solution
+        if t < sol.t0 + sol.dt - 1e-9:
+            return plan
+        args = self._solve_arguments(sol, t, com_state)
+        new = self._ahead.take(*args) if self._ahead is not None and com_state is None else None
+        if new is None:
+            new = self.mpc.solve(*args[:3], warm=args[3])
+        return WalkingPlan(self.gait, new, self.com_height, self.params.swing_apex)
+
+    def close(self) -> None:
+        """Ends the plan worker, if any (also done at exit)."""
+        if self._ahead is not None:
+            self._ahead.close()
 
     def outputs(self, plan: WalkingPlan, t: float):
         """The reference (``REFERENCE_FIELDS``) and the diagnostics
@@ -260,5 +279,10 @@ class WalkingPlanner(LeafSystem):
 
     def _update(self, context, state):
         plan = self._plan.Eval(context)
+        sol = plan.solution
+        if self._ahead is not None and self._ahead.submitted_for is not sol and not self._com_state.HasValue(context):
+            # A plan whose successor the worker is not solving: the
+            # successor's arguments are known now; it solves them meanwhile.
+            self._ahead.submit(*self._solve_arguments(sol, sol.t0 + sol.dt, None))
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
         state.get_mutable_discrete_state(self._tick_index).SetAtIndex(0, context.get_time())

@@ -58,7 +58,7 @@ def add_walk_side(inputs: SideInputs, config: Walk) -> ControllerSide:
     if config.mode == "open_loop":
         tracker = _add_tracker(inputs, planner, "controller")
         return ControllerSide("walk", tracker.GetOutputPort(ports.COMMAND), tracker.GetOutputPort("diagnostics"),
-                              loggers, WalkReport(planner, PLAN_LOG, tracker_log="diagnostics"))
+                              loggers, WalkReport(planner, PLAN_LOG, tracker_log="diagnostics"), close=(planner.close,))
     if config.mode != "closed_loop":
         raise ValueError(f"add_walk_side: unknown mode '{config.mode}'")
 
@@ -87,4 +87,5 @@ def add_walk_side(inputs: SideInputs, config: Walk) -> ControllerSide:
         loggers[TRACKER_LOG] = inputs.log(tracker.GetOutputPort("diagnostics"))
         tracker_log = TRACKER_LOG
     report = Reports((WalkReport(planner, PLAN_LOG, tracker_log), MhpcReport(mhpc)))
-    return ControllerSide("walk", command, mhpc.GetOutputPort("diagnostics"), loggers, report, close=(mhpc.close,))
+    return ControllerSide("walk", command, mhpc.GetOutputPort("diagnostics"), loggers, report,
+                          close=(mhpc.close, planner.close))

@@ -1,0 +1,202 @@
+"""The LIPM MPC's next solve, made ahead in a worker process.
+
+Replanning from its own prediction (``com_state`` unconnected, as the closed
+loop runs), the planner knows the arguments of its next MPC solve as soon as
+it has made a plan: the plan's own state at the next sample, its CoP at the
+sample before and its QP solution as the warm start. :class:`PlanAhead`
+hands those arguments to a child process right after a replan; at the next
+sample, 40 ms later, the planner asks for the solution of the arguments it
+then has and gets it without solving (its tick then costs what any other
+tick costs). A solve depends on its arguments only (:mod:`.lipm_mpc`), so
+the worker is a memo of a pure function, not run state: the answer is used
+only when the arguments are the same, bit for bit, and otherwise (another
+context, a re-initialized one, a worker not started yet or lost) the planner
+solves in-process and gets the same plan.
+
+Protocol, over a Unix socket pair, each message an 8-byte length and a
+pickle: first the :class:`LipmMpc` itself, then requests ``(seq, t0, x0,
+zmp_prev, qp_x, qp_y)`` (the warm start's QP solution) answered by ``(seq, MpcSolution)``; the worker says
+``(READY, None)`` once it has built what it needs. It is a fresh
+interpreter (``python -m``, as :mod:`bruce_drake.systems.mhpc_worker`) and
+exits when its end of the socket closes.
+"""
+
+import os
+import pickle
+import select
+import socket
+import subprocess
+import sys
+import time
+import weakref
+
+import numpy as np
+
+READY = -1
+WORKER_NICE = 10
+# How long a take waits for a reply not there yet before the planner solves
+# in-process instead (the same plan either way).
+REPLY_WAIT_S = 0.001
+
+
+def _send(sock, obj) -> None:
+    blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    sock.sendall(len(blob).to_bytes(8, "little") + blob)
+
+
+def _recv_exact(sock, n: int) -> bytes:
+    buf = bytearray(n)
+    view, got = memoryview(buf), 0
+    while got < n:
+        k = sock.recv_into(view[got:], n - got)
+        if k == 0:
+            raise EOFError("the other end closed the socket")
+        got += k
+    return bytes(buf)
+
+
+def _recv(sock):
+    return pickle.loads(_recv_exact(sock, int.from_bytes(_recv_exact(sock, 8), "little")))
+
+
+class _Warm:
+    """What a solve reads of its warm start (the QP solution of a plan)."""
+
+    def __init__(self, qp_x, qp_y):
+        self.qp_x, self.qp_y = qp_x, qp_y
+
+
+def _serve(sock) -> None:
+    # Below the owner's priority: woken by a request on a busy machine, the
+    # worker must not take the core from the loop whose tick it relieves
+    # (it has a whole MPC sample to answer in).
+    os.nice(WORKER_NICE)
+    try:
+        mpc = _recv(sock)
+        _send(sock, (READY, None))
+        while True:
+            seq, t0, x0, zmp_prev, qp_x, qp_y = _recv(sock)
+            sol = mpc.solve(t0, x0, zmp_prev, warm=_Warm(qp_x, qp_y))
+            sol.boundary_states()  # propagated here rather than on a tick
+            _send(sock, (seq, sol))
+    except (EOFError, OSError):
+        return  # the owner closed the socket
+
+
+def _shutdown(process, sock) -> None:
+    try:
+        sock.close()
+    finally:
+        try:
+            process.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=2.0)
+
+
+def _same(a, b) -> bool:
+    """Bit-for-bit equal arguments (numbers, arrays, MpcSolutions by their
+    QP solution and the fields a solve reads)."""
+    if a is b:
+        return True
+    if a is None or b is None:
+        return False
+    if hasattr(a, "qp_x"):
+        return (_same(a.qp_x, b.qp_x) and _same(a.qp_y, b.qp_y))
+    return np.array_equal(np.asarray(a), np.asarray(b))
+
+
+class PlanAhead:
+    """A worker process solving one LIPM MPC problem ahead (see the module docstring).
+
+    ``submit(t0, x0, zmp_prev, warm)`` sends the arguments of a future solve
+    and returns at once; ``take(t0, x0, zmp_prev, warm)`` returns its
+    solution if those are the arguments submitted last, else None (solve
+    in-process). Before the worker has said it is ready, ``take`` does not
+    wait for it, and after it waits at most ``REPLY_WAIT_S``.
+    """
+
+    def __init__(self, mpc):
+        self._sock, child = socket.socketpair()
+        env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+        self.process = subprocess.Popen([sys.executable, "-m", "bruce_drake.systems.walking.plan_worker",
+                                         str(child.fileno())], pass_fds=(child.fileno(),), env=env,
+                                        stdin=subprocess.DEVNULL)
+        child.close()
+        _send(self._sock, mpc)
+        self._ready = False
+        self._seq = 0
+        self._submitted = None  # (seq, arguments)
+        self.submitted_for = None  # the solution whose successor was submitted last
+        self._replies = {}
+        self.alive = True
+        self.served = 0  # solutions taken from the worker (for benchmarks and tests)
+        self.late = 0  # solutions not there in time (solved in-process)
+        self._finalizer = weakref.finalize(self, _shutdown, self.process, self._sock)
+
+    def _read(self, timeout: float) -> bool:
+        """Reads one message if one arrives within ``timeout`` s; False if none did."""
+        if not select.select([self._sock], [], [], timeout)[0]:
+            return False
+        seq, sol = _recv(self._sock)
+        if seq == READY:
+            self._ready = True
+        elif self._submitted is not None and seq == self._submitted[0]:
+            self._replies = {seq: sol}  # only the latest is ever taken
+        return True
+
+    def wait_ready(self, timeout: float) -> bool:
+        """Waits (at most ``timeout`` s) for the worker to have started; whether it has."""
+        deadline = time.perf_counter() + timeout
+        while self.alive and not self._ready and time.perf_counter() < deadline:
+            self._read(max(0.0, deadline - time.perf_counter()))
+        return self._ready
+
+    def submit(self, t0: float, x0, zmp_prev, warm) -> None:
+        if not self.alive:
+            return
+        try:
+            while self._read(0.0):  # replies nobody took: never let them fill the socket
+                pass
+        except (EOFError, OSError):
+            self.close()
+            return
+        self._seq += 1
+        args = (t0, np.array(x0, float), np.array(zmp_prev, float), warm)
+        self._submitted = (self._seq, args)
+        self.submitted_for = warm
+        try:
+            _send(self._sock, (self._seq, *args[:3], warm.qp_x, warm.qp_y))
+        except OSError:
+            self.close()
+
+    def take(self, t0: float, x0, zmp_prev, warm):
+        if not self.alive or self._submitted is None:
+            return None
+        seq, args = self._submitted
+        if not all(_same(a, b) for a, b in zip(args, (t0, x0, zmp_prev, warm))):
+            return None
+        try:
+            while not self._ready and self._read(0.0):
+                pass
+            if not self._ready:
+                return None  # still starting: in-process this time
+            deadline = time.perf_counter() + REPLY_WAIT_S
+            while seq not in self._replies:
+                if not self._read(max(0.0, deadline - time.perf_counter())):
+                    self.late += 1
+                    return None
+        except (EOFError, OSError):
+            self.close()
+            return None
+        self.served += 1
+        self._submitted = None
+        return self._replies.pop(seq)
+
+    def close(self) -> None:
+        self.alive = False
+        self._finalizer()
+
+
+if __name__ == "__main__":
+    _serve(socket.socket(fileno=int(sys.argv[1])))
