@@ -56,6 +56,8 @@ BEHAVIOURS = (
               ["pushes=[]", "duration=2.0", "controller.compute_delay=0.0", "controller.worker_process=false"]),
     Behaviour("push recovery (worker)", "examples/push_recovery.yaml",
               ["duration=2.0", "pushes=[{time: 1.0, duration: 0.02, impulse: [0.36, 0.0, 0.0]}]"]),
+    Behaviour("push recovery 1 kHz (worker)", "examples/push_recovery_1khz.yaml",
+              ["duration=2.0", "pushes=[{time: 1.0, duration: 0.02, impulse: [0.36, 0.0, 0.0]}]"]),
     Behaviour("walk closed, forward", "examples/walk_closed.yaml", WALK_SHORT),
     Behaviour("walk closed, turn", "examples/walk_closed_turn.yaml", WALK_SHORT),
     Behaviour("walk closed, side", "examples/walk_closed_side.yaml", WALK_SHORT),
