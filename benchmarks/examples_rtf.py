@@ -45,8 +45,11 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def shortened(path: Path, duration: float):
-    overrides = [f"duration={duration}", "outputs.plots=false"]
     scenario = load_scenario(path)
+    ref = getattr(scenario.controller, "reference", None)
+    if getattr(ref, "sway_amplitude", 0.0) > 0:  # its figures need one sway period after the start
+        duration = max(duration, ref.sway_start + 1.0 / ref.sway_frequency + 0.5)
+    overrides = [f"duration={duration}", "outputs.plots=false"]
     if isinstance(scenario.controller, Walk):
         overrides.append(f"controller.walk_duration={min(scenario.controller.walk_duration, duration)}")
     return load_scenario(path, overrides)
