@@ -96,6 +96,12 @@ class WalkingPlan:
         c, cd, a, p = self.solution.state_at(t)
         return np.r_[c, self.com_height], np.r_[cd, 0.0], np.r_[a, 0.0], p
 
+    def com_many(self, times: np.ndarray):
+        """CoM positions and velocities (n x 3 each) at several times (:meth:`com`)."""
+        c, cd = self.solution.states_at(times)
+        n = len(c)
+        return np.column_stack([c, np.full(n, self.com_height)]), np.column_stack([cd, np.zeros(n)])
+
     def contacts(self, t: float) -> dict:
         return self.gait.contact(t)
 
@@ -122,6 +128,7 @@ class WalkingPlanner(LeafSystem):
 
     def __init__(self, model: BruceModel, params: WalkingParams | None = None):
         super().__init__()
+        self._ahead = None
         self._model = m = model
         self.params = p = params or WalkingParams()
         ctx = m.plant.CreateDefaultContext()
@@ -149,20 +156,28 @@ class WalkingPlanner(LeafSystem):
             self._set_whole_body_cop_offset(WalkingPlan(self.gait, first, self.com_height, p.swing_apex))
             first = self.mpc.solve(0.0, x0, com0[:2])
         self.initial_plan = WalkingPlan(self.gait, first, self.com_height, p.swing_apex)
+        if p.plan_worker:
+            from bruce_drake.systems.walking.plan_worker import PlanAhead
+
+            self._ahead = PlanAhead(self.mpc)
 
         # Optional: [CoM position (3), velocity (3)] from an estimator; when
         # connected, the MPC replans from it instead of its own prediction.
         self._com_state = self.DeclareVectorInputPort("com_state", 6)
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self.initial_plan))
-        ref0, diag0 = self.outputs(self.initial_plan, 0.0)
-        self._ref_index = self.DeclareDiscreteState(ref0)
-        self._diag_index = self.DeclareDiscreteState(diag0)
+        # The time of the last tick: ``reference`` and ``diagnostics`` are the
+        # held plan's at that time, computed when asked for (closed loop
+        # reads neither on its ticks: the logger samples the diagnostics).
+        self._tick_index = self.DeclareDiscreteState(1)
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / p.rate_hz, 0.0, self._update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # one tick on demand (tests, tools)
         self._plan = self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(self.initial_plan),
                                                     self._calc_plan)
-        self.DeclareStateOutputPort("reference", self._ref_index)
-        self.DeclareStateOutputPort("diagnostics", self._diag_index)
+        held = {self.all_state_ticket()}
+        self.DeclareVectorOutputPort("reference", REFERENCE_SIZE, lambda c, o: o.SetFromVector(self._held(c)[0]),
+                                     prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort("diagnostics", DIAGNOSTIC_SIZE,
+                                     lambda c, o: o.SetFromVector(self._held(c)[1]), prerequisites_of_calc=held)
 
     def _set_whole_body_cop_offset(self, plan: WalkingPlan) -> None:
         """Runs the plan as the planner will (the MPC replanning from its own
@@ -192,12 +207,9 @@ class WalkingPlanner(LeafSystem):
         self.cop_offset_max = float(np.abs(offsets).max()) if len(offsets) else 0.0
         self.mpc.set_cop_offset(times, offsets)
 
-    def replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
-        """A new plan if t reached the next MPC sample, else ``plan`` (a
-        function of its arguments)."""
-        sol = plan.solution
-        if t < sol.t0 + sol.dt - 1e-9:
-            return plan
+    def _solve_arguments(self, sol: MpcSolution, t: float, com_state):
+        """The MPC solve's arguments (t0, x0, zmp_prev, warm) of a replan at
+        t from the plan of ``sol`` (t at or past its next sample)."""
         t0 = sol.t0 + sol.dt * np.floor((t - sol.t0) / sol.dt + 1e-9)
         k = int(round((t0 - sol.t0) / sol.dt))
         zmp_prev = sol.zmp[min(k - 1, len(sol.zmp) - 1)]
@@ -205,8 +217,25 @@ class WalkingPlanner(LeafSystem):
             c, cd, _, _ = sol.state_at(t0)
         else:  # from the estimated CoM (its horizontal part)
             c, cd = np.asarray(com_state[:2], float), np.asarray(com_state[3:5], float)
-        sol = self.mpc.solve(t0, np.column_stack([c, cd]), zmp_prev, warm=sol)
-        return WalkingPlan(self.gait, sol, self.com_height, self.params.swing_apex)
+        return t0, np.column_stack([c, cd]), zmp_prev, sol
+
+    def replan(self, plan: WalkingPlan, t: float, com_state) -> WalkingPlan:
+        """A new plan if t reached the next MPC sample, else ``plan`` (a
+        function of its arguments: a solution made ahead by the plan worker
+        is the one these arguments give)."""
+        sol = plan.solution
+        if t < sol.t0 + sol.dt - 1e-9:
+            return plan
+        args = self._solve_arguments(sol, t, com_state)
+        new = self._ahead.take(*args) if self._ahead is not None and com_state is None else None
+        if new is None:
+            new = self.mpc.solve(*args[:3], warm=args[3])
+        return WalkingPlan(self.gait, new, self.com_height, self.params.swing_apex)
+
+    def close(self) -> None:
+        """Ends the plan worker, if any (also done at exit)."""
+        if self._ahead is not None:
+            self._ahead.close()
 
     def outputs(self, plan: WalkingPlan, t: float):
         """The reference (``REFERENCE_FIELDS``) and the diagnostics
@@ -243,10 +272,17 @@ class WalkingPlanner(LeafSystem):
         com_state = self._com_state.Eval(context) if self._com_state.HasValue(context) else None
         output.set_value(self.replan(held, context.get_time(), com_state))
 
+    def _held(self, context):
+        """(reference, diagnostics) of the held plan at the last tick."""
+        plan = context.get_abstract_state(self._plan_index).get_value()
+        return self.outputs(plan, context.get_discrete_state(self._tick_index).GetAtIndex(0))
+
     def _update(self, context, state):
-        t = context.get_time()
         plan = self._plan.Eval(context)
+        sol = plan.solution
+        if self._ahead is not None and self._ahead.submitted_for is not sol and not self._com_state.HasValue(context):
+            # A plan whose successor the worker is not solving: the
+            # successor's arguments are known now; it solves them meanwhile.
+            self._ahead.submit(*self._solve_arguments(sol, sol.t0 + sol.dt, None))
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
-        ref, diag = self.outputs(plan, t)
-        state.get_mutable_discrete_state(self._ref_index).set_value(ref)
-        state.get_mutable_discrete_state(self._diag_index).set_value(diag)
+        state.get_mutable_discrete_state(self._tick_index).SetAtIndex(0, context.get_time())
