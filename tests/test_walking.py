@@ -595,3 +595,23 @@ def test_closed_loop_with_swing_leg_pd_runs_the_tracker():
     assert walk.side.command.get_system().get_name() == "swing_leg_pd"
     for close in walk.side.close:
         close()
+
+
+def test_plan_worker_ignores_modules_in_the_users_directory(paper_model, tmp_path, monkeypatch):
+    """The plan worker starts as the MHPC's does: a script named like a
+    standard-library module in the user's directory is not imported into it."""
+    from bruce_drake.systems.walking.plan_worker import PlanAhead
+
+    marker = tmp_path / "imported"
+    for name in ("bisect", "random", "queue", "pickle"):
+        (tmp_path / f"{name}.py").write_text(f"open({str(marker)!r}, 'a').write('{name}\\n')\n"
+                                             "raise SystemExit('shadowing module imported')\n")
+    monkeypatch.chdir(tmp_path)
+    planner = WalkingPlanner(paper_model, WalkingParams(walk_duration=0.6, whole_body_cop_passes=0))
+    ahead = PlanAhead(planner.mpc)
+    try:
+        assert ahead.wait_ready(60.0)
+    finally:
+        ahead.close()
+    assert ahead.process.wait(timeout=10) is not None
+    assert not marker.exists(), marker.read_text()

@@ -182,10 +182,12 @@ def _shutdown(process, sock):
 # there the worker starts in the directory that holds the bruce_drake
 # package (on the path already, and ours).
 _SAFE_PATH = sys.version_info >= (3, 11)
-_WORKER_CWD = None if _SAFE_PATH else str(Path(__file__).resolve().parents[2])
+WORKER_CWD = None if _SAFE_PATH else str(Path(__file__).resolve().parents[2])
 
 
-def _isolated_python() -> list[str]:
+def isolated_python() -> list[str]:
+    """The command line start of a child interpreter that imports nothing
+    from the user's working directory (start it in :data:`WORKER_CWD`)."""
     return [sys.executable, "-P"] if _SAFE_PATH else [sys.executable]
 
 
@@ -209,9 +211,9 @@ class MhpcWorker:
                  warm_size: int = 0):
         self._sock, child = socket.socketpair()
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")  # small dense algebra: one core
-        self.process = subprocess.Popen([*_isolated_python(), "-m", "bruce_drake.systems.mhpc_worker",
+        self.process = subprocess.Popen([*isolated_python(), "-m", "bruce_drake.systems.mhpc_worker",
                                          str(child.fileno())], pass_fds=(child.fileno(),), env=env,
-                                        stdin=subprocess.DEVNULL, cwd=_WORKER_CWD)
+                                        stdin=subprocess.DEVNULL, cwd=WORKER_CWD)
         child.close()
         blob = pickle.dumps((params, config, transmission, warm_size))
         self._sock.sendall(len(blob).to_bytes(8, "little") + blob)

@@ -32,6 +32,8 @@ import weakref
 
 import numpy as np
 
+from bruce_drake.systems.mhpc_worker import WORKER_CWD, isolated_python
+
 READY = -1
 WORKER_NICE = 10
 # How long a take waits for a reply not there yet before the planner solves
@@ -119,9 +121,10 @@ class PlanAhead:
     def __init__(self, mpc):
         self._sock, child = socket.socketpair()
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-        self.process = subprocess.Popen([sys.executable, "-m", "bruce_drake.systems.walking.plan_worker",
+        # As the MHPC's worker: nothing imported from the user's working directory.
+        self.process = subprocess.Popen([*isolated_python(), "-m", "bruce_drake.systems.walking.plan_worker",
                                          str(child.fileno())], pass_fds=(child.fileno(),), env=env,
-                                        stdin=subprocess.DEVNULL)
+                                        stdin=subprocess.DEVNULL, cwd=WORKER_CWD)
         child.close()
         _send(self._sock, mpc)
         self._ready = False
