@@ -1,4 +1,4 @@
-"""BRUCE-CAN v1 codec: golden bytes, agreement with the DBC, and refusal of bad frames."""
+"""BRUCE-CAN v1.1 codec: golden bytes, agreement with the DBC, and refusal of bad frames."""
 
 import math
 import random
@@ -9,17 +9,23 @@ import pytest
 
 from bruce_drake.hardware import protocol as p
 from bruce_drake.hardware.protocol import (
+    ConfigReply,
+    ConfigResult,
+    ConfigWrite,
     Fault,
     FrameError,
     FrameKind,
     ImuAccel,
+    ImuFlag,
     ImuGyro,
+    ImuMeta,
     JointCommand,
     JointHealth,
     JointState,
     Mode,
     Nmt,
     NmtCommand,
+    Register,
     Sync,
     UnknownFrameId,
 )
@@ -44,6 +50,16 @@ GOLDEN = [
     # IMU_GYRO: (1, 0, -0.25) rad/s, 25 degC, status 0, seq 15.
     (p.encode_imu_gyro, (ImuGyro((1.0, 0.0, -0.25), 25.0, 0, 15),),
      0x301, "d0 07 00 00 0c fe 41 f0"),
+    # IMU_META: 2 samples averaged, one left out (out of range) and one missed; clock 0x12345678 us; seq 10.
+    (p.encode_imu_meta, (ImuMeta(2, ImuFlag.OUT_OF_RANGE | ImuFlag.MISSED, 0x12345678, 10),),
+     0x302, "02 03 78 56 34 12 00 a0"),
+    # CONFIG_WRITE node 4: Kd := 1.5 (float32 0x3fc00000).
+    (p.encode_config_write, (4, ConfigWrite(Register.KD, False, 1.5)), 0x404, "01 00 00 00 c0 3f 00 00"),
+    # CONFIG_WRITE node 10: read the watchdog back (the value goes as 0).
+    (p.encode_config_write, (10, ConfigWrite(Register.WATCHDOG, True, 0.0)), 0x40A, "03 01 00 00 00 00 00 00"),
+    # CONFIG_REPLY node 1: torque limit out of range, 12 N m held (float32 0x41400000).
+    (p.encode_config_reply, (1, ConfigReply(Register.TORQUE_LIMIT, ConfigResult.OUT_OF_RANGE, 12.0)),
+     0x481, "02 02 00 00 40 41 00 00"),
     (p.encode_nmt, (Nmt(NmtCommand.ENABLE, 4),), 0x000, "02 04"),
     (p.encode_nmt, (Nmt(NmtCommand.DAMP),), 0x000, "00 00"),
     (p.encode_sync, (Sync(9),), 0x080, "09"),
@@ -215,7 +231,7 @@ def test_contacts_and_vectors_need_right_length():
 
 # --- refusals on decode -----------------------------------------------------
 
-FRAME_LENGTHS = {0x000: 2, 0x080: 1, 0x103: 8, 0x185: 8, 0x209: 8, 0x300: 8, 0x301: 8}
+FRAME_LENGTHS = {0x000: 2, 0x080: 1, 0x103: 8, 0x185: 8, 0x209: 8, 0x300: 8, 0x301: 8, 0x302: 8, 0x405: 8, 0x486: 8}
 
 
 @pytest.mark.parametrize("frame_id, length", sorted(FRAME_LENGTHS.items()))
@@ -233,7 +249,7 @@ def test_every_actuator_id_checks_length():
                 p.decode_frame(base + n, bytes(7))
 
 
-@pytest.mark.parametrize("frame_id", [0x001, 0x081, 0x100, 0x10B, 0x17F, 0x180, 0x18B, 0x200, 0x20B, 0x302, 0x7FF, 0x800, -1, None])
+@pytest.mark.parametrize("frame_id", [0x001, 0x081, 0x100, 0x10B, 0x17F, 0x180, 0x18B, 0x200, 0x20B, 0x303, 0x400, 0x40B, 0x480, 0x48B, 0x7FF, 0x800, -1, None])
 def test_unknown_ids_refused(frame_id):
     with pytest.raises(UnknownFrameId):
         p.decode_frame(frame_id, bytes(8))
@@ -258,6 +274,45 @@ def test_reserved_bits_refused_on_decode():
     for bit in (4, 5, 6):
         with pytest.raises(FrameError, match="reserved"):
             p.decode_frame(0x300, bytes(6) + bytes([1 << bit]) + b"\x00")
+
+
+def test_v1_1_reserved_bits_and_bad_values_refused_on_decode():
+    with pytest.raises(FrameError, match="reserved"):
+        p.decode_frame(0x302, bytes([1, 0x08]) + bytes(6))  # flag bit 3
+    with pytest.raises(FrameError, match="reserved"):
+        p.decode_frame(0x302, bytes(6) + b"\x01\x00")
+    with pytest.raises(FrameError, match="reserved"):
+        p.decode_frame(0x302, bytes(7) + b"\x01")  # low nibble of byte 7
+    with pytest.raises(FrameError, match="reserved"):
+        p.decode_frame(0x401, bytes(7) + b"\x01")
+    with pytest.raises(FrameError, match="byte 1"):
+        p.decode_frame(0x401, b"\x00\x02" + bytes(6))
+    with pytest.raises(FrameError, match="result"):
+        p.decode_frame(0x481, b"\x00\x04" + bytes(6))
+    nan = struct.pack("<f", math.nan)
+    with pytest.raises(FrameError, match="non-finite"):
+        p.decode_frame(0x481, b"\x00\x00" + nan + b"\x00\x00")
+    # An unknown register decodes: answering it (UNKNOWN_REGISTER) is the actuator's part.
+    assert p.decode_frame(0x401, b"\x09\x00" + bytes(6)).value == ConfigWrite(9, False, 0.0)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 1e39])
+def test_config_value_float32_cannot_hold_is_refused(bad):
+    with pytest.raises(FrameError, match="config value"):
+        p.encode_config_write(1, ConfigWrite(Register.KP, False, bad))
+    with pytest.raises(FrameError, match="config value"):
+        p.encode_config_reply(1, ConfigReply(Register.KP, ConfigResult.OK, bad))
+    p.encode_config_write(1, ConfigWrite(Register.KP, True, bad))  # a read sends no value
+
+
+def test_imu_meta_refusals_and_clock_wrap():
+    with pytest.raises(FrameError, match="samples"):
+        p.encode_imu_meta(ImuMeta(256, ImuFlag.NONE, 0, 0))
+    with pytest.raises(FrameError, match="reserved"):
+        p.encode_imu_meta(ImuMeta(1, 0x08, 0, 0))
+    with pytest.raises(FrameError, match="seq"):
+        p.encode_imu_meta(ImuMeta(1, ImuFlag.NONE, 0, 16))
+    assert p.decode_frame(*p.encode_imu_meta(ImuMeta(1, ImuFlag.NONE, 2**32 + 5, 0))).value.clock_us == 5
 
 
 def test_bad_nmt_refused_on_decode():
@@ -290,12 +345,22 @@ def _random_values(rng):
          dict(accel=p.ACCEL_SCALE)),
         ((ImuGyro(tuple(u(-16.3, 16.3) for _ in range(3)), u(-40, 215), rng.randrange(16), rng.randrange(16)),),
          dict(gyro=p.GYRO_SCALE, temperature=1.0)),
+        ((n, ConfigWrite(rng.randrange(256), False, _float32(u(-1e4, 1e4)))), {}),
+        ((n, ConfigWrite(rng.randrange(4), True, 0.0)), {}),
+        ((n, ConfigReply(rng.randrange(256), ConfigResult(rng.randrange(4)), _float32(u(-1e4, 1e4)))), {}),
+        ((ImuMeta(rng.randrange(256), ImuFlag(rng.randrange(8)), rng.randrange(2**32), rng.randrange(16)),), {}),
         ((Nmt(NmtCommand(rng.randrange(4)), rng.choice(p.NMT_TARGETS)),), {}),
         ((Sync(rng.randrange(16)),), {}),
     ]
 
 
+def _float32(x):
+    """x rounded to float32 (what a config frame carries), so round trips are exact."""
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
 _ENCODERS = {
+    ImuMeta: p.encode_imu_meta, ConfigWrite: p.encode_config_write, ConfigReply: p.encode_config_reply,
     JointCommand: p.encode_joint_command, JointState: p.encode_joint_state, JointHealth: p.encode_joint_health,
     ImuAccel: p.encode_imu_accel, ImuGyro: p.encode_imu_gyro, Nmt: p.encode_nmt, Sync: p.encode_sync,
 }
@@ -368,6 +433,14 @@ def _signals(value):
     if isinstance(value, ImuGyro):
         return dict(gyro_x=value.gyro[0], gyro_y=value.gyro[1], gyro_z=value.gyro[2],
                     imu_temp=value.temperature, status=value.status, seq=value.seq)
+    if isinstance(value, ImuMeta):
+        return dict(samples=value.samples, flag_out_of_range=int(bool(value.flags & ImuFlag.OUT_OF_RANGE)),
+                    flag_missed=int(bool(value.flags & ImuFlag.MISSED)),
+                    flag_restarted=int(bool(value.flags & ImuFlag.RESTARTED)), clock_us=value.clock_us, seq=value.seq)
+    if isinstance(value, ConfigWrite):
+        return dict(register=int(value.register), read_only=int(value.read_only), value=value.value)
+    if isinstance(value, ConfigReply):
+        return dict(register=int(value.register), result=int(value.result), value=value.value)
     if isinstance(value, Nmt):
         return dict(command=int(value.command), target_node=value.target_node)
     if isinstance(value, Sync):
@@ -413,9 +486,11 @@ def test_codec_matches_dbc_bytes_and_values(dbc):
             for name, v in from_dbc.items():
                 assert v == pytest.approx(from_ours[name], abs=1e-9), (message.name, name)
             checked.add(message.name)
-    for i, base in enumerate((p.JOINT_CMD_BASE, p.JOINT_STATE_BASE, p.JOINT_HEALTH_BASE)):
+    per_actuator = {p.JOINT_CMD_BASE: 0, p.JOINT_STATE_BASE: 1, p.JOINT_HEALTH_BASE: 2,
+                    p.CONFIG_WRITE_BASE: 5, p.CONFIG_REPLY_BASE: 7}  # base -> index in _random_values
+    for base, i in per_actuator.items():
         for n in p.ACTUATOR_NODES:  # every node's frame, not only the random ones
-            (_, value), _ = _random_values(rng)[i]  # the first three are the per-actuator frames
+            (_, value), _ = _random_values(rng)[i]
             args = (n, value)
             assert _encode(args).data == dbc.get_message_by_frame_id(base + n).encode(_signals(args[1]))
             checked.add(dbc.get_message_by_frame_id(base + n).name)

@@ -1,4 +1,4 @@
-"""BRUCE-CAN v1 codec: the hot-path packing of every frame of the hardware bus.
+"""BRUCE-CAN v1.1 codec: the hot-path packing of every frame of the hardware bus.
 
 The layout is specified in ``shared/design/bruce_can_v1.md``; its machine-readable
 copy, the single source, is ``bruce_can_v1.dbc`` next to this module. This
@@ -21,13 +21,19 @@ Conventions (all frames little-endian, classic CAN, at most 8 bytes):
   which are sent as 0 and make a frame invalid when set. Every failure raises
   :class:`FrameError` (a :class:`ValueError`) with a message naming the frame.
 
+v1.1 adds IMU_META (0x302: how many IMU samples the sense board averaged
+into this SYNC's IMU_ACCEL / IMU_GYRO, flags, its clock) and the actuators'
+configuration registers, CONFIG_WRITE (0x400 + node) and CONFIG_REPLY
+(0x480 + node), whose value is an IEEE float32.
+
 Nodes: actuators 1-10 (motor index = node - 1: right leg 1-5, left leg 6-10,
 proximal to distal), sense board 20; node 0 in an NMT frame means all nodes.
 
 Public API:
   value objects ``JointCommand``, ``JointState``, ``JointHealth``, ``ImuAccel``,
-  ``ImuGyro``, ``Nmt``, ``Sync``; enums ``Mode``, ``NmtCommand``, ``Fault``,
-  ``FrameKind``; ``encode_<frame>(...) -> Frame``, ``decode_<frame>(data)``
+  ``ImuGyro``, ``ImuMeta``, ``ConfigWrite``, ``ConfigReply``, ``Nmt``, ``Sync``;
+  enums ``Mode``, ``NmtCommand``, ``Fault``, ``ImuFlag``, ``Register``,
+  ``ConfigResult``, ``FrameKind``; ``encode_<frame>(...) -> Frame``, ``decode_<frame>(data)``
   and ``decode_frame(arbitration_id, data) -> DecodedFrame``.
 """
 
@@ -51,6 +57,9 @@ JOINT_STATE_BASE = 0x180
 JOINT_HEALTH_BASE = 0x200
 IMU_ACCEL_ID = 0x300
 IMU_GYRO_ID = 0x301
+IMU_META_ID = 0x302
+CONFIG_WRITE_BASE = 0x400
+CONFIG_REPLY_BASE = 0x480
 
 ACTUATOR_NODES = tuple(range(1, 11))
 SENSE_NODE = 20
@@ -78,7 +87,7 @@ class FrameError(ValueError):
 
 
 class UnknownFrameId(FrameError):
-    """An arbitration id that BRUCE-CAN v1 does not define."""
+    """An arbitration id that BRUCE-CAN v1.1 does not define."""
 
 
 class Mode(enum.IntEnum):
@@ -118,6 +127,36 @@ class Fault(enum.IntFlag):
 FAULT_MASK = 0x7F
 
 
+class ImuFlag(enum.IntFlag):
+    """IMU_META byte 1. Bits 3-7 are reserved."""
+
+    NONE = 0
+    OUT_OF_RANGE = 1 << 0  # a sample beyond the sensor's range was left out of the mean
+    MISSED = 1 << 1  # the IMU missed a sample
+    RESTARTED = 1 << 2  # the sense board restarted
+
+
+IMU_FLAG_MASK = 0x07
+
+
+class Register(enum.IntEnum):
+    """Actuator configuration registers (motor side), CONFIG_WRITE byte 0."""
+
+    KP = 0  # N m/rad
+    KD = 1  # N m s/rad
+    TORQUE_LIMIT = 2  # N m
+    WATCHDOG = 3  # command watchdog, ms
+
+
+class ConfigResult(enum.IntEnum):
+    """CONFIG_REPLY byte 1."""
+
+    OK = 0
+    REFUSED = 1  # not DISABLED
+    OUT_OF_RANGE = 2
+    UNKNOWN_REGISTER = 3
+
+
 class FrameKind(str, enum.Enum):
     """What :func:`decode_frame` found; the value is the DBC message name stem."""
 
@@ -128,6 +167,9 @@ class FrameKind(str, enum.Enum):
     JOINT_HEALTH = "JOINT_HEALTH"
     IMU_ACCEL = "IMU_ACCEL"
     IMU_GYRO = "IMU_GYRO"
+    IMU_META = "IMU_META"
+    CONFIG_WRITE = "CONFIG_WRITE"
+    CONFIG_REPLY = "CONFIG_REPLY"
 
 
 # --- value objects ---------------------------------------------------------
@@ -221,6 +263,43 @@ class ImuGyro:
 
 
 @dataclass(frozen=True, slots=True)
+class ImuMeta:
+    """IMU_META from the sense board, after IMU_GYRO on each SYNC.
+
+    samples: IMU samples averaged into this SYNC's IMU_ACCEL / IMU_GYRO, 0..255
+    (0: none since the previous SYNC; those frames repeat the last mean and
+    are not new); flags: ImuFlag; clock_us: sense-board clock of the newest
+    sample [us, wraps at 2^32]; seq: low nibble of the SYNC seq answered.
+    """
+
+    samples: int
+    flags: ImuFlag
+    clock_us: int
+    seq: int
+
+
+@dataclass(frozen=True, slots=True)
+class ConfigWrite:
+    """CONFIG_WRITE to one actuator: ``register`` (a Register, or any 0..255 --
+    an actuator answers an unknown one with UNKNOWN_REGISTER); ``read_only``:
+    only read the value back (``value`` is then ignored, sent as 0)."""
+
+    register: int
+    read_only: bool
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class ConfigReply:
+    """CONFIG_REPLY, one per CONFIG_WRITE: the register, the result and the value
+    the actuator holds now (float32)."""
+
+    register: int
+    result: ConfigResult
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
 class Nmt:
     """NMT / e-stop: command for target_node (0 = all nodes)."""
 
@@ -235,7 +314,8 @@ class Sync:
     seq: int
 
 
-FrameValue = Union[JointCommand, JointState, JointHealth, ImuAccel, ImuGyro, Nmt, Sync]
+FrameValue = Union[JointCommand, JointState, JointHealth, ImuAccel, ImuGyro, ImuMeta, ConfigWrite, ConfigReply, Nmt,
+                   Sync]
 
 
 class DecodedFrame(NamedTuple):
@@ -262,8 +342,12 @@ _SYNC = struct.Struct("<B")
 _JOINT = struct.Struct("<BhhhB")  # JOINT_CMD and JOINT_STATE
 _HEALTH = struct.Struct("<BBHBBBB")
 _IMU = struct.Struct("<hhhBB")  # IMU_ACCEL and IMU_GYRO
+_IMU_META = struct.Struct("<BBIBB")
+_CONFIG = struct.Struct("<BBfH")  # CONFIG_WRITE and CONFIG_REPLY
+_F32_MAX = 3.4028234663852886e38
 
 _MODES = tuple(Mode)
+_CONFIG_RESULTS = tuple(ConfigResult)
 _NMT_COMMANDS = tuple(NmtCommand)
 _NMT_TARGETS = frozenset(NMT_TARGETS)
 _CONTACT_BITS = 0x0F
@@ -486,6 +570,46 @@ def encode_imu_gyro(gyro: ImuGyro) -> Frame:
     )
 
 
+def encode_imu_meta(meta: ImuMeta) -> Frame:
+    """IMU_META frame 0x302 (8 bytes), as the sense board sends it. clock_us is taken modulo 2^32."""
+    try:
+        clock = operator.index(meta.clock_us) & 0xFFFFFFFF
+    except TypeError:
+        raise FrameError(f"clock_us must be an integer number of microseconds, got {meta.clock_us!r}") from None
+    flags = _uint(meta.flags, 0xFF, "IMU flags")
+    if flags & ~IMU_FLAG_MASK:
+        raise FrameError(f"IMU flags 0x{flags:02x} set reserved bits 3-7")
+    return Frame(IMU_META_ID, _IMU_META.pack(_uint(meta.samples, 255, "samples"), flags, clock, 0,
+                                             _uint(meta.seq, 15, "seq") << 4))
+
+
+def _f32(value: float, name: str) -> float:
+    """``value`` as the float32 the frame carries; NaN, Inf and values beyond float32 refused."""
+    try:
+        finite = math.isfinite(value)
+    except TypeError:
+        raise FrameError(f"{name} must be a real number, got {value!r}") from None
+    if not finite or abs(value) > _F32_MAX:
+        raise FrameError(f"{name} is {value}; refusing to encode a value float32 cannot hold")
+    return value
+
+
+def encode_config_write(node: int, write: ConfigWrite) -> Frame:
+    """CONFIG_WRITE frame 0x400 + node (8 bytes) for actuator ``node`` (1..10)."""
+    value = 0.0 if write.read_only else _f32(write.value, "config value")
+    return Frame(CONFIG_WRITE_BASE + _actuator(node),
+                 _CONFIG.pack(_uint(write.register, 255, "register"), int(bool(write.read_only)), value, 0))
+
+
+def encode_config_reply(node: int, reply: ConfigReply) -> Frame:
+    """CONFIG_REPLY frame 0x480 + node (8 bytes), as an actuator sends it."""
+    result = _uint(reply.result, 255, "config result")
+    if result >= len(_CONFIG_RESULTS):
+        raise FrameError(f"config result {reply.result!r} is not one of {[r.name for r in ConfigResult]}")
+    return Frame(CONFIG_REPLY_BASE + _actuator(node),
+                 _CONFIG.pack(_uint(reply.register, 255, "register"), result, _f32(reply.value, "config value"), 0))
+
+
 # --- decoders (payload only; the node is in the id, see decode_frame) -------
 
 
@@ -560,6 +684,44 @@ def decode_imu_gyro(data: Bytes) -> ImuGyro:
     return ImuGyro((wx * GYRO_SCALE, wy * GYRO_SCALE, wz * GYRO_SCALE), temp + TEMP_OFFSET, b7 & 0x0F, b7 >> 4)
 
 
+def decode_imu_meta(data: Bytes) -> ImuMeta:
+    """Payload of IMU_META (0x302)."""
+    _check_length(data, _IMU_META.size, "IMU_META")
+    samples, flags, clock, b6, b7 = _IMU_META.unpack(data)
+    if flags & ~IMU_FLAG_MASK:
+        raise FrameError(f"IMU_META flags 0x{flags:02x} set reserved bits 3-7")
+    if b6 or b7 & 0x0F:
+        raise FrameError("IMU_META sets reserved byte 6 or bits 0-3 of byte 7")
+    return ImuMeta(samples, ImuFlag(flags), clock, b7 >> 4)
+
+
+def _decode_config(data: Bytes, frame: str):
+    _check_length(data, _CONFIG.size, frame)
+    register, b1, value, reserved = _CONFIG.unpack(data)
+    if reserved:
+        raise FrameError(f"{frame} sets reserved bytes 6-7")
+    if not math.isfinite(value):
+        raise FrameError(f"{frame} carries a non-finite value")
+    return register, b1, value
+
+
+def decode_config_write(data: Bytes) -> ConfigWrite:
+    """Payload of CONFIG_WRITE (0x400 + node). The register is not checked:
+    answering an unknown one is the actuator's part."""
+    register, b1, value = _decode_config(data, "CONFIG_WRITE")
+    if b1 > 1:
+        raise FrameError(f"CONFIG_WRITE byte 1 is {b1}, expected 0 (write) or 1 (read only)")
+    return ConfigWrite(register, bool(b1), value)
+
+
+def decode_config_reply(data: Bytes) -> ConfigReply:
+    """Payload of CONFIG_REPLY (0x480 + node)."""
+    register, b1, value = _decode_config(data, "CONFIG_REPLY")
+    if b1 >= len(_CONFIG_RESULTS):
+        raise FrameError(f"CONFIG_REPLY has unknown result {b1}")
+    return ConfigReply(register, _CONFIG_RESULTS[b1], value)
+
+
 # --- dispatcher ------------------------------------------------------------
 
 _DISPATCH: dict[int, tuple[FrameKind, int, Callable[[Bytes], FrameValue]]] = {
@@ -567,18 +729,21 @@ _DISPATCH: dict[int, tuple[FrameKind, int, Callable[[Bytes], FrameValue]]] = {
     SYNC_ID: (FrameKind.SYNC, ALL_NODES, decode_sync),
     IMU_ACCEL_ID: (FrameKind.IMU_ACCEL, SENSE_NODE, decode_imu_accel),
     IMU_GYRO_ID: (FrameKind.IMU_GYRO, SENSE_NODE, decode_imu_gyro),
+    IMU_META_ID: (FrameKind.IMU_META, SENSE_NODE, decode_imu_meta),
 }
 for _n in ACTUATOR_NODES:
     _DISPATCH[JOINT_CMD_BASE + _n] = (FrameKind.JOINT_CMD, _n, decode_joint_command)
     _DISPATCH[JOINT_STATE_BASE + _n] = (FrameKind.JOINT_STATE, _n, decode_joint_state)
     _DISPATCH[JOINT_HEALTH_BASE + _n] = (FrameKind.JOINT_HEALTH, _n, decode_joint_health)
+    _DISPATCH[CONFIG_WRITE_BASE + _n] = (FrameKind.CONFIG_WRITE, _n, decode_config_write)
+    _DISPATCH[CONFIG_REPLY_BASE + _n] = (FrameKind.CONFIG_REPLY, _n, decode_config_reply)
 del _n
 
 KNOWN_IDS = frozenset(_DISPATCH)
 
 
 def decode_frame(arbitration_id: int, data: Bytes) -> DecodedFrame:
-    """Decode any BRUCE-CAN v1 frame: (kind, node, value).
+    """Decode any BRUCE-CAN v1.1 frame: (kind, node, value).
 
     Raises UnknownFrameId for an id the spec does not define, FrameError for
     a payload of the wrong length or with invalid content.
@@ -586,7 +751,7 @@ def decode_frame(arbitration_id: int, data: Bytes) -> DecodedFrame:
     try:
         kind, node, decode = _DISPATCH[arbitration_id]
     except (KeyError, TypeError):
-        raise UnknownFrameId(f"arbitration id {arbitration_id!r} is not a BRUCE-CAN v1 frame") from None
+        raise UnknownFrameId(f"arbitration id {arbitration_id!r} is not a BRUCE-CAN v1.1 frame") from None
     try:
         return DecodedFrame(kind, node, decode(data))
     except FrameError as e:
