@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import can
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -38,23 +39,34 @@ class Responder:
     def __init__(self, bus, p):
         self.bus = bus
         self.replies = {}
-        import can
 
         for seq in range(P.SEQ_MODULUS):
             frames = [P.encode_joint_state(n, P.JointState(P.Mode.IMPEDANCE, seq, float(p[n - 1]), 0.0, 0.1, P.Fault.NONE))
                       for n in P.ACTUATOR_NODES]
             frames += [P.encode_imu_accel(P.ImuAccel((0.0, 0.0, 9.81), (True,) * 4, True, 0, seq)),
-                       P.encode_imu_gyro(P.ImuGyro((0.0, 0.0, 0.0), 30.0, 0, seq))]
+                       P.encode_imu_gyro(P.ImuGyro((0.0, 0.0, 0.0), 30.0, 0, seq)),
+                       P.encode_imu_meta(P.ImuMeta(2, P.ImuFlag.NONE, 0, seq))]
             self.replies[seq] = [can.Message(arbitration_id=f.arbitration_id, data=f.data, is_extended_id=False)
                                  for f in frames]
         self.elapsed = []
+        self._held = {}
 
     def __call__(self):
         t0 = time.perf_counter()
         seq = None
+        config = []
         while (msg := self.bus.recv(0.0)) is not None:
             if msg.arbitration_id == P.SYNC_ID:
                 seq = msg.data[0]
+            elif P.CONFIG_WRITE_BASE < msg.arbitration_id <= P.CONFIG_WRITE_BASE + 10:
+                config.append(msg)  # the registers before ENABLE: held as written
+        for msg in config:
+            node, w = msg.arbitration_id - P.CONFIG_WRITE_BASE, P.decode_config_write(msg.data)
+            self._held[(node, w.register)] = w.value if not w.read_only else self._held.get((node, w.register), 0.0)
+            f = P.encode_config_reply(node, P.ConfigReply(w.register, P.ConfigResult.OK, self._held[(node, w.register)]))
+            self.bus.send(can.Message(arbitration_id=f.arbitration_id, data=f.data, is_extended_id=False))
+        if seq is None:
+            return
         for m in self.replies[seq]:
             self.bus.send(m)
         self.elapsed.append(time.perf_counter() - t0)

@@ -45,7 +45,7 @@ def test_normal_operation_follows_the_command(rig):
     np.testing.assert_allclose(s.q, Q_STAND, atol=2e-4)
     c = s.counters
     assert c.stale == c.rejected == c.bus_errors == c.missing == 0
-    assert c.received >= 12 * c.cycles  # 10 joint states + 2 IMU frames per cycle, and JOINT_HEALTH
+    assert c.received >= 13 * c.cycles  # 10 joint states + 3 sense-board frames per cycle, and JOINT_HEALTH
     cmds = rig.sent_since(start)
     assert {v.mode for _, _, v in cmds} == {P.Mode.IMPEDANCE}
     assert_nothing_unsafe(cmds)
@@ -297,8 +297,9 @@ def test_two_buses_route_nodes_by_the_map():
         assert s.state == DriverState.ENABLED
         ids0 = {m.arbitration_id for m in rig.host_buses[0].sent}
         ids1 = {m.arbitration_id for m in rig.host_buses[1].sent}
-        assert ids0 == {P.NMT_ID, P.SYNC_ID, *(0x100 + n for n in range(1, 6))}
-        assert ids1 == {P.NMT_ID, *(0x100 + n for n in range(6, 11))}
+        per_node = (P.JOINT_CMD_BASE, P.CONFIG_WRITE_BASE)
+        assert ids0 == {P.NMT_ID, P.SYNC_ID, *(b + n for b in per_node for n in range(1, 6))}
+        assert ids1 == {P.NMT_ID, *(b + n for b in per_node for n in range(6, 11))}
         assert s.counters.missing == 0
     finally:
         rig.close()

@@ -37,7 +37,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Even
 from bruce_drake import ports
 from bruce_drake.hardware.clock import ManualClock
 from bruce_drake.hardware.config import Hardware
-from bruce_drake.hardware.driver import BruceCanDriver, DriverSettings, DriverState, DriverStatus
+from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverSettings, DriverState, DriverStatus
 from bruce_drake.hardware.transport import CanTransport
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 
@@ -127,8 +127,13 @@ class CanDriverSystem(LeafSystem):
         self._set_clock(context)
         d = self.driver
         if self._auto_enable and d.state == DriverState.DISABLED and not d.enable_refusal():
-            d.enable()
             self._auto_enable = False  # once: after DAMP only an operator enables again
+            try:
+                d.enable()
+            except DriverError as e:  # a register that does not read back: the robot stays DISABLED
+                import sys
+
+                sys.stderr.write(f"bruce_hardware: {e}\n")
         if d.state == DriverState.ENABLED:
             d.set_command(self.command_port.Eval(context))
         self.last_status = d.cycle()

@@ -123,6 +123,7 @@ class Hardware:
     max_reply_age_s: float = 0.010  # host watchdog on every actuator's newest valid reply
     command_timeout_s: float = 0.050  # host watchdog on the command input
     start_guard_s: float = 0.25  # after ENABLE, hold the measured pose and ignore commands
+    actuator_watchdog_s: float = 0.020  # written to every actuator's watchdog register before ENABLE
     auto_enable: bool = False  # enable as soon as every node answers (emulator, tests)
     lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"  # LCM default; tests use memq:// (in-process only)
     command_channel: str = "BRUCE_COMMAND"
@@ -136,7 +137,10 @@ class Hardware:
         if self.clock not in ("monotonic", "sim"):
             raise ConfigError(f"{prefix}.clock: expected 'monotonic' or 'sim', got '{self.clock}'")
         positive(self, prefix, ("rate_hz", "reply_deadline_s", "max_joint_velocity", "max_reply_age_s",
-                                "command_timeout_s"))
+                                "command_timeout_s", "actuator_watchdog_s"))
+        if not 0.001 <= self.actuator_watchdog_s <= 1.0:
+            raise ConfigError(f"{prefix}.actuator_watchdog_s: the register holds 1..1000 ms, "
+                              f"got {self.actuator_watchdog_s} s")
         if self.motor_torque_limit is not None and not self.motor_torque_limit > 0:
             raise ConfigError(f"{prefix}.motor_torque_limit: must be > 0 (or unset), got {self.motor_torque_limit}")
         if self.reply_deadline_s >= 1.0 / self.rate_hz:

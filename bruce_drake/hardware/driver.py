@@ -11,7 +11,12 @@ One :meth:`BruceCanDriver.cycle`:
    has passed. A JOINT_STATE whose seq is not this cycle's (late, stale,
    duplicated) is counted stale and ignored; a malformed or unknown frame is
    counted rejected; an error frame counts as a bus error; an NMT DAMP frame
-   from anyone else on the bus (the e-stop) latches DAMP.
+   from anyone else on the bus (the e-stop) latches DAMP. The sense board
+   answers with IMU_ACCEL / IMU_GYRO, means since the previous SYNC, and
+   IMU_META, how many samples they hold; all three with this cycle's seq make
+   the sense board fresh. A mean of no samples repeats the last one: it is
+   passed on with its count (0), and an IMU that takes no sample (neither one
+   averaged nor one left out as out of range) for ``max_reply_age_s`` -> DAMP.
 
 Safety state machine (host side; the actuators hold the same one)::
 
@@ -21,7 +26,10 @@ Safety state machine (host side; the actuators hold the same one)::
        +---------------------+------------ clear() <-------------+
 
 ENABLE is accepted only from DISABLED, with every node answering fresh and
-fault-free (the start guard's first half); for ``start_guard_s`` after
+fault-free and (BRUCE-CAN v1.1) every actuator's configuration registers --
+Kp, Kd, torque limit, watchdog -- written with the configured values and
+read back equal (:meth:`BruceCanDriver.verify_configuration`; a mismatch
+refuses ENABLE naming node and register) (the start guard's first half); for ``start_guard_s`` after
 enabling the driver holds the pose measured at ENABLE and ignores commands
 (as Drake's iiwa driver holds position until it has a command it trusts).
 DAMP is left only by ``clear()`` (CLEAR_FAULT, back to DISABLED) and then
@@ -44,6 +52,7 @@ from __future__ import annotations
 
 import enum
 import math
+import struct
 import time
 from dataclasses import dataclass, field, replace
 from typing import Callable, Optional
@@ -109,6 +118,7 @@ class DriverSettings:
     max_reply_age_s: float = 0.010
     command_timeout_s: float = 0.050
     start_guard_s: float = 0.25
+    actuator_watchdog_s: float = 0.020  # written to every actuator's watchdog register
 
     @classmethod
     def from_hardware(cls, hw: Hardware) -> "DriverSettings":
@@ -132,6 +142,7 @@ class DriverSettings:
             max_reply_age_s=hw.max_reply_age_s,
             command_timeout_s=hw.command_timeout_s,
             start_guard_s=hw.start_guard_s,
+            actuator_watchdog_s=hw.actuator_watchdog_s,
         )
 
 
@@ -170,12 +181,19 @@ class DriverStatus:
     contacts: np.ndarray  # (4) 1.0 closed
     contacts_valid: bool
     imu_age: float
+    imu_samples: int  # IMU samples in the newest mean (IMU_META; 0: none this cycle)
+    imu_flags: int  # protocol.ImuFlag of this cycle's IMU_META
     node_age: np.ndarray  # (11) newest valid reply per node: actuators 1-10, then the sense board, s
     command_seq: int
     damp_reason: str
     reason: Reason  # of the last transition
     reason_text: str
     counters: Counters
+
+
+def _float32(x: float) -> float:
+    """x as a CONFIG frame carries it."""
+    return struct.unpack("<f", struct.pack("<f", x))[0]
 
 
 class DriverError(RuntimeError):
@@ -234,7 +252,13 @@ class BruceCanDriver:
         self._contacts_valid = False
         self._accel_time = -math.inf
         self._gyro_time = -math.inf
-        self._got_accel = self._got_gyro = False
+        self._got_accel = self._got_gyro = self._got_meta = False
+        self._imu_samples = 0
+        self._imu_flags = 0
+        self._sense_time = -math.inf
+        self._imu_sample_time = -math.inf  # newest cycle whose IMU took a sample
+        self._config_register: Optional[P.Register] = None  # the register of the exchange under way
+        self._config_replies: dict[int, P.ConfigReply] = {}
         self._command: Optional[np.ndarray] = None
         self._modes: Optional[np.ndarray] = None
         self._command_time = -math.inf
@@ -290,7 +314,7 @@ class BruceCanDriver:
 
     def enable(self) -> None:
         """DISABLED -> ENABLED; raises DriverError (nothing sent) when not safe to."""
-        reason = self.enable_refusal()
+        reason = self.enable_refusal() or self.verify_configuration()
         if reason:
             raise DriverError(f"ENABLE refused: {reason}")
         if not self._send_nmt(P.NmtCommand.ENABLE):
@@ -335,6 +359,60 @@ class BruceCanDriver:
         if faulty:
             return f"faults reported: {faulty}"
         return ""
+
+    def configuration_targets(self) -> dict[P.Register, np.ndarray]:
+        """What each actuator's registers must hold (10 values each, node order)."""
+        s = self.settings
+        return {P.Register.KP: np.asarray(s.kp_register, float), P.Register.KD: np.asarray(s.kd_register, float),
+                P.Register.TORQUE_LIMIT: np.full(N, float(s.motor_torque_limit)),
+                P.Register.WATCHDOG: np.full(N, 1000.0 * s.actuator_watchdog_s)}
+
+    def verify_configuration(self) -> str:
+        """Writes every configuration register of every actuator, then reads each
+        back; '' when all hold the configured values, else what is wrong, node
+        and register named. Only while DISABLED (an actuator refuses a write
+        otherwise). Blocks for up to eight reply deadlines (one exchange per
+        register and direction; configuration frames travel only here)."""
+        if self.state != DriverState.DISABLED:
+            return f"configuration is written only while DISABLED (state {self.state.name})"
+        problems = []
+        for register, values in self.configuration_targets().items():
+            name = register.name.lower()
+            for read_only in (False, True):
+                replies = self._config_exchange(register, values, read_only)
+                if replies is None:
+                    self.damp("configuration could not be sent (bus off?)", Reason.BUS_ERROR)
+                    return "configuration could not be sent (bus off?); the driver is in DAMP"
+                silent = [n for n in _NODES if n not in replies]
+                if silent:
+                    problems.append(f"node{'s' if len(silent) > 1 else ''} {', '.join(map(str, silent))} "
+                                    f"register {name}: no CONFIG_REPLY")
+                for node, r in sorted(replies.items()):
+                    want = _float32(values[node - 1])
+                    if r.result != P.ConfigResult.OK:
+                        problems.append(f"node {node} register {name}: {'read' if read_only else 'write'} "
+                                        f"answered {r.result.name}")
+                    elif not abs(r.value - want) <= 1e-6 * max(1.0, abs(want)):
+                        problems.append(f"node {node} register {name}: configured {want:g}, reads back {r.value:g}")
+                if problems:
+                    return "; ".join(problems)
+        return ""
+
+    def _config_exchange(self, register: P.Register, values, read_only: bool) -> Optional[dict[int, P.ConfigReply]]:
+        """The replies to one CONFIG_WRITE per actuator, by node; None when a frame could not be sent."""
+        self._config_register, self._config_replies = register, {}
+        try:
+            frames = [P.encode_config_write(n, P.ConfigWrite(register, read_only, float(values[n - 1])))
+                      for n in _NODES]
+            if not self._send_frames(frames):
+                return None
+            if self.service is not None:
+                self.service()
+            self._collect(self.clock() + self.settings.reply_deadline_s,
+                          lambda: len(self._config_replies) == N)
+            return self._config_replies
+        finally:
+            self._config_register = None
 
     def disable(self) -> None:
         """ENABLED -> DISABLED (no torque). From DAMP nothing happens: clear() first."""
@@ -394,13 +472,20 @@ class BruceCanDriver:
         frames += self._joint_frames(now)
         self.last_sent = frames
         self._got[:] = False
-        self._got_accel = self._got_gyro = False
+        self._got_accel = self._got_gyro = self._got_meta = False
+        self._imu_samples = self._imu_flags = 0
         if not self._send_frames(frames) and self.state != DriverState.DAMP:
             self.damp("send failed (bus off?)", Reason.BUS_ERROR)
         if self.service is not None:
             self.service()
-        self._collect(now + s.reply_deadline_s)
-        self.counters.missing += int(N - self._got.sum()) + (not self._got_accel) + (not self._got_gyro)
+        self._collect(now + s.reply_deadline_s, self._cycle_answered)
+        if self._got_accel and self._got_gyro and self._got_meta:
+            self._accel_time = self._gyro_time = self._sense_time
+            # Out of range still shows the IMU sampling (a hard impact); missed does not.
+            if self._imu_samples or self._imu_flags & P.ImuFlag.OUT_OF_RANGE:
+                self._imu_sample_time = self._sense_time
+        self.counters.missing += (int(N - self._got.sum()) + (not self._got_accel) + (not self._got_gyro)
+                                  + (not self._got_meta))
         return self.status()
 
     def _check_watchdogs(self, now: float) -> None:
@@ -422,6 +507,9 @@ class BruceCanDriver:
             return
         if not now - min(self._accel_time, self._gyro_time) <= s.max_reply_age_s:
             self.damp("sense board: no fresh IMU frame", Reason.SENSE_TIMEOUT)
+        elif not now - self._imu_sample_time <= s.max_reply_age_s:
+            self.damp(f"sense board: the IMU took no sample for {now - self._imu_sample_time:.4f} s",
+                      Reason.SENSE_TIMEOUT)
 
     def _joint_frames(self, now: float) -> list[P.Frame]:
         seq = self._seq
@@ -488,13 +576,16 @@ class BruceCanDriver:
     def _send_nmt(self, command: P.NmtCommand) -> bool:
         return self._send_frames([P.encode_nmt(P.Nmt(command, P.ALL_NODES))])
 
-    def _collect(self, deadline: float) -> None:
-        """Waits for replies until ``deadline``; frames already queued by then
+    def _cycle_answered(self) -> bool:
+        return self._got_accel and self._got_gyro and self._got_meta and self._got.all()
+
+    def _collect(self, deadline: float, done: Callable[[], bool]) -> None:
+        """Waits for replies until ``done()`` or ``deadline``; frames already queued by then
         are still read (the deadline bounds the waiting, not the reading), at
         most ``_MAX_LATE_FRAMES`` of them, so a babbling node cannot hold the cycle."""
         recv, clock = self.transport.recv, self.clock
         late = 0
-        while not (self._got_accel and self._got_gyro and self._got.all()):
+        while not done():
             remaining = deadline - clock()
             if remaining <= 0:
                 late += 1
@@ -538,14 +629,26 @@ class BruceCanDriver:
             self._accel[:] = value.accel
             self._contacts[:] = value.contacts
             self._contacts_valid = value.contacts_valid
-            self._accel_time = self.clock()
+            self._sense_time = self.clock()
         elif kind is P.FrameKind.IMU_GYRO:
             if value.seq != self._seq or self._got_gyro:
                 c.stale += 1
                 return
             self._got_gyro = True
             self._gyro[:] = value.gyro
-            self._gyro_time = self.clock()
+            self._sense_time = self.clock()
+        elif kind is P.FrameKind.IMU_META:
+            if value.seq != self._seq or self._got_meta:
+                c.stale += 1
+                return
+            self._got_meta = True
+            self._imu_samples, self._imu_flags = value.samples, int(value.flags)
+            self._sense_time = self.clock()
+        elif kind is P.FrameKind.CONFIG_REPLY:
+            if value.register != self._config_register or node in self._config_replies:
+                c.stale += 1  # an answer to an exchange that has ended
+                return
+            self._config_replies[node] = value
         elif kind is P.FrameKind.JOINT_HEALTH:
             self._health[node] = value
             if value.fault and self.state == DriverState.ENABLED:
@@ -554,7 +657,7 @@ class BruceCanDriver:
             # We do not hear our own frames: an NMT is someone else's, e.g. an e-stop button.
             if value.command == P.NmtCommand.DAMP:
                 self.damp(f"e-stop frame on the bus (target {value.target_node})", Reason.ESTOP)
-        else:  # JOINT_CMD or SYNC from another host: not ours to act on
+        else:  # JOINT_CMD, SYNC or CONFIG_WRITE from another host: not ours to act on
             c.rejected += 1
 
     # --- readout ----------------------------------------------------------------
@@ -579,6 +682,8 @@ class BruceCanDriver:
             contacts=self._contacts.copy(),
             contacts_valid=self._contacts_valid,
             imu_age=now - min(self._accel_time, self._gyro_time),
+            imu_samples=self._imu_samples,
+            imu_flags=self._imu_flags,
             node_age=np.append(age, now - min(self._accel_time, self._gyro_time)),
             command_seq=self._command_seq,
             damp_reason=self.damp_reason,

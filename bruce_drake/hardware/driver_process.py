@@ -44,6 +44,7 @@ from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState
 
 # Bounds one tick's intake: a flood of messages cannot hold the cycle.
 _MAX_MESSAGES_PER_TICK = 256
+_CONFIG_RETRY_S = 1.0  # between ENABLE attempts refused by the configuration check
 
 
 class DrakeLcmLink:
@@ -82,6 +83,8 @@ class DriverProcess:
         self.ticks = 0
         self.skipped = 0
         self._auto_enable = hw.auto_enable
+        self._config_retry_at = -float("inf")
+        self.enable_refusal = ""  # why the last armed enable waited ('' : it did not)
         self._operator_type = lcmt_bruce_operator
         self._requests: list = []  # operator requests read this tick, in arrival order
         self.operator_seq = 0
@@ -164,13 +167,26 @@ class DriverProcess:
         # drops any command older than itself.
         if self._auto_enable and d.state == DriverState.DISABLED:
             refusal = d.enable_refusal() or ("" if d.has_fresh_command() else "no advancing command yet")
-            if not refusal:
-                d.enable()
-                self._auto_enable = False
+            if not refusal and time.monotonic() >= self._config_retry_at:
+                try:
+                    d.enable()
+                except DriverError as e:
+                    # The registers are checked inside enable(); a reply that
+                    # missed its deadline heals on a retry, a mismatch does not,
+                    # so retry but not every tick (each try costs up to eight
+                    # reply deadlines).
+                    refusal = str(e)
+                    self._config_retry_at = time.monotonic() + _CONFIG_RETRY_S
+                    if d.state == DriverState.DAMP:
+                        self._auto_enable = False
+                else:
+                    self._auto_enable = False
+                    if self.operator_seq:
+                        self.operator_reply = "enable: ENABLED"
+            if refusal:
+                self.enable_refusal = refusal
                 if self.operator_seq:
-                    self.operator_reply = "enable: ENABLED"
-            elif self.operator_seq:
-                self.operator_reply = f"enable armed, waiting: {refusal}"
+                    self.operator_reply = f"enable armed, waiting: {refusal}"
         if self._newest is not None:
             command, modes, seq = command_from_lcm(self._newest)
             self._newest = None

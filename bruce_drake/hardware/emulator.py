@@ -6,7 +6,11 @@ CLEAR_FAULT, then ENABLE only from DISABLED), the force-mode law
 ``tau = tau_ff + gain_scale (Kp (p_des - p) + Kd (pd_des - pd))`` with Kp and
 Kd as configuration registers, DAMP as ``tau = -Kd_damp pd``, the current
 limit, the 20 ms command watchdog, fault bits, one JOINT_STATE per JOINT_CMD
-with the seq echoed; the sense board answers SYNC with IMU_ACCEL and IMU_GYRO.
+with the seq echoed, and (v1.1) the configuration registers Kp, Kd, torque
+limit and watchdog, written and read by CONFIG_WRITE only while DISABLED. The
+sense board samples the IMU at ``imu_rate_hz`` and answers SYNC with the mean
+of the samples since the previous SYNC (IMU_ACCEL, IMU_GYRO) and IMU_META
+(how many, flags, its clock).
 
 It is *serviced*, not threaded: :meth:`service` reads every frame waiting on
 its bus, advances the physics to ``clock()`` and answers, all in the
@@ -44,6 +48,15 @@ _NOMINAL = Transmission()
 STANDING_Q = np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)  # the held robot's pose (joint space, rad)
 
 
+_SENSE_IDS = (P.IMU_ACCEL_ID, P.IMU_GYRO_ID, P.IMU_META_ID)
+# The sensor's range is what IMU_ACCEL / IMU_GYRO can carry.
+_ACCEL_RANGE = 32767 * P.ACCEL_SCALE
+_GYRO_RANGE = 32767 * P.GYRO_SCALE
+# What an actuator accepts per register: Kp, Kd [motor side], torque limit [N m], watchdog [ms].
+_REGISTER_RANGE = {P.Register.KP: (0.0, 1e4), P.Register.KD: (0.0, 1e3), P.Register.TORQUE_LIMIT: (0.0, 100.0),
+                   P.Register.WATCHDOG: (1.0, 1000.0)}
+
+
 class ActuatorState(enum.IntEnum):
     DISABLED = 0
     ENABLED = 1
@@ -62,6 +75,8 @@ class EmulatorFaults:
     fault_bits: dict = field(default_factory=dict)  # node -> Fault OR-ed into every reply
     late: bool = False  # replies held back until the next service (after the host's deadline)
     deaf: set = field(default_factory=set)  # nodes that ignore every frame (unplugged)
+    imu_stalled: bool = False  # the IMU delivers no samples (each one missed)
+    config_ignored: set = field(default_factory=set)  # (node, Register) whose writes answer OK but change nothing
 
 
 @dataclass
@@ -120,6 +135,9 @@ class HeldPhysics:
     def read(self) -> Reading:
         return Reading(self.p.copy(), np.zeros(N), self.tau.copy(), self._imu.copy(), np.ones(NUM_CONTACTS))
 
+    def read_imu(self) -> np.ndarray:
+        return self._imu.copy()
+
 
 class PlantPhysics:
     """SimBruce (MultibodyPlant + actuator and sensor models) on its own Simulator,
@@ -162,6 +180,9 @@ class PlantPhysics:
             contacts=self._ports[ports.CONTACTS].Eval(ctx).copy(),
         )
 
+    def read_imu(self) -> np.ndarray:
+        return self._ports[ports.IMU].Eval(self.context).copy()
+
 
 class BruceEmulator:
     """Actuators 1-10 and the sense board on ``transport`` (a CanTransport on the
@@ -173,17 +194,35 @@ class BruceEmulator:
         encoder_offsets: (10) the uncalibrated encoder zero, added to every
             reported position and subtracted from every commanded one.
         record: keep every frame received in :attr:`log` as (time, kind, node, value).
+        imu_rate_hz: the sense board's IMU sample rate.
+        torque_limit: the torque-limit register's power-on value [N m] (default:
+            the 'paper' parameters' motor_torque_peak). The register is held and
+            read back; the physics saturates at its own limit.
     """
 
     def __init__(self, transport, physics, clock: Callable[[], float], kp_register=40.0, kd_register=1.0,
-                 damping_kd: float = 0.5, watchdog_s: float = 0.020, encoder_offsets=None, record: bool = False):
+                 damping_kd: float = 0.5, watchdog_s: float = 0.020, encoder_offsets=None, record: bool = False,
+                 imu_rate_hz: float = 1000.0, torque_limit: Optional[float] = None):
         self.transport = transport
         self.physics = physics
         self.clock = clock
         self.kp_register = np.broadcast_to(np.asarray(kp_register, float), (N,)).copy()
         self.kd_register = np.broadcast_to(np.asarray(kd_register, float), (N,)).copy()
         self.damping_kd = damping_kd
-        self.watchdog_s = watchdog_s
+        self.watchdog_s = watchdog_s  # power-on value of every actuator's watchdog register
+        self.watchdog_register = np.full(N, watchdog_s)  # s (the register itself is in ms)
+        limit = load_params("paper").motor_torque_peak if torque_limit is None else torque_limit
+        self.torque_limit_register = np.full(N, float(limit))
+        # The sense board's IMU mean since the previous SYNC: running sum of the
+        # samples taken, their count and flags; the last mean is repeated when
+        # no sample came.
+        self._imu_period = 1.0 / imu_rate_hz
+        self._sample_index = 0  # the next sample is at _sample_index * _imu_period (no summed rounding)
+        self._imu_sum = np.zeros(6)
+        self._imu_n = 0
+        self._imu_flags = 0
+        self._imu_mean = np.zeros(6)
+        self._imu_clock_us = 0
         self.encoder_offsets = np.zeros(N) if encoder_offsets is None else np.asarray(encoder_offsets, float)
         self.state = np.full(N, ActuatorState.DISABLED, dtype=object)
         self.fault = np.zeros(N, dtype=np.int64)
@@ -231,7 +270,7 @@ class BruceEmulator:
 
     def _check_watchdogs(self, now: float) -> None:
         for i in range(N):
-            if self.state[i] == ActuatorState.ENABLED and now - self.last_cmd_time[i] > self.watchdog_s:
+            if self.state[i] == ActuatorState.ENABLED and now - self.last_cmd_time[i] > self.watchdog_register[i]:
                 self._damp(i)
 
     def _damp(self, i: int) -> None:
@@ -252,7 +291,7 @@ class BruceEmulator:
         now = self.clock()
         t = self._now()
         self._check_watchdogs(now)
-        self.physics.advance_to(t, self.law())
+        self._advance(t, self.law())
         if self._held:  # last cycle's late replies arrive now, after the host's deadline
             self._send_all(self._held)
             self._held = []
@@ -285,13 +324,16 @@ class BruceEmulator:
                 if node in self.faults.deaf:
                     continue
                 if self.state[i] == ActuatorState.ENABLED:
-                    if now - self.last_cmd_time[i] > self.watchdog_s:
+                    if now - self.last_cmd_time[i] > self.watchdog_register[i]:
                         self._damp(i)
                     else:
                         self.last_cmd[i] = value
                         self.last_cmd_time[i] = now
                 reading = reading or self.physics.read()
                 out.append(self._joint_state(node, value, reading))
+            elif kind is P.FrameKind.CONFIG_WRITE:
+                if node not in self.faults.deaf:
+                    out.append(self._config(node, value))
         if count and now - self._last_health >= self.health_period:
             self._last_health = now
             out += [self._health(n, now) for n in P.ACTUATOR_NODES if n not in self.faults.deaf]
@@ -304,6 +346,52 @@ class BruceEmulator:
             else:
                 self._send_all(out)
         return count
+
+    def _advance(self, t: float, law: MotorLaw) -> None:
+        """Physics to ``t``, stopping at each IMU sample time on the way to take the sample."""
+        while (ts := self._sample_index * self._imu_period) <= t + 1e-9:
+            self.physics.advance_to(ts, law)
+            self._sample_imu(ts)
+            self._sample_index += 1
+        self.physics.advance_to(t, law)
+
+    def _sample_imu(self, t: float) -> None:
+        if self.faults.imu_stalled:
+            self._imu_flags |= P.ImuFlag.MISSED
+            return
+        x = self.physics.read_imu()
+        # Beyond what the frames can carry is beyond the sensor's range: left out, flagged.
+        if not (np.all(np.isfinite(x)) and np.all(np.abs(x[:3]) < _ACCEL_RANGE) and np.all(np.abs(x[3:]) < _GYRO_RANGE)):
+            self._imu_flags |= P.ImuFlag.OUT_OF_RANGE
+            return
+        self._imu_sum += x
+        self._imu_n += 1
+        self._imu_clock_us = int(round(t * 1e6)) & 0xFFFFFFFF
+
+    def _config(self, node: int, w: P.ConfigWrite) -> P.Frame:
+        """One CONFIG_WRITE answered: honoured only while DISABLED (a write otherwise
+        is refused and sets fault bit 6, latched like any fault until CLEAR_FAULT)."""
+        i = node - 1
+        if w.register not in _REGISTER_RANGE:
+            return P.encode_config_reply(node, P.ConfigReply(w.register, P.ConfigResult.UNKNOWN_REGISTER, 0.0))
+        register = P.Register(w.register)
+        result = P.ConfigResult.OK
+        if not w.read_only:
+            lo, hi = _REGISTER_RANGE[register]
+            if self.state[i] != ActuatorState.DISABLED:
+                result = P.ConfigResult.REFUSED
+                self.fault[i] |= P.Fault.INITIALIZATION
+            elif not lo <= w.value <= hi:
+                result = P.ConfigResult.OUT_OF_RANGE
+            elif (node, register) not in self.faults.config_ignored:
+                self._register_array(register)[i] = w.value / 1000.0 if register == P.Register.WATCHDOG else w.value
+        held = self._register_array(register)[i] * (1000.0 if register == P.Register.WATCHDOG else 1.0)
+        return P.encode_config_reply(node, P.ConfigReply(register, result, float(held)))
+
+    def _register_array(self, register: P.Register) -> np.ndarray:
+        return {P.Register.KP: self.kp_register, P.Register.KD: self.kd_register,
+                P.Register.TORQUE_LIMIT: self.torque_limit_register,
+                P.Register.WATCHDOG: self.watchdog_register}[register]
 
     def serve(self, until: Callable[[], bool], idle_s: float = 0.002) -> None:
         """Answers frames as they arrive until ``until()`` is true (the
@@ -350,9 +438,17 @@ class BruceEmulator:
     def _sense_frames(self, seq: int, r: Reading) -> list[P.Frame]:
         s = (seq - 1) % P.SEQ_MODULUS if P.SENSE_NODE in self.faults.stale_seq else seq
         contacts = tuple(bool(c > 0.5) for c in r.contacts)
+        n = self._imu_n
+        if n:
+            self._imu_mean = self._imu_sum / n
+        mean = self._imu_mean
+        meta = P.ImuMeta(min(n, 255), P.ImuFlag(self._imu_flags), self._imu_clock_us, s)
+        self._imu_sum[:] = 0.0
+        self._imu_n = self._imu_flags = 0
         return [
-            P.encode_imu_accel(P.ImuAccel(tuple(float(x) for x in r.imu[:3]), contacts, True, 0, s)),
-            P.encode_imu_gyro(P.ImuGyro(tuple(float(x) for x in r.imu[3:]), 30.0, 0, s)),
+            P.encode_imu_accel(P.ImuAccel(tuple(float(x) for x in mean[:3]), contacts, True, 0, s)),
+            P.encode_imu_gyro(P.ImuGyro(tuple(float(x) for x in mean[3:]), 30.0, 0, s)),
+            P.encode_imu_meta(meta),
         ]
 
     def _inject(self, frames: list[P.Frame]) -> list[P.Frame]:
@@ -362,7 +458,7 @@ class BruceEmulator:
         out = []
         for frame in frames:
             fid = frame.arbitration_id
-            node = P.SENSE_NODE if fid in (P.IMU_ACCEL_ID, P.IMU_GYRO_ID) else fid & 0x7F
+            node = P.SENSE_NODE if fid in _SENSE_IDS else fid & 0x7F
             if node in f.drop:
                 continue
             data = frame.data

@@ -110,7 +110,9 @@ class CanTransport:
             self._by_id[0x100 + node] = self.buses[node_bus[node]]
             self._by_id[0x180 + node] = self.buses[node_bus[node]]
             self._by_id[0x200 + node] = self.buses[node_bus[node]]
-        for frame_id in (SYNC_ID, 0x300, 0x301):
+            self._by_id[0x400 + node] = self.buses[node_bus[node]]  # CONFIG_WRITE
+            self._by_id[0x480 + node] = self.buses[node_bus[node]]  # CONFIG_REPLY
+        for frame_id in (SYNC_ID, 0x300, 0x301, 0x302):
             self._by_id[frame_id] = self.buses[node_bus[SENSE_NODE]]
         self._next = 0  # round-robin start for receiving from two buses
         self._fds = _filenos(self.buses)  # for select() over both; None where a bus has none (virtual)
