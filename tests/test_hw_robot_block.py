@@ -54,8 +54,8 @@ def test_sim_and_hardware_blocks_export_identical_contract_ports(sim_robot):
         block = BruceHardware(hw, lcm=DrakeLcm("memq://"), emulator_physics=HeldPhysics())
         hw_in, hw_out = port_list(block)
         assert hw_in == sim_in == list(ports.ROBOT_INPUTS.items())
-        # Over LCM the block also says how the driver is (hardware only, after the contract's ports).
-        extra = [("driver_state", 1), ("status_age", 1)] if mode == "lcm" else []
+        # The block also says how the driver is (hardware only, after the contract's ports).
+        extra = [("driver_state", 1), ("status_age", 1)]
         assert hw_out == contract_out + extra == list(ports.ROBOT_OUTPUTS.items()) + extra
         block.close()
 
@@ -126,3 +126,48 @@ def test_lcm_mode_block_and_driver_process_over_memq():
     # The driver process goes to damping when it stops, and the actuators follow.
     process.close()
     assert driver.state == DriverState.DAMP
+
+
+def test_in_process_block_says_driver_state_and_status_age():
+    block = BruceHardware(hardware_config(), emulator_physics=HeldPhysics(np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)))
+    diagram, simulator = _stand(block, np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2), 0.05)
+    simulator.AdvanceTo(0.051)
+    ctx = block.GetMyContextFromRoot(simulator.get_context())
+    assert block.GetOutputPort("driver_state").Eval(ctx)[0] == float(DriverState.ENABLED)
+    assert block.GetOutputPort("status_age").Eval(ctx)[0] == pytest.approx(0.001, abs=1e-9)  # last cycle at 0.050
+    block.close()
+
+
+def test_lcm_mode_commands_damping_once_the_status_is_stale():
+    import time
+
+    from bruce_drake.hardware.lcmtypes import lcmt_bruce_command
+    from bruce_drake.hardware.protocol import Mode
+
+    lcm = DrakeLcm("memq://")
+    hw = hardware_config(mode="lcm", emulator=HardwareEmulator(enabled=True))
+    block = BruceHardware(hw, lcm=lcm)
+    q0 = np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)
+    diagram, simulator = _stand(block, q0, 0.1)
+    clock = ManualClock(10.0)
+    driver, emulator = open_driver(hw, clock, emulator_physics=HeldPhysics(q0))
+    sent = []
+    lcm.Subscribe(hw.command_channel, lambda data: sent.append(lcmt_bruce_command.decode(data)))
+    process = DriverProcess(hw, driver, DrakeLcmLink(lcm), emulator)
+    period = 1.0 / hw.rate_hz
+    k = 0
+    for k in range(1, 40):
+        simulator.AdvanceTo(k * period)
+        process.step()
+        clock.advance(period)
+    assert driver.state == DriverState.ENABLED, driver.damp_reason
+    assert set(sent[-1].mode) == {Mode.IMPEDANCE}
+    # The driver's status stops reaching the diagram (the driver keeps hearing us).
+    time.sleep(hw.command_timeout_s + 0.02)
+    for j in range(k + 1, k + 4):
+        simulator.AdvanceTo(j * period)
+    lcm.HandleSubscriptions(0)
+    assert set(sent[-1].mode) == {Mode.DAMP} and not any(sent[-1].kp_motor)
+    process.step()  # the driver applies it: every actuator in damping
+    assert all(c.mode == Mode.DAMP for c in emulator.last_cmd)
+    process.close()

@@ -13,16 +13,22 @@ Two modes (``robot: !Hardware {mode: ...}``):
   state (a zero-order hold, no algebraic loop with the controller).
 * ``lcm`` -- the block reads ``lcmt_bruce_status`` (``LcmInterfaceSystem``,
   ``LcmSubscriberSystem``) from a ``bruce-drake driver`` process and
-  publishes ``lcmt_bruce_command`` (:class:`CommandPublisher`) only while
-  that status is fresh, so a controller started before the driver sends
-  nothing computed from an empty status. Two more outputs say how the
-  driver is: ``driver_state`` (lcmt_bruce_status.STATE_*; -1 before any
-  status) and ``status_age`` [s, wall clock; inf before any status].
+  publishes ``lcmt_bruce_command`` (:class:`CommandPublisher`): nothing
+  before the first status (a controller started before the driver sends
+  nothing computed from an empty status), the controller's command while the
+  status is fresh, and damping (every motor in DAMP) once it has gone stale:
+  the controller then computes from an old state, and the driver, if it
+  still hears us, damps rather than applying that.
+
+In both modes two more outputs say how the driver is: ``driver_state``
+(lcmt_bruce_status.STATE_* = DriverState; -1 before any status) and
+``status_age`` [s; inf before any status; in-process, the time since the
+driver's last cycle].
 
 @system{ BruceHardware,
     @input_port{command},
     @output_port{joint_state} @output_port{imu} @output_port{contacts}
-    @output_port{applied_torque} }
+    @output_port{applied_torque} @output_port{driver_state} @output_port{status_age} }
 """
 
 from __future__ import annotations
@@ -105,10 +111,21 @@ class CanDriverSystem(LeafSystem):
             self.DeclareVectorOutputPort(name, n, self._output(start, n),
                                          prerequisites_of_calc={self.xd_ticket()})
             start += n
+        # Driver state and the context time of the last cycle, held beside the readings.
+        self._meta = self.DeclareDiscreteState(np.array([-1.0, -np.inf]))
+        self.DeclareVectorOutputPort(DRIVER_STATE, 1, self._driver_state, prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(STATUS_AGE, 1, self._status_age,
+                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+
+    def _driver_state(self, context, output: BasicVector):
+        output.SetAtIndex(0, context.get_discrete_state(self._meta).GetAtIndex(0))
+
+    def _status_age(self, context, output: BasicVector):
+        output.SetAtIndex(0, context.get_time() - context.get_discrete_state(self._meta).GetAtIndex(1))
 
     def _output(self, start, n):
         def calc(context, output: BasicVector):
-            output.SetFromVector(context.get_discrete_state_vector().value()[start:start + n])
+            output.SetFromVector(context.get_discrete_state(self._state).value()[start:start + n])
         return calc
 
     def _set_clock(self, context) -> None:
@@ -120,8 +137,12 @@ class CanDriverSystem(LeafSystem):
     def _initialize(self, context, discrete_state):
         self._set_clock(context)
         self.last_status = self.driver.cycle()
-        discrete_state.set_value(_unpack(self.last_status))
+        self._hold(context, discrete_state)
         return EventStatus.Succeeded()
+
+    def _hold(self, context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(self._state).SetFromVector(_unpack(self.last_status))
+        discrete_state.get_mutable_vector(self._meta).SetFromVector([float(self.last_status.state), context.get_time()])
 
     def _tick(self, context, discrete_state):
         self._set_clock(context)
@@ -137,7 +158,7 @@ class CanDriverSystem(LeafSystem):
         if d.state == DriverState.ENABLED:
             d.set_command(self.command_port.Eval(context))
         self.last_status = d.cycle()
-        discrete_state.set_value(_unpack(self.last_status))
+        self._hold(context, discrete_state)
         return EventStatus.Succeeded()
 
     def close(self) -> None:
@@ -183,6 +204,8 @@ class StatusDecoder(LeafSystem):
 
 DRIVER_STATE = "driver_state"
 STATUS_AGE = "status_age"
+_DAMPING = np.zeros(5 * N)
+_ALL_DAMP = [0] * N  # lcmt_bruce_command.MODE_DAMP per motor
 
 
 def status_age(msg) -> float:
@@ -192,10 +215,11 @@ def status_age(msg) -> float:
 
 
 class CommandPublisher(LeafSystem):
-    """Publishes the command as lcmt_bruce_command every period, only while the
-    driver's status is fresh (younger than ``max_status_age_s``). While it
-    is not, nothing is published and it says so on stderr once a second: the
-    driver, without commands, holds DISABLED (or damps once ENABLED).
+    """Publishes lcmt_bruce_command every period: the command while the
+    driver's status is fresh (younger than ``max_status_age_s``); damping
+    (every motor in DAMP, zeros) once a status has come but gone stale; nothing
+    before the first status. Waiting or damping, it says so on stderr once a
+    second.
 
     The sequence number is the publish tick's index, ``round(t * rate_hz) + 1``:
     it advances with the diagram's time and with nothing else, so an unchanged
@@ -220,18 +244,27 @@ class CommandPublisher(LeafSystem):
 
     def _publish(self, context):
         age = status_age(self.status_port.Eval(context))
-        if not age <= self._max_age:
+        fresh = age <= self._max_age
+        if not fresh:
             now = time.monotonic()
             if now - self._said_at >= 1.0:
                 self._said_at = now
                 import sys
 
-                sys.stderr.write(f"bruce_hardware: waiting for a fresh driver status on {self._status_channel} "
-                                 f"(newest {'none' if age == float('inf') else f'{age:.3f} s old'}); "
-                                 "no command sent\n")
-            return EventStatus.Succeeded()
+                if age == float("inf"):
+                    sys.stderr.write(f"bruce_hardware: waiting for a driver status on {self._status_channel}; "
+                                     "no command sent\n")
+                else:
+                    sys.stderr.write(f"bruce_hardware: driver status on {self._status_channel} is {age:.3f} s old; "
+                                     "commanding damping\n")
+            if age == float("inf"):
+                return EventStatus.Succeeded()
         t = context.get_time()
-        msg = self._to_lcm(self.command_port.Eval(context), int(t * 1e6), int(round(t * self._rate_hz)) + 1)
+        seq = int(round(t * self._rate_hz)) + 1
+        if fresh:
+            msg = self._to_lcm(self.command_port.Eval(context), int(t * 1e6), seq)
+        else:
+            msg = self._to_lcm(_DAMPING, int(t * 1e6), seq, modes=_ALL_DAMP)
         self._lcm.Publish(self._channel, msg.encode())
         return EventStatus.Succeeded()
 
@@ -259,7 +292,7 @@ class BruceHardware(Diagram):
             sys = builder.AddNamedSystem("can_driver", CanDriverSystem(config, emulator_physics, record, pushes))
             self.driver_system = sys
             builder.ExportInput(sys.command_port, ports.COMMAND)
-            for name, _ in _LAYOUT:
+            for name in (*(n for n, _ in _LAYOUT), DRIVER_STATE, STATUS_AGE):
                 builder.ExportOutput(sys.GetOutputPort(name), name)
         else:
             from pydrake.lcm import DrakeLcm
