@@ -33,9 +33,10 @@ this process too, serviced from the driver's cycle.
 from __future__ import annotations
 
 import signal
+import sys
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Optional
 
 from bruce_drake.config_schema import ConfigError, read_checked, read_yaml
 from bruce_drake.hardware.clock import Ticker
@@ -90,6 +91,7 @@ class DriverProcess:
         self.operator_seq = 0
         self.operator_reply = ""
         self._closed = False
+        self.live: Optional[Callable] = None  # called with every status published (the live line)
         lcm.subscribe(hw.command_channel, self._on_command)
         lcm.subscribe(hw.operator_channel, self._on_operator)
 
@@ -202,6 +204,8 @@ class DriverProcess:
         self._seq += 1
         msg = status_to_lcm(status, int(time.time() * 1e6), self._seq, self.operator_seq, self.operator_reply, final)
         self.lcm.publish(self.hw.status_channel, msg.encode())
+        if self.live is not None:
+            self.live(msg)
 
     def run(self, duration: float = float("inf"), clock: Callable[[], float] = time.monotonic,
             sleep: Callable[[float], None] = time.sleep) -> None:
@@ -227,6 +231,24 @@ class DriverProcess:
                 self.emulator.close()
         finally:
             self._publish(self.driver.status(), final=True)
+
+
+class LiveLine:
+    """Rewrites one terminal line with :func:`~bruce_drake.hardware.live.status_line`
+    a few times a second; the rate is statuses per second over that interval."""
+
+    def __init__(self, write: Callable[[str], object], every_s: float = 0.25, clock=time.monotonic):
+        self._write, self._every, self._clock = write, every_s, clock
+        self._t0, self._n = clock(), 0
+
+    def __call__(self, msg) -> None:
+        from bruce_drake.hardware.live import status_line
+
+        self._n += 1
+        now = self._clock()
+        if now - self._t0 >= self._every:
+            self._write("\r\x1b[K" + status_line(msg, self._n / (now - self._t0)))
+            self._t0, self._n = now, 0
 
 
 def load_hardware(path: str | Path) -> Hardware:
@@ -274,6 +296,8 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
         raise KeyboardInterrupt  # the same way out as Ctrl-C: damping in finally
 
     signal.signal(signal.SIGTERM, on_sigterm)
+    if sys.stdout.isatty():
+        process.live = LiveLine(sys.stdout.write)
     print(f"bruce-drake driver: {len(hw.buses)} bus(es), {hw.rate_hz:g} Hz, status on {hw.status_channel}, "
           f"commands from {hw.command_channel} ({hw.lcm_url}); "
           + ("enabling when every node answers and commands arrive" if hw.auto_enable
@@ -286,6 +310,8 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
         print(f"bruce-drake driver: {e}")
         return 1
     c = driver.counters
+    if process.live is not None:
+        print()
     print(f"stopped in {driver.state.name}{' (' + driver.damp_reason + ')' if driver.damp_reason else ''}: "
           f"{process.ticks} ticks, {process.skipped} skipped, sent {c.sent}, received {c.received}, "
           f"stale {c.stale}, rejected {c.rejected}, bus errors {c.bus_errors}, missing {c.missing}, "
