@@ -16,7 +16,7 @@ import time
 
 def main(config: str, duration: float = float("inf")) -> int:
     from bruce_drake.hardware.driver_process import load_hardware
-    from bruce_drake.hardware.emulator import BruceEmulator
+    from bruce_drake.hardware.emulator import ActuatorState, BruceEmulator
     from bruce_drake.hardware.transport import CanTransport
 
     hw = load_hardware(config)
@@ -37,6 +37,7 @@ def main(config: str, duration: float = float("inf")) -> int:
         pass
     finally:
         emulator.close()
-    states = sorted({s.name for s in emulator.state})
+    # ActuatorState(s): numpy's object array can hand back plain ints.
+    states = sorted({ActuatorState(s).name for s in emulator.state})
     print(f"bruce-drake emulate: stopped; actuators {'/'.join(states)}, rx errors {emulator.rx_errors}", flush=True)
     return 0
