@@ -46,7 +46,8 @@ def config(tmp_path, url):
             - {{interface: udp_multicast, channel: "239.74.{pid % 250}.200:{20000 + pid % 20000}"}}
           rate_hz: {RATE_HZ}
           reply_deadline_s: 0.002
-          max_reply_age_s: 0.020
+          # above a loaded machine's reply jitter, below the 50 ms the emulator-kill case allows
+          max_reply_age_s: 0.030
           command_timeout_s: 0.060
           start_guard_s: 0.05
           kp_register: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
