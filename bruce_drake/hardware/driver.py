@@ -69,6 +69,10 @@ from bruce_drake.models.params import load_params
 from bruce_drake.models.transmission import Transmission, ankle_range_table
 
 N = NUM_JOINTS
+# Configuration is exchanged only while DISABLED, off the control path: an
+# actuator may take longer than the cycle's reply deadline to answer it, so
+# wait up to this long (the exchange ends as soon as every node answered).
+CONFIG_REPLY_TIMEOUT_S = 0.05
 _NODES = P.ACTUATOR_NODES
 
 
@@ -372,7 +376,8 @@ class BruceCanDriver:
         back; '' when all hold the configured values, else what is wrong, node
         and register named. Only while DISABLED (an actuator refuses a write
         otherwise). Blocks for up to eight reply deadlines (one exchange per
-        register and direction; configuration frames travel only here)."""
+        register and direction, each at most CONFIG_REPLY_TIMEOUT_S;
+        configuration frames travel only here)."""
         if self.state != DriverState.DISABLED:
             return f"configuration is written only while DISABLED (state {self.state.name})"
         problems = []
@@ -408,7 +413,7 @@ class BruceCanDriver:
                 return None
             if self.service is not None:
                 self.service()
-            self._collect(self.clock() + self.settings.reply_deadline_s,
+            self._collect(self.clock() + max(self.settings.reply_deadline_s, CONFIG_REPLY_TIMEOUT_S),
                           lambda: len(self._config_replies) == N)
             return self._config_replies
         finally:
