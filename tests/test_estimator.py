@@ -447,19 +447,21 @@ def test_a_corrupted_filter_resets_and_restarts(est):
     assert tilt_deg(s.R_WB(), np.eye(3)) < 0.5  # restarted from the sole plane
 
 
-def test_a_kinematic_outlier_is_gated_out(est):
+@pytest.mark.parametrize("glitch, flags", [(0.045, {"rejected_l_toe", "rejected_l_heel"}), (0.3, {"joint_jump"})])
+def test_a_kinematic_outlier_is_gated_out(est, glitch, flags):
     """A 3-tick glitch of the left knee encoder (within the joint limits) puts
-    the left foot points centimetres away: those corrections are rejected and
-    the base does not move."""
+    the left foot points millimetres to centimetres away: those corrections
+    are rejected (a glitch beyond joint_jump_rad is a jump: the leg is not
+    used while it lasts) and the base does not move."""
     s = _settled(est)
     p = s.p_WB().copy()
     knee = joint_index("l_knee")
     q = s.q_joints.copy()
     for _ in range(3):
         s.q_joints = q.copy()
-        s.q_joints[knee] -= 0.3
+        s.q_joints[knee] -= glitch
         s.tick()
-        assert {"rejected_l_toe", "rejected_l_heel"} <= s.flags()
+        assert flags <= s.flags()
     s.q_joints = q
     for _ in range(5):
         s.tick()
@@ -550,3 +552,77 @@ def test_an_impact_beyond_the_range_between_ticks_is_flagged_and_widens_the_velo
 def test_imu_rate_must_be_a_multiple_of_the_tick_rate():
     with pytest.raises(ValueError, match="estimator.imu_rate_hz"):
         EstimatorConfig(rate_hz=500.0, imu_rate_hz=750.0).validate()
+
+
+# --- sensor faults the kinematics and the IMU reveal --------------------------------
+
+def test_health_layout_names_the_contacts_in_switch_order():
+    from bruce_drake.models.joints import CONTACT_NAMES
+    from bruce_drake.systems import health
+
+    assert health.CONTACTS == CONTACT_NAMES and health.HEALTH_FLAGS == HEALTH_FLAGS
+
+
+def test_all_switches_dead_while_standing_are_flagged_at_once(est):
+    """All four read open while the IMU says the robot is carried and the
+    kinematics put the feet still on the ground: stuck open within
+    all_open_s (+ debounce), not stuck_open_s, and the kinematics hold it."""
+    s = _settled(est)
+    p = s.p_WB().copy()
+    # The debounced switches open on the debounce_ticks-th tick, which counts as the first open one.
+    bound = round(est.config.all_open_s * RATE) + est.config.debounce_ticks - 1
+    for k in range(bound + 50):
+        s.tick(contacts=np.zeros(4))
+        stuck = {f"stuck_open_{n}" for n in ("r_toe", "r_heel", "l_toe", "l_heel")} <= s.flags()
+        assert stuck == (k + 1 >= bound)
+    assert list(s.contact_state()) == [1.0] * 4
+    _assert_survived(s, p)
+
+
+def test_all_switches_closed_in_free_fall_are_flagged(est):
+    s = _settled(est)
+    for _ in range(round(est.config.all_closed_s * RATE) + 1):
+        s.tick(imu=s.imu(a_W=[0, 0, -G]))
+    assert {f"stuck_closed_{n}" for n in ("r_toe", "r_heel", "l_toe", "l_heel")} <= s.flags()
+    assert np.all(np.isfinite(s.state()))
+
+
+def test_a_chattering_switch_is_flagged_and_replaced_by_kinematics(est):
+    """r_toe toggling every 10 ms (a 20 ms period): flagged within 0.3 s,
+    the kinematics' contact used meanwhile; lowered once it stops."""
+    s = _settled(est)
+    p = s.p_WB().copy()
+    first = None
+    for k in range(300):
+        s.tick(contacts=np.array([float((k // 5) % 2), 1.0, 1.0, 1.0]))
+        if first is None and "chatter_r_toe" in s.flags():
+            first = k * DT
+    assert first is not None and first <= 0.3
+    assert s.contact_state()[0] == 1.0
+    _assert_survived(s, p)
+    for _ in range(round(2 * est.config.chatter_window_s * RATE)):
+        s.tick()
+    assert not s.flags()
+
+
+def test_an_encoder_jump_is_flagged_at_once_and_its_leg_not_used(est):
+    s = _settled(est)
+    p = s.p_WB().copy()
+    s.q_joints[joint_index("r_knee")] += 0.1
+    for _ in range(100):
+        s.tick()
+        assert "joint_jump" in s.flags()  # while the offset stays
+        assert list(s.contact_state()) == [0.0, 0.0, 1.0, 1.0]
+    _assert_survived(s, p)
+
+
+def test_a_frozen_encoder_is_flagged(est):
+    """The knee's position and (non-zero) velocity repeat bit for bit."""
+    s = _settled(est)
+    s.v_joints[joint_index("l_knee")] = 0.05
+    n = est.config.joint_frozen_ticks
+    for k in range(n + 5):
+        s.tick()
+        assert ("joint_frozen" in s.flags()) == (k >= n)
+    assert list(s.contact_state()) == [1.0, 1.0, 0.0, 0.0]
+    assert np.all(np.isfinite(s.state()))

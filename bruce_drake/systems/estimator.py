@@ -71,6 +71,28 @@ Robustness (each flagged in ``health``; the output stays finite):
   switch stuck open (under the lean force of the MHPC's push-recovery example
   both heels rest unloaded for 0.8 s); hence the 2 s default of
   ``stuck_open_s``.
+* All four switches open while the IMU says the robot is carried (not in
+  flight, not falling) and the kinematics put the feet still on the ground:
+  the switches are dead; the points on the ground are flagged stuck open
+  after ``all_open_s`` (0.1 s), not ``stuck_open_s``: without any contact the
+  IMU-only velocity drifts and the feet would soon stop looking still (the
+  estimate then went to 180 deg and hundreds of metres under the MHPC). All
+  four closed while the IMU reads free fall for ``all_closed_s``: stuck
+  closed. A switch stuck closed under a foot that stays on the ground is not
+  observable, and harmless: it reads what is true.
+* A switch toggling faster than a gait (``chatter_toggles`` raw toggles in a
+  leaky ``chatter_window_s``) is flagged ``chatter_*``; its contact comes
+  from the kinematics while flagged.
+* An encoder whose position steps by more than its velocity explains
+  (``joint_jump``: while the unexplained offset stays), or repeats position
+  and a moving velocity bit for bit (``joint_frozen``, latched): that leg's
+  kinematics are not used; the other leg carries the state. An encoder
+  frozen at rest is not flagged (its reading is then right) until the leg
+  moves and its corrections fail the gate.
+* Measured bounds, the MHPC standing with one fault from 1 s
+  (tests/test_estimator_faults.py, 3.5 s runs): orientation error at most
+  0.5 deg and position error at most 1 cm for every fault but a frozen knee
+  encoder (1 deg, 2 cm: the MHPC goes to damping on it).
 * Kinematic corrections whose innovation fails a chi-squared gate are
   rejected (flagged); a foothold rejected ``reanchor_ticks`` in a row is
   re-anchored (the foot slipped).
@@ -106,31 +128,19 @@ from scipy.linalg.lapack import dposv
 from bruce_drake import ports
 from bruce_drake.config_schema import ConfigError
 from bruce_drake.models.description import BruceModel, make_bruce_plant
-from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS
+from bruce_drake.models.joints import CONTACT_NAMES, JOINT_NAMES, NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.rotations import R_to_quat, skew, so3_exp
 from bruce_drake.sides import ABSENT
+from bruce_drake.systems.health import FLAG, HEALTH_FLAGS, HEALTH_SIZE, NX  # noqa: F401 (public here too)
 
-NX = 27  # error-state dimension
 EP, EV, ETH, ED, EBA, EBG = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 21), slice(21, 24), slice(24, 27))
 
-HEALTH_FLAGS = (
-    "initializing",  # no starting attitude yet (see _initial_orientation); the output is the default posture
-    "imu_invalid",  # NaN/Inf in the IMU sample
-    "imu_out_of_range",  # a reading beyond the sensor's range
-    "imu_frozen",  # the same sample repeated for frozen_ticks ticks while the joints move
-    "joint_state_invalid",  # NaN/Inf or beyond the joint limits
-    "contacts_invalid",  # NaN/Inf in the switch readings
-    "no_contact",  # no contact used for no_contact_s
-    "filter_reset",  # covariance or state became non-finite; re-initialized
-    *(f"stuck_closed_{n}" for n in CONTACT_NAMES),
-    *(f"stuck_open_{n}" for n in CONTACT_NAMES),
-    *(f"rejected_{n}" for n in CONTACT_NAMES),  # kinematic correction gated out this tick
-)
-FLAG = {name: i for i, name in enumerate(HEALTH_FLAGS)}
-HEALTH_SIZE = NX + len(HEALTH_FLAGS)
 _STUCK_CLOSED = FLAG[f"stuck_closed_{CONTACT_NAMES[0]}"]
 _STUCK_OPEN = FLAG[f"stuck_open_{CONTACT_NAMES[0]}"]
 _REJECTED = FLAG[f"rejected_{CONTACT_NAMES[0]}"]
+_CHATTER = FLAG[f"chatter_{CONTACT_NAMES[0]}"]
+# The contacts of the leg each joint belongs to (a faulty encoder spoils that leg's kinematics).
+_LEG_CONTACTS = [[i for i, c in enumerate(CONTACT_NAMES) if c[0] == j[0]] for j in JOINT_NAMES]
 
 
 @dataclass
@@ -179,8 +189,12 @@ class EstimatorConfig:
     accel_range: float = 4 * 9.80665  # ISM330DHCX at +-4 g
     gyro_range: float = 8.7266  # rad/s: +-500 deg/s
     frozen_ticks: int = 20
-    degraded_accel_std: float = 3.0  # m/s^2, prediction noise without the IMU
-    degraded_gyro_std: float = 0.5  # rad/s
+    # Prediction noise without the IMU ("no motion" predicted): it must cover
+    # what a robot in motion does in a tick, or the filter trusts "no motion"
+    # over the kinematics, gates them out and loses a moving robot (about the
+    # variance one sample beyond the range adds, see accel_range).
+    degraded_accel_std: float = 20.0  # m/s^2
+    degraded_gyro_std: float = 5.0  # rad/s
     joint_limit_margin: float = 0.2  # rad beyond the model's limits
     joint_speed_limit: float = 60.0  # rad/s
     innovation_gate: float = 16.3  # chi-squared, 3 dof (99.9 %)
@@ -193,6 +207,40 @@ class EstimatorConfig:
     # A lightly loaded point resting on the ground (below the switch threshold)
     # looks the same as a switch stuck open; 2 s keeps the flag for the fault.
     stuck_open_s: float = 2.0
+    # All four switches open while the IMU says the robot is supported (the
+    # specific force within supported_accel_tol of g: not in flight, not
+    # falling) for all_open_s: the feet must be carrying it, so the switches
+    # are dead. The foot points the kinematics put on the ground (within
+    # stuck_open_height_m of the lowest, slower than stuck_open_speed, and
+    # within all_open_ground_m of the ground: a robot lifted off the ground
+    # is not standing) are flagged stuck open at once, without stuck_open_s:
+    # without any contact the IMU-only velocity drifts and the feet soon
+    # stop looking still.
+    all_open_s: float = 0.1
+    supported_accel_tol: float = 2.0  # m/s^2
+    all_open_ground_m: float = 0.02
+    # All four switches closed while the IMU reads free fall (specific force
+    # below free_fall_accel) for all_closed_s: none can be carrying the robot.
+    all_closed_s: float = 0.05
+    free_fall_accel: float = 3.0  # m/s^2
+    # Chatter: raw switch toggles counted in a leaky window of chatter_window_s;
+    # chatter_toggles raises the flag (half of it lowers it again). The
+    # defaults flag a switch toggling faster than about 20 times a second
+    # (a period under 0.1 s: a 0.02 s period in 0.26 s); a gait's touchdowns
+    # and lift-offs with their bounces stay well below.
+    chatter_window_s: float = 0.5
+    chatter_toggles: float = 10.0
+    # Encoders: a position step beyond what the velocity explains
+    # (|dq - v dt| > joint_jump_rad in one tick; flagged while such steps
+    # add up to more than that), or position and a velocity of at least
+    # joint_frozen_speed repeated bit for bit for joint_frozen_ticks (latched
+    # until a new context), flags the joint; that leg's kinematics are then
+    # not used. (A simulated joint at rest settles
+    # to a tiny velocity repeated exactly: the speed floor keeps it unflagged.
+    # An encoder frozen at rest is not flagged: its reading is then right.)
+    joint_jump_rad: float = 0.05
+    joint_frozen_ticks: int = 25
+    joint_frozen_speed: float = 0.005  # rad/s
     no_contact_s: float = 0.5
 
     def validate(self, prefix: str = "estimator") -> None:
@@ -206,10 +254,12 @@ class EstimatorConfig:
         if not (n >= 1.0 - 1e-9 and abs(n - round(n)) < 1e-9):
             raise ConfigError(f"{prefix}.imu_rate_hz: must be a whole multiple of rate_hz ({self.rate_hz}), "
                              f"got {self.imu_rate_hz}")
-        for key in ("stuck_closed_s", "stuck_open_s", "no_contact_s"):
+        for key in ("stuck_closed_s", "stuck_open_s", "no_contact_s", "all_open_s", "all_closed_s",
+                    "chatter_window_s", "chatter_toggles", "supported_accel_tol", "all_open_ground_m",
+                    "free_fall_accel", "joint_jump_rad", "joint_frozen_speed"):
             if not getattr(self, key) > 0:
                 raise ConfigError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
-        for key in ("debounce_ticks", "init_ticks", "frozen_ticks", "reanchor_ticks"):
+        for key in ("debounce_ticks", "init_ticks", "frozen_ticks", "reanchor_ticks", "joint_frozen_ticks"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"{prefix}.{key}: must be >= 1, got {getattr(self, key)}")
         for key in ("stuck_closed_height_m", "stuck_closed_speed", "stuck_open_height_m", "stuck_open_speed",
@@ -254,7 +304,7 @@ class _Layout:
 # major), footholds (12), b_a (3), b_g (3)]; ``misc`` holds the per-contact
 # bookkeeping, 4 entries each, then scalars and short vectors (indices below).
 _FILTER = _Layout([("nominal", 33), ("P", NX * NX), ("joints", 2 * NUM_JOINTS), ("init_sum", 3), ("misc", 59),
-                   ("imu_acc", 10)])
+                   ("imu_acc", 10), ("faults", 45)])
 # ``imu_acc``: the IMU samples read since the last tick (see _read_imu): the
 # sum of the usable ones (6), then counts: usable, non-finite, accelerometer
 # beyond range, gyro beyond range.
@@ -262,6 +312,14 @@ _ACC_N, _ACC_NAN, _ACC_RANGE_A, _ACC_RANGE_G = 6, 7, 8, 9
 _CLOSED, _DEBOUNCE, _USED, _SUS_C, _SUS_O, _REJ, _STUCK_C, _STUCK_O, _CSPEED = (4 * k for k in range(9))
 _FROZEN, _NO_CONTACT, _INITIALIZED, _INIT_COUNT, _TICKS = 36, 37, 38, 39, 40
 _IMU_PREV, _C_PREV = 41, 47  # last IMU sample (6), foot points in world last tick (12)
+# ``faults``: the sensor-fault detectors' bookkeeping (see _check_joints and
+# the contacts part of _tick): per contact the last raw switch reading, its
+# leaky toggle count and chatter flag; the all-open and all-closed tick
+# counts; whether last tick's joint state was valid; per joint its fault (0
+# none, 1 jump, 2 frozen: latched), its count of repeated readings and its
+# offset (the sum of the position steps its velocity does not explain).
+_F_RAW, _F_CHAT, _F_CHATON, _F_ALLOPEN, _F_ALLCLOSED, _F_JFRESH, _F_JOINT, _F_JCOUNT, _F_JOFFSET = (
+    0, 4, 8, 12, 13, 14, 15, 25, 35)
 # The error state is added to the nominal state entry by entry but for the
 # orientation: error entries 0:6 to nominal 0:6 (p, v), 9:27 to 15:33.
 _NFLAGS = len(HEALTH_FLAGS)
@@ -378,6 +436,9 @@ class ContactSwitchEstimator(LeafSystem):
         self._stuck_closed_ticks = max(1, round(config.stuck_closed_s * config.rate_hz))
         self._stuck_open_ticks = max(1, round(config.stuck_open_s * config.rate_hz))
         self._no_contact_ticks = max(1, round(config.no_contact_s * config.rate_hz))
+        self._all_open_ticks = max(1, round(config.all_open_s * config.rate_hz))
+        self._all_closed_ticks = max(1, round(config.all_closed_s * config.rate_hz))
+        self._chatter_decay = math.exp(-dt / config.chatter_window_s)
         self.record_tick_times = False
         self.tick_times: list[float] = []  # wall time of each update (s)
         self.tick_cpu_times: list[float] = []  # CPU time of this thread in each update (s)
@@ -530,11 +591,22 @@ class ContactSwitchEstimator(LeafSystem):
         jl = js.tolist()
         joints_ok = all(map(operator.le, map(abs, map(operator.sub, jl, self._joint_mid_l)), self._joint_half_l))
         joints_moved = False
+        fb = x[L.faults].tolist()
         if joints_ok:
-            joints_moved = jl[:NUM_JOINTS] != x[L.joints][:NUM_JOINTS].tolist()
+            prev = x[L.joints].tolist()
+            joints_moved = jl[:NUM_JOINTS] != prev[:NUM_JOINTS]
+            if fb[_F_JFRESH]:  # a step from a held or default state is no jump
+                self._check_joints(jl, prev, fb)
+            fb[_F_JFRESH] = 1.0
             x[L.joints] = js
         else:
+            fb[_F_JFRESH] = 0.0
             flags[FLAG["joint_state_invalid"]] = 1.0
+        distrusted = set()
+        for j in range(NUM_JOINTS):
+            if fb[_F_JOINT + j]:
+                flags[FLAG["joint_jump" if fb[_F_JOINT + j] == 1.0 else "joint_frozen"]] = 1.0
+                distrusted.update(_LEG_CONTACTS[j])
 
         # IMU: the mean of the finite, in-range samples since the last tick
         # (this tick's included); not used if frozen.
@@ -567,8 +639,14 @@ class ContactSwitchEstimator(LeafSystem):
 
         # Switches, debounced.
         if math.isfinite(sum(sw)):
+            thr, decay = cfg.chatter_toggles, self._chatter_decay
             for i in range(NUM_CONTACTS):
                 raw = 1.0 if sw[i] > 0.5 else 0.0
+                # Chatter: raw toggles (the debouncer passes a slow chatter and
+                # holds a fast one) in a leaky window, with hysteresis.
+                level = fb[_F_CHAT + i] = fb[_F_CHAT + i] * decay + (raw != fb[_F_RAW + i])
+                fb[_F_RAW + i] = raw
+                fb[_F_CHATON + i] = float(level >= thr or (fb[_F_CHATON + i] > 0.5 and level >= 0.5 * thr))
                 if raw != ms[_CLOSED + i]:
                     ms[_DEBOUNCE + i] += 1.0
                     if ms[_DEBOUNCE + i] >= cfg.debounce_ticks:
@@ -585,6 +663,7 @@ class ContactSwitchEstimator(LeafSystem):
             if R0 is None:
                 flags[FLAG["initializing"]] = 1.0
                 x[L.misc] = ms
+                x[L.faults] = fb
                 self._publish(discrete_state, x, flags, None, [0.0] * 4, None)
                 return
             self._initialize(x, ms, R0, s_I)
@@ -650,14 +729,32 @@ class ContactSwitchEstimator(LeafSystem):
             sus_c = [False] * NUM_CONTACTS  # every closed switch looks wrong: more likely the estimate is
         use = []
         n_stuck_c, n_stuck_o = self._stuck_closed_ticks, self._stuck_open_ticks
+        # All switches open while supported, or all closed in free fall: see
+        # EstimatorConfig.all_open_s, all_closed_s.
+        if imu_ok:
+            fn = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+            supported, falling = abs(fn - self._g) < cfg.supported_accel_tol, fn < cfg.free_fall_accel
+        else:
+            supported = falling = False
+        fb[_F_ALLOPEN] = fb[_F_ALLOPEN] + 1.0 if supported and not any(closed) else 0.0
+        fb[_F_ALLCLOSED] = fb[_F_ALLCLOSED] + 1.0 if falling and all(closed) else 0.0
+        all_open = fb[_F_ALLOPEN] >= self._all_open_ticks
+        all_closed = fb[_F_ALLCLOSED] >= self._all_closed_ticks
+        # The ground: known when the flat-ground measurement is on, else the lowest foothold.
+        ground_z = cfg.ground_height_m if cfg.ground_std_m > 0 else min(nl[17], nl[20], nl[23], nl[26])
         for i in range(NUM_CONTACTS):
+            if i in distrusted:  # its kinematics are wrong: no evidence against its switch
+                sus_c[i] = kin[i] = False
             ms[_SUS_C + i] = ms[_SUS_C + i] + 1.0 if sus_c[i] else 0.0
             ms[_SUS_O + i] = ms[_SUS_O + i] + 1.0 if (not closed[i] and kin[i]) else 0.0
-            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= n_stuck_c
-            stuck_o = (ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= n_stuck_o
+            stuck_c = (ms[_STUCK_C + i] > 0.5 and closed[i]) or ms[_SUS_C + i] >= n_stuck_c or all_closed
+            stuck_o = ((ms[_STUCK_O + i] > 0.5 and not closed[i]) or ms[_SUS_O + i] >= n_stuck_o
+                       or (all_open and kin[i] and abs(cl[i][2] - ground_z) < cfg.all_open_ground_m))
             ms[_STUCK_C + i], ms[_STUCK_O + i] = float(stuck_c), float(stuck_o)
             flags[_STUCK_CLOSED + i], flags[_STUCK_OPEN + i] = float(stuck_c), float(stuck_o)
-            use.append(joints_ok and (kin[i] if (stuck_c or stuck_o) else closed[i]))
+            chatter = fb[_F_CHATON + i] > 0.5
+            flags[_CHATTER + i] = float(chatter)
+            use.append(joints_ok and i not in distrusted and (kin[i] if (stuck_c or stuck_o or chatter) else closed[i]))
 
         # Touchdown (and a foothold rejected too often: it slipped): re-anchor.
         anchor = [i for i in range(NUM_CONTACTS)
@@ -744,12 +841,36 @@ class ContactSwitchEstimator(LeafSystem):
             ms[_INITIALIZED] = 0.0
             ms[_INIT_COUNT] = 0.0
             x[L.misc] = ms
+            x[L.faults] = fb
             self._publish(discrete_state, x, flags, None, use, None)
             return
         x[L.P] = P.ravel()
         x[L.misc] = ms
+        x[L.faults] = fb
         w_W = R @ (imu[3:] - nominal[30:33]) if imu_ok else np.zeros(3)
         self._publish(discrete_state, x, flags, P, use, w_W)
+
+    def _check_joints(self, jl, prev, fb) -> None:
+        """A joint's fault in ``fb``: jump while the position steps its
+        velocity does not explain add up to more than joint_jump_rad (a glitch
+        that steps back clears it; an offset that stays keeps it), frozen
+        (latched) when position and velocity repeat bit for bit while the
+        velocity says it moves (a live encoder's velocity either follows from
+        its position steps or is measured and never repeats exactly)."""
+        n, h, limit, speed = NUM_JOINTS, 0.5 * self._dt, self.config.joint_jump_rad, self.config.joint_frozen_speed
+        for j in range(n):
+            q, v, q0, v0 = jl[j], jl[n + j], prev[j], prev[n + j]
+            step = q - q0 - h * (v + v0)
+            if abs(step) > limit:
+                fb[_F_JOFFSET + j] += step
+            if fb[_F_JOINT + j] != 2.0:
+                fb[_F_JOINT + j] = 1.0 if abs(fb[_F_JOFFSET + j]) > limit else 0.0
+            if q == q0 and v == v0 and abs(v) >= speed:
+                fb[_F_JCOUNT + j] += 1.0
+                if fb[_F_JCOUNT + j] >= self.config.joint_frozen_ticks:
+                    fb[_F_JOINT + j] = 2.0
+            else:
+                fb[_F_JCOUNT + j] = 0.0
 
     def _initial_orientation(self, x, ms, imu, imu_ok, joints_ok, s_I):
         """R_WI to start from, or None to wait. With the flat-ground
