@@ -31,6 +31,9 @@ class SideInputs:
     floating-base state (plant q, v) the behaviour reads, the estimator's
     ``estimated_state`` unless the scenario asks for ground truth
     (``state_source``). ``log_period``: the run's logging period [s].
+    ``health``: the estimator's health (systems/health.py) when ``state``
+    is its estimate, else None: a side that cannot work with some of its
+    flags falls back on them (the MHPC: ``Mhpc.health_stop_flags``).
     """
 
     builder: DiagramBuilder
@@ -39,6 +42,7 @@ class SideInputs:
     state: OutputPort
     state_source: str = "estimator"
     log_period: float = 0.004
+    health: OutputPort | None = None
 
     def log(self, port: OutputPort) -> VectorLogSink:
         """A logger on ``port`` at the run's logging period."""

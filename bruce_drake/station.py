@@ -114,7 +114,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     factory = CONTROLLER_FACTORIES.get(type(scenario.controller))
     if factory is None:
         raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")
-    inputs = SideInputs(builder, robot, model, state, scenario.state_source, scenario.outputs.log_period)
+    health = estimator.GetOutputPort("health") if scenario.state_source == "estimator" else None
+    inputs = SideInputs(builder, robot, model, state, scenario.state_source, scenario.outputs.log_period, health)
     side = factory(inputs, scenario.controller)
     builder.Connect(side.command, robot.GetInputPort(ports.COMMAND))
 

@@ -304,3 +304,40 @@ def test_reference_layout_round_trip(config):
     np.testing.assert_allclose(got[3], p)
     for name in ("foot_vel", "foot_acc", "foot_yaw", "foot_yaw_rate"):  # unset: zero (a fixed, flat target)
         np.testing.assert_array_equal(lay.pack(x_d, contact, foot=p)[getattr(lay, name)], 0.0)
+
+
+def test_a_health_stop_flag_sends_it_to_damping_for_good(model, reference):
+    """The health input (the estimator's): a flag of health_stop_flags gives
+    the damping command at once (no held command), status 4 with the flag
+    named; it stays so when the flag is lowered. Unconnected, it is ignored."""
+    from bruce_drake.systems.health import FLAG, HEALTH_SIZE, NX
+    from bruce_drake.systems.mhpc import STATUS_UNHEALTHY
+
+    ctrl = MhpcController(model, Mhpc())
+    ctx = ctrl.CreateDefaultContext()
+    ctrl.GetInputPort("reference").FixValue(ctx, reference)
+    ctrl.GetInputPort("estimated_state").FixValue(ctx, standing_state(model))
+    _, diag = _tick(ctrl, ctx)  # health unconnected
+    assert diag[DIAG["status"]] == STATUS_SOLVED
+    health = np.zeros(HEALTH_SIZE)
+    health[NX + FLAG["stuck_open_r_toe"]] = 1.0  # the estimator works around that one
+    ctrl.GetInputPort("health").FixValue(ctx, health)
+    _, diag = _tick(ctrl, ctx)
+    assert diag[DIAG["status"]] == STATUS_SOLVED
+    health[NX + FLAG["no_contact"]] = 1.0
+    ctrl.GetInputPort("health").FixValue(ctx, health)
+    for _ in range(2):
+        cmd, diag = _tick(ctrl, ctx)
+        assert diag[DIAG["status"]] == STATUS_UNHEALTHY and diag[DIAG["health_flag"]] == FLAG["no_contact"] + 1
+        np.testing.assert_array_equal(cmd[ports.TAU_FF], 0.0)
+        np.testing.assert_allclose(cmd[ports.Q_DES], model.q_nominal_joints)
+        health[:] = 0.0  # lowered: still stopped
+        ctrl.GetInputPort("health").FixValue(ctx, health)
+    assert ctrl.CreateDefaultContext().get_discrete_state(1).get_value()[DIAG["health_flag"]] == 0  # fresh: not stopped
+
+
+def test_health_stop_flags_are_checked():
+    from bruce_drake.config import ConfigError, loads_scenario
+
+    with pytest.raises(ConfigError, match="health_stop_flags"):
+        loads_scenario("controller: !Mhpc {health_stop_flags: [gremlin]}\n")

@@ -19,6 +19,7 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.plotting import pyplot, save_figure
 from bruce_drake.sides import ControllerSide, Report, SideInputs
+from bruce_drake.systems.health import FLAG, HEALTH_SIZE, NX
 from bruce_drake.systems.mhpc_qp import (  # noqa: F401 (the MHPC's public names, importable from here)
     DIAG,
     DIAGNOSTICS,
@@ -26,6 +27,7 @@ from bruce_drake.systems.mhpc_qp import (  # noqa: F401 (the MHPC's public names
     STATUS_NON_FINITE,
     STATUS_NOT_SOLVED,
     STATUS_SOLVED,
+    STATUS_UNHEALTHY,
     STATUS_WORKER_LOST,
     Mhpc,
     MhpcGains,
@@ -40,18 +42,25 @@ from bruce_drake.systems.mhpc_worker import SOL, SOLUTION_SIZE, MhpcWorker, Work
 
 # What the controller's pending sample holds (compute delay > 0).
 _PENDING_NONE, _PENDING_SOLVED, _PENDING_IN_WORKER, _PENDING_NON_FINITE, _PENDING_WORKER_LOST = 0.0, 1.0, 2.0, 3.0, 4.0
+_PENDING_UNHEALTHY = 5.0  # a stop flag on the health input; the flag's number in the solution's first entry
 
 # ---------------------------------------------------------------- the system
 class MhpcController(LeafSystem):
     """The convex MHPC as a sampled controller on its own plant.
 
     @system{ MhpcController,
-        @input_port{estimated_state} @input_port{reference},
+        @input_port{estimated_state} @input_port{reference} @input_port{health (optional)},
         @output_port{command} @output_port{diagnostics} }
 
     * ``estimated_state`` (33): the plant's [q (17), v (16)] (floating base
       first), from the estimator or, in simulation, ground truth.
     * ``reference``: see :class:`ReferenceLayout`.
+    * ``health`` (optional, left unconnected on ground truth): the
+      estimator's health (systems/health.py). A flag of
+      ``config.health_stop_flags`` raised there sends the controller to the
+      damping fallback at once and for the rest of the run (status 4,
+      diagnostics ``health_flag``): the estimate it would act on has
+      diverged or cannot be trusted. It solves no QP from then on.
     * ``command`` (50): the robot-block command (:mod:`bruce_drake.ports`):
       tau_ff = the whole-body step's optimal joint torques, q_des/v_des = the
       step's predicted joint motion half a period ahead, gains
@@ -86,6 +95,8 @@ class MhpcController(LeafSystem):
         nx = self.qp.nq + self.qp.nv
         self._state_port = self.DeclareVectorInputPort("estimated_state", nx)
         self._ref_port = self.DeclareVectorInputPort("reference", self.ref_layout.size)
+        self._health_port = self.DeclareVectorInputPort("health", HEALTH_SIZE)
+        self._stop_flags = [NX + FLAG[f] for f in config.health_stop_flags]
         self._fallback_command = ports.pack_command(model.q_nominal_joints, 0.0, 0.0, config.fallback_kp,
                                                     config.fallback_kd)
         self._cmd_index = self.DeclareDiscreteState(self._fallback_command.copy())
@@ -140,7 +151,10 @@ class MhpcController(LeafSystem):
         nx = len(x)
         pending = np.full(self._pending_size, np.nan)
         pending[2 : 2 + nx] = x
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(ref))):
+        stop = self._health_stop(context)
+        if stop:
+            pending[0], pending[2 + nx] = _PENDING_UNHEALTHY, stop
+        elif not (np.all(np.isfinite(x)) and np.all(np.isfinite(ref))):
             pending[0] = _PENDING_NON_FINITE
         elif self._worker is not None:
             try:
@@ -155,6 +169,19 @@ class MhpcController(LeafSystem):
             pending[0] = _PENDING_SOLVED
         pending[1] = time.perf_counter() - t0
         return pending
+
+    def _health_stop(self, context) -> float:
+        """0, or 1 + the HEALTH_FLAGS index of the stop flag that stops the
+        controller: latched in the diagnostics, else read from the health
+        input (when connected)."""
+        latched = context.get_discrete_state(self._diag_index).get_value()[DIAG["health_flag"]]
+        if latched or not self._stop_flags or not self._health_port.HasValue(context):
+            return latched
+        health = self._health_port.Eval(context)
+        for k in self._stop_flags:
+            if health[k] > 0.5:
+                return float(k - NX + 1)
+        return 0.0
 
     def _apply(self, context, pending: np.ndarray):
         """(command, diagnostics, warm start) from a sample, the fallback on
@@ -177,6 +204,9 @@ class MhpcController(LeafSystem):
             sol, warm = pending[2 + nx : 2 + nx + SOLUTION_SIZE], pending[2 + nx + SOLUTION_SIZE :]
         elif flag == _PENDING_WORKER_LOST:
             status = STATUS_WORKER_LOST
+        elif flag == _PENDING_UNHEALTHY:
+            status = STATUS_UNHEALTHY
+            diag[DIAG["health_flag"]] = pending[2 + nx]
         if sol is not None:  # a packed solution (mhpc_worker.SOL)
             ok = sol[SOL["ok"]] == 1.0
             status = STATUS_SOLVED if ok else STATUS_NOT_SOLVED
@@ -201,7 +231,10 @@ class MhpcController(LeafSystem):
             diag[DIAG["consecutive_failures"]] = failures
             diag[DIAG["fallback"]] = 1.0
             diag[DIAG["fallback_count"]] += 1
-            cmd = prev_cmd if failures <= 1 and np.all(np.isfinite(prev_cmd)) else self._fallback_command
+            # One failed solve holds the last command a tick; an estimate that
+            # cannot be trusted is not acted on even that long.
+            hold = failures <= 1 and status != STATUS_UNHEALTHY and np.all(np.isfinite(prev_cmd))
+            cmd = prev_cmd if hold else self._fallback_command
         diag[DIAG["status"]] = status
         diag[DIAG["tick_time"]] = tick_time
         return cmd, diag, warm
@@ -420,12 +453,15 @@ class MhpcReport(Report):
 
 
 def add_mhpc_controller(builder, model: BruceModel, config: Mhpc, state: OutputPort, reference: OutputPort,
-                        name: str = "mhpc") -> MhpcController:
-    """Adds an MhpcController named ``name`` reading ``state`` (plant q, v)
-    and ``reference`` (its ReferenceLayout); the caller connects its command."""
+                        name: str = "mhpc", health: OutputPort | None = None) -> MhpcController:
+    """Adds an MhpcController named ``name`` reading ``state`` (plant q, v),
+    ``reference`` (its ReferenceLayout) and, when given, the estimator's
+    ``health``; the caller connects its command."""
     controller = builder.AddNamedSystem(name, MhpcController(model, config))
     builder.Connect(reference, controller.GetInputPort("reference"))
     builder.Connect(state, controller.GetInputPort("estimated_state"))
+    if health is not None:
+        builder.Connect(health, controller.GetInputPort("health"))
     return controller
 
 
@@ -434,6 +470,6 @@ def add_mhpc_side(inputs: SideInputs, config: Mhpc) -> ControllerSide:
     CentroidalReference (``controller_reference``)."""
     reference = inputs.builder.AddNamedSystem("controller_reference", CentroidalReference(inputs.model, config))
     controller = add_mhpc_controller(inputs.builder, inputs.model, config, inputs.state,
-                                     reference.get_output_port(), name="controller")
+                                     reference.get_output_port(), name="controller", health=inputs.health)
     return ControllerSide("mhpc", controller.GetOutputPort(ports.COMMAND), controller.GetOutputPort("diagnostics"),
                           report=MhpcReport(controller, reference=reference), close=(controller.close,))

@@ -59,6 +59,7 @@ from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.rotations import quat_to_R, rpy_to_R
+from bruce_drake.systems.health import HEALTH_FLAGS
 
 MAX_MU = 2.0  # as the simulator's friction range: beyond any real contact pair
 OSQP_INFTY = 1e30  # OSQP treats bounds beyond this as infinite
@@ -129,6 +130,10 @@ class MhpcReferenceConfig:
     sway_start: float = 0.0
 
 
+# The default Mhpc.health_stop_flags (see there).
+HEALTH_STOP_FLAGS = ("filter_reset", "no_contact", "joint_jump", "joint_frozen")
+
+
 @dataclass
 class Mhpc:
     """The convex MHPC (systems/mhpc.py).
@@ -173,6 +178,16 @@ class Mhpc:
     compute_delay: float = 0.0
     worker_process: bool = False
     worker_timeout: float = 5.0
+    # Estimator health flags (systems/health.py) the MHPC cannot work with:
+    # one raised on its ``health`` input (wired when the state comes from the
+    # estimator) sends it to the damping fallback for the rest of the run
+    # (status 4, diagnostics health_flag = the flag's index + 1). The
+    # defaults: the estimate has diverged or restarted (filter_reset), has no
+    # contact to hold it for no_contact_s (the IMU-only estimate drifts), or
+    # rests on a joint reading that cannot be trusted. The faults the
+    # estimator works around (a stuck or chattering switch, a bad IMU) are
+    # not among them.
+    health_stop_flags: list[str] = field(default_factory=lambda: list(HEALTH_STOP_FLAGS))
 
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value; empty when all is well."""
@@ -208,6 +223,9 @@ class Mhpc:
             bad.append(("horizon_steps", f"must be >= 2, got {self.horizon_steps}"))
         if not 0 <= self.normal_force_min <= self.normal_force_max:
             bad.append(("normal_force_min", "must be in [0, normal_force_max]"))
+        unknown = [f for f in self.health_stop_flags if f not in HEALTH_FLAGS]
+        if unknown:
+            bad.append(("health_stop_flags", f"unknown flags {unknown}; expected some of {', '.join(HEALTH_FLAGS)}"))
         if self.backend not in ("osqp", "mathprog"):
             bad.append(("backend", f"expected 'osqp' or 'mathprog', got '{self.backend}'"))
         w = self.weights
@@ -295,7 +313,9 @@ class ReferenceLayout:
 DIAGNOSTICS = (
     "tick_time", "solve_time", "iterations", "status", "cost", "fallback", "fallback_count",
     "consecutive_failures", "time_dynamics", "time_assembly", "time_update",
-) + tuple(f"F_{c}_{a}" for c in ("r_toe", "r_heel", "l_toe", "l_heel") for a in "xyz")
+) + tuple(f"F_{c}_{a}" for c in ("r_toe", "r_heel", "l_toe", "l_heel") for a in "xyz") + (
+    "health_flag",  # 0, or 1 + the index in HEALTH_FLAGS of the health flag that stopped the MHPC
+)
 DIAG = {name: i for i, name in enumerate(DIAGNOSTICS)}
 
 # Status codes on the diagnostics port.
@@ -303,6 +323,7 @@ STATUS_SOLVED = 0
 STATUS_NOT_SOLVED = 1  # solver did not report an optimal solution
 STATUS_NON_FINITE = 2  # input or solution not finite
 STATUS_WORKER_LOST = 3  # the worker process died, hung or raised (worker_process: true)
+STATUS_UNHEALTHY = 4  # the state estimate raised one of health_stop_flags (latched: damping from then on)
 
 
 
