@@ -89,10 +89,11 @@ Robustness (each flagged in ``health``; the output stays finite):
   kinematics are not used; the other leg carries the state. An encoder
   frozen at rest is not flagged (its reading is then right) until the leg
   moves and its corrections fail the gate.
-* Measured bounds, the MHPC standing with one fault from 1 s
-  (tests/test_estimator_faults.py, 3.5 s runs): orientation error at most
-  0.5 deg and position error at most 1 cm for every fault but a frozen knee
-  encoder (1 deg, 2 cm: the MHPC goes to damping on it).
+* Measured, the MHPC standing with one fault from 1 s (3.5 s runs, noisy
+  IMU with unknown biases, 14-bit encoders): orientation error at most
+  0.21 deg and position error at most 1 mm for every fault of robot.faults
+  (the MHPC goes to damping on a knee encoder jumped or frozen);
+  tests/test_estimator_faults.py holds them to 0.5 deg and 1 cm.
 * Kinematic corrections whose innovation fails a chi-squared gate are
   rejected (flagged); a foothold rejected ``reanchor_ticks`` in a row is
   re-anchored (the foot slipped).
