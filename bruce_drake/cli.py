@@ -1,4 +1,4 @@
-"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``emulate``, ``operator``."""
+"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``emulate``, ``operator``, ``monitor``."""
 
 import argparse
 import json
@@ -59,6 +59,14 @@ def cmd_operator(args) -> int:
     return operator_main(args.request, args.config, args.lcm_url, args.wait)
 
 
+def cmd_monitor(args) -> int:
+    # The driver's live status line in another terminal; see docs/bringup.md.
+    from bruce_drake.hardware.monitor import main as monitor_main
+
+    return monitor_main(args.config, args.lcm_url,
+                        duration=args.duration if args.duration is not None else float("inf"))
+
+
 def main(argv=None) -> int:
     # --debug before or after the command; given nowhere, False.
     debug = argparse.ArgumentParser(add_help=False)
@@ -108,6 +116,13 @@ def main(argv=None) -> int:
     operator.add_argument("--lcm-url", help="override the LCM URL")
     operator.add_argument("--wait", type=float, default=1.0, help="seconds to wait for the driver's answer")
     operator.set_defaults(func=cmd_operator)
+
+    monitor = sub.add_parser("monitor", help="show a running driver's live status line (from its LCM status)")
+    monitor.add_argument("--config", help="the driver's configuration (its LCM URL and status channel; "
+                         "default: defaults)")
+    monitor.add_argument("--lcm-url", help="override the LCM URL")
+    monitor.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    monitor.set_defaults(func=cmd_monitor)
 
     args = parser.parse_args(argv)
     try:
