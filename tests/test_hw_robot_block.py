@@ -55,7 +55,7 @@ def test_sim_and_hardware_blocks_export_identical_contract_ports(sim_robot):
         hw_in, hw_out = port_list(block)
         assert hw_in == sim_in == list(ports.ROBOT_INPUTS.items())
         # The block also says how the driver is (hardware only, after the contract's ports).
-        extra = [("driver_state", 1), ("status_age", 1)]
+        extra = [("driver_state", 1), ("status_age", 1), ("imu_samples", 1)]
         assert hw_out == contract_out + extra == list(ports.ROBOT_OUTPUTS.items()) + extra
         block.close()
 
@@ -123,6 +123,8 @@ def test_lcm_mode_block_and_driver_process_over_memq():
     np.testing.assert_allclose(block.GetOutputPort(ports.JOINT_STATE).Eval(ctx)[:10], q0, atol=2e-4)
     np.testing.assert_allclose(block.GetOutputPort(ports.CONTACTS).Eval(ctx), np.ones(4))
     np.testing.assert_allclose(block.GetOutputPort(ports.IMU).Eval(ctx)[2], 9.81, atol=1e-2)
+    # The sense board's 1 kHz samples, two in each mean at the driver's 500 Hz, carried through the status.
+    assert block.GetOutputPort("imu_samples").Eval(ctx)[0] == 2.0
     # The driver process goes to damping when it stops, and the actuators follow.
     process.close()
     assert driver.state == DriverState.DAMP
@@ -135,6 +137,19 @@ def test_in_process_block_says_driver_state_and_status_age():
     ctx = block.GetMyContextFromRoot(simulator.get_context())
     assert block.GetOutputPort("driver_state").Eval(ctx)[0] == float(DriverState.ENABLED)
     assert block.GetOutputPort("status_age").Eval(ctx)[0] == pytest.approx(0.001, abs=1e-9)  # last cycle at 0.050
+    assert block.GetOutputPort("imu_samples").Eval(ctx)[0] == 2.0  # 1 kHz IMU, 500 Hz cycle
+    block.close()
+
+
+def test_imu_samples_are_zero_when_the_imu_takes_none():
+    block = BruceHardware(hardware_config(), emulator_physics=HeldPhysics(np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)))
+    diagram, simulator = _stand(block, np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2), 0.05)
+    simulator.AdvanceTo(0.02)
+    block.driver_system.emulator.faults.imu_stalled = True  # every sample missed: the last mean repeated
+    simulator.AdvanceTo(0.03)
+    ctx = block.GetMyContextFromRoot(simulator.get_context())
+    assert block.GetOutputPort("imu_samples").Eval(ctx)[0] == 0.0
+    assert block.driver_system.last_status.imu_flags & 2  # IMU_META's MISSED
     block.close()
 
 

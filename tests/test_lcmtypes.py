@@ -38,6 +38,7 @@ def _status():
     msg.frames_rejected, msg.bus_errors, msg.ticks_skipped = 1, 0, 12
     msg.imu_accel = [0.1, -0.2, 9.81]
     msg.imu_gyro = [0.01, 0.02, -0.03]
+    msg.imu_samples, msg.imu_flags = 255, int(protocol.ImuFlag.OUT_OF_RANGE | protocol.ImuFlag.RESTARTED)
     msg.contacts = [True, False, False, True]
     msg.contacts_valid = True
     msg.reason, msg.reason_text, msg.final = lcmt_bruce_status.REASON_REPLY_TIMEOUT, "node 4: newest reply", True
@@ -91,6 +92,11 @@ def test_mode_constants_match_the_can_protocol():
     assert lcmt_bruce_command.MODE_DAMP == protocol.Mode.DAMP
     assert lcmt_bruce_command.MODE_IMPEDANCE == protocol.Mode.IMPEDANCE
     assert lcmt_bruce_command.MODE_TORQUE_ONLY == protocol.Mode.TORQUE_ONLY
+
+
+def test_imu_flag_values_match_the_can_protocol():
+    # The .lcm file documents IMU_META's bits by value (lcm has no enums).
+    assert (protocol.ImuFlag.OUT_OF_RANGE, protocol.ImuFlag.MISSED, protocol.ImuFlag.RESTARTED) == (1, 2, 4)
 
 
 def test_decode_refuses_the_other_type():

@@ -23,12 +23,19 @@ Two modes (``robot: !Hardware {mode: ...}``):
 In both modes two more outputs say how the driver is: ``driver_state``
 (lcmt_bruce_status.STATE_* = DriverState; -1 before any status) and
 ``status_age`` [s; inf before any status; in-process, the time since the
-driver's last cycle].
+driver's last cycle]. A third, ``imu_samples``, is how many IMU samples the
+sense board averaged into the ``imu`` output's mean (BRUCE-CAN v1.1
+IMU_META; 0: none this cycle, the previous mean repeated, and before any
+status): an estimator that averages IMU readings over its own period
+weights each by it. None of the three is in the shared port contract
+(:mod:`bruce_drake.ports`): SimBruce has no driver and samples its IMU once
+per reading.
 
 @system{ BruceHardware,
     @input_port{command},
     @output_port{joint_state} @output_port{imu} @output_port{contacts}
-    @output_port{applied_torque} @output_port{driver_state} @output_port{status_age} }
+    @output_port{applied_torque} @output_port{driver_state} @output_port{status_age}
+    @output_port{imu_samples} }
 """
 
 from __future__ import annotations
@@ -111,17 +118,22 @@ class CanDriverSystem(LeafSystem):
             self.DeclareVectorOutputPort(name, n, self._output(start, n),
                                          prerequisites_of_calc={self.xd_ticket()})
             start += n
-        # Driver state and the context time of the last cycle, held beside the readings.
-        self._meta = self.DeclareDiscreteState(np.array([-1.0, -np.inf]))
+        # Driver state, the context time of the last cycle and its IMU sample
+        # count, held beside the readings.
+        self._meta = self.DeclareDiscreteState(np.array([-1.0, -np.inf, 0.0]))
         self.DeclareVectorOutputPort(DRIVER_STATE, 1, self._driver_state, prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort(STATUS_AGE, 1, self._status_age,
                                      prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort(IMU_SAMPLES, 1, self._imu_samples, prerequisites_of_calc={self.xd_ticket()})
 
     def _driver_state(self, context, output: BasicVector):
         output.SetAtIndex(0, context.get_discrete_state(self._meta).GetAtIndex(0))
 
     def _status_age(self, context, output: BasicVector):
         output.SetAtIndex(0, context.get_time() - context.get_discrete_state(self._meta).GetAtIndex(1))
+
+    def _imu_samples(self, context, output: BasicVector):
+        output.SetAtIndex(0, context.get_discrete_state(self._meta).GetAtIndex(2))
 
     def _output(self, start, n):
         def calc(context, output: BasicVector):
@@ -142,7 +154,9 @@ class CanDriverSystem(LeafSystem):
 
     def _hold(self, context, discrete_state) -> None:
         discrete_state.get_mutable_vector(self._state).SetFromVector(_unpack(self.last_status))
-        discrete_state.get_mutable_vector(self._meta).SetFromVector([float(self.last_status.state), context.get_time()])
+        st = self.last_status
+        discrete_state.get_mutable_vector(self._meta).SetFromVector(
+            [float(st.state), context.get_time(), float(st.imu_samples)])
 
     def _tick(self, context, discrete_state):
         self._set_clock(context)
@@ -188,6 +202,7 @@ class StatusDecoder(LeafSystem):
             self.DeclareVectorOutputPort(name, n, self._output(name))
         self.DeclareVectorOutputPort(DRIVER_STATE, 1, self._driver_state)
         self.DeclareVectorOutputPort(STATUS_AGE, 1, self._status_age)
+        self.DeclareVectorOutputPort(IMU_SAMPLES, 1, self._imu_samples)
 
     def _driver_state(self, context, output: BasicVector):
         msg = self._status.Eval(context)
@@ -195,6 +210,9 @@ class StatusDecoder(LeafSystem):
 
     def _status_age(self, context, output: BasicVector):
         output.SetAtIndex(0, status_age(self._status.Eval(context)))
+
+    def _imu_samples(self, context, output: BasicVector):
+        output.SetAtIndex(0, float(self._status.Eval(context).imu_samples))  # 0 in the empty message
 
     def _output(self, name):
         def calc(context, output: BasicVector):
@@ -204,6 +222,7 @@ class StatusDecoder(LeafSystem):
 
 DRIVER_STATE = "driver_state"
 STATUS_AGE = "status_age"
+IMU_SAMPLES = "imu_samples"
 _DAMPING = np.zeros(5 * N)
 _ALL_DAMP = [0] * N  # lcmt_bruce_command.MODE_DAMP per motor
 
@@ -292,7 +311,7 @@ class BruceHardware(Diagram):
             sys = builder.AddNamedSystem("can_driver", CanDriverSystem(config, emulator_physics, record, pushes))
             self.driver_system = sys
             builder.ExportInput(sys.command_port, ports.COMMAND)
-            for name in (*(n for n, _ in _LAYOUT), DRIVER_STATE, STATUS_AGE):
+            for name in (*(n for n, _ in _LAYOUT), DRIVER_STATE, STATUS_AGE, IMU_SAMPLES):
                 builder.ExportOutput(sys.GetOutputPort(name), name)
         else:
             from pydrake.lcm import DrakeLcm
@@ -313,7 +332,7 @@ class BruceHardware(Diagram):
             builder.ExportInput(pub.command_port, ports.COMMAND)
             for name, _ in _LAYOUT:
                 builder.ExportOutput(decoder.GetOutputPort(name), name)
-            for name in (DRIVER_STATE, STATUS_AGE):
+            for name in (DRIVER_STATE, STATUS_AGE, IMU_SAMPLES):
                 builder.ExportOutput(decoder.GetOutputPort(name), name)
         builder.BuildInto(self)
         self.set_name("bruce_hardware")

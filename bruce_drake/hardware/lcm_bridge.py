@@ -61,6 +61,7 @@ def status_to_lcm(status: DriverStatus, utime: int, seq: int, operator_seq: int 
     msg.replies_missing, msg.commands_stale, msg.commands_rejected = c.missing, c.commands_stale, c.commands_rejected
     msg.imu_accel = status.imu[:3].tolist()
     msg.imu_gyro = status.imu[3:].tolist()
+    msg.imu_samples, msg.imu_flags = int(status.imu_samples), int(status.imu_flags)
     msg.contacts = [bool(x > 0.5) for x in status.contacts]
     msg.contacts_valid = bool(status.contacts_valid)
     return msg

@@ -15,11 +15,11 @@ class lcmt_bruce_status(object):
     hip roll, hip pitch, knee, ankle).
     """
 
-    __slots__ = ["utime", "seq", "command_seq", "q", "v", "tau", "fault", "reply_age", "driver_state", "reason", "reason_text", "final", "node_age", "operator_seq", "operator_reply", "frames_sent", "frames_received", "replies_stale", "frames_rejected", "bus_errors", "ticks_skipped", "replies_missing", "commands_stale", "commands_rejected", "imu_accel", "imu_gyro", "contacts", "contacts_valid"]
+    __slots__ = ["utime", "seq", "command_seq", "q", "v", "tau", "fault", "reply_age", "driver_state", "reason", "reason_text", "final", "node_age", "operator_seq", "operator_reply", "frames_sent", "frames_received", "replies_stale", "frames_rejected", "bus_errors", "ticks_skipped", "replies_missing", "commands_stale", "commands_rejected", "imu_accel", "imu_gyro", "imu_samples", "imu_flags", "contacts", "contacts_valid"]
 
-    __typenames__ = ["int64_t", "int32_t", "int32_t", "double", "double", "double", "int8_t", "double", "int8_t", "int8_t", "string", "boolean", "double", "int64_t", "string", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "double", "double", "boolean", "boolean"]
+    __typenames__ = ["int64_t", "int32_t", "int32_t", "double", "double", "double", "int8_t", "double", "int8_t", "int8_t", "string", "boolean", "double", "int64_t", "string", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "double", "double", "int16_t", "int8_t", "boolean", "boolean"]
 
-    __dimensions__ = [None, None, None, [10], [10], [10], [10], [10], None, None, None, None, [11], None, None, None, None, None, None, None, None, None, None, None, [3], [3], [4], None]
+    __dimensions__ = [None, None, None, [10], [10], [10], [10], [10], None, None, None, None, [11], None, None, None, None, None, None, None, None, None, None, None, [3], [3], None, None, [4], None]
 
     NUM_JOINTS = 10
     STATE_DISABLED = 0
@@ -191,9 +191,25 @@ class lcmt_bruce_status(object):
         LCM Type: double[3]
         """
 
-        self.contacts = [ False for dim0 in range(4) ]
+        self.imu_samples = 0
         """
         angular velocity in the IMU frame [rad/s]
+        imu_accel and imu_gyro are means of the sense board's IMU samples since
+        the previous SYNC (BRUCE-CAN v1.1 IMU_META). A consumer averaging over
+        several statuses weights each mean by its count; 0 means no sample this
+        cycle and the previous mean repeated (weight it 0, do not count it twice).
+        LCM Type: int16_t
+        """
+
+        self.imu_flags = 0
+        """
+        samples in this mean, 0..255
+        LCM Type: int8_t
+        """
+
+        self.contacts = [ False for dim0 in range(4) ]
+        """
+        IMU_META flags: 1 out-of-range sample left out, 2 missed, 4 board restarted
         LCM Type: boolean[4]
         """
 
@@ -232,6 +248,7 @@ class lcmt_bruce_status(object):
         buf.write(struct.pack(">qqqqqqqqq", self.frames_sent, self.frames_received, self.replies_stale, self.frames_rejected, self.bus_errors, self.ticks_skipped, self.replies_missing, self.commands_stale, self.commands_rejected))
         buf.write(struct.pack('>3d', *self.imu_accel[:3]))
         buf.write(struct.pack('>3d', *self.imu_gyro[:3]))
+        buf.write(struct.pack(">hb", self.imu_samples, self.imu_flags))
         buf.write(struct.pack('>4b', *self.contacts[:4]))
         buf.write(struct.pack(">b", self.contacts_valid))
 
@@ -265,6 +282,7 @@ class lcmt_bruce_status(object):
         self.frames_sent, self.frames_received, self.replies_stale, self.frames_rejected, self.bus_errors, self.ticks_skipped, self.replies_missing, self.commands_stale, self.commands_rejected = struct.unpack(">qqqqqqqqq", buf.read(72))
         self.imu_accel = struct.unpack('>3d', buf.read(24))
         self.imu_gyro = struct.unpack('>3d', buf.read(24))
+        self.imu_samples, self.imu_flags = struct.unpack(">hb", buf.read(3))
         self.contacts = [bool(x) for x in struct.unpack('>4b', buf.read(4))]
         self.contacts_valid = bool(struct.unpack('b', buf.read(1))[0])
         return self
@@ -272,7 +290,7 @@ class lcmt_bruce_status(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if lcmt_bruce_status in parents: return 0
-        tmphash = (0x3f41ed7077a0166d) & 0xffffffffffffffff
+        tmphash = (0xce606d54cbbcca0d) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
