@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= runs/demo
 
-.PHONY: demo test lint install bench clean
+.PHONY: demo test lint install bench clean lcm-java
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+# Java classes of the LCM types for lcm-spy (docs/bringup.md); says what is
+# missing and succeeds where there is no JDK.
+lcm-java: $(STAMP)
+	$(PY) bruce_drake/hardware/lcmtypes/build_java.py build/lcm-java
 
 clean:
 	rm -rf runs .pytest_cache

@@ -22,7 +22,7 @@ from bruce_drake.hardware.monitor import Monitor
 
 def _status(state=lcmt_bruce_status.STATE_ENABLED, final=False, seq=1):
     msg = lcmt_bruce_status()
-    msg.utime, msg.seq, msg.driver_state, msg.final = int(time.time() * 1e6), seq, state, final
+    msg.utime, msg.seq, msg.driver_state, msg.closed = int(time.time() * 1e6), seq, state, final
     msg.node_age = [0.002] * 11
     if state != lcmt_bruce_status.STATE_ENABLED:
         msg.reason_text = "operator damp"

@@ -125,7 +125,7 @@ def test_status_carries_state_reason_and_node_ages_and_a_final_status_on_close(b
     while bench.controller.handle_timeout(0) > 0:
         pass
     final = bench.statuses[-1]
-    assert final.final and final.driver_state == lcmt_bruce_status.STATE_DAMPING
+    assert final.closed and final.driver_state == lcmt_bruce_status.STATE_DAMPING
     assert final.reason == Reason.CLOSED and final.reason_text == "driver closed"
     assert d.state == DriverState.DAMP
 

@@ -41,7 +41,7 @@ def _status():
     msg.imu_samples, msg.imu_flags = 255, int(protocol.ImuFlag.OUT_OF_RANGE | protocol.ImuFlag.RESTARTED)
     msg.contacts = [True, False, False, True]
     msg.contacts_valid = True
-    msg.reason, msg.reason_text, msg.final = lcmt_bruce_status.REASON_REPLY_TIMEOUT, "node 4: newest reply", True
+    msg.reason, msg.reason_text, msg.closed = lcmt_bruce_status.REASON_REPLY_TIMEOUT, "node 4: newest reply", True
     msg.node_age = [1e-3 * i for i in range(11)]
     msg.operator_seq, msg.operator_reply = 1_797_000_000_000, "clear: DISABLED"
     msg.replies_missing, msg.commands_stale, msg.commands_rejected = 3, 2, 1

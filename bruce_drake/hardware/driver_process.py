@@ -19,7 +19,7 @@ fault-free and an advancing command has arrived, so either start order of
 driver and controller works), disable, damp, e-stop, clear. The answer goes
 out in every status (``operator_seq``, ``operator_reply``), with the driver
 state and the reason of its last transition. After closing, one more status
-goes out with ``final`` set, so a log that ends in DAMP says why.
+goes out with ``closed`` set, so a log that ends in DAMP says why.
 
 The LCM end is python-lcm's ``lcm.LCM`` (``handle_timeout`` dispatches one
 message per call and returns 0 when none is queued); a DrakeLcm shared with
@@ -220,7 +220,7 @@ class DriverProcess:
             self.close()
 
     def close(self) -> None:
-        """Damping, then the final status (``final`` set, the reason in it); once."""
+        """Damping, then the final status (``closed`` set, the reason in it); once."""
         if self._closed:
             return
         self._closed = True

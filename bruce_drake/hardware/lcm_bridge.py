@@ -40,7 +40,7 @@ def status_to_lcm(status: DriverStatus, utime: int, seq: int, operator_seq: int 
     last operator request; ``final``: the status published after closing."""
     msg = lcmt_bruce_status()
     msg.utime, msg.seq = int(utime), int(seq)
-    msg.reason, msg.reason_text, msg.final = int(status.reason), status.reason_text, bool(final)
+    msg.reason, msg.reason_text, msg.closed = int(status.reason), status.reason_text, bool(final)
     msg.node_age = np.minimum(status.node_age, 1e9).tolist()
     msg.operator_seq, msg.operator_reply = int(operator_seq), operator_reply
     msg.command_seq = int(status.command_seq)

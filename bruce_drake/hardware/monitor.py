@@ -70,10 +70,10 @@ class Monitor:
             return f"messages on {self.channel} do not decode as lcmt_bruce_status ({self.rejected} so far)"
         quiet = now - self._last_rx
         if n == 0 and quiet >= self.silent_s:
-            what = "its final status" if self._last.final else "its last status"
+            what = "its final status" if self._last.closed else "its last status"
             return f"no status for {quiet:.1f} s on {self.channel}; {what}: " + status_line(self._last, 0.0)
         text = status_line(self._last, n / dt if dt > 0 else 0.0)
-        return text + ("  [final: the driver has closed]" if self._last.final else "")
+        return text + ("  [final: the driver has closed]" if self._last.closed else "")
 
 
 def monitor(lc, status_channel: str, lcm_url: str, duration: float, write: Callable[[str], object],

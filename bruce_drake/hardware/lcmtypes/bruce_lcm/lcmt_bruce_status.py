@@ -15,7 +15,7 @@ class lcmt_bruce_status(object):
     hip roll, hip pitch, knee, ankle).
     """
 
-    __slots__ = ["utime", "seq", "command_seq", "q", "v", "tau", "fault", "reply_age", "driver_state", "reason", "reason_text", "final", "node_age", "operator_seq", "operator_reply", "frames_sent", "frames_received", "replies_stale", "frames_rejected", "bus_errors", "ticks_skipped", "replies_missing", "commands_stale", "commands_rejected", "imu_accel", "imu_gyro", "imu_samples", "imu_flags", "contacts", "contacts_valid"]
+    __slots__ = ["utime", "seq", "command_seq", "q", "v", "tau", "fault", "reply_age", "driver_state", "reason", "reason_text", "closed", "node_age", "operator_seq", "operator_reply", "frames_sent", "frames_received", "replies_stale", "frames_rejected", "bus_errors", "ticks_skipped", "replies_missing", "commands_stale", "commands_rejected", "imu_accel", "imu_gyro", "imu_samples", "imu_flags", "contacts", "contacts_valid"]
 
     __typenames__ = ["int64_t", "int32_t", "int32_t", "double", "double", "double", "int8_t", "double", "int8_t", "int8_t", "string", "boolean", "double", "int64_t", "string", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "double", "double", "int16_t", "int8_t", "boolean", "boolean"]
 
@@ -112,7 +112,7 @@ class lcmt_bruce_status(object):
         LCM Type: string
         """
 
-        self.final = False
+        self.closed = False
         """
         what happened, e.g. "node 4: newest reply 0.0112 s old"
         LCM Type: boolean
@@ -121,6 +121,7 @@ class lcmt_bruce_status(object):
         self.node_age = [ 0.0 for dim0 in range(11) ]
         """
         the driver's last status: it has closed (damping)
+        (not 'final': a Java keyword, and lcm-spy needs the Java class)
         LCM Type: double[11]
         """
 
@@ -238,7 +239,7 @@ class lcmt_bruce_status(object):
         buf.write(struct.pack('>I', len(__reason_text_encoded)+1))
         buf.write(__reason_text_encoded)
         buf.write(b"\0")
-        buf.write(struct.pack(">b", self.final))
+        buf.write(struct.pack(">b", self.closed))
         buf.write(struct.pack('>11d', *self.node_age[:11]))
         buf.write(struct.pack(">q", self.operator_seq))
         __operator_reply_encoded = self.operator_reply.encode('utf-8')
@@ -274,7 +275,7 @@ class lcmt_bruce_status(object):
         self.driver_state, self.reason = struct.unpack(">bb", buf.read(2))
         __reason_text_len = struct.unpack('>I', buf.read(4))[0]
         self.reason_text = buf.read(__reason_text_len)[:-1].decode('utf-8', 'replace')
-        self.final = bool(struct.unpack('b', buf.read(1))[0])
+        self.closed = bool(struct.unpack('b', buf.read(1))[0])
         self.node_age = struct.unpack('>11d', buf.read(88))
         self.operator_seq = struct.unpack(">q", buf.read(8))[0]
         __operator_reply_len = struct.unpack('>I', buf.read(4))[0]
@@ -290,7 +291,7 @@ class lcmt_bruce_status(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if lcmt_bruce_status in parents: return 0
-        tmphash = (0xce606d54cbbcca0d) & 0xffffffffffffffff
+        tmphash = (0xd0442d644ef70022) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
