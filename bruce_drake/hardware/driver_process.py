@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-from bruce_drake.config_schema import ConfigError, read_checked, read_yaml
+from bruce_drake.config_schema import ConfigError, nonfinite, read_checked, read_yaml
 from bruce_drake.hardware.clock import Ticker
 from bruce_drake.hardware.config import Hardware
 from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState, Reason
@@ -252,13 +252,24 @@ class LiveLine:
 
 
 def load_hardware(path: str | Path) -> Hardware:
-    """A Hardware config from a scenario file (its ``robot``) or a bare Hardware file."""
+    """A Hardware config from a scenario file (its ``robot``) or a bare Hardware file.
+
+    A bare file gets a scenario's checks (config.py's loader): the raw-YAML
+    pre-check (unknown keys, wrong types, duplicate keys, named before Drake's
+    loader sees them), Drake's own errors as a ConfigError, every number
+    finite, then the section's rules. Its keys are top level, so messages
+    name them as written in the file (``rate_hz``, not ``robot.rate_hz``)."""
     from pydrake.common.yaml import yaml_load_typed
+
+    from bruce_drake.config import _drake_message
 
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
-    text = path.read_text()
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: cannot be read ({e})") from None
     raw = read_yaml(text, str(path))
     if isinstance(raw, dict) and "robot" in raw:
         from bruce_drake.config import load_scenario  # a whole scenario: its robot section
@@ -268,9 +279,23 @@ def load_hardware(path: str | Path) -> Hardware:
             raise ConfigError(f"{path}: robot: the driver needs !Hardware, got !{type(robot).__name__}")
         return robot
     read_checked(text, str(path), Hardware)
-    hw = yaml_load_typed(schema=Hardware, filename=str(path), defaults=Hardware())
-    hw.validate("robot")
+    try:
+        hw = yaml_load_typed(schema=Hardware, data=text, defaults=Hardware())
+    except Exception as e:  # what the pre-check let through is still the user's input: no traceback
+        raise ConfigError(f"{path}: {_drake_message(e)}") from None
+    problems = nonfinite(hw)
+    if problems:  # the section's rules assume finite numbers
+        raise ConfigError(*(f"{path}: {p}" for p in problems))
+    try:
+        hw.validate(_BARE)
+    except ConfigError as e:
+        raise ConfigError(*(f"{path}: {p.replace(_BARE + '.', '', 1)}" for p in e.problems)) from None
     return hw
+
+
+# The prefix Hardware.validate is given for a bare file, taken off its
+# messages again (validate names keys as <prefix>.<key>).
+_BARE = "<hardware>"
 
 
 def main(config: str, duration: float = float("inf"), enable: bool = False, clear: bool = False) -> int:
