@@ -134,3 +134,17 @@ def test_no_driver_is_a_clear_answer():
     url = udpm_url()
     answered, text = request("enable", url, channel("OPERATOR"), channel("STATUS"), wait_s=0.2)
     assert not answered and "no answer within 0.2 s" in text
+
+
+def test_an_enable_refused_by_the_configuration_check_is_answered_naming_node_and_register(bench):
+    from bruce_drake.hardware.protocol import Register
+
+    emulator = bench.process.emulator
+    emulator.kd_register[2] = 0.5
+    emulator.faults.config_ignored = {(3, Register.KD)}  # its writes answer OK and change nothing
+    for _ in range(5):
+        bench.tick()
+    answered, text = bench.ask("enable")
+    assert answered and bench.process.driver.state == DriverState.DISABLED, text
+    assert text.startswith("enable armed, waiting: ENABLE refused: node 3 register kd: configured 1, reads back 0.5")
+    assert text.endswith("; driver DISABLED")
