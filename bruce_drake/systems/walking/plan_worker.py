@@ -69,15 +69,23 @@ class _Warm:
 
 
 def _serve(sock) -> None:
-    # Below the owner's priority: woken by a request on a busy machine, the
-    # worker must not take the core from the loop whose tick it relieves
-    # (it has a whole MPC sample to answer in).
-    os.nice(WORKER_NICE)
     try:
         mpc = _recv(sock)
         _send(sock, (READY, None))
+        # Below the owner's priority once started: woken by a request on a
+        # busy machine, the worker must not take the core from the loop whose
+        # tick it relieves (it has a whole MPC sample to answer in). Started
+        # at it: niced, the start (imports, unpickling) took seconds of a
+        # loaded machine, and the loop solved in-process all that time.
+        os.nice(WORKER_NICE)
         while True:
             seq, t0, x0, zmp_prev, qp_x, qp_y = _recv(sock)
+            # Only the newest request is ever taken: requests that queued
+            # while it solved (or started) are skipped, not solved in turn.
+            # Solving a backlog in order kept it late for every later one
+            # (each reply arrived after its take had given up).
+            while select.select([sock], [], [], 0.0)[0]:
+                seq, t0, x0, zmp_prev, qp_x, qp_y = _recv(sock)
             sol = mpc.solve(t0, x0, zmp_prev, warm=_Warm(qp_x, qp_y))
             sol.boundary_states()  # propagated here rather than on a tick
             _send(sock, (seq, sol))
