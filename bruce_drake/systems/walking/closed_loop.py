@@ -63,8 +63,10 @@ from bruce_drake.rotations import yaw as yaw_of
 from bruce_drake.systems.mhpc import Mhpc, ReferenceLayout
 from bruce_drake.systems.walking.gait import SIDES
 from bruce_drake.systems.walking.planner import WalkingPlan
+from bruce_drake.systems.walking.swing import swing_pose
 
 ANCHOR_SIZE = 11  # [odometry point (3), state point (3), yaw offset, point velocity (3), yaw rate]
+_CONTACT_COLUMNS = {"r": slice(0, 2), "l": slice(2, 4)}  # toe and heel of a foot in the contact order
 
 
 class StanceFootAnchor(LeafSystem):
@@ -267,27 +269,75 @@ class MhpcWalkingReference(LeafSystem):
         """The reference at t; with an ``anchor`` (see :class:`StanceFootAnchor`)
         carried into the state's world relative to the stance foot: each
         horizon step's CoM moved on at the anchor's velocity, velocities with
-        the anchor's, yaws and yaw rates offset by its."""
-        x_d = np.zeros((self.ns + 1, 9))
-        contact = np.zeros((self.ns, NUM_CONTACTS))
+        the anchor's, yaws and yaw rates offset by its.
+
+        The numbers of :meth:`swing` and ``plan.base_yaw``, computed once per
+        tick: the gait's step at t and t -/+ the difference step is looked
+        up once for both feet, and a foot on the ground at all three (the
+        stance foot; both in double support) has zero velocity and
+        acceleration without sampling it there (a swing lasts far longer
+        than two difference steps, so that foot cannot have swung in
+        between)."""
+        ns, lay, h = self.ns, self.layout, self._h
+        out = np.zeros(lay.size)
         lookahead = self._k_dt
         c, cd = plan.com_many(t + lookahead)
         if anchor is not None:
             c, cd = anchor_points(anchor, c, cd, lookahead)
+        x_d = out[lay.x_d].reshape(ns + 1, 9)
         x_d[:, 0:3], x_d[:, 3:6] = c, self.mass * cd
-        for k in range(self.ns):
-            f = plan.contacts(t + k * self.dt)
-            contact[k] = [f["r"], f["r"], f["l"], f["l"]]
-        yaw, _ = plan.base_yaw(t)
-        swing = [self.swing(plan, side, t) for side in ("r", "l")]
+        gait = plan.gait
+        contact = out[lay.contact].reshape(ns, NUM_CONTACTS)
+        contact[:] = 1.0
+        for k in range(ns):
+            step = gait.step_at(t + k * self.dt)
+            if step is not None:  # the swinging foot's toe and heel open
+                contact[k, _CONTACT_COLUMNS[step.side]] = 0.0
+        steps = (gait.step_at(t - h), gait.step_at(t), gait.step_at(t + h))
+        swing, yaws = [], 0.0
+        for side in SIDES:
+            p, v, yaw, yaw_rate = self._sole_centre(plan, side, t, steps[1])
+            yaws += yaw
+            if any(st is not None and st.side == side for st in steps):
+                a = (self._sole_centre(plan, side, t + h, steps[2])[1]
+                     - self._sole_centre(plan, side, t - h, steps[0])[1]) / (2.0 * h)
+            else:  # on the ground at t and t -/+ h: v is zero at both
+                a = np.zeros(3)
+            step = steps[1]
+            if self.touchdown_depth > 0 and step is not None and step.side == side:
+                T = step.t_touchdown - step.t_liftoff
+                s = min(max((t - step.t_liftoff) / T, 0.0), 1.0)
+                d = self.touchdown_depth
+                p[2] -= d * s * s
+                v[2] -= 2.0 * d * s / T
+                a[2] -= 2.0 * d / (T * T)
+            swing.append((p, v, a, yaw, yaw_rate))
+        yaw = 0.5 * yaws  # plan.base_yaw(t): the feet's mean yaw
         if anchor is not None:
             yaw += anchor[6]
             c, s = math.cos(anchor[6]), math.sin(anchor[6])
             R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
             swing = [(*anchor_point(anchor, p, v), R @ a, fy + anchor[6], fyd + anchor[10])
                      for p, v, a, fy, fyd in swing]
-        p, v, a, fy, fyd = zip(*swing)
-        return self.layout.pack(x_d, contact, (0.0, 0.0, yaw), np.array(p), np.array(v), np.array(a), fy, fyd)
+        out[lay.base_rpy.stop - 1] = yaw
+        for i, (p, v, a, fy, fyd) in enumerate(swing):
+            out[lay.foot.start + 3 * i : lay.foot.start + 3 * i + 3] = p
+            out[lay.foot_vel.start + 3 * i : lay.foot_vel.start + 3 * i + 3] = v
+            out[lay.foot_acc.start + 3 * i : lay.foot_acc.start + 3 * i + 3] = a
+            out[lay.foot_yaw.start + i] = fy
+            out[lay.foot_yaw_rate.start + i] = fyd
+        return out
+
+    def _sole_centre(self, plan, side: str, t: float, step):
+        """:meth:`sole_centre` with the gait's step at t given (``plan.foot``'s numbers)."""
+        if step is not None and step.side == side:
+            pose, vel = swing_pose(step.start, step.target, plan.apex, t, step.t_liftoff, step.t_touchdown)
+        else:
+            f = plan.gait.feet_at(t)[side]
+            pose, vel = np.array([f[0], f[1], 0.0, f[2]]), np.zeros(4)
+        u = np.array([np.cos(pose[3]), np.sin(pose[3]), 0.0])
+        du = np.array([-u[1], u[0], 0.0]) * vel[3]
+        return pose[:3] + self._centre_x * u, vel[:3] + self._centre_x * du, pose[3], vel[3]
 
     def _calc(self, context, output: BasicVector):
         anchor = self._anchor.Eval(context) if self._anchor.HasValue(context) else None
