@@ -113,6 +113,13 @@ class OsqpSettings:
     adaptive_rho_interval: int = 25
     rho: float = 0.1
     check_termination: int = 5  # iterations between convergence checks (OSQP's default 25)
+    # OSQP 1.x also requires a small duality gap to stop (0.6 did not): on
+    # the walking QP that doubles the tail of the iterations (p99 175
+    # against 90) for a change of the torques within the tolerances.
+    # The ``osqp`` backend only (Drake's OsqpSolver keeps its own).
+    check_dualgap: bool = True
+    # Ruiz equilibration passes, redone on every matrix update (each tick).
+    scaling: int = 10
 
 
 @dataclass
@@ -190,7 +197,7 @@ class Mhpc:
             bad.append(("mu", f"must be in (0, {MAX_MU}] (a Coulomb coefficient), got {self.mu}"))
         nonnegative = {"kp_motor": self.kp_motor, "kd_motor": self.kd_motor, "fallback_kp": self.fallback_kp,
                        "fallback_kd": self.fallback_kd, "osqp.eps_rel": self.osqp.eps_rel,
-                       "osqp.adaptive_rho_interval": self.osqp.adaptive_rho_interval,
+                       "osqp.adaptive_rho_interval": self.osqp.adaptive_rho_interval, "osqp.scaling": self.osqp.scaling,
                        "reference.sway_amplitude": self.reference.sway_amplitude,
                        "reference.sway_frequency": self.reference.sway_frequency,
                        "reference.sway_start": self.reference.sway_start}
@@ -560,7 +567,8 @@ class MhpcQp:
         Jv = J @ v
         x_F = R_WF[:, 0]
         c, s = math.cos(yaw_ref), math.sin(yaw_ref)
-        e_rot = np.cross(x_F, [c, s, 0.0])
+        fx, fy, fz = float(x_F[0]), float(x_F[1]), float(x_F[2])
+        e_rot = np.array([-fz * s, fz * c, fx * s - fy * c])  # x_F x (c, s, 0), as np.cross (which costs 20 us)
         Pr = np.eye(3) - np.outer(x_F, x_F)
         w_ref = np.array([0.0, 0.0, yaw_rate_ref])
         a_rot = Pr @ (gk.swing_foot_kp * e_rot + gk.swing_foot_kd * (w_ref - Jv[:3]) - Jdv[:3])
@@ -777,7 +785,8 @@ class _MathProgBackend:
         for key, value in (("eps_abs", o.eps_abs), ("eps_rel", o.eps_rel), ("max_iter", o.max_iter),
                            ("polishing", int(o.polishing)), ("adaptive_rho", int(o.adaptive_rho)),
                            ("adaptive_rho_interval", o.adaptive_rho_interval),
-                           ("rho", o.rho), ("check_termination", o.check_termination), ("verbose", 0)):
+                           ("rho", o.rho), ("check_termination", o.check_termination), ("scaling", o.scaling),
+                           ("verbose", 0)):
             self.options.SetOption(sid, key, value)
         self.reset()
         self.nX = len(X)
@@ -921,8 +930,8 @@ class _OsqpBackend:
         o = qp.config.osqp
         self.settings = dict(eps_abs=o.eps_abs, eps_rel=o.eps_rel, max_iter=o.max_iter, polishing=o.polishing,
                              adaptive_rho=o.adaptive_rho, adaptive_rho_interval=o.adaptive_rho_interval,
-                             rho=o.rho, check_termination=o.check_termination,
-                             verbose=False, warm_starting=True)
+                             rho=o.rho, check_termination=o.check_termination, check_dualgap=o.check_dualgap,
+                             scaling=o.scaling, verbose=False, warm_starting=True)
         self.solved_status = osqp.SolverStatus.OSQP_SOLVED
         self.reset()
 
