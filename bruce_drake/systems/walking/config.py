@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from bruce_drake.systems.mhpc import Mhpc, MhpcGains, MhpcWeights
+from bruce_drake.systems.mhpc_qp import OsqpSettings
 from bruce_drake.systems.walking.gait import GaitTiming, StepLimits
 from bruce_drake.systems.walking.lipm_mpc import MpcWeights
 
@@ -59,9 +60,17 @@ class Walk:
     # CoM error the line feet cannot correct in single support) and a
     # swing-foot task weighing 100 (it follows the cycloid's position,
     # velocity and acceleration). Keep horizon_dt at mpc_dt if that changes.
+    # Its OSQP stops on the primal and dual residuals alone, without OSQP
+    # 1.x's duality-gap test: on a logged walk (benchmarks/control_budget.py's)
+    # the iterations' p99 175 -> 90 (median 35 -> 30), the QP's p99 about
+    # 0.35 ms less, its solutions as close to the exact optimum (torque RMS
+    # 0.023 against 0.019 N m). The 22 s walk's figures move as with any
+    # change of the solves (footsteps 0.30 -> 0.35 mm mean); adapting rho
+    # every 50 iterations and 5 equilibration passes as well saved 0.05 ms
+    # more but moved them further (0.41 mm).
     mhpc: Mhpc = field(default_factory=lambda: Mhpc(
         horizon_steps=6, horizon_dt=0.04, weights=MhpcWeights(swing_foot=100.0, com=10.0),
-        gains=MhpcGains(com_kp=900.0, com_kd=60.0)))
+        gains=MhpcGains(com_kp=900.0, com_kd=60.0), osqp=OsqpSettings(check_dualgap=False)))
     # closed_loop: a swinging leg follows the open-loop tracker's joint
     # targets with the joint PD (kp, kd above) instead of the MHPC's torques.
     # Off: the MHPC's swing task follows the swing trajectory itself, and
