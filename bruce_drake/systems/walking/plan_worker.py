@@ -39,6 +39,9 @@ WORKER_NICE = 10
 # How long a take waits for a reply not there yet before the planner solves
 # in-process instead (the same plan either way).
 REPLY_WAIT_S = 0.001
+# How long the planner waits at construction for the worker to start (past
+# it, the plans are solved in-process until it has).
+START_WAIT_S = 30.0
 
 
 def _send(sock, obj) -> None:

@@ -157,9 +157,14 @@ class WalkingPlanner(LeafSystem):
             first = self.mpc.solve(0.0, x0, com0[:2])
         self.initial_plan = WalkingPlan(self.gait, first, self.com_height, p.swing_apex)
         if p.plan_worker:
-            from bruce_drake.systems.walking.plan_worker import PlanAhead
+            from bruce_drake.systems.walking.plan_worker import START_WAIT_S, PlanAhead
 
             self._ahead = PlanAhead(self.mpc)
+            # Ready before the first tick (here, at build time, off the
+            # control path): a worker still starting when the walk begins
+            # leaves the replans of its first 0.2-0.7 s (its imports) to the
+            # tick, 2-3 ms each. The plans are the same either way.
+            self._ahead.wait_ready(START_WAIT_S)
 
         # Optional: [CoM position (3), velocity (3)] from an estimator; when
         # connected, the MPC replans from it instead of its own prediction.
@@ -280,9 +285,13 @@ class WalkingPlanner(LeafSystem):
     def _update(self, context, state):
         plan = self._plan.Eval(context)
         sol = plan.solution
-        if self._ahead is not None and self._ahead.submitted_for is not sol and not self._com_state.HasValue(context):
+        if (self._ahead is not None and self._ahead.submitted_for is not sol and context.get_time() > sol.t0 + 1e-9
+                and not self._com_state.HasValue(context)):
             # A plan whose successor the worker is not solving: the
             # successor's arguments are known now; it solves them meanwhile.
+            # Sent on the tick after the one that made the plan (which has
+            # taken its solution from the worker already): the two costs
+            # (0.1-0.3 ms each) on two ticks, the worker one tick less.
             self._ahead.submit(*self._solve_arguments(sol, sol.t0 + sol.dt, None))
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
         state.get_mutable_discrete_state(self._tick_index).SetAtIndex(0, context.get_time())
