@@ -117,3 +117,22 @@ def test_recording_renders_in_a_real_browser(stand_run, tmp_path):
     dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
     assert 'data-engine="three.js' in dom  # the viewer started and made its WebGL canvas, offline
     assert "Animations" in dom  # the recorded animation has its player controls
+
+
+@pytest.mark.parametrize("example, mhpc", [("push_recovery", "controller"), ("walk_closed", "controller"),
+                                           ("jump", "landing_mhpc")])
+def test_every_mhpc_reads_the_estimators_health(example, mhpc):
+    """On the estimator, every MHPC reads its health (and falls back to
+    damping on a flag it cannot work with); on ground truth there is none."""
+    def health_source(scenario):
+        station = build_station(scenario, log=False)
+        station.close()  # a worker process, if any: only the wiring is looked at
+        for (dst, i), (src, o) in station.diagram.connection_map().items():
+            if dst.get_name() == mhpc and dst.get_input_port(i).get_name() == "health":
+                return src.get_name(), src.get_output_port(o).get_name()
+        return None
+
+    overrides = ["outputs.recording=false"]
+    assert health_source(load_scenario(f"examples/{example}.yaml", overrides)) == ("estimator", "health")
+    truth = load_scenario(f"examples/{example}.yaml", [*overrides, "state_source=ground_truth"])
+    assert health_source(truth) is None
