@@ -167,7 +167,9 @@ def _serve(sock):
             return  # the owner closed the socket with this tick in flight (the end of a run)
 
 
-def _shutdown(process, sock):
+def shutdown_child(process, sock) -> None:
+    """Closes a worker's socket (it exits when its end closes) and reaps the
+    process, killing it if it does not end within 2 s."""
     try:
         sock.close()
     finally:
@@ -225,7 +227,7 @@ class MhpcWorker:
         self._in_flight = None
         self.alive = True
         self.error = ""
-        self._finalizer = weakref.finalize(self, _shutdown, self.process, self._sock)
+        self._finalizer = weakref.finalize(self, shutdown_child, self.process, self._sock)
 
     def _fail(self, why: str):
         self.alive = False

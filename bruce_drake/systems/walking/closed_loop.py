@@ -255,7 +255,13 @@ class MhpcWalkingReference(LeafSystem):
         h = self._h
         p, v, yaw, yaw_rate = self.sole_centre(plan, side, t)
         a = (self.sole_centre(plan, side, t + h)[1] - self.sole_centre(plan, side, t - h)[1]) / (2.0 * h)
-        step = plan.gait.step_at(t)
+        self._sink(plan.gait.step_at(t), side, t, p, v, a)
+        return p, v, a, yaw, yaw_rate
+
+    def _sink(self, step, side: str, t: float, p, v, a) -> None:
+        """Lowers a swinging foot's target (p, v, a in place) by depth s^2
+        over the swing's phase s (see :meth:`swing`); ``step``: the gait's
+        step at t."""
         if self.touchdown_depth > 0 and step is not None and step.side == side:
             T = step.t_touchdown - step.t_liftoff
             s = min(max((t - step.t_liftoff) / T, 0.0), 1.0)
@@ -263,7 +269,6 @@ class MhpcWalkingReference(LeafSystem):
             p[2] -= d * s * s
             v[2] -= 2.0 * d * s / T
             a[2] -= 2.0 * d / (T * T)
-        return p, v, a, yaw, yaw_rate
 
     def reference(self, plan, t: float, anchor=None) -> np.ndarray:
         """The reference at t; with an ``anchor`` (see :class:`StanceFootAnchor`)
@@ -303,14 +308,7 @@ class MhpcWalkingReference(LeafSystem):
                      - self._sole_centre(plan, side, t - h, steps[0])[1]) / (2.0 * h)
             else:  # on the ground at t and t -/+ h: v is zero at both
                 a = np.zeros(3)
-            step = steps[1]
-            if self.touchdown_depth > 0 and step is not None and step.side == side:
-                T = step.t_touchdown - step.t_liftoff
-                s = min(max((t - step.t_liftoff) / T, 0.0), 1.0)
-                d = self.touchdown_depth
-                p[2] -= d * s * s
-                v[2] -= 2.0 * d * s / T
-                a[2] -= 2.0 * d / (T * T)
+            self._sink(steps[1], side, t, p, v, a)
             swing.append((p, v, a, yaw, yaw_rate))
         yaw = 0.5 * yaws  # plan.base_yaw(t): the feet's mean yaw
         if anchor is not None:

@@ -32,7 +32,7 @@ import weakref
 
 import numpy as np
 
-from bruce_drake.systems.mhpc_worker import WORKER_CWD, isolated_python
+from bruce_drake.systems.mhpc_worker import WORKER_CWD, isolated_python, shutdown_child
 
 READY = -1
 WORKER_NICE = 10
@@ -96,17 +96,6 @@ def _serve(sock) -> None:
         return  # the owner closed the socket
 
 
-def _shutdown(process, sock) -> None:
-    try:
-        sock.close()
-    finally:
-        try:
-            process.wait(timeout=2.0)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout=2.0)
-
-
 def _same(a, b) -> bool:
     """Bit-for-bit equal arguments (numbers, arrays, MpcSolutions by their
     QP solution and the fields a solve reads)."""
@@ -146,7 +135,7 @@ class PlanAhead:
         self.alive = True
         self.served = 0  # solutions taken from the worker (for benchmarks and tests)
         self.late = 0  # solutions not there in time (solved in-process)
-        self._finalizer = weakref.finalize(self, _shutdown, self.process, self._sock)
+        self._finalizer = weakref.finalize(self, shutdown_child, self.process, self._sock)
 
     def _read(self, timeout: float) -> bool:
         """Reads one message if one arrives within ``timeout`` s; False if none did."""
