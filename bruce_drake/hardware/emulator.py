@@ -298,6 +298,7 @@ class BruceEmulator:
         out: list[P.Frame] = []
         count = 0
         reading = None
+        sync_seq = None
         while True:
             msg, first = (first, None) if first is not None else (self.transport.recv(0.0), None)
             if msg is None:
@@ -317,8 +318,11 @@ class BruceEmulator:
             elif kind is P.FrameKind.SYNC:
                 if P.SENSE_NODE in self.faults.deaf:
                     continue
-                reading = reading or self.physics.read()
-                out += self._sense_frames(value.seq, reading)
+                # Answered after the batch, for the newest SYNC only: an emulator
+                # that fell behind (two SYNCs queued) would otherwise give the
+                # means to the older cycle, whose deadline has passed, and an
+                # empty mean to the cycle the host is waiting on.
+                sync_seq = value.seq
             elif kind is P.FrameKind.JOINT_CMD:
                 i = node - 1
                 if node in self.faults.deaf:
@@ -334,6 +338,8 @@ class BruceEmulator:
             elif kind is P.FrameKind.CONFIG_WRITE:
                 if node not in self.faults.deaf:
                     out.append(self._config(node, value))
+        if sync_seq is not None:
+            out += self._sense_frames(sync_seq, reading or self.physics.read())
         if count and now - self._last_health >= self.health_period:
             self._last_health = now
             out += [self._health(n, now) for n in P.ACTUATOR_NODES if n not in self.faults.deaf]
