@@ -101,14 +101,21 @@ def test_in_process_stand_through_the_can_path_matches_simulation(sim_robot):
     hw.close()
 
 
-def test_lcm_mode_block_and_driver_process_over_memq():
+def _lcm_mode_bench():
+    """The robot block in LCM mode over memq://, standing at q0, and a driver
+    with its emulator on a manual clock (the caller steps both)."""
     lcm = DrakeLcm("memq://")
     hw = hardware_config(mode="lcm", emulator=HardwareEmulator(enabled=True))
     block = BruceHardware(hw, lcm=lcm)
     q0 = np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)
-    diagram, simulator = _stand(block, q0, 0.1)
+    _, simulator = _stand(block, q0, 0.1)
     clock = ManualClock(10.0)
     driver, emulator = open_driver(hw, clock, emulator_physics=HeldPhysics(q0))
+    return lcm, hw, block, q0, simulator, clock, driver, emulator
+
+
+def test_lcm_mode_block_and_driver_process_over_memq():
+    lcm, hw, block, q0, simulator, clock, driver, emulator = _lcm_mode_bench()
     process = DriverProcess(hw, driver, DrakeLcmLink(lcm), emulator)
     period = 1.0 / hw.rate_hz
     for k in range(1, 40):
@@ -159,13 +166,7 @@ def test_lcm_mode_commands_damping_once_the_status_is_stale():
     from bruce_drake.hardware.lcmtypes import lcmt_bruce_command
     from bruce_drake.hardware.protocol import Mode
 
-    lcm = DrakeLcm("memq://")
-    hw = hardware_config(mode="lcm", emulator=HardwareEmulator(enabled=True))
-    block = BruceHardware(hw, lcm=lcm)
-    q0 = np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)
-    diagram, simulator = _stand(block, q0, 0.1)
-    clock = ManualClock(10.0)
-    driver, emulator = open_driver(hw, clock, emulator_physics=HeldPhysics(q0))
+    lcm, hw, block, q0, simulator, clock, driver, emulator = _lcm_mode_bench()
     sent = []
     lcm.Subscribe(hw.command_channel, lambda data: sent.append(lcmt_bruce_command.decode(data)))
     process = DriverProcess(hw, driver, DrakeLcmLink(lcm), emulator)
