@@ -42,6 +42,7 @@ from bruce_drake.systems.baseline import Damping, Impedance
 from bruce_drake.systems.estimator import EstimatorConfig
 from bruce_drake.systems.jump import Jump
 from bruce_drake.systems.mhpc import Mhpc
+from bruce_drake.systems.operate import Operate
 from bruce_drake.systems.pushes import Push
 from bruce_drake.systems.scene import FlatGround, SeesawBoard
 from bruce_drake.systems.seesaw import Seesaw
@@ -51,7 +52,7 @@ from bruce_drake.systems.walking.config import Walk
 
 __all__ = [
     "CanBus", "ConfigError", "ContactSwitchConfig", "Damping", "EncoderConfig", "EstimatorConfig", "FlatGround",
-    "Hardware", "HardwareEmulator", "Impedance", "ImuConfig", "InitialState", "Jump", "Mhpc", "ModelConfig",
+    "Hardware", "HardwareEmulator", "Impedance", "ImuConfig", "InitialState", "Jump", "Mhpc", "ModelConfig", "Operate",
     "Outputs", "Push", "STATE_SOURCES", "Scenario", "Seesaw", "SeesawBoard", "Sim", "TaggedLoader", "Walk",
     "apply_override", "check_schema", "controller_model_config", "dump_scenario", "load_scenario",
     "loads_scenario",
@@ -66,10 +67,15 @@ class InitialState:
     drop_height: float = 0.0
     base_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     base_velocity: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # > 0: crouched, the standing posture lowered to this base height [m]
+    # (feet flat, where standing puts them); 0: standing.
+    base_height: float = 0.0
 
     def validate(self, prefix: str) -> None:
         if self.drop_height < 0:
             raise ConfigError(f"{prefix}.drop_height: must be >= 0, got {self.drop_height}")
+        if not 0 <= self.base_height <= 1.0:
+            raise ConfigError(f"{prefix}.base_height: must be in [0, 1] m (0: standing), got {self.base_height}")
         for key in ("base_offset", "base_velocity"):
             if len(getattr(self, key)) != 3:
                 raise ConfigError(f"{prefix}.{key}: expected 3 values, got {len(getattr(self, key))}")
@@ -101,7 +107,7 @@ class Scenario:
     # The controller's own model, separate from the simulated plant's. Unset:
     # the same as the robot's model (no model error); on hardware, 'paper'.
     controller_model: Optional[ModelConfig] = None
-    controller: Union[Impedance, Damping, Mhpc, Jump, Seesaw, Walk] = field(default_factory=Impedance)
+    controller: Union[Impedance, Damping, Mhpc, Jump, Seesaw, Walk, Operate] = field(default_factory=Impedance)
     duration: float = 2.0
     realtime_rate: float = 0.0  # 0 runs as fast as possible
     initial_state: InitialState = field(default_factory=InitialState)
@@ -140,7 +146,11 @@ class Scenario:
 
     def _validate_controller(self) -> None:
         controller = self.controller
-        if isinstance(controller, _PAIR_VALIDATED):
+        if isinstance(controller, Operate):
+            problems = [f"controller.{key}: {message}" for key, message in controller.validate()]
+            if problems:
+                raise ConfigError(*problems)
+        elif isinstance(controller, _PAIR_VALIDATED):
             for key, message in controller.validate():
                 raise ConfigError(f"controller.{key}: {message}")
             positive(controller, "controller", ("rate_hz",))

@@ -148,7 +148,8 @@ def save_plots(station: Station, context, out: Path) -> list[str]:
 def _set_initial_state(station: Station, context) -> None:
     init = station.scenario.initial_state
     robot_context = station.robot.GetMyMutableContextFromRoot(context)
-    station.robot.set_standing_state(robot_context, init.drop_height, init.base_offset, init.base_velocity)
+    station.robot.set_standing_state(robot_context, init.drop_height, init.base_offset, init.base_velocity,
+                                    init.base_height)
 
 
 def _advance_in_chunks(simulator, context, duration: float, progress: bool) -> None:

@@ -20,12 +20,14 @@ from pydrake.systems.primitives import VectorLogSink
 from bruce_drake import ports
 from bruce_drake.config import Damping, Hardware, Impedance, Mhpc, Scenario, Sim, Walk, controller_model_config
 from bruce_drake.models.description import BruceModel, make_bruce_plant
+from bruce_drake.models.postures import crouched_state_q
 from bruce_drake.sides import ControllerSide, SideInputs
 from bruce_drake.systems.baseline import add_damping_side, add_impedance_side
 from bruce_drake.systems.estimator import ContactSwitchEstimator
 from bruce_drake.systems.jump import Jump
 from bruce_drake.systems.jump_landing import add_jump_side
 from bruce_drake.systems.mhpc import add_mhpc_side
+from bruce_drake.systems.operate import Operate, add_operate_side
 from bruce_drake.systems.seesaw import Seesaw, add_seesaw_side
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
 from bruce_drake.systems.walking.side import add_walk_side
@@ -60,7 +62,7 @@ class Station:
 
 CONTROLLER_FACTORIES: dict[type, Callable[[SideInputs, object], ControllerSide]] = {
     Impedance: add_impedance_side, Damping: add_damping_side, Mhpc: add_mhpc_side, Walk: add_walk_side,
-    Jump: add_jump_side, Seesaw: add_seesaw_side,
+    Jump: add_jump_side, Seesaw: add_seesaw_side, Operate: add_operate_side,
 }
 
 
@@ -73,7 +75,9 @@ def add_estimator(builder, scenario: Scenario, robot, model: BruceModel) -> Cont
     the configured convention)."""
     config = scenario.estimator
     if isinstance(scenario.robot, Sim):
-        offset = scenario.initial_state.base_offset
+        offset = list(scenario.initial_state.base_offset)
+        if scenario.initial_state.base_height > 0:  # crouched: the base moved with the soles
+            offset[0] += crouched_state_q(model, scenario.initial_state.base_height)[model.base_q_start + 4]
         xy = [config.initial_base_xy[0] + offset[0], config.initial_base_xy[1] + offset[1]]
         config = dataclasses.replace(config, initial_base_xy=xy)
     estimator = builder.AddNamedSystem("estimator", ContactSwitchEstimator(config, model))

@@ -23,7 +23,7 @@ def simulate(station, context, duration: float) -> dict:
     for ``duration`` s; returns {log name: (times, data)}."""
     init = station.scenario.initial_state
     station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(context), init.drop_height,
-                                     init.base_offset, init.base_velocity)
+                                     init.base_offset, init.base_velocity, init.base_height)
     simulator = Simulator(station.diagram, context)
     simulator.Initialize()
     simulator.AdvanceTo(duration)

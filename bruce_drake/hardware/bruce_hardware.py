@@ -343,13 +343,14 @@ class BruceHardware(Diagram):
         ds = self.driver_system
         return ds.emulator.physics if ds is not None and ds.emulator is not None else None
 
-    def set_standing_state(self, context=None, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0)):
+    def set_standing_state(self, context=None, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0),
+                           base_height=0.0):
         """The emulated robot's initial state (as SimBruce's); ``context`` is unused
         (the emulated plant has its own). On a robot, the robot is where it is:
         nothing happens."""
         physics = self.emulated_physics
         if physics is not None and hasattr(physics, "set_standing_state"):
-            physics.set_standing_state(drop_height, base_offset, base_velocity)
+            physics.set_standing_state(drop_height, base_offset, base_velocity, base_height)
 
     def summary(self) -> dict:
         """The driver's figures for a run's summary.json."""

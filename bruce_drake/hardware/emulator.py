@@ -158,9 +158,10 @@ class PlantPhysics:
                        for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS, ports.APPLIED_TORQUE)}
         self.simulator.Initialize()
 
-    def set_standing_state(self, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0)) -> None:
+    def set_standing_state(self, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0),
+                           base_height=0.0) -> None:
         """The initial state (before the first service), as SimBruce.set_standing_state."""
-        self.robot.set_standing_state(self.context, drop_height, base_offset, base_velocity)
+        self.robot.set_standing_state(self.context, drop_height, base_offset, base_velocity, base_height)
         self.simulator.Initialize()
 
     def advance_to(self, t: float, law: MotorLaw) -> None:

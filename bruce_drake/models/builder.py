@@ -77,6 +77,14 @@ def _box(size):
     return f"<box><size>{_fmt(size)}</size></box>"
 
 
+def _collision(name, pose, geometry, friction):
+    return (
+        f'<collision name="{name}"><pose>{_fmt(pose)} 0 0 0</pose><geometry>{geometry}</geometry>'
+        f"<drake:proximity_properties><drake:mu_dynamic>{friction}</drake:mu_dynamic>"
+        f"<drake:mu_static>{friction}</drake:mu_static></drake:proximity_properties></collision>"
+    )
+
+
 def joint_origins(params: RobotParams, side: str) -> dict:
     """Origin of each joint of one leg in the base frame at the zero pose."""
     hip = np.array(_mirror(params.hip_origin, side))
@@ -96,6 +104,10 @@ def build_sdf(params: RobotParams, friction: float = 0.8) -> str:
         '<link name="base">',
         _inertial(params.body, "r"),
         _visual("body", [0, 0, params.body_visual_size[2] / 2], _box(params.body_visual_size), grey),
+        # Body and legs collide too (boxes: Drake's point contact has no
+        # cylinder against the ground), so that a crouch, a knee on the
+        # ground or a fall rest on them; the feet touch only at toe and heel.
+        _collision("body_collision", [0, 0, params.body_visual_size[2] / 2], _box(params.body_visual_size), friction),
         _visual("pelvis", [params.hip_origin[0], 0, params.hip_origin[2] / 2],
                 _box([0.05, 2 * abs(params.hip_origin[1]) + 0.04, abs(params.hip_origin[2])]), dark),
         "</link>",
@@ -115,8 +127,13 @@ def build_sdf(params: RobotParams, friction: float = 0.8) -> str:
                 body.append(_visual("motor", [0, 0, 0.01], _cylinder(0.03, 0.03), dark))
             elif part == "thigh":
                 body.append(_visual("thigh", [0, 0, -params.thigh_length / 2], _cylinder(0.022, params.thigh_length), orange))
+                body.append(_collision(f"{side}_thigh_collision", [0, 0, -params.thigh_length / 2],
+                                       _box([0.044, 0.044, params.thigh_length]), friction))
             elif part == "calf":
                 body.append(_visual("calf", [0, 0, -params.calf_length / 2], _cylinder(0.012, params.calf_length), grey))
+                # Shortened at the ankle end so that it never reaches the ground before the sole.
+                body.append(_collision(f"{side}_calf_collision", [0, 0, -0.4 * params.calf_length],
+                                       _box([0.024, 0.024, 0.8 * params.calf_length]), friction))
             elif part == "foot":
                 length = params.toe[0] - params.heel[0]
                 mid = (params.toe[0] + params.heel[0]) / 2
@@ -151,6 +168,15 @@ def add_bruce(plant: MultibodyPlant, params: RobotParams, friction: float = 0.8)
     parser = Parser(plant)
     (instance,) = parser.AddModelsFromString(build_sdf(params, friction), "sdf")
     return instance
+
+
+def exclude_self_collisions(plant: MultibodyPlant, scene_graph, instance) -> None:
+    """No contact between two of the robot's own geometries (Drake filters
+    only bodies joined by a joint; a crouch brings thigh and body together)."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+    ids = [g for b in plant.GetBodyIndices(instance) for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))]
+    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids)))
 
 
 def foot_body_name(side: str) -> str:

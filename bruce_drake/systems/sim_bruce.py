@@ -28,10 +28,11 @@ from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from bruce_drake import ports
-from bruce_drake.models.builder import add_bruce
+from bruce_drake.models.builder import add_bruce, exclude_self_collisions
 from bruce_drake.models.config import resolve_params
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_JOINTS
+from bruce_drake.models.postures import crouched_state_q
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators
 from bruce_drake.systems.pushes import Push, PushSchedule
@@ -96,6 +97,7 @@ class SimBruce(Diagram):
         seesaw = config.scene if isinstance(config.scene, SeesawBoard) else None
         self.board_joint = add_seesaw(plant, seesaw, config.friction) if seesaw else None
         plant.Finalize()
+        exclude_self_collisions(plant, scene_graph, instance)
         self.model = BruceModel(self.params, plant, instance)
         self.state_model = make_bruce_plant(self.params) if seesaw else self.model
         m = self.model
@@ -180,12 +182,18 @@ class SimBruce(Diagram):
         builder.BuildInto(self)
         self.set_name("sim_bruce")
 
-    def set_standing_state(self, context, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0)):
+    def set_standing_state(self, context, drop_height=0.0, base_offset=(0, 0, 0), base_velocity=(0, 0, 0),
+                           base_height=0.0):
         """Puts the robot (``context``: this block's context) in the nominal
         standing posture, lifted by
-        ``drop_height`` (its soles that high above the ground)."""
+        ``drop_height`` (its soles that high above the ground). With
+        ``base_height`` [m] > 0, the standing posture lowered to that base
+        height (a crouch, models/postures.py), its feet where the standing
+        posture has them."""
         m = self.model
         q = m.q_nominal.copy()
+        if base_height > 0:
+            q = crouched_state_q(m, base_height)
         q[m.base_q_start + 4 : m.base_q_start + 7] += np.asarray(base_offset, float) + [0, 0, drop_height]
         if self.board_joint is not None:  # on the board, the middle of the feet over the pivot
             board = self.config.scene

@@ -1,0 +1,183 @@
+"""Operating BRUCE through its modes: the ``!Operate`` controller.
+
+The side is the behaviour supervisor (systems/supervisor.py) over the
+behaviours the scenario configures: damping, the stand-up and crouch moves
+and the standing MHPC (``balance``). Its requests come from the scenario's
+timeline, ``commands``: each item applies from its time ``t`` on -- a mode
+to ask for (``mode``; empty keeps the mode) and the walking velocity and CoM
+offset to hold.
+
+@system{ CommandTimeline, @output_port{request} }
+
+``request`` (supervisor.REQUEST_SIZE): the last item with ``t`` <= now, its
+sequence number its index + 1 (0 before the first). Items at the same time:
+the last one counts.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from bruce_drake import ports
+from bruce_drake.models.postures import lowered_posture
+from bruce_drake.sides import ABSENT, ControllerSide, Report, Reports, SideInputs
+from bruce_drake.systems.baseline import DampingController
+from bruce_drake.systems.mhpc import CentroidalReference, MhpcReport, add_mhpc_controller
+from bruce_drake.systems.mhpc_qp import Mhpc
+from bruce_drake.systems.supervisor import (
+    MODE_NAMES,
+    REFUSAL_TEXT,
+    REQUEST_SIZE,
+    SAFETY_TEXT,
+    STATUS,
+    BehaviourSupervisor,
+    Mode,
+    PostureMove,
+    PostureMoveController,
+    Refusal,
+    Safety,
+    SupervisorLimits,
+    pack_request,
+    transitions,
+)
+
+
+@dataclass
+class Command:
+    """One item of the timeline (see the module docstring)."""
+
+    t: float = 0.0
+    mode: str = ""
+    velocity: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    com_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+def _default_crouch() -> PostureMove:
+    return PostureMove(duration=1.5, gain_ramp=0.0, base_height=0.27)
+
+
+@dataclass
+class Operate:
+    """The supervisor and its behaviours. ``start_mode``: the mode at t = 0
+    (``damp``: set down crouched, ``initial_state.base_height``, or
+    standing; ``balance``: standing)."""
+
+    start_mode: str = "damp"
+    damp_kd: float = 0.5
+    stand_up: PostureMove = field(default_factory=PostureMove)
+    crouch: PostureMove = field(default_factory=_default_crouch)
+    balance: Mhpc = field(default_factory=Mhpc)
+    limits: SupervisorLimits = field(default_factory=SupervisorLimits)
+    commands: list[Command] = field(default_factory=list)
+
+    def validate(self) -> list[tuple[str, str]]:
+        """(key, message) for every bad value."""
+        bad = []
+        if self.start_mode not in ("damp", "balance"):
+            bad.append(("start_mode", f"expected damp or balance, got '{self.start_mode}'"))
+        if not self.damp_kd >= 0:
+            bad.append(("damp_kd", f"a gain, must be >= 0, got {self.damp_kd}"))
+        for name in ("stand_up", "crouch", "balance", "limits"):
+            bad += [(f"{name}.{k}", m) for k, m in getattr(self, name).validate()]
+        t_prev = 0.0
+        for i, c in enumerate(self.commands):
+            key = f"commands[{i}]"
+            if not c.t >= t_prev:
+                bad.append((f"{key}.t", f"must be >= 0 and >= the previous item's ({t_prev} s), got {c.t}"))
+            t_prev = max(t_prev, c.t)
+            if c.mode and c.mode not in MODE_NAMES:
+                bad.append((f"{key}.mode", f"expected one of {', '.join(MODE_NAMES)} (or empty), got '{c.mode}'"))
+            for vec in ("velocity", "com_offset"):
+                if len(getattr(c, vec)) != 3:
+                    bad.append((f"{key}.{vec}", f"expected 3 values, got {len(getattr(c, vec))}"))
+        return bad
+
+
+class CommandTimeline(LeafSystem):
+    """See the module docstring."""
+
+    def __init__(self, commands: list[Command]):
+        super().__init__()
+        self._times = np.array([c.t for c in commands], float)
+        self._requests = np.array([pack_request(i + 1, c.mode or None, c.velocity, c.com_offset)
+                                   for i, c in enumerate(commands)]).reshape(-1, REQUEST_SIZE)
+        self.DeclareVectorOutputPort("request", REQUEST_SIZE, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        k = int(np.searchsorted(self._times, context.get_time(), side="right"))
+        output.SetFromVector(self._requests[k - 1] if k > 0 else np.zeros(REQUEST_SIZE))
+
+
+class OperateReport(Report):
+    """Each mode's entry times, each transition and whether it completed, the
+    refused requests and the safety damp, from the supervisor's ``status`` log."""
+
+    def summarize(self, logs, robot_model) -> dict:
+        log = logs["supervisor"]
+        t, status = log.sample_times(), log.data().T
+        if len(t) < 2:
+            return {ABSENT: {"operate": "fewer than two supervisor samples logged"}}
+        moves = transitions(t, status)
+        entries = {}
+        for m in moves:
+            entries.setdefault(m["to"], []).append(m["t"])
+        refused = []
+        seqs = status[:, STATUS["refused_seq"]]
+        for i in np.flatnonzero(np.diff(seqs) != 0) + 1:
+            mode = int(status[i, STATUS["refused_mode"]])
+            refused.append({"t": float(t[i]), "mode": MODE_NAMES[mode] if 0 <= mode < len(MODE_NAMES) else str(mode),
+                            "reason": REFUSAL_TEXT[Refusal(int(status[i, STATUS["refusal"]]))]})
+        safety = Safety(int(status[-1, STATUS["safety"]]))
+        return {
+            "operate_final_mode": MODE_NAMES[int(status[-1, STATUS["mode"]])],
+            "operate_mode_entries_s": entries,
+            "operate_transitions": moves,
+            "operate_transitions_completed": all(m["completed"] for m in moves),
+            "operate_refused": refused,
+            "operate_safety_damp": SAFETY_TEXT[safety],
+        }
+
+
+def add_operate_side(inputs: SideInputs, config: Operate) -> ControllerSide:
+    """The supervisor (``supervisor``) with the damping (``damp``), stand-up
+    (``stand_up``), crouch (``crouch``) and balance MHPC (``balance``, on a
+    CentroidalReference ``balance_reference``) behaviours and the timeline
+    (``commands``). The MHPC's diagnostics are the side's."""
+    b, model, robot = inputs.builder, inputs.model, inputs.robot
+    rate = config.limits.rate_hz
+    timeline = b.AddNamedSystem("commands", CommandTimeline(config.commands))
+    damp = b.AddNamedSystem("damp", DampingController(config.damp_kd))
+    stand_up = b.AddNamedSystem("stand_up", PostureMoveController(
+        model, config.stand_up, Mode.STAND_UP, _target(model, config.stand_up), rate))
+    crouch = b.AddNamedSystem("crouch", PostureMoveController(
+        model, config.crouch, Mode.CROUCH, _target(model, config.crouch), rate))
+    reference = b.AddNamedSystem("balance_reference", CentroidalReference(model, config.balance))
+    balance = add_mhpc_controller(b, model, config.balance, inputs.state, reference.get_output_port(),
+                                  name="balance", health=inputs.health)
+    # The moves hand over when their targets arrive and the feet settle.
+    done = {Mode.STAND_UP: config.stand_up.duration, Mode.CROUCH: config.crouch.duration + 0.3}
+    supervisor = b.AddNamedSystem("supervisor", BehaviourSupervisor(
+        model, config.limits, {Mode.STAND_UP, Mode.BALANCE, Mode.CROUCH}, done,
+        start=Mode[config.start_mode.upper()], with_health=inputs.health is not None))
+    b.Connect(inputs.state, supervisor.GetInputPort("state"))
+    for name in (ports.JOINT_STATE, ports.CONTACTS):
+        b.Connect(robot.GetOutputPort(name), supervisor.GetInputPort(name))
+    if inputs.health is not None:
+        b.Connect(inputs.health, supervisor.GetInputPort("health"))
+    b.Connect(timeline.get_output_port(), supervisor.GetInputPort("request"))
+    b.Connect(robot.GetOutputPort(ports.JOINT_STATE), damp.GetInputPort(ports.JOINT_STATE))
+    for move in (stand_up, crouch):
+        b.Connect(robot.GetOutputPort(ports.JOINT_STATE), move.GetInputPort(ports.JOINT_STATE))
+        b.Connect(supervisor.GetOutputPort("status"), move.GetInputPort("status"))
+    for mode, system in ((Mode.DAMP, damp), (Mode.STAND_UP, stand_up), (Mode.CROUCH, crouch),
+                         (Mode.BALANCE, balance)):
+        b.Connect(system.GetOutputPort(ports.COMMAND), supervisor.GetInputPort(f"command_{MODE_NAMES[mode]}"))
+    report = Reports((OperateReport(), MhpcReport(balance)))
+    return ControllerSide("operate", supervisor.GetOutputPort(ports.COMMAND), balance.GetOutputPort("diagnostics"),
+                          loggers={"supervisor": inputs.log(supervisor.GetOutputPort("status"))}, report=report,
+                          close=(balance.close,))
+
+
+def _target(model, move: PostureMove) -> np.ndarray:
+    return model.q_nominal_joints if move.base_height == 0 else lowered_posture(model, move.base_height)
