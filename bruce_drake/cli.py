@@ -1,4 +1,5 @@
-"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``emulate``, ``operator``, ``monitor``."""
+"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``emulate``, ``operator``, ``monitor``,
+``behave``."""
 
 import argparse
 import json
@@ -67,6 +68,12 @@ def cmd_monitor(args) -> int:
                         duration=args.duration if args.duration is not None else float("inf"))
 
 
+def cmd_behave(args) -> int:
+    from bruce_drake.behave import main as behave_main
+
+    return behave_main(args.mode, args.velocity, args.com_offset, args.lcm_url, args.channel)
+
+
 def main(argv=None) -> int:
     # --debug before or after the command; given nowhere, False.
     debug = argparse.ArgumentParser(add_help=False)
@@ -123,6 +130,19 @@ def main(argv=None) -> int:
     monitor.add_argument("--lcm-url", help="override the LCM URL")
     monitor.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
     monitor.set_defaults(func=cmd_monitor)
+
+    from bruce_drake.behave import DEFAULT_CHANNEL, DEFAULT_URL
+    from bruce_drake.systems.supervisor import MODE_NAMES
+
+    behave = sub.add_parser("behave", help="ask a running behaviour supervisor (!Operate with lcm_url) for a mode")
+    behave.add_argument("mode", choices=(*MODE_NAMES, "keep"), help="the mode; keep: only velocity/CoM offset")
+    behave.add_argument("--velocity", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("VX", "VY", "WZ"),
+                        help="walking velocity [m/s, m/s, rad/s]")
+    behave.add_argument("--com-offset", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("DX", "DY", "DZ"),
+                        help="balance CoM offset [m]")
+    behave.add_argument("--lcm-url", default=DEFAULT_URL, help=f"the LCM URL (default {DEFAULT_URL})")
+    behave.add_argument("--channel", default=DEFAULT_CHANNEL, help=f"the channel (default {DEFAULT_CHANNEL})")
+    behave.set_defaults(func=cmd_behave)
 
     args = parser.parse_args(argv)
     try:

@@ -320,3 +320,55 @@ def test_operate_stands_up_balances_and_crouches_into_damping(tmp_path):
     tilt = np.degrees(2 * np.arcsin(np.linalg.norm(state[:, 1:3], axis=1)))
     assert tilt[t < 4.0].max() < 5.0  # upright until damping lets it settle
     assert z[-1] > 0.1  # it rests on its body and legs, not through the floor
+
+
+@pytest.mark.slow
+def test_requests_over_lcm_reach_the_supervisor():
+    import time
+
+    import lcm
+    from lcm_loopback import channel, udpm_url
+
+    from bruce_drake.behave import make_request, publish
+    from bruce_drake.station import build_station
+
+    url, ch = udpm_url(), channel("BEHAVE")
+    scenario = loads_scenario(f"""
+initial_state: {{base_height: 0.27}}
+controller: !Operate {{lcm_url: "{url}", lcm_channel: {ch}}}
+duration: 2.0
+outputs: {{recording: false, plots: false}}
+""")
+    station = build_station(scenario)
+    try:
+        ctx = station.diagram.CreateDefaultContext()
+        station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(ctx), base_height=0.27)
+        simulator = Simulator(station.diagram, ctx)
+        simulator.Initialize()
+        supervisor = station.diagram.GetSubsystemByName("supervisor")
+        lc = lcm.LCM(url)
+
+        def status(name):
+            return supervisor.GetOutputPort("status").Eval(supervisor.GetMyContextFromRoot(ctx))[STATUS[name]]
+
+        def run_until(done, limit_s=1.0):
+            deadline = time.monotonic() + 5.0
+            t_end = ctx.get_time() + limit_s
+            while not done() and ctx.get_time() < t_end and time.monotonic() < deadline:
+                time.sleep(0.002)  # the UDP datagram's way back
+                simulator.AdvanceTo(ctx.get_time() + 0.01)
+            return done()
+
+        publish(make_request("stand_up", seq=10), lcm=lc, channel=ch)
+        assert run_until(lambda: status("mode") == Mode.STAND_UP)
+        publish(make_request("damp", seq=9), lcm=lc, channel=ch)  # older than the last: ignored
+        run_until(lambda: False, 0.05)
+        assert status("mode") == Mode.STAND_UP
+        fly = make_request("", seq=11)
+        fly.mode = "fly"
+        publish(fly, lcm=lc, channel=ch)
+        assert run_until(lambda: status("refusal") == Refusal.UNKNOWN)
+        publish(make_request("crouch", seq=12), lcm=lc, channel=ch)
+        assert run_until(lambda: status("mode") == Mode.CROUCH)
+    finally:
+        station.close()

@@ -12,6 +12,10 @@ offset to hold.
 ``request`` (supervisor.REQUEST_SIZE): the last item with ``t`` <= now, its
 sequence number its index + 1 (0 before the first). Items at the same time:
 the last one counts.
+
+With ``lcm_url``, requests also come over LCM (``lcmt_bruce_behaviour_command``
+on ``lcm_channel``, from ``bruce-drake behave`` or any program): the
+:class:`RequestMerge` passes on each new request of either source.
 """
 
 from dataclasses import dataclass, field
@@ -27,10 +31,12 @@ from bruce_drake.systems.mhpc import CentroidalReference, MhpcReport, add_mhpc_c
 from bruce_drake.systems.mhpc_qp import Mhpc
 from bruce_drake.systems.supervisor import (
     MODE_NAMES,
+    NO_MODE,
     REFUSAL_TEXT,
     REQUEST_SIZE,
     SAFETY_TEXT,
     STATUS,
+    UNKNOWN_MODE,
     BehaviourSupervisor,
     Mode,
     PostureMove,
@@ -70,6 +76,11 @@ class Operate:
     balance: Mhpc = field(default_factory=Mhpc)
     limits: SupervisorLimits = field(default_factory=SupervisorLimits)
     commands: list[Command] = field(default_factory=list)
+    # Requests over LCM too (lcmt_bruce_behaviour_command on lcm_channel;
+    # `bruce-drake behave`) when lcm_url is given, e.g.
+    # udpm://239.255.76.67:7667?ttl=0.
+    lcm_url: str = ""
+    lcm_channel: str = "BRUCE_BEHAVIOUR"
 
     def validate(self) -> list[tuple[str, str]]:
         """(key, message) for every bad value."""
@@ -80,6 +91,10 @@ class Operate:
             bad.append(("damp_kd", f"a gain, must be >= 0, got {self.damp_kd}"))
         for name in ("stand_up", "crouch", "balance", "limits"):
             bad += [(f"{name}.{k}", m) for k, m in getattr(self, name).validate()]
+        if self.lcm_url and not self.lcm_url.startswith(("udpm://", "memq://", "file://", "tcpq://")):
+            bad.append(("lcm_url", f"expected an LCM URL (udpm://..., memq://), got '{self.lcm_url}'"))
+        if self.lcm_url and not self.lcm_channel:
+            bad.append(("lcm_channel", "must name a channel"))
         t_prev = 0.0
         for i, c in enumerate(self.commands):
             key = f"commands[{i}]"
@@ -107,6 +122,58 @@ class CommandTimeline(LeafSystem):
     def _calc(self, context, output: BasicVector):
         k = int(np.searchsorted(self._times, context.get_time(), side="right"))
         output.SetFromVector(self._requests[k - 1] if k > 0 else np.zeros(REQUEST_SIZE))
+
+
+def request_from_lcm(msg) -> np.ndarray:
+    """A request vector from an ``lcmt_bruce_behaviour_command`` (seq as
+    sent); a mode name that is not one stays a mode the supervisor refuses
+    as unknown."""
+    if not msg.mode:
+        mode = NO_MODE
+    else:
+        mode = float(MODE_NAMES.index(msg.mode)) if msg.mode in MODE_NAMES else UNKNOWN_MODE
+    return np.array([float(msg.seq), mode, *msg.velocity, *msg.com_offset], float)
+
+
+class RequestMerge(LeafSystem):
+    """The supervisor's requests from the timeline and, when present, the LCM
+    behaviour channel, in the order they come: each new request of either
+    (a seq above that source's last) is passed on with the next sequence
+    number of this output. Sampled at ``rate_hz`` (the request of a tick
+    applies from the next one); state in the Context.
+
+    @system{ RequestMerge, @input_port{timeline} @input_port{lcm (optional)},
+        @output_port{request} }
+
+    ``lcm``: the newest ``lcmt_bruce_behaviour_command`` (Drake's
+    LcmSubscriberSystem output; seq 0 before the first)."""
+
+    def __init__(self, rate_hz: float, with_lcm: bool):
+        super().__init__()
+        self._timeline = self.DeclareVectorInputPort("timeline", REQUEST_SIZE)
+        self._lcm = None
+        if with_lcm:
+            from pydrake.common.value import AbstractValue
+
+            from bruce_drake.hardware.lcmtypes import lcmt_bruce_behaviour_command
+
+            self._lcm = self.DeclareAbstractInputPort("lcm", AbstractValue.Make(lcmt_bruce_behaviour_command()))
+        # [last timeline seq, last LCM seq, the request passed on]
+        self._xd = self.DeclareDiscreteState(np.zeros(2 + REQUEST_SIZE))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
+        self.DeclareVectorOutputPort("request", REQUEST_SIZE, lambda c, o: o.SetFromVector(
+            c.get_discrete_state(self._xd).get_value()[2:]), prerequisites_of_calc={self.xd_ticket()})
+
+    def _update(self, context, state):
+        x = context.get_discrete_state(self._xd).get_value().copy()
+        incoming = [self._timeline.Eval(context)]
+        if self._lcm is not None:
+            incoming.append(request_from_lcm(self._lcm.Eval(context)))
+        for source, request in enumerate(incoming):  # both new in one tick: the LCM one last, so it holds
+            if request[0] > x[source]:
+                x[source] = request[0]
+                x[2:] = np.concatenate([[x[2] + 1.0], request[1:]])
+        state.get_mutable_vector(self._xd).set_value(x)
 
 
 class OperateReport(Report):
@@ -165,7 +232,19 @@ def add_operate_side(inputs: SideInputs, config: Operate) -> ControllerSide:
         b.Connect(robot.GetOutputPort(name), supervisor.GetInputPort(name))
     if inputs.health is not None:
         b.Connect(inputs.health, supervisor.GetInputPort("health"))
-    b.Connect(timeline.get_output_port(), supervisor.GetInputPort("request"))
+    merge = b.AddNamedSystem("requests", RequestMerge(rate, with_lcm=bool(config.lcm_url)))
+    b.Connect(timeline.get_output_port(), merge.GetInputPort("timeline"))
+    if config.lcm_url:
+        from pydrake.lcm import DrakeLcm
+        from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+
+        from bruce_drake.hardware.lcmtypes import lcmt_bruce_behaviour_command
+
+        iface = b.AddNamedSystem("behaviour_lcm", LcmInterfaceSystem(lcm=DrakeLcm(config.lcm_url)))
+        sub = b.AddNamedSystem("behaviour_subscriber", LcmSubscriberSystem.Make(
+            channel=config.lcm_channel, lcm_type=lcmt_bruce_behaviour_command, lcm=iface, use_cpp_serializer=False))
+        b.Connect(sub.get_output_port(), merge.GetInputPort("lcm"))
+    b.Connect(merge.get_output_port(), supervisor.GetInputPort("request"))
     b.Connect(robot.GetOutputPort(ports.JOINT_STATE), damp.GetInputPort(ports.JOINT_STATE))
     for move in (stand_up, crouch):
         b.Connect(robot.GetOutputPort(ports.JOINT_STATE), move.GetInputPort(ports.JOINT_STATE))

@@ -118,6 +118,7 @@ SAFETY_TEXT = {Safety.NONE: "", Safety.TILT: "tilted beyond fall_tilt_deg",
 REQUEST_FIELDS = ("seq", "mode", "vx", "vy", "wz", "com_dx", "com_dy", "com_dz")
 REQUEST_SIZE = len(REQUEST_FIELDS)
 NO_MODE = -1.0  # a request that changes only the velocity or the CoM offset
+UNKNOWN_MODE = 99.0  # a request naming no mode (refused as Refusal.UNKNOWN)
 
 STATUS_FIELDS = ("mode", "entry_time", "previous", "blend", "request_seq", "refused_seq", "refusal",
                  "refused_mode", "safety", "transitions")

@@ -11,8 +11,10 @@ driver live elsewhere; this package only defines the messages:
   per-node reply age, driver state with the reason of its last transition,
   the answer to the last operator request, counters, IMU and foot contacts.
 * ``lcmt_bruce_operator`` — enable, disable, damp, clear, e-stop; seq, sender.
+* ``lcmt_bruce_behaviour_command`` — a request to the behaviour supervisor:
+  mode, walking velocity, CoM offset; seq, sender.
 """
 
-from .bruce_lcm import lcmt_bruce_command, lcmt_bruce_operator, lcmt_bruce_status
+from .bruce_lcm import lcmt_bruce_behaviour_command, lcmt_bruce_command, lcmt_bruce_operator, lcmt_bruce_status
 
-__all__ = ["lcmt_bruce_command", "lcmt_bruce_operator", "lcmt_bruce_status"]
+__all__ = ["lcmt_bruce_behaviour_command", "lcmt_bruce_command", "lcmt_bruce_operator", "lcmt_bruce_status"]

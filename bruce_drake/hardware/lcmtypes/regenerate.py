@@ -9,7 +9,8 @@ which may be what is missing or broken)
 
 which runs, from this directory::
 
-    lcm-gen --python --ppath . lcmt_bruce_command.lcm lcmt_bruce_operator.lcm lcmt_bruce_status.lcm
+    lcm-gen --python --ppath . lcmt_bruce_behaviour_command.lcm lcmt_bruce_command.lcm \
+        lcmt_bruce_operator.lcm lcmt_bruce_status.lcm
 
 lcm-gen writes ``bruce_lcm/`` (a package with relative imports, so it imports
 as ``bruce_drake.hardware.lcmtypes.bruce_lcm``). lcm-gen keeps import lines
@@ -27,7 +28,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = "bruce_lcm"
-LCM_FILES = ("lcmt_bruce_command.lcm", "lcmt_bruce_operator.lcm", "lcmt_bruce_status.lcm")
+LCM_FILES = ("lcmt_bruce_behaviour_command.lcm", "lcmt_bruce_command.lcm", "lcmt_bruce_operator.lcm",
+             "lcmt_bruce_status.lcm")
 
 
 def find_lcm_gen() -> str | None:

@@ -4,6 +4,7 @@ DO NOT MODIFY BY HAND!!!!
 lcm-gen 1.5.3
 """
 
+from .lcmt_bruce_behaviour_command import lcmt_bruce_behaviour_command as lcmt_bruce_behaviour_command
 from .lcmt_bruce_command import lcmt_bruce_command as lcmt_bruce_command
 from .lcmt_bruce_operator import lcmt_bruce_operator as lcmt_bruce_operator
 from .lcmt_bruce_status import lcmt_bruce_status as lcmt_bruce_status
