@@ -298,8 +298,9 @@ initial_state: {base_height: 0.27}
 controller: !Operate
   commands:
     - {t: 0.01, mode: stand_up}
-    - {t: 2.6, mode: crouch}
-duration: 4.8
+    - {t: 1.9, com_offset: [0.0, 0.01, 0.0]}
+    - {t: 3.0, mode: crouch}
+duration: 5.2
 outputs: {recording: false, plots: false}
 """
 
@@ -318,7 +319,10 @@ def test_operate_stands_up_balances_and_crouches_into_damping(tmp_path):
     z = state[:, 6]
     assert abs(np.median(z[balance]) - 0.384) < 0.01  # standing height
     tilt = np.degrees(2 * np.arcsin(np.linalg.norm(state[:, 1:3], axis=1)))
-    assert tilt[t < 4.0].max() < 5.0  # upright until damping lets it settle
+    assert tilt[t < 4.4].max() < 5.0  # upright until damping lets it settle
+    com_t, com = log["t_true_com"], log["true_com"]
+    before, after = com[np.searchsorted(com_t, 1.85), 1], com[np.searchsorted(com_t, 2.95), 1]
+    assert after - before == pytest.approx(0.01, abs=0.002)  # the CoM offset request, followed at 5 cm/s
     assert z[-1] > 0.1  # it rests on its body and legs, not through the floor
 
 

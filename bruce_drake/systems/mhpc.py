@@ -283,7 +283,7 @@ class MhpcController(LeafSystem):
 class CentroidalReference(LeafSystem):
     """Behaviour block for standing, push recovery and CoM tracking.
 
-    @system{ CentroidalReference, @output_port{reference} }
+    @system{ CentroidalReference, @input_port{com_offset (optional)}, @output_port{reference} }
 
     The CoM reference is the controller model's nominal CoM plus
     ``com_offset``, plus a sinusoid a sin(2 pi f (t - t0)) along one axis; the
@@ -305,6 +305,8 @@ class CentroidalReference(LeafSystem):
         self._k_dt = self.dt * np.arange(config.horizon_steps + 1)
         self._out = self.layout.pack(np.zeros((config.horizon_steps + 1, 9)), self._contact, (0.0, 0.0, 0.0),
                                      self.feet)
+        # Optional: a further CoM offset [m] (3), e.g. an operator's.
+        self._offset = self.DeclareVectorInputPort("com_offset", 3)
         self.DeclareVectorOutputPort("reference", self.layout.size, self._calc)
 
     def com(self, t):
@@ -344,6 +346,8 @@ class CentroidalReference(LeafSystem):
         out = self._out
         x_d = out[self.layout.x_d].reshape(-1, 9)
         x_d[:, 0:3] = self.com0
+        if self._offset.HasValue(context):
+            x_d[:, 0:3] += self._offset.Eval(context)
         x_d[:, 3:6] = 0.0
         if c.sway_amplitude != 0.0:
             t = context.get_time() + self._k_dt

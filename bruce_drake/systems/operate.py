@@ -220,8 +220,11 @@ def add_operate_side(inputs: SideInputs, config: Operate) -> ControllerSide:
     crouch = b.AddNamedSystem("crouch", PostureMoveController(
         model, config.crouch, Mode.CROUCH, _target(model, config.crouch), rate))
     reference = b.AddNamedSystem("balance_reference", CentroidalReference(model, config.balance))
+    # The supervisor, not the MHPC, acts on the estimator's health here: the
+    # MHPC's own fallback would last the rest of the run, the supervisor's
+    # damp only until the state is good and someone asks again.
     balance = add_mhpc_controller(b, model, config.balance, inputs.state, reference.get_output_port(),
-                                  name="balance", health=inputs.health)
+                                  name="balance")
     # The moves hand over when their targets arrive and the feet settle.
     done = {Mode.STAND_UP: config.stand_up.duration, Mode.CROUCH: config.crouch.duration + 0.3}
     supervisor = b.AddNamedSystem("supervisor", BehaviourSupervisor(
@@ -245,6 +248,7 @@ def add_operate_side(inputs: SideInputs, config: Operate) -> ControllerSide:
             channel=config.lcm_channel, lcm_type=lcmt_bruce_behaviour_command, lcm=iface, use_cpp_serializer=False))
         b.Connect(sub.get_output_port(), merge.GetInputPort("lcm"))
     b.Connect(merge.get_output_port(), supervisor.GetInputPort("request"))
+    b.Connect(supervisor.GetOutputPort("com_offset"), reference.GetInputPort("com_offset"))
     b.Connect(robot.GetOutputPort(ports.JOINT_STATE), damp.GetInputPort(ports.JOINT_STATE))
     for move in (stand_up, crouch):
         b.Connect(robot.GetOutputPort(ports.JOINT_STATE), move.GetInputPort(ports.JOINT_STATE))

@@ -18,8 +18,10 @@ four foot switches are closed; ``crouch`` ends in ``damp``.
 Safety, as a safety checker does it: in any mode but ``damp`` a tilt beyond
 ``fall_tilt_deg``, or (in ``balance``/``walk``/``jump``) a base lower than
 ``fall_height_fraction`` of the standing height, or a state that cannot be
-trusted (non-finite, or an estimator health flag of ``stale_flags``) sends
-it to ``damp`` at once, with the :class:`Safety` reason latched.
+trusted (non-finite, or an estimator health flag of ``stale_flags``; in
+``balance``/``walk``/``jump`` also of ``upright_stale_flags``) sends it to
+``damp`` at once, with the :class:`Safety` reason latched. A request may
+bring it out of ``damp`` again once the state is good.
 
 Hand-overs are smooth: the command is a blend of the previous mode's and
 the new mode's commands, such that the torque each motor applies is the
@@ -46,8 +48,9 @@ than ``blend_min`` seconds. A safety damp is not blended.
   time, the previous mode, the blend weight, the last request seen and the
   last refusal, the safety reason; a state output, so the behaviours may
   read it without an algebraic loop.
-* ``velocity_command`` (3: vx, vy [m/s], yaw rate [rad/s]) and
-  ``com_offset`` (3, m): the newest request's, for walk and balance.
+* ``velocity_command`` (3: vx, vy [m/s], yaw rate [rad/s]): the newest
+  request's, for walk; ``com_offset`` (3, m): for balance, following the
+  newest request's at ``com_offset_rate``.
 """
 
 from dataclasses import dataclass, field
@@ -125,7 +128,8 @@ STATUS_FIELDS = ("mode", "entry_time", "previous", "blend", "request_seq", "refu
 STATUS = {name: i for i, name in enumerate(STATUS_FIELDS)}
 STATUS_SIZE = len(STATUS_FIELDS)
 _VEL = slice(STATUS_SIZE, STATUS_SIZE + 3)
-_COM = slice(STATUS_SIZE + 3, STATUS_SIZE + 6)
+_COM = slice(STATUS_SIZE + 3, STATUS_SIZE + 6)  # requested
+_COM_NOW = slice(STATUS_SIZE + 6, STATUS_SIZE + 9)  # on its way there at com_offset_rate
 
 
 def mode_index(name: str) -> int:
@@ -255,22 +259,29 @@ class SupervisorLimits:
     rate_hz: float = 500.0
     torque_rate: float = 100.0  # N m/s: the fastest a hand-over changes a motor's torque
     blend_min: float = 0.05  # s: the shortest hand-over
+    com_offset_rate: float = 0.05  # m/s: how fast the CoM offset follows a request
     fall_tilt_deg: float = 45.0
     fall_height_fraction: float = 0.5
-    stale_flags: list[str] = field(default_factory=lambda: ["filter_reset", "imu_invalid", "joint_state_invalid"])
+    # Health flags (systems/health.py) that make the state untrusted: in every
+    # mode, and in balance/walk/jump also ``upright_stale_flags`` (no contact
+    # is expected in damping or hanging from a stand, not while balancing).
+    stale_flags: list[str] = field(default_factory=lambda: [
+        "filter_reset", "imu_invalid", "joint_state_invalid", "joint_jump", "joint_frozen"])
+    upright_stale_flags: list[str] = field(default_factory=lambda: ["no_contact"])
 
     def validate(self) -> list[tuple[str, str]]:
         bad = []
-        for key in ("rate_hz", "torque_rate", "blend_min"):
+        for key in ("rate_hz", "torque_rate", "blend_min", "com_offset_rate"):
             if not getattr(self, key) > 0:
                 bad.append((key, f"must be > 0, got {getattr(self, key)}"))
         if not 0 < self.fall_tilt_deg <= 90:
             bad.append(("fall_tilt_deg", f"must be in (0, 90] deg, got {self.fall_tilt_deg}"))
         if not 0 <= self.fall_height_fraction < 1:
             bad.append(("fall_height_fraction", f"must be in [0, 1), got {self.fall_height_fraction}"))
-        for i, name in enumerate(self.stale_flags):
-            if name not in FLAG:
-                bad.append((f"stale_flags[{i}]", f"unknown health flag '{name}'; known: {', '.join(HEALTH_FLAGS)}"))
+        for key in ("stale_flags", "upright_stale_flags"):
+            for i, name in enumerate(getattr(self, key)):
+                if name not in FLAG:
+                    bad.append((f"{key}[{i}]", f"unknown health flag '{name}'; known: {', '.join(HEALTH_FLAGS)}"))
         return bad
 
 
@@ -290,6 +301,7 @@ class BehaviourSupervisor(LeafSystem):
         self._fall_height = limits.fall_height_fraction * model.params.standing_base_height
         self._base_q = model.base_q_start
         self._stale = [NX + FLAG[n] for n in limits.stale_flags]
+        self._upright_stale = self._stale + [NX + FLAG[n] for n in limits.upright_stale_flags]
         size = ports.ROBOT_INPUTS[ports.COMMAND]
         self._state = self.DeclareVectorInputPort("state", ports.NQ_PLANT + ports.NV_PLANT)
         self._joint_state = self.DeclareVectorInputPort(ports.JOINT_STATE, 2 * N)
@@ -298,7 +310,7 @@ class BehaviourSupervisor(LeafSystem):
         self._health = self.DeclareVectorInputPort("health", HEALTH_SIZE) if with_health else None
         self._commands = {m: self.DeclareVectorInputPort(f"command_{MODE_NAMES[m]}", size)
                           for m in sorted(self._modes)}
-        initial = np.zeros(STATUS_SIZE + 6)
+        initial = np.zeros(STATUS_SIZE + 9)
         initial[STATUS["mode"]] = initial[STATUS["previous"]] = float(start)
         initial[STATUS["blend"]] = 1.0
         self._xd = self.DeclareDiscreteState(initial)
@@ -308,7 +320,7 @@ class BehaviourSupervisor(LeafSystem):
         self.DeclareVectorOutputPort("velocity_command", 3, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._xd).get_value()[_VEL]), prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("com_offset", 3, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._xd).get_value()[_COM]), prerequisites_of_calc=ticket)
+            c.get_discrete_state(self._xd).get_value()[_COM_NOW]), prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort(ports.COMMAND, size, self._calc_command)
 
     @property
@@ -332,8 +344,8 @@ class BehaviourSupervisor(LeafSystem):
         state = self._state.Eval(context)
         stale = not np.all(np.isfinite(state))
         if self._health is not None and not stale:
-            health = self._health.Eval(context)
-            stale = bool(np.any(health[self._stale] > 0.5)) if self._stale else False
+            flags = self._upright_stale if mode in (Mode.BALANCE, Mode.WALK, Mode.JUMP) else self._stale
+            stale = bool(np.any(self._health.Eval(context)[flags] > 0.5)) if flags else False
         if stale:
             return Safety.STALE
         quat = state[self._base_q : self._base_q + 4]
@@ -390,6 +402,8 @@ class BehaviourSupervisor(LeafSystem):
                 if refusal != Refusal.NONE:
                     x[STATUS["refused_seq"]], x[STATUS["refusal"]] = request[0], float(refusal)
                     x[STATUS["refused_mode"]] = wanted
+        step = self._limits.com_offset_rate / self._limits.rate_hz
+        x[_COM_NOW] += np.clip(x[_COM] - x[_COM_NOW], -step, step)
         if x[STATUS["blend"]] < 1.0:
             x[STATUS["blend"]] = self._advance_blend(context, mode, Mode(int(x[STATUS["previous"]])),
                                                      x[STATUS["blend"]])
