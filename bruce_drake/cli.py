@@ -1,5 +1,5 @@
 """Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``emulate``, ``operator``, ``monitor``,
-``behave``."""
+``behave``, ``teleop``."""
 
 import argparse
 import json
@@ -74,6 +74,12 @@ def cmd_behave(args) -> int:
     return behave_main(args.mode, args.velocity, args.com_offset, args.lcm_url, args.channel)
 
 
+def cmd_teleop(args) -> int:
+    from bruce_drake.teleop import main as teleop_main
+
+    return teleop_main(args.lcm_url, args.channel, args.step)
+
+
 def main(argv=None) -> int:
     # --debug before or after the command; given nowhere, False.
     debug = argparse.ArgumentParser(add_help=False)
@@ -143,6 +149,12 @@ def main(argv=None) -> int:
     behave.add_argument("--lcm-url", default=DEFAULT_URL, help=f"the LCM URL (default {DEFAULT_URL})")
     behave.add_argument("--channel", default=DEFAULT_CHANNEL, help=f"the channel (default {DEFAULT_CHANNEL})")
     behave.set_defaults(func=cmd_behave)
+
+    teleop = sub.add_parser("teleop", help="drive a running behaviour supervisor from the keyboard")
+    teleop.add_argument("--lcm-url", default=DEFAULT_URL, help=f"the LCM URL (default {DEFAULT_URL})")
+    teleop.add_argument("--channel", default=DEFAULT_CHANNEL, help=f"the channel (default {DEFAULT_CHANNEL})")
+    teleop.add_argument("--step", type=float, default=0.05, help="velocity step per key [m/s]")
+    teleop.set_defaults(func=cmd_teleop)
 
     args = parser.parse_args(argv)
     try:
