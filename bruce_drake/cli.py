@@ -24,7 +24,7 @@ def cmd_run(args) -> int:
     print(f"bruce-drake: running '{scenario.name}' for {scenario.duration:.2f} s -> {out}/", flush=True)
     from bruce_drake.run import run_scenario
 
-    summary = run_scenario(scenario, out, progress=not args.quiet)
+    summary = run_scenario(scenario, out, progress=not args.quiet, live=args.live)
     keys = ("duration_s", "realtime_factor", "fell", "com_max_deviation_m")
     print(json.dumps({k: summary[k] for k in keys if k in summary}, indent=2))
     if (out / "recording.html").exists():
@@ -100,6 +100,8 @@ def main(argv=None) -> int:
     scenario_args(run)
     run.add_argument("--out", help="run directory (default runs/<scenario name>)")
     run.add_argument("--quiet", action="store_true", help="no progress indication")
+    run.add_argument("--live", action="store_true",
+                     help="in real time in the browser, with controls for the modes, velocity and pushes")
     run.set_defaults(func=cmd_run)
 
     show = sub.add_parser("show-config", parents=[debug], help="print the resolved scenario")

@@ -7,6 +7,7 @@
 ``DIR/scenario.yaml``   the resolved scenario
 """
 
+import dataclasses
 import json
 import math
 import sys
@@ -17,7 +18,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from bruce_drake import estimator_report, ports
-from bruce_drake.config import Scenario, Sim, dump_scenario
+from bruce_drake.config import ConfigError, Scenario, Sim, dump_scenario
 from bruce_drake.evaluation import FALL_HEIGHT_FRACTION, FALL_TILT_DEG, behaviour_figures, tilt_deg
 from bruce_drake.plotting import pyplot, save_figure
 from bruce_drake.sides import ABSENT, merge_figures
@@ -194,20 +195,29 @@ def _summarize_hardware(station: Station, wall_time_s: float, sim_time_s: float,
 
 
 def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, meshcat=None,
-                 progress: bool = True) -> dict:
+                 progress: bool = True, live: bool = False) -> dict:
     """Simulates the scenario; with ``out_dir``, writes the run directory.
+    ``live``: in real time (unless the scenario sets ``realtime_rate``),
+    in a Meshcat page with controls (systems/live.py) whose address is
+    printed; simulation only.
 
     Returns the summary (also written as summary.json).
     """
+    if live and not isinstance(scenario.robot, Sim):
+        raise ConfigError("--live: a simulated robot only (robot: !Sim); on the robot use bruce-drake teleop")
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "scenario.yaml").write_text(dump_scenario(scenario))
-    if meshcat is None and out is not None and scenario.outputs.recording and isinstance(scenario.robot, Sim):
+    if meshcat is None and (live or out is not None and scenario.outputs.recording and isinstance(scenario.robot, Sim)):
         from pydrake.geometry import Meshcat
 
         meshcat = Meshcat()
-    station = build_station(scenario, meshcat=meshcat if scenario.outputs.recording else None)
+    if live:
+        if scenario.realtime_rate == 0:
+            scenario = dataclasses.replace(scenario, realtime_rate=1.0)
+        print(f"bruce-drake: live at {meshcat.web_url()} (open it in a browser)", flush=True)
+    station = build_station(scenario, meshcat=meshcat if scenario.outputs.recording or live else None, live=live)
     try:
         return _simulate(station, out, meshcat, progress)
     finally:

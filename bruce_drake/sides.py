@@ -34,6 +34,8 @@ class SideInputs:
     ``health``: the estimator's health (systems/health.py) when ``state``
     is its estimate, else None: a side that cannot work with some of its
     flags falls back on them (the MHPC: ``Mhpc.health_stop_flags``).
+    ``operator``: in a live run, the browser controls' requests
+    (systems/live.py, the supervisor's request layout), else None.
     """
 
     builder: DiagramBuilder
@@ -43,6 +45,7 @@ class SideInputs:
     state_source: str = "estimator"
     log_period: float = 0.004
     health: OutputPort | None = None
+    operator: OutputPort | None = None
 
     def log(self, port: OutputPort) -> VectorLogSink:
         """A logger on ``port`` at the run's logging period."""

@@ -26,6 +26,7 @@ from bruce_drake.systems.baseline import add_damping_side, add_impedance_side
 from bruce_drake.systems.estimator import ContactSwitchEstimator
 from bruce_drake.systems.jump import Jump
 from bruce_drake.systems.jump_landing import add_jump_side
+from bruce_drake.systems.live import LiveOperator
 from bruce_drake.systems.mhpc import add_mhpc_side
 from bruce_drake.systems.operate import Operate, add_operate_side
 from bruce_drake.systems.seesaw import Seesaw, add_seesaw_side
@@ -49,6 +50,7 @@ class Station:
     loggers: dict[str, VectorLogSink] = field(default_factory=dict)
     visualizer: MeshcatVisualizer | None = None
     meshcat: Meshcat | None = None
+    live: LiveOperator | None = None
 
     @property
     def simulated(self) -> bool:
@@ -58,6 +60,8 @@ class Station:
         """Releases what the controller side holds outside the diagram (worker processes)."""
         for close in self.side.close:
             close()
+        if self.live is not None:
+            self.live.close()
 
 
 CONTROLLER_FACTORIES: dict[type, Callable[[SideInputs, object], ControllerSide]] = {
@@ -107,9 +111,11 @@ def make_robot_block(scenario: Scenario):
     raise NotImplementedError(f"no robot block for {type(scenario.robot).__name__}")
 
 
-def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool = True) -> Station:
+def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool = True, live: bool = False) -> Station:
     """The whole diagram of a scenario. With ``meshcat``, a visualizer is
-    added (recording is started by the runner)."""
+    added (recording is started by the runner); with ``live`` too, the
+    browser's controls (systems/live.py) feed the controller side's
+    ``operator`` input."""
     builder = DiagramBuilder()
     robot = builder.AddNamedSystem("robot", make_robot_block(scenario))
     model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
@@ -119,7 +125,13 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     if factory is None:
         raise NotImplementedError(f"no controller factory for {type(scenario.controller).__name__}")
     health = estimator.GetOutputPort("health") if scenario.state_source == "estimator" else None
-    inputs = SideInputs(builder, robot, model, state, scenario.state_source, scenario.outputs.log_period, health)
+    operator = None
+    if live:
+        if meshcat is None:
+            raise ValueError("build_station: live needs a meshcat")
+        operator = builder.AddNamedSystem("live_operator", LiveOperator(meshcat))
+    inputs = SideInputs(builder, robot, model, state, scenario.state_source, scenario.outputs.log_period, health,
+                        operator.GetOutputPort("request") if operator is not None else None)
     side = factory(inputs, scenario.controller)
     builder.Connect(side.command, robot.GetInputPort(ports.COMMAND))
 
@@ -149,5 +161,5 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         visualizer = MeshcatVisualizer.AddToBuilder(builder, robot.GetOutputPort("query_object"), meshcat, params)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
-    return Station(scenario, diagram, robot, side, model, estimator, state, loggers, visualizer, meshcat)
+    return Station(scenario, diagram, robot, side, model, estimator, state, loggers, visualizer, meshcat, operator)
 

@@ -136,21 +136,24 @@ def request_from_lcm(msg) -> np.ndarray:
 
 
 class RequestMerge(LeafSystem):
-    """The supervisor's requests from the timeline and, when present, the LCM
-    behaviour channel, in the order they come: each new request of either
-    (a seq above that source's last) is passed on with the next sequence
-    number of this output. Sampled at ``rate_hz`` (the request of a tick
-    applies from the next one); state in the Context.
+    """The supervisor's requests from several sources -- the timeline, the
+    browser's live controls, the LCM behaviour channel -- in the order they
+    come: each new request of a source (a seq above that source's last) is
+    passed on with the next sequence number of this output. Sampled at
+    ``rate_hz`` (the request of a tick applies from the next one); state in
+    the Context.
 
-    @system{ RequestMerge, @input_port{timeline} @input_port{lcm (optional)},
+    @system{ RequestMerge, @input_port{<vector source>} ... @input_port{lcm (optional)},
         @output_port{request} }
 
-    ``lcm``: the newest ``lcmt_bruce_behaviour_command`` (Drake's
-    LcmSubscriberSystem output; seq 0 before the first)."""
+    ``vector_sources``: the names of the request-vector inputs; ``lcm``: the
+    newest ``lcmt_bruce_behaviour_command`` (Drake's LcmSubscriberSystem
+    output; seq 0 before the first). Two new in one tick: the later input
+    in that order holds."""
 
-    def __init__(self, rate_hz: float, with_lcm: bool):
+    def __init__(self, rate_hz: float, vector_sources=("timeline",), with_lcm: bool = False):
         super().__init__()
-        self._timeline = self.DeclareVectorInputPort("timeline", REQUEST_SIZE)
+        self._vectors = [self.DeclareVectorInputPort(name, REQUEST_SIZE) for name in vector_sources]
         self._lcm = None
         if with_lcm:
             from pydrake.common.value import AbstractValue
@@ -158,21 +161,23 @@ class RequestMerge(LeafSystem):
             from bruce_drake.hardware.lcmtypes import lcmt_bruce_behaviour_command
 
             self._lcm = self.DeclareAbstractInputPort("lcm", AbstractValue.Make(lcmt_bruce_behaviour_command()))
-        # [last timeline seq, last LCM seq, the request passed on]
-        self._xd = self.DeclareDiscreteState(np.zeros(2 + REQUEST_SIZE))
+        self._n = len(self._vectors) + (self._lcm is not None)
+        # [last seq per source, the request passed on]
+        self._xd = self.DeclareDiscreteState(np.zeros(self._n + REQUEST_SIZE))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareVectorOutputPort("request", REQUEST_SIZE, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._xd).get_value()[2:]), prerequisites_of_calc={self.xd_ticket()})
+            c.get_discrete_state(self._xd).get_value()[self._n :]), prerequisites_of_calc={self.xd_ticket()})
 
     def _update(self, context, state):
         x = context.get_discrete_state(self._xd).get_value().copy()
-        incoming = [self._timeline.Eval(context)]
+        incoming = [port.Eval(context) for port in self._vectors]
         if self._lcm is not None:
             incoming.append(request_from_lcm(self._lcm.Eval(context)))
-        for source, request in enumerate(incoming):  # both new in one tick: the LCM one last, so it holds
+        n = self._n
+        for source, request in enumerate(incoming):
             if request[0] > x[source]:
                 x[source] = request[0]
-                x[2:] = np.concatenate([[x[2] + 1.0], request[1:]])
+                x[n:] = np.concatenate([[x[n] + 1.0], request[1:]])
         state.get_mutable_vector(self._xd).set_value(x)
 
 
@@ -235,8 +240,11 @@ def add_operate_side(inputs: SideInputs, config: Operate) -> ControllerSide:
         b.Connect(robot.GetOutputPort(name), supervisor.GetInputPort(name))
     if inputs.health is not None:
         b.Connect(inputs.health, supervisor.GetInputPort("health"))
-    merge = b.AddNamedSystem("requests", RequestMerge(rate, with_lcm=bool(config.lcm_url)))
+    sources = ("timeline", "live") if inputs.operator is not None else ("timeline",)
+    merge = b.AddNamedSystem("requests", RequestMerge(rate, sources, with_lcm=bool(config.lcm_url)))
     b.Connect(timeline.get_output_port(), merge.GetInputPort("timeline"))
+    if inputs.operator is not None:
+        b.Connect(inputs.operator, merge.GetInputPort("live"))
     if config.lcm_url:
         from pydrake.lcm import DrakeLcm
         from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
