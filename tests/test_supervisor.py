@@ -312,6 +312,7 @@ def test_operate_stands_up_balances_and_crouches_into_damping(tmp_path):
     assert names == [("damp", "stand_up"), ("stand_up", "balance"), ("balance", "crouch"), ("crouch", "damp")]
     assert summary["operate_transitions_completed"] and summary["operate_final_mode"] == "damp"
     assert summary["operate_safety_damp"] == "" and summary["mhpc_fallback_count"] == 0
+    assert not summary["fell"]  # crouched into damping: low, but no fall
     log = np.load(tmp_path / "log.npz")
     t, state, status = log["t_true_state"], log["true_state"], log["supervisor"]
     balance = status[np.searchsorted(log["t_supervisor"], t).clip(max=len(status) - 1), STATUS["mode"]] == Mode.BALANCE

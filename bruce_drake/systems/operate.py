@@ -183,7 +183,32 @@ class RequestMerge(LeafSystem):
 
 class OperateReport(Report):
     """Each mode's entry times, each transition and whether it completed, the
-    refused requests and the safety damp, from the supervisor's ``status`` log."""
+    refused requests and the safety damp, from the supervisor's ``status`` log.
+
+    It also says whether the robot fell (``fell``, in place of the run's
+    own test, which takes any low base for a fall): tilted beyond
+    evaluation.FALL_TILT_DEG in any mode but damping, or lower than
+    FALL_HEIGHT_FRACTION of the standing height while a mode held it up
+    (balance, walk, jump). A crouch that ends in damping is no fall."""
+
+    @staticmethod
+    def _fall(logs, robot_model, t, status) -> dict:
+        from bruce_drake.evaluation import FALL_HEIGHT_FRACTION, FALL_TILT_DEG, tilt_deg
+
+        if ports.TRUE_STATE not in logs:
+            return {}
+        state_log = logs[ports.TRUE_STATE]
+        ts, x = state_log.sample_times(), state_log.data().T
+        m = robot_model
+        k = np.clip(np.searchsorted(t, ts, side="right") - 1, 0, len(t) - 1)
+        mode = status[k, STATUS["mode"]]
+        tilt = tilt_deg(x[:, m.base_q_start : m.base_q_start + 4])
+        low = x[:, m.base_q_start + 6] < FALL_HEIGHT_FRACTION * m.params.standing_base_height
+        up = np.isin(mode, [Mode.BALANCE, Mode.WALK, Mode.JUMP])
+        tilted = (tilt > FALL_TILT_DEG) & (mode != Mode.DAMP)
+        return {"fell": bool(tilted.any() or (low & up).any()),
+                "operate_max_tilt_deg_outside_damp": float(tilt[mode != Mode.DAMP].max()) if (mode != Mode.DAMP).any()
+                else 0.0}
 
     def summarize(self, logs, robot_model) -> dict:
         log = logs["supervisor"]
@@ -202,6 +227,7 @@ class OperateReport(Report):
                             "reason": REFUSAL_TEXT[Refusal(int(status[i, STATUS["refusal"]]))]})
         safety = Safety(int(status[-1, STATUS["safety"]]))
         return {
+            **self._fall(logs, robot_model, t, status),
             "operate_final_mode": MODE_NAMES[int(status[-1, STATUS["mode"]])],
             "operate_mode_entries_s": entries,
             "operate_transitions": moves,
