@@ -130,7 +130,12 @@ def main(argv=None) -> int:
     except ConfigError as e:
         if args.debug:
             raise
-        print(f"bruce-drake: configuration error: {e}", file=sys.stderr)
+        if len(e.problems) == 1:
+            print(f"bruce-drake: configuration error: {e}", file=sys.stderr)
+        else:  # one problem a line
+            print(f"bruce-drake: configuration error ({len(e.problems)} problems):", file=sys.stderr)
+            for problem in e.problems:
+                print(f"  {problem}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         if args.debug:

@@ -8,8 +8,11 @@ key path to Drake's message, and :meth:`Scenario.validate` checks values.
 ``--set key.path=value`` overrides single keys after loading.
 
 Each section's class lives beside the system it configures and validates
-itself (``validate(prefix)`` raising :class:`ConfigError` with the key's
-path); this module composes them into the :class:`Scenario`, and every
+itself (``validate(prefix)``: the rules of its keys on a
+:class:`~bruce_drake.config_schema.Rules`, raising one :class:`ConfigError`
+with every problem of the section, each naming the key's path, the value and
+what is allowed); this module composes them into the :class:`Scenario`,
+whose validation reports every problem of the file at once, and every
 section's class can be imported from here.
 
 Only what differs from the defaults needs to be written; ``bruce-drake
@@ -27,13 +30,16 @@ from typing import Optional, Union
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from bruce_drake.config_schema import (
+    SCENE_EXTENT,
     ConfigError,
+    Rules,
     TaggedLoader,
     check_schema,
     nonfinite,
-    positive,
     read_checked,
+    read_private_stripped,
     read_yaml,
+    schema_valid_part,
 )
 from bruce_drake.hardware.config import CanBus, Hardware, HardwareEmulator
 from bruce_drake.models.builder import body_names
@@ -68,11 +74,19 @@ class InitialState:
     base_velocity: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     def validate(self, prefix: str) -> None:
-        if self.drop_height < 0:
-            raise ConfigError(f"{prefix}.drop_height: must be >= 0, got {self.drop_height}")
-        for key in ("base_offset", "base_velocity"):
-            if len(getattr(self, key)) != 3:
-                raise ConfigError(f"{prefix}.{key}: expected 3 values, got {len(getattr(self, key))}")
+        r = Rules(self, prefix)
+        r.range("drop_height", 0, MAX_DROP_HEIGHT, unit="m")
+        r.length("base_offset", 3, "world x, y, z")
+        r.range("base_offset", -SCENE_EXTENT, SCENE_EXTENT, unit="m", what="the scene's extent")
+        r.length("base_velocity", 3, "world x, y, z")
+        r.range("base_velocity", -MAX_BASE_SPEED, MAX_BASE_SPEED, unit="m/s")
+        r.done()
+
+
+# A start dropped from higher is a fall, not a landing on the feet; faster
+# than a run is a throw.
+MAX_DROP_HEIGHT = 1.0  # m
+MAX_BASE_SPEED = 3.0  # m/s
 
 
 @dataclass
@@ -85,13 +99,13 @@ class Outputs:
     plots: bool = True
 
     def validate(self, prefix: str) -> None:
-        positive(self, prefix, ("recording_fps", "log_period"))
+        r = Rules(self, prefix)
+        r.range("recording_fps", 0, 240, lo_open=True, unit="frames/s")
+        r.range("log_period", 0, 1, lo_open=True, unit="s")
+        r.done()
 
 
 STATE_SOURCES = ("estimator", "ground_truth")
-# Controller configs whose validate() returns (key, message) pairs instead of
-# raising with a prefix; their rate_hz is checked here.
-_PAIR_VALIDATED = (Mhpc, Jump, Seesaw, Walk)
 
 
 @dataclass
@@ -114,62 +128,28 @@ class Scenario:
     state_source: str = "estimator"
 
     def validate(self) -> None:
-        """Raises ConfigError with one message per problem: every number that
-        is not finite, then the first bad value of each section."""
-        problems = nonfinite(self)
-        if problems:  # the sections' rules assume finite numbers
-            raise ConfigError(*problems)
-        for check in self._section_checks():
-            try:
-                check()
-            except ConfigError as e:
-                problems += e.problems
-        if problems:
-            raise ConfigError(*problems)
-
-    def _section_checks(self):
+        """Raises one ConfigError listing every problem of every section."""
+        r = Rules(self)
+        r.positive("duration", unit="s")
+        r.nonnegative("realtime_rate", what="0: as fast as possible")
+        r.one_of("state_source", STATE_SOURCES)
+        r.require(self.state_source != "ground_truth" or isinstance(self.robot, Sim), "state_source",
+                  "'ground_truth' exists only in simulation (robot: !Sim)")
+        r.require(not (self.pushes and isinstance(self.robot, Hardware) and not self.robot.emulator.enabled),
+                  "pushes", "only a simulated robot is pushed (robot: !Sim, or the hardware emulator)")
+        r.section("robot")
+        r.section("controller_model")
+        r.section("controller")
+        r.section("initial_state")
+        r.section("estimator")
+        r.section("outputs")
         bodies = body_names() + (["board"] if isinstance(self.robot, Sim) and isinstance(
             self.robot.scene, SeesawBoard) else [])
-        checks = [lambda: self.robot.validate("robot"), self._validate_controller, self._validate_run,
-                  lambda: self.estimator.validate("estimator"), lambda: self.initial_state.validate("initial_state"),
-                  lambda: self.outputs.validate("outputs")]
-        if self.controller_model is not None:
-            checks.append(lambda: self.controller_model.validate("controller_model"))
-        checks += [lambda i=i, push=push: push.validate(f"pushes[{i}]", bodies) for i, push in enumerate(self.pushes)]
-        return checks
-
-    def _validate_controller(self) -> None:
-        controller = self.controller
-        if isinstance(controller, _PAIR_VALIDATED):
-            for key, message in controller.validate():
-                raise ConfigError(f"controller.{key}: {message}")
-            positive(controller, "controller", ("rate_hz",))
-            _gains_nonnegative(controller, "controller")
-        else:
-            controller.validate("controller")
-
-    def _validate_run(self) -> None:
-        if not self.duration > 0:
-            raise ConfigError(f"duration: must be > 0 s, got {self.duration}")
-        if self.realtime_rate < 0:
-            raise ConfigError(f"realtime_rate: must be >= 0 (0: as fast as possible), got {self.realtime_rate}")
-        if self.state_source not in STATE_SOURCES:
-            raise ConfigError(f"state_source: expected one of {', '.join(STATE_SOURCES)}, got '{self.state_source}'")
-        if self.state_source == "ground_truth" and not isinstance(self.robot, Sim):
-            raise ConfigError("state_source: 'ground_truth' exists only in simulation (robot: !Sim)")
-        if self.pushes and isinstance(self.robot, Hardware) and not self.robot.emulator.enabled:
-            raise ConfigError("pushes: only a simulated robot is pushed (robot: !Sim, or the hardware emulator)")
-
-
-def _gains_nonnegative(section, prefix: str) -> None:
-    """The rule for the gains of the controllers validated by (key, message)
-    pairs: every key named as a gain (kp, kd, kp_*, kd_*, ki_*, k_*, *_kp,
-    *_kd) is >= 0: a negative gain pushes away from its target."""
-    for f in dataclasses.fields(section):
-        name, value = f.name, getattr(section, f.name)
-        gain = name in ("kp", "kd") or name.startswith(("kp_", "kd_", "ki_", "k_")) or name.endswith(("_kp", "_kd"))
-        if gain and isinstance(value, (int, float)) and not isinstance(value, bool) and not value >= 0:
-            raise ConfigError(f"{prefix}.{name}: a gain, must be >= 0, got {value}")
+        r.each("pushes", bodies)
+        # A number no section's rules looked at is still checked finite.
+        named = {p.split(":")[0] for p in r.problems}
+        r.problems += [p for p in nonfinite(self) if p.split(":")[0] not in named]
+        r.done()
 
 
 def controller_model_config(scenario: "Scenario") -> ModelConfig:
@@ -183,16 +163,46 @@ def _drake_message(e: Exception) -> str:
     return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
 
 
-def _parse(text: str, source: str) -> Scenario:
-    read_checked(text, source, Scenario)
+def _parse(text: str, source: str) -> tuple[Optional[Scenario], list[str]]:
+    """The scenario of ``text`` and the problems of its keys and types (each
+    naming ``source``). With such problems, the scenario is what the rest of
+    the file gives (what check_schema refused left at its defaults), so that
+    the values' problems are reported with them; None if even that fails."""
     try:
-        return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+        read_checked(text, source, Scenario)
+    except ConfigError as e:
+        problems = e.problems
+        part = schema_valid_part(read_private_stripped(read_yaml(text, source)), Scenario)
+        try:
+            return yaml_load_typed(schema=Scenario, data=part, defaults=Scenario()) if part else None, problems
+        except Exception:  # only a guess at more problems: the ones found stand
+            return None, problems
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario()), []
     except Exception as e:  # what the pre-check let through is still the user's input: no traceback
         raise ConfigError(f"{source}: {_drake_message(e)}") from None
 
 
+def _loaded(scenario: Optional[Scenario], problems: list[str], overrides) -> Scenario:
+    """Overrides applied and the whole validated; one ConfigError for every problem found."""
+    if scenario is not None:
+        for item in overrides:
+            try:
+                apply_override(scenario, item)
+            except ConfigError as e:
+                problems = problems + e.problems
+        try:
+            scenario.validate()
+        except ConfigError as e:
+            problems = problems + e.problems
+    if problems:
+        raise ConfigError(*problems)
+    return scenario
+
+
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Loads and validates a scenario; raises ConfigError naming file and key."""
+    """Loads and validates a scenario; raises one ConfigError naming file and
+    key of every problem (the file's, the overrides', the values')."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"scenario file not found: {path}")
@@ -200,17 +210,11 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"{path}: cannot be read ({e})") from None
-    scenario = _parse(text, str(path))
-    for item in overrides or []:
-        apply_override(scenario, item)
-    scenario.validate()
-    return scenario
+    return _loaded(*_parse(text, str(path)), overrides or [])
 
 
 def loads_scenario(text: str, source: str = "<scenario>") -> Scenario:
-    scenario = _parse(text, source)
-    scenario.validate()
-    return scenario
+    return _loaded(*_parse(text, source), [])
 
 
 def apply_override(scenario: Scenario, item: str) -> None:

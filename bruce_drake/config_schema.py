@@ -1,10 +1,13 @@
-"""What every configuration module shares: the error type and the raw-YAML check.
+"""What every configuration module shares: the error type, the rules and the raw-YAML check.
 
-A config class validates itself with ``validate(prefix)``, raising
-:class:`ConfigError` whose message starts with the key's path
-(``robot.buses[1].nodes: ...``). :func:`check_schema` walks the raw YAML
-against a dataclass schema before Drake's ``yaml_load_typed`` reads it, so an
-unknown key or a value of the wrong type is reported with its path too.
+A config class validates itself with ``validate(prefix)``: it states one
+rule per key on a :class:`Rules` of its section and ends with
+``rules.done()``, which raises one :class:`ConfigError` listing every
+problem of the section (its nested sections' too), each starting with the
+key's path (``robot.buses[1].nodes: ...``), then the rule, then the value.
+:func:`check_schema` walks the raw YAML against a dataclass schema before
+Drake's ``yaml_load_typed`` reads it, so that every unknown key and every
+value of the wrong type is reported with its path too.
 
 This module imports no system and no other config module, so that any of
 them can import it.
@@ -16,6 +19,12 @@ import typing
 from typing import Union
 
 import yaml
+
+# A controller ticks at most this fast: the BRUCE-CAN cycle (a command and
+# ten replies on a 1 Mbit/s bus) takes a few hundred microseconds.
+MAX_CONTROL_RATE_HZ = 2000.0
+# Positions in the world: the scene (ground, board) is a few metres.
+SCENE_EXTENT = 10.0  # m
 
 
 class ConfigError(ValueError):
@@ -104,15 +113,30 @@ _EXPECTED = {float: "a number", int: "an integer", bool: "true or false", str: "
 
 
 def check_schema(data, schema, path: str = "") -> None:
-    """Walks raw YAML data against a dataclass schema; raises ConfigError with
-    the key path of the first unknown key or value of the wrong type. What it
-    accepts, Drake's ``yaml_load_typed`` accepts; it refuses one thing Drake
-    takes: a string where a list is expected (Drake reads its characters as
-    the items: ``"12"`` as ``[1.0, 2.0]``)."""
+    """Walks raw YAML data against a dataclass schema; raises one ConfigError
+    naming the path of every unknown key and every value of the wrong type.
+    What it accepts, Drake's ``yaml_load_typed`` accepts; it refuses one
+    thing Drake takes: a string where a list is expected (Drake reads its
+    characters as the items: ``"12"`` as ``[1.0, 2.0]``)."""
+    problems = schema_problems(data, schema, path)
+    if problems:
+        raise ConfigError(*problems)
+
+
+def schema_problems(data, schema, path: str = "") -> list[str]:
+    """The messages of :func:`check_schema`, one per problem (a value of the
+    wrong type is one problem: what lies below it is not looked at)."""
+    out: list[str] = []
+    _walk_schema(data, schema, path, out)
+    return out
+
+
+def _walk_schema(data, schema, path: str, out: list[str]) -> None:
     where = path or "<top level>"
     if isinstance(data, _Tagged):
-        raise ConfigError(f"{where}: a tag (!{data.tag}) must be followed by a mapping, "
-                          f"e.g. !{data.tag} {{}}, got '{data.value}'")
+        out.append(f"{where}: a tag (!{data.tag}) must be followed by a mapping, e.g. !{data.tag} {{}}, "
+                   f"got '{data.value}'")
+        return
     origin = typing.get_origin(schema)
     if origin is Union:
         options = [a for a in typing.get_args(schema) if a is not type(None)]
@@ -123,33 +147,99 @@ def check_schema(data, schema, path: str = "") -> None:
             match = [o for o in options if _type_name(o) == data["_tag"]]
             if not match:
                 names = ", ".join("!" + _type_name(o) for o in options)
-                raise ConfigError(f"{where}: unknown type !{data['_tag']}; expected one of {names}")
-            return check_schema({k: v for k, v in data.items() if k != "_tag"}, match[0], path)
-        return check_schema(data, options[0], path)
+                out.append(f"{where}: unknown type !{data['_tag']}; expected one of {names}")
+                return
+            _walk_schema({k: v for k, v in data.items() if k != "_tag"}, match[0], path, out)
+            return
+        _walk_schema(data, options[0], path, out)
+        return
     if dataclasses.is_dataclass(schema):
         if not isinstance(data, dict):
-            raise ConfigError(f"{where}: expected a mapping of {_type_name(schema)} keys ({{}} for the defaults), "
-                              f"got {_shown(data)}")
+            out.append(f"{where}: expected a mapping of {_type_name(schema)} keys ({{}} for the defaults), "
+                       f"got {_shown(data)}")
+            return
         if "_tag" in data:
-            raise ConfigError(f"{where}: takes no tag (!{data['_tag']}); it is always {_type_name(schema)}")
+            out.append(f"{where}: takes no tag (!{data['_tag']}); it is always {_type_name(schema)}")
+            return
         hints = typing.get_type_hints(schema)
         for key, value in data.items():
             if not isinstance(key, str) or key not in hints:
-                known = ", ".join(hints)
-                raise ConfigError(f"{path + '.' if path else ''}{key}: unknown key (known here: {known})")
-            check_schema(value, hints[key], f"{path + '.' if path else ''}{key}")
+                out.append(f"{path + '.' if path else ''}{key}: unknown key (known here: {', '.join(hints)})")
+            else:
+                _walk_schema(value, hints[key], f"{path + '.' if path else ''}{key}", out)
         return
     if origin is list:
         if not isinstance(data, list):
-            raise ConfigError(f"{where}: expected a list, got {_shown(data)}")
+            out.append(f"{where}: expected a list, got {_shown(data)}")
+            return
         (item,) = typing.get_args(schema) or (typing.Any,)
         for i, value in enumerate(data):
-            check_schema(value, item, f"{path}[{i}]")
+            _walk_schema(value, item, f"{path}[{i}]", out)
         return
     if schema in _EXPECTED:
         if isinstance(data, (dict, list)) or convert_scalar(data, schema) is _REFUSED:
             hint = " (quote it to make it a string)" if schema is str and data is not None else ""
-            raise ConfigError(f"{where}: expected {_EXPECTED[schema]}, got {_shown(data)}{hint}")
+            out.append(f"{where}: expected {_EXPECTED[schema]}, got {_shown(data)}{hint}")
+
+
+def schema_valid_part(data, schema):
+    """What of the raw YAML ``data`` passes :func:`check_schema`, as a YAML
+    document (tags restored): every unknown key and every value of the
+    wrong type left out (a list with a bad item: the whole list, so that
+    the items' indices stay those of the file), or None when nothing of it
+    does. Loading it shows the problems of the values that are left."""
+    part = _valid_part(data, schema)
+    if part is _REFUSED:
+        return None
+    return yaml.dump(part, Dumper=_TagDumper, default_flow_style=False, sort_keys=False)
+
+
+class _TaggedMapping(dict):
+    def __init__(self, tag: str, items: dict):
+        super().__init__(items)
+        self.tag = tag
+
+
+class _TagDumper(yaml.SafeDumper):
+    pass
+
+
+_TagDumper.add_representer(_TaggedMapping, lambda dumper, m: dumper.represent_mapping("!" + m.tag, dict(m)))
+
+
+def _valid_part(data, schema):
+    if schema_problems(data, schema):
+        if not dataclasses.is_dataclass(schema) and typing.get_origin(schema) is not Union:
+            return _REFUSED
+        tag = data.get("_tag") if isinstance(data, dict) else None
+        options = [a for a in typing.get_args(schema) if a is not type(None)] or [schema]
+        target = next((o for o in options if _type_name(o) == tag), None) if tag else options[0]
+        if target is None or not dataclasses.is_dataclass(target) or not isinstance(data, dict) or (
+                "_tag" in data and target is schema):
+            return _REFUSED
+        hints = typing.get_type_hints(target)
+        kept = {}
+        for key, value in data.items():
+            if key != "_tag" and isinstance(key, str) and key in hints:
+                part = _valid_part(value, hints[key])
+                if part is not _REFUSED:
+                    kept[key] = part
+        data = {"_tag": tag, **kept} if tag else kept
+    if isinstance(data, dict):
+        items = {k: _plain(v) for k, v in data.items() if k != "_tag"}
+        return _TaggedMapping(data["_tag"], items) if "_tag" in data else items
+    return _plain(data)
+
+
+def _plain(value):
+    if isinstance(value, _TaggedMapping):
+        return value
+    if isinstance(value, dict):
+        items = {k: _plain(v) for k, v in value.items() if k != "_tag"}
+        return _TaggedMapping(value["_tag"], items) if "_tag" in value else items
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
 
 
 def nonfinite(obj, path: str = "") -> list[str]:
@@ -175,24 +265,148 @@ def read_yaml(text: str, source: str):
         raise ConfigError(f"{source}: not valid YAML: nested too deeply") from None
 
 
-def read_checked(text: str, source: str, schema):
-    """The raw YAML of ``text`` checked against ``schema``; raises ConfigError
-    naming ``source`` and the key."""
-    raw = read_yaml(text, source)
+def read_private_stripped(raw):
+    """``raw`` without its private top-level keys: as Drake's loader does,
+    keys starting with '_' are anchors to be referred to elsewhere in the file."""
     if isinstance(raw, dict):
-        # As Drake's loader does: top-level keys starting with '_' are private
-        # (anchors to be referred to elsewhere in the file).
-        raw = {k: v for k, v in raw.items() if not (isinstance(k, str) and k.startswith("_"))}
-    try:
-        check_schema(raw, schema)
-    except ConfigError as e:
-        raise ConfigError(f"{source}: {e}") from None
+        return {k: v for k, v in raw.items() if not (isinstance(k, str) and k.startswith("_"))}
     return raw
 
 
-def positive(section, prefix: str, keys) -> None:
-    """Raises ConfigError for the first of ``keys`` of ``section`` that is not > 0."""
-    for key in keys:
-        value = getattr(section, key)
-        if not value > 0:
-            raise ConfigError(f"{prefix}.{key}: must be > 0, got {value}")
+def read_checked(text: str, source: str, schema):
+    """The raw YAML of ``text`` checked against ``schema``; raises ConfigError
+    naming ``source`` and the key."""
+    raw = read_private_stripped(read_yaml(text, source))
+    try:
+        check_schema(raw, schema)
+    except ConfigError as e:
+        raise ConfigError(*(f"{source}: {p}" for p in e.problems)) from None
+    return raw
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _holds_sections(value) -> bool:
+    return dataclasses.is_dataclass(value) or (isinstance(value, list) and any(map(dataclasses.is_dataclass, value)))
+
+
+class Rules:
+    """The rules of one configuration section and the problems they find.
+
+    Made on a section (a config dataclass) and the path of its key; every
+    number among the section's own keys (not its nested sections') is first
+    checked finite. Each rule names a key; a key that has failed one rule is
+    not checked again (a NaN is not also reported out of range), and
+    :meth:`ok` lets a rule that combines keys skip when one of them has
+    failed. :meth:`section` and :meth:`each` run the ``validate`` of nested
+    sections, collecting their problems. :meth:`done` raises one
+    :class:`ConfigError` with them all.
+
+    Messages read ``<path>: <what is allowed>, got <value>``.
+    """
+
+    def __init__(self, section, prefix: str = ""):
+        self._of, self.prefix = section, prefix
+        self.problems: list[str] = []
+        self._failed: set[str] = set()
+        for f in dataclasses.fields(section):
+            value = getattr(section, f.name)
+            if not _holds_sections(value):
+                for message in nonfinite(value, self.path(f.name)):
+                    self.problems.append(message)
+                    self._failed.add(f.name)
+
+    def path(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def fail(self, key: str, message: str) -> None:
+        """Records a problem of ``key`` (``message``: what is allowed, and the value)."""
+        self.problems.append(f"{self.path(key)}: {message}")
+        self._failed.add(key.split(".")[0].split("[")[0])
+
+    def ok(self, *keys: str) -> bool:
+        """Whether none of ``keys`` has failed a rule (so far)."""
+        return not self._failed.intersection(keys)
+
+    def _value(self, key):
+        return getattr(self._of, key)
+
+    def range(self, key: str, lo=None, hi=None, *, lo_open: bool = False, hi_open: bool = False,
+              unit: str = "", what: str = "") -> None:
+        """``key`` (a number, or each of a list of numbers; None: unset, not
+        checked) within [lo, hi]; either bound may be open or absent."""
+        if not self.ok(key):
+            return
+        value = self._value(key)
+        if value is None:
+            return
+        items = list(enumerate(value)) if isinstance(value, list) else [(None, value)]
+        for i, v in items:
+            inside = (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or (v < hi if hi_open else v <= hi))
+            if not inside:
+                self.fail(key if i is None else f"{key}[{i}]",
+                          f"must be {_interval(lo, hi, lo_open, hi_open)}{' ' + unit if unit else ''}"
+                          f"{f' ({what})' if what else ''}, got {v}")
+                return
+
+    def positive(self, *keys: str, unit: str = "", what: str = "") -> None:
+        for key in keys:
+            self.range(key, 0, lo_open=True, unit=unit, what=what)
+
+    def nonnegative(self, *keys: str, unit: str = "", what: str = "") -> None:
+        for key in keys:
+            self.range(key, 0, unit=unit, what=what)
+
+    def gain(self, *keys: str) -> None:
+        """A gain or a weight: >= 0 (a negative one pushes away from its target)."""
+        self.nonnegative(*keys, what="a gain")
+
+    def one_of(self, key: str, options) -> None:
+        value = self._value(key)
+        if self.ok(key) and value not in options:
+            names = [f"'{o}'" if isinstance(o, str) else str(o) for o in options]
+            self.fail(key, f"expected {', '.join(names[:-1])} or {names[-1]}, got {value!r}")
+
+    def length(self, key: str, n: int, what: str = "") -> None:
+        value = self._value(key)
+        if self.ok(key) and value is not None and len(value) != n:
+            self.fail(key, f"expected {n} values{f' ({what})' if what else ''}, got {len(value)}: {value}")
+
+    def require(self, condition: bool, key: str, message: str) -> None:
+        """A rule of its own: ``message`` for ``key`` unless ``condition``."""
+        if self.ok(key) and not condition:
+            self.fail(key, message)
+
+    def section(self, key: str, *args) -> None:
+        """The nested section ``key``'s own ``validate(path, *args)``."""
+        value = self._value(key)
+        if value is not None and self.ok(key):
+            self.run(key, lambda: value.validate(self.path(key), *args))
+
+    def each(self, key: str, *args) -> None:
+        """``validate(path[i], *args)`` of every section in the list ``key``."""
+        for i, item in enumerate(self._value(key)):
+            self.run(key, lambda i=i, item=item: item.validate(f"{self.path(key)}[{i}]", *args))
+
+    def run(self, key: str, check) -> None:
+        """``check()``, its ConfigError's problems recorded under ``key``."""
+        try:
+            check()
+        except ConfigError as e:
+            self.problems += e.problems
+            self._failed.add(key)
+
+    def done(self) -> None:
+        if self.problems:
+            raise ConfigError(*self.problems)
+
+
+def _interval(lo, hi, lo_open: bool, hi_open: bool) -> str:
+    lo_text, hi_text = (f"{b:g}" if isinstance(b, float) else str(b) for b in (lo, hi))
+    if hi is None:
+        return f"{'>' if lo_open else '>='} {lo_text}"
+    if lo is None:
+        return f"{'<' if hi_open else '<='} {hi_text}"
+    return f"in {'(' if lo_open else '['}{lo_text}, {hi_text}{')' if hi_open else ']'}"

@@ -51,6 +51,46 @@ def test_bad_input_exits_2_with_the_key_and_no_traceback(tmp_path, command, text
     assert not (tmp_path / "runs").exists()  # nothing ran
 
 
+# A file with mistakes in several sections, of both kinds (keys and types;
+# values), and a bad --set: each problem on a line of its own.
+SEVERAL = ("duration: -1\n"
+           "robot: !Sim {frction: 1, friction: 3, imu: {seed: x, rate_hz: -5}}\n"
+           "controller: !Walk {swing_apex: 2, kd: -1, mhpc: {mu: 9, osqp: {rho: abc}}}\n"
+           "pushes: [{time: -1, force: [1, 0, 0], body: torso}]\n"
+           "estimator: {rate_hz: 0}\n")
+SEVERAL_PROBLEMS = [
+    "robot.frction: unknown key",
+    "robot.imu.seed: expected an integer, got 'x'",
+    "controller.mhpc.osqp.rho: expected a number, got 'abc'",
+    "duration: must be > 0 s, got -1.0",
+    "robot.friction: must be in (0, 2] (a Coulomb coefficient), got 3.0",
+    "robot.imu.rate_hz: must be in (0, 6667] Hz, got -5.0",
+    "controller.swing_apex: must be in (0, 0.15] m, got 2.0",
+    "controller.kd: must be >= 0 (a gain), got -1.0",
+    "controller.mhpc.mu: must be in (0, 2] (a Coulomb coefficient), got 9.0",
+    "pushes[0].time: must be >= 0 s, got -1.0",
+    "pushes[0].body: no body 'torso'",
+    "estimator.rate_hz: must be in (0, 2000] Hz, got 0.0",
+    "--set outputs.log_period: expected a number, got 'x'",
+    "realtime_rate: must be >= 0 (0: as fast as possible), got -2.0",
+]
+
+
+@pytest.mark.parametrize("command", ["run", "show-config"])
+def test_every_problem_of_a_file_is_listed_at_once(tmp_path, command):
+    path = tmp_path / "s.yaml"
+    path.write_text(SEVERAL)
+    result = _cli(command, str(path), "--set", "outputs.log_period=x", "--set", "realtime_rate=-2", cwd=tmp_path)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+    lines = result.stderr.splitlines()
+    assert lines[0] == f"bruce-drake: configuration error ({len(SEVERAL_PROBLEMS)} problems):"
+    for problem in SEVERAL_PROBLEMS:
+        assert sum(problem in line for line in lines[1:]) == 1, (problem, result.stderr)
+    assert len(lines) == 1 + len(SEVERAL_PROBLEMS)
+    assert not (tmp_path / "runs").exists()
+
+
 def test_debug_shows_the_traceback(tmp_path):
     (tmp_path / "s.yaml").write_text("duration: .nan\n")
     result = _cli("show-config", str(tmp_path / "s.yaml"), "--debug", cwd=tmp_path)

@@ -8,8 +8,28 @@ import pytest
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from bruce_drake.config import ConfigError, Scenario, apply_override, load_scenario, loads_scenario
+from bruce_drake.config import (
+    CanBus,
+    ConfigError,
+    Damping,
+    Hardware,
+    HardwareEmulator,
+    Impedance,
+    Jump,
+    Mhpc,
+    ModelConfig,
+    Push,
+    Scenario,
+    Seesaw,
+    SeesawBoard,
+    Sim,
+    Walk,
+    apply_override,
+    load_scenario,
+    loads_scenario,
+)
 from bruce_drake.config_schema import check_schema, read_yaml
+from bruce_drake.systems.sensors import SensorFault
 
 
 @pytest.mark.parametrize("text,message", [
@@ -22,24 +42,24 @@ from bruce_drake.config_schema import check_schema, read_yaml
     ("controller: !Mhpc {weights: {com_position: [1, .inf, 1]}}", "controller.weights.com_position[1]"),
     ("controller: !Jump {kp: .nan}", "controller.kp: must be a finite number"),
     # signs and ranges
-    ("robot: !Sim {friction: 3}", "robot.friction: must be in (0.0, 2.0]"),
-    ("robot: !Sim {friction: 0}", "robot.friction: must be in (0.0, 2.0]"),
+    ("robot: !Sim {friction: 3}", "robot.friction: must be in (0, 2] (a Coulomb coefficient), got"),
+    ("robot: !Sim {friction: 0}", "robot.friction: must be in (0, 2] (a Coulomb coefficient), got"),
     ("robot: !Sim {time_step: 0.5}", "robot.time_step: must be in (0, 0.01]"),
     ("controller: !Impedance {kd: -0.1}", "controller.kd: must be >= 0"),
-    ("controller: !Mhpc {mu: 5}", "controller.mu: must be in (0, 2.0]"),
+    ("controller: !Mhpc {mu: 5}", "controller.mu: must be in (0, 2] (a Coulomb coefficient), got 5.0"),
     ("controller: !Mhpc {gains: {com_kd: -1}}", "controller.gains.com_kd: must be >= 0"),
     ("controller: !Mhpc {weights: {linear_momentum: [1, -1, 1]}}", "controller.weights.linear_momentum"),
     ("controller: !Mhpc {fallback_kd: -1}", "controller.fallback_kd: must be >= 0"),
-    ("controller: !Mhpc {osqp: {rho: 0}}", "controller.osqp.rho: must be > 0"),
+    ("controller: !Mhpc {osqp: {rho: 0}}", "controller.osqp.rho: must be in (0, 1e+06], got 0.0"),
     ("controller: !Seesaw {ki_level: -1}", "controller.ki_level: must be >= 0"),
-    ("controller: !Walk {kd: -1}", "controller.kd: a gain, must be >= 0"),
-    ("pushes: [{time: 1, duration: 0, force: [1, 0, 0]}]", "pushes[0].duration: must be > 0 s"),
+    ("controller: !Walk {kd: -1}", "controller.kd: must be >= 0 (a gain), got -1.0"),
+    ("pushes: [{time: 1, duration: 0, force: [1, 0, 0]}]", "pushes[0].duration: must be in (0, 10] s, got 0.0"),
     ("pushes: [{time: 1, force: [1, 0]}]", "pushes[0].force: expected 3 values"),
     ("pushes: [{time: 1, force: [1, 0, 0], point: [0, 0]}]", "pushes[0].point: expected 3 values"),
     ("robot: !Sim {imu: {seed: -1}}", "robot.imu.seed: must be >= 0"),
     ("robot: !Sim {encoder: {seed: -3}}", "robot.encoder.seed: must be >= 0"),
-    ("estimator: {stuck_open_speed: 0}", "estimator.stuck_open_speed: must be > 0"),
-    ("estimator: {joint_limit_margin: -1}", "estimator.joint_limit_margin: must be >= 0"),
+    ("estimator: {stuck_open_speed: 0}", "estimator.stuck_open_speed: must be in (0, 10] m/s, got 0.0"),
+    ("estimator: {joint_limit_margin: -1}", "estimator.joint_limit_margin: must be in [0, 3.14159] rad, got -1.0"),
     ("realtime_rate: -1", "realtime_rate: must be >= 0"),
     # names resolved
     ("pushes: [{time: 1, force: [1, 0, 0], body: torso}]", "pushes[0].body: no body 'torso' (bodies: base,"),
@@ -78,6 +98,32 @@ def test_every_problem_is_reported_once():
     with pytest.raises(ConfigError) as err:
         loads_scenario("duration: .nan\nrealtime_rate: .inf")
     assert len(err.value.problems) == 2
+
+
+@pytest.mark.parametrize("text,keys", [
+    # several in one section, and in its nested sections
+    ("controller: !Walk {swing_apex: 0, kd: -1, zmp_margin: 1, mhpc: {mu: 0, gains: {com_kp: -1}}}",
+     ["controller.kd", "controller.mhpc.gains.com_kp", "controller.mhpc.mu", "controller.swing_apex",
+      "controller.zmp_margin"]),
+    ("controller: !Jump {crouch_depth: -1, knee_tuck: 9, land_time: 0, kp_land: -1}",
+     ["controller.crouch_depth", "controller.knee_tuck", "controller.kp_land", "controller.land_time"]),
+    ("controller: !Seesaw {kp: 0, k_ground: 1e4, integral_limit_deg: 90}",
+     ["controller.integral_limit_deg", "controller.k_ground", "controller.kp"]),
+    ("robot: !Hardware {rate_hz: 0, buses: [{interface: nope, bitrate: 0}], homing_offsets: [0]}",
+     ["robot.buses[0].bitrate", "robot.buses[0].interface", "robot.homing_offsets", "robot.rate_hz"]),
+    # a NaN is reported once, not also out of range; a rule combining keys
+    # skips when one of them is bad (rate_hz here)
+    ("controller: !Mhpc {rate_hz: .nan, compute_delay: 0.5}", ["controller.rate_hz"]),
+    ("estimator: {rate_hz: 0, imu_rate_hz: 750}", ["estimator.rate_hz"]),
+    # keys and types together with the values of what is left
+    ("robot: !Sim {frction: 1, friction: 3}\nduration: abc\nrealtime_rate: -1",
+     ["<scenario>: duration", "<scenario>: robot.frction", "realtime_rate", "robot.friction"]),
+])
+def test_every_problem_of_a_section_is_reported(text, keys):
+    with pytest.raises(ConfigError) as err:
+        loads_scenario(text)
+    assert sorted(p.split(":")[0] if not p.startswith("<") else ":".join(p.split(":")[:2])
+                  for p in err.value.problems) == keys
 
 
 def test_every_example_is_valid():
@@ -188,3 +234,82 @@ def test_non_finite_overrides_fail_validation(tmp_path):
                       ("controller=!Impedance {kp: .nan}", "controller.kp")):
         with pytest.raises(ConfigError, match=key):
             load_scenario(path, [item])
+
+
+# ------------------------------------------------------------ every numeric key has a rule
+def _every_section_scenarios():
+    """Scenarios that hold, between them, every config class of the tree."""
+    pushes = [Push(force=[1.0, 0.0, 0.0]), Push(impulse=[0.1, 0.0, 0.0])]
+    sim = Sim(scene=SeesawBoard(), faults=[SensorFault(kind="encoder_jump", joint="r_hip_yaw")])
+    for controller in (Impedance(), Damping(), Mhpc(motor_torque_limit=5.0), Jump(), Seesaw(),
+                       Walk(whole_body_cop_passes=1)):
+        yield Scenario(robot=sim, controller=controller, controller_model=ModelConfig(), pushes=pushes)
+    hardware = Hardware(buses=[CanBus(interface="virtual", channel="x")], motor_torque_limit=5.0,
+                        emulator=HardwareEmulator(enabled=True))
+    yield Scenario(robot=hardware, pushes=pushes)
+
+
+def _numeric_leaves(obj, path=""):
+    """(path, parent, key or index) of every number in a dataclass tree (a
+    list of numbers: its first item; an unset Optional number: itself)."""
+    import dataclasses
+    import typing
+
+    for f in dataclasses.fields(obj):
+        value, where = getattr(obj, f.name), f"{path}.{f.name}" if path else f.name
+        hint = typing.get_type_hints(type(obj))[f.name]
+        if dataclasses.is_dataclass(value):
+            yield from _numeric_leaves(value, where)
+        elif isinstance(value, list) and value and dataclasses.is_dataclass(value[0]):
+            for i, item in enumerate(value):
+                yield from _numeric_leaves(item, f"{where}[{i}]")
+        elif isinstance(value, list) and value and isinstance(value[0], (int, float)) and not isinstance(
+                value[0], bool):
+            yield f"{where}[0]", value, 0
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            yield where, obj, f.name
+        elif value is None and float in typing.get_args(hint):
+            yield where, obj, f.name
+
+
+def _set(parent, key, value):
+    if isinstance(parent, list):
+        parent[key] = type(parent[key])(value)
+    else:
+        old = getattr(parent, key)
+        setattr(parent, key, int(value) if isinstance(old, int) else float(value))
+
+
+def _rejected(scenario, path, value):
+    import copy
+
+    s = copy.deepcopy(scenario)
+    for candidate, parent, key in _numeric_leaves(s):
+        if candidate == path:
+            _set(parent, key, value)
+    try:
+        s.validate()
+    except ConfigError as e:
+        named = (path + ":", path.removesuffix("[0]") + ":")  # an item, or its list
+        return [p for p in e.problems if p.startswith(named) and "got" in p]
+    return []
+
+
+def test_the_scenarios_that_hold_every_section_are_valid():
+    for scenario in _every_section_scenarios():
+        scenario.validate()
+
+
+def test_every_numeric_key_has_a_rule():
+    """Each number of every config class, set to -1e9 (else 1e9), fails a
+    rule that names its key and the value."""
+    unruled, seen = [], set()
+    for scenario in _every_section_scenarios():
+        for path, _, _ in list(_numeric_leaves(scenario)):
+            key = (type(scenario.controller).__name__ if path.startswith("controller.") else "", path)
+            if key in seen:  # the same section in an earlier scenario
+                continue
+            seen.add(key)
+            if not (_rejected(scenario, path, -1e9) or _rejected(scenario, path, 1e9)):
+                unruled.append(path)
+    assert not unruled, f"numbers without a rule: {sorted(set(unruled))}"

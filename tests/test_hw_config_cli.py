@@ -14,7 +14,7 @@ CASES = [
     ("rate_hz: .inf\n", "rate_hz: must be a finite number, got inf"),
     ("emulator: {damping_kd: -.inf}\n", "emulator.damping_kd: must be a finite number, got -inf"),
     ("buses: [{interface: virtual, channel: x, bitrate: .nan}]\n", "buses[0].bitrate: expected an integer"),
-    ("rate_hz: -1\n", "rate_hz: must be > 0, got -1.0"),  # the section's rules, named as in the file
+    ("rate_hz: -1\n", "rate_hz: must be in (0, 2000] Hz, got -1.0"),  # the section's rules, named as in the file
     ("watchdog: 3\n", "watchdog: unknown key"),
     ("rate_hz: [500]\n", "rate_hz: expected a number"),
     ("rate_hz: 500\nrate_hz: 400\n", "key 'rate_hz' is given twice"),

@@ -6,7 +6,7 @@ from fresh_context import assert_same_runs, runs_from_fresh_contexts
 from pydrake.systems.analysis import Simulator
 
 from bruce_drake import ports
-from bruce_drake.config import load_scenario
+from bruce_drake.config import ConfigError, load_scenario
 from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.run import run_scenario
 from bruce_drake.station import build_station
@@ -150,8 +150,8 @@ def test_push_accelerates_to_the_takeoff_rate_without_a_hump():
 
 
 def test_jump_config_rejects_a_push_without_stroke():
-    bad = dict(Jump(crouch_depth=0.02, push_extension=-0.03).validate())
-    assert "push_extension" in bad
+    with pytest.raises(ConfigError, match=r"controller\.push_extension: must be above -crouch_depth"):
+        Jump(crouch_depth=0.02, push_extension=-0.03).validate("controller")
 
 
 @pytest.mark.parametrize("variant", ["paper", "bruce_op"])

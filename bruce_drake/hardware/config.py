@@ -9,14 +9,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from bruce_drake.config_schema import ConfigError, positive
-from bruce_drake.hardware.protocol import ACTUATOR_NODES, SENSE_NODE
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
+from bruce_drake.hardware.protocol import ACTUATOR_NODES, Q_SCALE, SENSE_NODE
 from bruce_drake.models.config import ModelConfig
 from bruce_drake.systems.sim_config import Sim
 
 NODES = (*ACTUATOR_NODES, SENSE_NODE)
 # DrakeLcm's providers: UDP multicast (the robot), in-process (tests), log file.
 LCM_SCHEMES = ("udpm", "memq", "file")
+# Classic CAN (BRUCE-CAN v1) runs at up to 1 Mbit/s.
+MAX_BITRATE = 1_000_000
+# A motor-side position a JOINT_STATE frame carries (int16 of Q_SCALE rad):
+# an encoder offset beyond it could not be reported.
+MAX_MOTOR_POSITION = 32767 * Q_SCALE
 
 
 @dataclass
@@ -37,24 +42,41 @@ class CanBus:
     log: str = ""  # write every frame to this python-can log file (.log, .asc, .blf, .csv); '' = off
 
     def validate(self, prefix: str) -> None:
+        """The names are resolved against python-can (its interfaces and log
+        writers); a device is not opened here: a SocketCAN device that does
+        not exist is reported, naming the key, when the bus is opened
+        (``CanTransport.from_config``), before the first step."""
         import can
 
-        if self.interface not in can.interfaces.VALID_INTERFACES:
-            raise ConfigError(f"{prefix}.interface: python-can has no interface '{self.interface}' (known: "
-                              f"{', '.join(sorted(can.interfaces.VALID_INTERFACES))})")
-        if not self.channel.strip():
-            raise ConfigError(f"{prefix}.channel: must name a channel (e.g. can0), got '{self.channel}'")
-        positive(self, prefix, ("bitrate",))
+        r = Rules(self, prefix)
+        r.require(self.interface in can.interfaces.VALID_INTERFACES, "interface",
+                  f"python-can has no interface '{self.interface}' (known: "
+                  f"{', '.join(sorted(can.interfaces.VALID_INTERFACES))})")
+        r.require(bool(self.channel.strip()), "channel", f"must name a channel (e.g. can0), got '{self.channel}'")
+        if self.interface == "udp_multicast" and r.ok("channel"):
+            r.require(_multicast_channel(self.channel), "channel",
+                      f"udp_multicast takes GROUP[:PORT], an IPv4 multicast group (224.0.0.0/4) and a port "
+                      f"1-65535, got '{self.channel}'")
+        r.range("bitrate", 0, MAX_BITRATE, lo_open=True, unit="bit/s", what="classic CAN")
         if self.log:
             suffix = Path(self.log.removesuffix(".gz")).suffix.lower()
-            if suffix not in can.io.logger.MESSAGE_WRITERS:
-                raise ConfigError(f"{prefix}.log: python-can writes no '{suffix}' files (known: "
-                                  f"{', '.join(sorted(can.io.logger.MESSAGE_WRITERS))}), got '{self.log}'")
-        for node in self.nodes:
-            if node not in NODES:
-                raise ConfigError(f"{prefix}.nodes: unknown node {node} (actuators 1-10, sense board 20)")
-        if len(set(self.nodes)) != len(self.nodes):
-            raise ConfigError(f"{prefix}.nodes: a node is listed twice, got {self.nodes}")
+            r.require(suffix in can.io.logger.MESSAGE_WRITERS, "log",
+                      f"python-can writes no '{suffix}' files (known: "
+                      f"{', '.join(sorted(can.io.logger.MESSAGE_WRITERS))}), got '{self.log}'")
+        unknown = [n for n in self.nodes if n not in NODES]
+        r.require(not unknown, "nodes", f"unknown nodes {unknown} (actuators 1-10, sense board 20), got {self.nodes}")
+        r.require(len(set(self.nodes)) == len(self.nodes), "nodes", f"a node is listed twice, got {self.nodes}")
+        r.done()
+
+
+def _multicast_channel(channel: str) -> bool:
+    import ipaddress
+
+    group, _, port = channel.partition(":")
+    try:
+        return ipaddress.IPv4Address(group).is_multicast and (not port or 1 <= int(port) <= 65535)
+    except ValueError:
+        return False
 
 
 @dataclass
@@ -76,14 +98,16 @@ class HardwareEmulator:
     damping_kd: float = 0.5  # the actuators' DAMP-mode register, N m s/rad motor side
 
     def validate(self, prefix: str) -> None:
-        if self.physics not in ("sim", "held"):
-            raise ConfigError(f"{prefix}.physics: expected 'sim' or 'held', got '{self.physics}'")
-        self.sim.validate(f"{prefix}.sim")
-        if len(self.encoder_offsets) != 10:
-            raise ConfigError(f"{prefix}.encoder_offsets: expected 10 values, got {len(self.encoder_offsets)}")
-        positive(self, prefix, ("watchdog_s",))
-        if self.damping_kd < 0:
-            raise ConfigError(f"{prefix}.damping_kd: must be >= 0, got {self.damping_kd}")
+        r = Rules(self, prefix)
+        r.one_of("physics", ("sim", "held"))
+        r.section("sim")
+        r.length("encoder_offsets", 10, "motor nodes 1-10")
+        r.range("encoder_offsets", -MAX_MOTOR_POSITION, MAX_MOTOR_POSITION, unit="rad",
+                what="a position JOINT_STATE carries")
+        # The actuators' watchdog register holds 1..1000 ms.
+        r.range("watchdog_s", 0.001, 1.0, unit="s", what="the register holds 1..1000 ms")
+        r.gain("damping_kd")
+        r.done()
 
 
 @dataclass
@@ -132,58 +156,59 @@ class Hardware:
     emulator: HardwareEmulator = field(default_factory=HardwareEmulator)
 
     def validate(self, prefix: str) -> None:
-        if self.mode not in ("in_process", "lcm"):
-            raise ConfigError(f"{prefix}.mode: expected 'in_process' or 'lcm', got '{self.mode}'")
-        if self.clock not in ("monotonic", "sim"):
-            raise ConfigError(f"{prefix}.clock: expected 'monotonic' or 'sim', got '{self.clock}'")
-        positive(self, prefix, ("rate_hz", "reply_deadline_s", "max_joint_velocity", "max_reply_age_s",
-                                "command_timeout_s", "actuator_watchdog_s"))
-        if not 0.001 <= self.actuator_watchdog_s <= 1.0:
-            raise ConfigError(f"{prefix}.actuator_watchdog_s: the register holds 1..1000 ms, "
-                              f"got {self.actuator_watchdog_s} s")
-        if self.motor_torque_limit is not None and not self.motor_torque_limit > 0:
-            raise ConfigError(f"{prefix}.motor_torque_limit: must be > 0 (or unset), got {self.motor_torque_limit}")
-        if self.reply_deadline_s >= 1.0 / self.rate_hz:
-            raise ConfigError(f"{prefix}.reply_deadline_s: {self.reply_deadline_s} must be shorter than the "
-                              f"period 1/rate_hz = {1.0 / self.rate_hz}")
+        r = Rules(self, prefix)
+        r.one_of("mode", ("in_process", "lcm"))
+        r.one_of("clock", ("monotonic", "sim"))
+        r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.range("reply_deadline_s", 0, 0.1, lo_open=True, unit="s")
+        if r.ok("rate_hz", "reply_deadline_s"):
+            r.require(self.reply_deadline_s < 1.0 / self.rate_hz, "reply_deadline_s",
+                      f"must be shorter than the period 1/rate_hz = {1.0 / self.rate_hz} s, "
+                      f"got {self.reply_deadline_s}")
+        r.range("motor_torque_limit", 0, MAX_MOTOR_TORQUE, lo_open=True, unit="N m",
+                what="per motor, or unset: the model's motor_torque_peak")
+        r.range("max_joint_velocity", 0, 100, lo_open=True, unit="rad/s")
+        r.range("max_reply_age_s", 0, 1, lo_open=True, unit="s")
+        r.range("command_timeout_s", 0, 10, lo_open=True, unit="s")
+        r.range("start_guard_s", 0, 10, unit="s")
+        r.range("actuator_watchdog_s", 0.001, 1.0, unit="s", what="the register holds 1..1000 ms")
         scheme = self.lcm_url.split("://", 1)[0] if "://" in self.lcm_url else ""
-        if scheme not in LCM_SCHEMES:
-            raise ConfigError(f"{prefix}.lcm_url: expected <provider>://..., the provider one of "
-                              f"{', '.join(LCM_SCHEMES)}, got '{self.lcm_url}'")
-        for key in ("command_channel", "status_channel"):
-            if not getattr(self, key).strip():
-                raise ConfigError(f"{prefix}.{key}: must name an LCM channel, got '{getattr(self, key)}'")
-        if self.command_channel == self.status_channel:
-            raise ConfigError(f"{prefix}.status_channel: must differ from command_channel "
-                              f"('{self.command_channel}')")
-        if self.start_guard_s < 0:
-            raise ConfigError(f"{prefix}.start_guard_s: must be >= 0, got {self.start_guard_s}")
-        self.model.validate(f"{prefix}.model")
-        for key in ("homing_offsets", "kp_register", "kd_register"):
-            if len(getattr(self, key)) != 10:
-                raise ConfigError(f"{prefix}.{key}: expected 10 values (motor nodes 1-10), "
-                                  f"got {len(getattr(self, key))}")
+        r.require(scheme in LCM_SCHEMES, "lcm_url", f"expected <provider>://..., the provider one of "
+                                                    f"{', '.join(LCM_SCHEMES)}, got '{self.lcm_url}'")
+        for key in ("command_channel", "status_channel", "operator_channel"):
+            r.require(bool(getattr(self, key).strip()), key, f"must name an LCM channel, got '{getattr(self, key)}'")
+        r.require(self.status_channel != self.command_channel, "status_channel",
+                  f"must differ from command_channel ('{self.command_channel}'), got '{self.status_channel}'")
+        r.require(self.operator_channel not in (self.command_channel, self.status_channel), "operator_channel",
+                  f"must differ from command_channel and status_channel, got '{self.operator_channel}'")
+        r.section("model")
+        r.length("homing_offsets", 10, "motor nodes 1-10")
+        r.range("homing_offsets", -MAX_MOTOR_POSITION, MAX_MOTOR_POSITION, unit="rad",
+                what="a position JOINT_STATE carries")
         for key in ("kp_register", "kd_register"):
-            if any(not g >= 0 for g in getattr(self, key)):
-                raise ConfigError(f"{prefix}.{key}: gains must be >= 0")
-        if not self.buses or len(self.buses) > 2:
-            raise ConfigError(f"{prefix}.buses: expected one or two buses, got {len(self.buses)}")
+            r.length(key, 10, "motor nodes 1-10")
+            r.gain(key)
+        r.require(1 <= len(self.buses) <= 2, "buses", f"expected one or two buses, got {len(self.buses)}")
+        r.each("buses")
         seen = {}
         for i, bus in enumerate(self.buses):
-            bus.validate(f"{prefix}.buses[{i}]")
             for node in bus.nodes:
-                if node in seen:
-                    raise ConfigError(f"{prefix}.buses[{i}].nodes: node {node} is already on bus {seen[node]}")
-                seen[node] = i
+                if node in seen and node in NODES:
+                    r.fail(f"buses[{i}].nodes", f"node {node} is already on bus {seen[node]}")
+                seen.setdefault(node, i)
         missing = sorted(set(NODES) - set(seen))
-        if missing:
-            raise ConfigError(f"{prefix}.buses: nodes {missing} are on no bus")
-        if self.clock == "sim" and not (self.mode == "in_process" and self.emulator.enabled):
-            raise ConfigError(f"{prefix}.clock: 'sim' is only for the in-process emulator (mode: in_process, "
-                              "emulator.enabled: true); a robot runs on 'monotonic'")
+        r.require(not missing, "buses", f"nodes {missing} are on no bus")
+        r.require(self.clock != "sim" or (self.mode == "in_process" and self.emulator.enabled), "clock",
+                  "'sim' is only for the in-process emulator (mode: in_process, emulator.enabled: true); "
+                  "a robot runs on 'monotonic'")
         if self.emulator.enabled:
-            real = [i for i, b in enumerate(self.buses) if b.interface != "virtual"]
-            if real:
-                raise ConfigError(f"{prefix}.buses[{real[0]}].interface: the emulator answers on 'virtual' buses "
-                                  f"only, got '{self.buses[real[0]].interface}'")
-        self.emulator.validate(f"{prefix}.emulator")
+            for i, bus in enumerate(self.buses):
+                if bus.interface != "virtual":
+                    r.fail(f"buses[{i}].interface", f"the emulator answers on 'virtual' buses only, got "
+                                                    f"'{bus.interface}'")
+        r.section("emulator")
+        r.done()
+
+
+# Far above either variant's motors (10.5 N m peak at the output).
+MAX_MOTOR_TORQUE = 50.0  # N m

@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-from bruce_drake.config_schema import ConfigError, nonfinite, read_checked, read_yaml
+from bruce_drake.config_schema import ConfigError, read_checked, read_yaml
 from bruce_drake.hardware.clock import Ticker
 from bruce_drake.hardware.config import Hardware
 from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState, Reason
@@ -283,9 +283,6 @@ def load_hardware(path: str | Path) -> Hardware:
         hw = yaml_load_typed(schema=Hardware, data=text, defaults=Hardware())
     except Exception as e:  # what the pre-check let through is still the user's input: no traceback
         raise ConfigError(f"{path}: {_drake_message(e)}") from None
-    problems = nonfinite(hw)
-    if problems:  # the section's rules assume finite numbers
-        raise ConfigError(*(f"{path}: {p}" for p in problems))
     try:
         hw.validate(_BARE)
     except ConfigError as e:

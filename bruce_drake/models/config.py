@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import yaml
 
-from bruce_drake.config_schema import ConfigError
+from bruce_drake.config_schema import Rules
 from bruce_drake.models.params import RobotParams, load_params
 
 
@@ -19,14 +19,18 @@ class ModelConfig:
     body_mass_scale: float = 1.0  # multiplies the body (base) mass and inertia
 
     def validate(self, prefix: str) -> None:
-        if not self.body_mass_scale > 0:
-            raise ConfigError(f"{prefix}.body_mass_scale: must be > 0, got {self.body_mass_scale}")
+        r = Rules(self, prefix)
+        # A scale that makes the body several times heavier or lighter is
+        # another robot: write its parameter file.
+        r.range("body_mass_scale", 0, 10, lo_open=True)
         # Loaded now, so that a missing or broken parameter file is reported
         # before the run rather than when the plant is built.
         try:
             load_params(self.params)
         except (OSError, ValueError, RuntimeError, TypeError, yaml.YAMLError) as e:
-            raise ConfigError(f"{prefix}.params: {str(e).strip().splitlines()[0]}") from None
+            for line in str(e).strip().splitlines() or [type(e).__name__]:
+                r.fail("params", line)
+        r.done()
 
 
 def resolve_params(model: ModelConfig) -> RobotParams:

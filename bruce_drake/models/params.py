@@ -101,26 +101,33 @@ class RobotParams:
         return self.body.mass + 2.0 * legs
 
     def validate(self) -> None:
-        """Raises ValueError naming the first physically invalid field."""
+        """Raises ValueError naming every physically invalid field, one a line."""
+        bad = []
         for key, link in self.links().items():
             if not np.isfinite(link.mass) or link.mass < 0:
-                raise ValueError(f"{key}.mass must be finite and >= 0 (got {link.mass})")
+                bad.append(f"{key}.mass must be finite and >= 0 (got {link.mass})")
             if len(link.com) != 3 or len(link.inertia) != 6:
-                raise ValueError(f"{key}: com needs 3 values and inertia 6")
+                bad.append(f"{key}: com needs 3 values and inertia 6")
+                continue
+            if not np.all(np.isfinite(link.com)) or not np.all(np.isfinite(link.inertia)):
+                bad.append(f"{key}: com and inertia must be finite (got {link.com}, {link.inertia})")
+                continue
             eig = np.linalg.eigvalsh(link.inertia_matrix())
             tol = 1e-12
             if eig.min() < -tol:
-                raise ValueError(f"{key}.inertia is not positive semidefinite")
+                bad.append(f"{key}.inertia is not positive semidefinite")
             a, b, c = sorted(eig)
             if a + b < c - 1e-9:
-                raise ValueError(f"{key}.inertia violates the triangle inequality")
+                bad.append(f"{key}.inertia violates the triangle inequality")
         for key in ("thigh_length", "calf_length", "foot_height", "contact_sphere_radius"):
             if not getattr(self, key) > 0:
-                raise ValueError(f"{key} must be > 0 (got {getattr(self, key)})")
+                bad.append(f"{key} must be > 0 (got {getattr(self, key)})")
         for name in (f.name for f in dataclasses.fields(JointLimits)):
-            lo, hi = getattr(self.limits, name)
-            if not lo < hi:
-                raise ValueError(f"limits.{name}: lower {lo} must be below upper {hi}")
+            limits = getattr(self.limits, name)
+            if len(limits) != 2 or not limits[0] < limits[1]:
+                bad.append(f"limits.{name}: expected [lower, upper] with lower < upper, got {limits}")
+        if bad:
+            raise ValueError("\n".join(bad))
 
 
 def load_params(variant_or_path: str = "paper") -> RobotParams:

@@ -11,7 +11,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from bruce_drake import ports
-from bruce_drake.config_schema import ConfigError, positive
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
@@ -33,10 +33,10 @@ class Impedance:
     gravity_compensation: bool = True
 
     def validate(self, prefix: str) -> None:
-        positive(self, prefix, ("rate_hz",))
-        for key in ("kp", "kd"):
-            if getattr(self, key) < 0:
-                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
+        r = Rules(self, prefix)
+        r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.gain("kp", "kd")
+        r.done()
 
 
 @dataclass
@@ -47,8 +47,9 @@ class Damping:
     kd: float = 0.5
 
     def validate(self, prefix: str) -> None:
-        if self.kd < 0:
-            raise ConfigError(f"{prefix}.kd: must be >= 0, got {self.kd}")
+        r = Rules(self, prefix)
+        r.gain("kd")
+        r.done()
 
 
 class StandingGravityCompensation:

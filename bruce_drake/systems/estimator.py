@@ -127,12 +127,13 @@ from pydrake.systems.framework import LeafSystem
 from scipy.linalg.lapack import dposv
 
 from bruce_drake import ports
-from bruce_drake.config_schema import ConfigError
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, SCENE_EXTENT, Rules
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.models.joints import CONTACT_NAMES, JOINT_NAMES, NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.rotations import R_to_quat, skew, so3_exp
 from bruce_drake.sides import ABSENT
 from bruce_drake.systems.health import FLAG, HEALTH_FLAGS, HEALTH_SIZE, NX  # noqa: F401 (public here too)
+from bruce_drake.systems.sensors import IMU_FULL_SCALE, MAX_SENSE_RATE_HZ
 
 EP, EV, ETH, ED, EBA, EBG = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 21), slice(21, 24), slice(24, 27))
 
@@ -245,37 +246,59 @@ class EstimatorConfig:
     no_contact_s: float = 0.5
 
     def validate(self, prefix: str = "estimator") -> None:
-        positive = ("rate_hz", "imu_rate_hz", "accel_noise_std", "gyro_noise_std", "kinematic_std_m", "accel_bias_std",
-                    "gyro_bias_std", "initial_tilt_std", "initial_yaw_std", "initial_velocity_std",
-                    "accel_range", "gyro_range", "innovation_gate", "degraded_accel_std", "degraded_gyro_std")
-        for key in positive:
-            if not getattr(self, key) > 0:
-                raise ConfigError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
-        n = self.imu_rate_hz / self.rate_hz
-        if not (n >= 1.0 - 1e-9 and abs(n - round(n)) < 1e-9):
-            raise ConfigError(f"{prefix}.imu_rate_hz: must be a whole multiple of rate_hz ({self.rate_hz}), "
-                             f"got {self.imu_rate_hz}")
-        for key in ("stuck_closed_s", "stuck_open_s", "no_contact_s", "all_open_s", "all_closed_s",
-                    "chatter_window_s", "chatter_toggles", "supported_accel_tol", "all_open_ground_m",
-                    "free_fall_accel", "joint_jump_rad", "joint_frozen_speed"):
-            if not getattr(self, key) > 0:
-                raise ConfigError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
+        r = Rules(self, prefix)
+        r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.range("imu_rate_hz", 0, MAX_SENSE_RATE_HZ, lo_open=True, unit="Hz")
+        if r.ok("rate_hz", "imu_rate_hz"):
+            n = self.imu_rate_hz / self.rate_hz
+            r.require(n >= 1.0 - 1e-9 and abs(n - round(n)) < 1e-9, "imu_rate_hz",
+                      f"must be a whole multiple of rate_hz ({self.rate_hz}), got {self.imu_rate_hz}")
+        # Standard deviations and random walks: > 0 where the filter divides
+        # by them, each below what the sensor or the robot could show.
+        r.range("accel_noise_std", 0, IMU_FULL_SCALE[0], lo_open=True, unit="m/s^2")
+        r.range("gyro_noise_std", 0, IMU_FULL_SCALE[1], lo_open=True, unit="rad/s")
+        r.range("accel_bias_walk", 0, 1, unit="m/s^2/sqrt(s)")
+        r.range("gyro_bias_walk", 0, 1, unit="rad/s/sqrt(s)")
+        r.range("foothold_walk", 0, 1, unit="m/sqrt(s)")
+        r.range("kinematic_std_m", 0, 0.1, lo_open=True, unit="m")
+        r.range("ground_height_m", -SCENE_EXTENT, SCENE_EXTENT, unit="m")
+        r.range("ground_std_m", 0, 0.1, unit="m", what="0 turns it off")
+        for key, full_scale, unit in (("accel_bias", IMU_FULL_SCALE[0], "m/s^2"),
+                                      ("gyro_bias", IMU_FULL_SCALE[1], "rad/s")):
+            r.length(key, 3, "x, y, z")
+            r.range(key, -full_scale, full_scale, unit=unit, what="within the IMU's full scale")
+        r.range("accel_bias_std", 0, IMU_FULL_SCALE[0], lo_open=True, unit="m/s^2")
+        r.range("gyro_bias_std", 0, IMU_FULL_SCALE[1], lo_open=True, unit="rad/s")
+        r.range("initial_yaw", -math.pi, math.pi, unit="rad")
+        r.length("initial_base_xy", 2, "world x, y")
+        r.range("initial_base_xy", -SCENE_EXTENT, SCENE_EXTENT, unit="m")
+        r.range("initial_height_above_ground_m", 0, 1, unit="m")
+        r.range("initial_tilt_std", 0, math.pi, lo_open=True, unit="rad")
+        r.range("initial_yaw_std", 0, math.pi, lo_open=True, unit="rad")
+        r.range("initial_velocity_std", 0, 10, lo_open=True, unit="m/s")
+        # The ranges may be set below the sensor's (a stricter check), not above.
+        r.range("accel_range", 0, IMU_FULL_SCALE[0], lo_open=True, unit="m/s^2", what="up to the IMU's full scale")
+        r.range("gyro_range", 0, IMU_FULL_SCALE[1], lo_open=True, unit="rad/s", what="up to the IMU's full scale")
+        r.range("degraded_accel_std", 0, 1000, lo_open=True, unit="m/s^2")
+        r.range("degraded_gyro_std", 0, 100, lo_open=True, unit="rad/s")
+        r.range("joint_limit_margin", 0, math.pi, unit="rad")
+        r.range("joint_speed_limit", 0, 1000, lo_open=True, unit="rad/s")
+        r.positive("innovation_gate", what="a chi-squared bound")
+        r.range("stuck_closed_height_m", 0, 0.5, lo_open=True, unit="m")
+        r.range("stuck_closed_speed", 0, 10, lo_open=True, unit="m/s")
+        r.range("stuck_open_height_m", 0, 0.5, lo_open=True, unit="m")
+        r.range("stuck_open_speed", 0, 10, lo_open=True, unit="m/s")
+        r.positive("stuck_closed_s", "stuck_open_s", "no_contact_s", "all_open_s", "all_closed_s", "chatter_window_s",
+                   unit="s")
+        r.positive("chatter_toggles", what="toggles in the window")
+        r.range("supported_accel_tol", 0, 9.80665, lo_open=True, unit="m/s^2", what="below g")
+        r.range("all_open_ground_m", 0, 0.5, lo_open=True, unit="m")
+        r.range("free_fall_accel", 0, 9.80665, lo_open=True, unit="m/s^2", what="below g")
+        r.range("joint_jump_rad", 0, math.pi, lo_open=True, unit="rad")
+        r.range("joint_frozen_speed", 0, 10, lo_open=True, unit="rad/s")
         for key in ("debounce_ticks", "init_ticks", "frozen_ticks", "reanchor_ticks", "joint_frozen_ticks"):
-            if getattr(self, key) < 1:
-                raise ConfigError(f"{prefix}.{key}: must be >= 1, got {getattr(self, key)}")
-        for key in ("stuck_closed_height_m", "stuck_closed_speed", "stuck_open_height_m", "stuck_open_speed",
-                    "joint_speed_limit"):
-            if not getattr(self, key) > 0:
-                raise ConfigError(f"{prefix}.{key}: must be > 0, got {getattr(self, key)}")
-        for key in ("accel_bias_walk", "gyro_bias_walk", "foothold_walk", "ground_std_m", "joint_limit_margin",
-                    "initial_height_above_ground_m"):
-            if getattr(self, key) < 0:
-                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
-        for key, n in (("accel_bias", 3), ("gyro_bias", 3), ("initial_base_xy", 2)):
-            if len(getattr(self, key)) != n:
-                raise ConfigError(f"{prefix}.{key}: expected {n} values, got {len(getattr(self, key))}")
-
-
+            r.range(key, 1, 100000, unit="ticks")
+        r.done()
 
 
 def rotation_from_gravity(f_I, yaw: float) -> np.ndarray:

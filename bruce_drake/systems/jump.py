@@ -98,6 +98,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from bruce_drake import ports
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
 from bruce_drake.evaluation import FALL_TILT_DEG
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS, SIDES
@@ -171,23 +172,39 @@ class Jump:
     # after touchdown).
     mhpc: Mhpc = field(default_factory=Mhpc)
 
-    def validate(self) -> list[tuple[str, str]]:
-        """(key, message) for every bad value; empty when all is well."""
-        bad = []
-        for key in ("rate_hz", "crouch_time", "takeoff_velocity", "min_flight_time", "pitch_time", "tuck_time", "extend_time", "land_time",
-                    "recover_time", "no_liftoff_timeout", "landing_settle_time", "kp", "kp_push", "kp_flight", "kp_land"):
-            if not getattr(self, key) > 0:
-                bad.append((key, "must be > 0"))
-        for key in ("stand_time", "crouch_depth", "knee_tuck", "kd", "kd_push", "mhpc_handover_timeout", "mhpc_handover_flat_time",
-                    "kd_flight", "kd_land"):
-            if getattr(self, key) < 0:
-                bad.append((key, "must be >= 0"))
-        if not self.push_extension > -self.crouch_depth:
-            bad.append(("push_extension", "must be above -crouch_depth (the push needs a stroke)"))
-        if self.landing_balance not in ("joint_pd", "mhpc"):
-            bad.append(("landing_balance", f"expected 'joint_pd' or 'mhpc', got '{self.landing_balance}'"))
-        bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]
-        return bad
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.nonnegative("stand_time", "mhpc_handover_timeout", "mhpc_handover_flat_time", unit="s")
+        r.positive("crouch_time", "tuck_time", "extend_time", "land_time", "recover_time", "no_liftoff_timeout",
+                   "min_flight_time", "pitch_time", "landing_settle_time", unit="s")
+        # Base heights over the ankles relative to standing: the legs fold at
+        # most MAX_CROUCH below it and are straight about MAX_EXTENSION above
+        # it (the knee's limit; both variants).
+        r.range("crouch_depth", 0, MAX_CROUCH, unit="m")
+        r.range("push_extension", -MAX_CROUCH, MAX_EXTENSION, unit="m", what="below the straight leg")
+        if r.ok("crouch_depth"):
+            r.require(self.push_extension > -self.crouch_depth, "push_extension",
+                      f"must be above -crouch_depth = {-self.crouch_depth} m (the push needs a stroke), "
+                      f"got {self.push_extension}")
+        r.range("tuck_height", 0, MAX_CROUCH, unit="m")
+        r.range("landing_extension", -MAX_CROUCH, MAX_EXTENSION, unit="m", what="below the straight leg")
+        r.range("takeoff_velocity", 0, MAX_TAKEOFF_VELOCITY, lo_open=True, unit="m/s")
+        r.range("knee_tuck", 0, MAX_KNEE_TUCK, unit="rad")
+        r.gain("kd", "kd_push", "kd_flight", "kd_land")
+        r.positive("kp", "kp_push", "kp_flight", "kp_land", what="a stiffness")
+        r.one_of("landing_balance", ("joint_pd", "mhpc"))
+        r.section("mhpc")
+        r.done()
+
+
+# See Jump.validate: heights of the base over the ankles relative to
+# standing [m], the leg-extension rate at takeoff [m/s] (the motors' speed
+# bounds it well below), the extra knee flexion in flight [rad].
+MAX_CROUCH = 0.15
+MAX_EXTENSION = 0.03
+MAX_TAKEOFF_VELOCITY = 3.0
+MAX_KNEE_TUCK = 1.5
 
 
 def quintic(p0, v0, a0, p1, v1, a1, T):

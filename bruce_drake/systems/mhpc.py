@@ -104,9 +104,7 @@ class MhpcController(LeafSystem):
         self._jv = self.qp.nq + model.joint_v_index
         self._cmd_buffer = ports.pack_command(0.0, 0.0, 0.0, config.kp_motor, config.kd_motor)
         self._diag_index = self.DeclareDiscreteState(np.zeros(len(DIAGNOSTICS)))
-        bad = [f"{k}: {m}" for k, m in config.validate() if k in ("compute_delay", "worker_process", "rate_hz")]
-        if bad:
-            raise ValueError("Mhpc." + "; ".join(bad))
+        config.validate("Mhpc")
         delay = config.compute_delay
         # q_des/v_des: the step's motion predicted to the middle of the
         # interval the command is held for, [t + delay, t + delay + period].

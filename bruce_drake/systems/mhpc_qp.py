@@ -55,6 +55,7 @@ import scipy.sparse as sp
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
@@ -84,6 +85,14 @@ class MhpcWeights:
     angular_momentum: list[float] = field(default_factory=lambda: [1e3, 1e3, 1e3])
     horizon_force: float = 1e-3  # R = horizon_force * I on each u_k
 
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        for f in fields(self):  # a cost's weight: never negative
+            if isinstance(getattr(self, f.name), list):
+                r.length(f.name, 3, "x, y, z")
+            r.nonnegative(f.name, what="a weight")
+        r.done()
+
 
 @dataclass
 class MhpcGains:
@@ -97,6 +106,11 @@ class MhpcGains:
     swing_foot_kd: float = 40.0
     posture_kp: float = 50.0
     posture_kd: float = 10.0
+
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.gain(*(f.name for f in fields(self)))
+        r.done()
 
 
 @dataclass
@@ -122,6 +136,17 @@ class OsqpSettings:
     # Ruiz equilibration passes, redone on every matrix update (each tick).
     scaling: int = 10
 
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.range("eps_abs", 0, 1, lo_open=True, what="a tolerance")
+        r.range("eps_rel", 0, 1, what="a tolerance")
+        r.range("max_iter", 1, 100000)
+        r.range("adaptive_rho_interval", 0, 100000, what="0: OSQP picks it from the setup time")
+        r.range("rho", 0, 1e6, lo_open=True)
+        r.range("check_termination", 1, 100000)
+        r.range("scaling", 0, 100, what="equilibration passes")
+        r.done()
+
 
 @dataclass
 class MhpcReferenceConfig:
@@ -135,6 +160,20 @@ class MhpcReferenceConfig:
     sway_frequency: float = 0.5
     sway_axis: int = 1
     sway_start: float = 0.0
+
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        # The CoM stays over the feet (about 0.1 m long, 0.2 m apart).
+        r.length("com_offset", 3, "x, y, z")
+        r.range("com_offset", -MAX_COM_OFFSET, MAX_COM_OFFSET, unit="m", what="over the feet")
+        r.range("sway_amplitude", 0, MAX_COM_OFFSET, unit="m", what="over the feet")
+        r.range("sway_frequency", 0, 5, unit="Hz")
+        r.one_of("sway_axis", (0, 1, 2))
+        r.nonnegative("sway_start", unit="s")
+        r.done()
+
+
+MAX_COM_OFFSET = 0.1  # m
 
 
 # The default Mhpc.health_stop_flags (see there).
@@ -196,62 +235,36 @@ class Mhpc:
     # not among them.
     health_stop_flags: list[str] = field(default_factory=lambda: list(HEALTH_STOP_FLAGS))
 
-    def validate(self) -> list[tuple[str, str]]:
-        """(key, message) for every bad value; empty when all is well."""
-        bad = []
-        positive = {"rate_hz": self.rate_hz, "horizon_dt": self.horizon_dt, "mu": self.mu,
-                    "normal_force_max": self.normal_force_max,
-                    "osqp.eps_abs": self.osqp.eps_abs, "osqp.max_iter": self.osqp.max_iter,
-                    "osqp.check_termination": self.osqp.check_termination}
-        for key, value in positive.items():
-            if not value > 0:
-                bad.append((key, f"must be > 0, got {value}"))
-        if self.motor_torque_limit is not None and not self.motor_torque_limit > 0:
-            bad.append(("motor_torque_limit", f"must be > 0, got {self.motor_torque_limit}"))
-        if not 0 < self.mu <= MAX_MU:
-            bad.append(("mu", f"must be in (0, {MAX_MU}] (a Coulomb coefficient), got {self.mu}"))
-        nonnegative = {"kp_motor": self.kp_motor, "kd_motor": self.kd_motor, "fallback_kp": self.fallback_kp,
-                       "fallback_kd": self.fallback_kd, "osqp.eps_rel": self.osqp.eps_rel,
-                       "osqp.adaptive_rho_interval": self.osqp.adaptive_rho_interval, "osqp.scaling": self.osqp.scaling,
-                       "reference.sway_amplitude": self.reference.sway_amplitude,
-                       "reference.sway_frequency": self.reference.sway_frequency,
-                       "reference.sway_start": self.reference.sway_start}
-        for section, values in (("weights", self.weights), ("gains", self.gains)):
-            for f in fields(values):  # every weight and gain: a cost or a stiffness, never negative
-                value = getattr(values, f.name)
-                for v in value if isinstance(value, list) else [value]:
-                    nonnegative[f"{section}.{f.name}"] = min(v, nonnegative.get(f"{section}.{f.name}", v))
-        for key, value in nonnegative.items():
-            if not value >= 0:
-                bad.append((key, f"must be >= 0, got {value}"))
-        if not self.osqp.rho > 0:
-            bad.append(("osqp.rho", f"must be > 0, got {self.osqp.rho}"))
-        if self.horizon_steps < 2:
-            bad.append(("horizon_steps", f"must be >= 2, got {self.horizon_steps}"))
-        if not 0 <= self.normal_force_min <= self.normal_force_max:
-            bad.append(("normal_force_min", "must be in [0, normal_force_max]"))
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.range("horizon_steps", 2, 100)
+        r.range("horizon_dt", 0, 1, lo_open=True, unit="s")
+        r.range("mu", 0, MAX_MU, lo_open=True, what="a Coulomb coefficient")
+        r.range("normal_force_max", 0, MAX_NORMAL_FORCE, lo_open=True, unit="N", what="per contact point")
+        if r.ok("normal_force_max"):
+            r.range("normal_force_min", 0, self.normal_force_max, unit="N", what="up to normal_force_max")
+        r.range("motor_torque_limit", 0, 50, lo_open=True, unit="N m",
+                what="per motor, or unset: the model's motor_torque_peak")
+        r.one_of("backend", ("osqp", "mathprog"))
+        r.gain("kp_motor", "kd_motor", "fallback_kp", "fallback_kd")
+        for key in ("weights", "gains", "osqp", "reference"):
+            r.section(key)
+        if r.ok("rate_hz"):
+            period = 1.0 / self.rate_hz
+            r.require(0.0 <= self.compute_delay <= period + 1e-12, "compute_delay",
+                      f"must be in [0, 1 / rate_hz] = [0, {period:g}] s, got {self.compute_delay}")
+        r.require(not self.worker_process or not self.compute_delay <= 0, "worker_process",
+                  "needs compute_delay > 0: the worker solves while the simulation advances by compute_delay")
+        r.range("worker_timeout", 0, 600, lo_open=True, unit="s")
         unknown = [f for f in self.health_stop_flags if f not in HEALTH_FLAGS]
-        if unknown:
-            bad.append(("health_stop_flags", f"unknown flags {unknown}; expected some of {', '.join(HEALTH_FLAGS)}"))
-        if self.backend not in ("osqp", "mathprog"):
-            bad.append(("backend", f"expected 'osqp' or 'mathprog', got '{self.backend}'"))
-        w = self.weights
-        for key in ("com_position", "linear_momentum", "angular_momentum"):
-            if len(getattr(w, key)) != 3:
-                bad.append((f"weights.{key}", "expected 3 values"))
-        if self.reference.sway_axis not in (0, 1, 2):
-            bad.append(("reference.sway_axis", "expected 0, 1 or 2"))
-        if len(self.reference.com_offset) != 3:
-            bad.append(("reference.com_offset", "expected 3 values"))
-        if self.rate_hz > 0 and not 0.0 <= self.compute_delay <= 1.0 / self.rate_hz + 1e-12:
-            bad.append(("compute_delay", f"must be in [0, 1 / rate_hz] = [0, {1.0 / self.rate_hz:g}] s, "
-                                         f"got {self.compute_delay}"))
-        if self.worker_process and not self.compute_delay > 0:
-            bad.append(("worker_process", "needs compute_delay > 0: the worker solves while the simulation "
-                                          "advances by compute_delay"))
-        if not self.worker_timeout > 0:
-            bad.append(("worker_timeout", f"must be > 0, got {self.worker_timeout}"))
-        return bad
+        r.require(not unknown, "health_stop_flags",
+                  f"unknown flags {unknown}; expected some of {', '.join(HEALTH_FLAGS)}")
+        r.done()
+
+
+# Per contact point: several times the robot's weight (about 50 N) on one point.
+MAX_NORMAL_FORCE = 500.0  # N
 
 
 # ---------------------------------------------------------------- layouts

@@ -9,7 +9,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from bruce_drake.config_schema import ConfigError
+from bruce_drake.config_schema import Rules
 
 
 @dataclass
@@ -40,22 +40,29 @@ class Push:
 
     def validate(self, prefix: str, bodies: list[str]) -> None:
         """``bodies``: the names of the bodies a push may act on."""
-        if not self.duration > 0:
-            raise ConfigError(f"{prefix}.duration: must be > 0 s, got {self.duration}")
-        for key in ("force", "impulse"):
-            value = getattr(self, key)
-            if value is not None and len(value) != 3:
-                raise ConfigError(f"{prefix}.{key}: expected 3 values (world x, y, z), got {len(value)}")
-        try:
-            self.force_vector()
-        except ValueError as e:
-            raise ConfigError(f"{prefix}: {e}") from None
-        if self.time < 0:
-            raise ConfigError(f"{prefix}.time: must be >= 0, got {self.time}")
-        if len(self.point) != 3:
-            raise ConfigError(f"{prefix}.point: expected 3 values (body frame), got {len(self.point)}")
-        if self.body not in bodies:
-            raise ConfigError(f"{prefix}.body: no body '{self.body}' (bodies: {', '.join(bodies)})")
+        r = Rules(self, prefix)
+        r.nonnegative("time", unit="s")
+        r.range("duration", 0, 10, lo_open=True, unit="s")
+        for key, limit, unit in (("force", MAX_FORCE, "N"), ("impulse", MAX_IMPULSE, "N s")):
+            if getattr(self, key) is not None:
+                r.length(key, 3, "world x, y, z")
+                r.range(key, -limit, limit, unit=unit)
+        if self.impulse is not None and r.ok("impulse", "duration"):
+            peak = max(map(abs, self.impulse)) / self.duration
+            r.require(peak <= MAX_FORCE, "impulse", f"impulse / duration must be <= {MAX_FORCE} N, got "
+                                                    f"{self.impulse} / {self.duration} s ({peak:g} N)")
+        r.require((self.force is None) != (self.impulse is None), "force",
+                  f"give exactly one of 'force' and 'impulse', got force {self.force}, impulse {self.impulse}")
+        r.length("point", 3, "body frame")
+        r.range("point", -1, 1, unit="m", what="on the robot")
+        r.require(self.body in bodies, "body", f"no body '{self.body}' (bodies: {', '.join(bodies)})")
+        r.done()
+
+
+# A push is a disturbance: a kilonewton (twenty times the robot's weight), or
+# 100 N s (20 m/s given to the robot), is a launch.
+MAX_FORCE = 1000.0  # N
+MAX_IMPULSE = 100.0  # N s
 
 
 class PushSchedule(LeafSystem):

@@ -28,7 +28,7 @@ from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from bruce_drake.config_schema import ConfigError, positive
+from bruce_drake.config_schema import Rules
 
 
 @dataclass
@@ -36,7 +36,7 @@ class FlatGround:
     """The default scene: a flat ground at z = 0."""
 
     def validate(self, prefix: str) -> None:
-        pass
+        Rules(self, prefix).done()
 
 
 @dataclass
@@ -56,13 +56,24 @@ class SeesawBoard:
     damping: float = 0.05  # N m s/rad on the pivot (also when free)
 
     def validate(self, prefix: str) -> None:
-        positive(self, prefix, ("length", "width", "thickness", "mass", "pivot_height"))
-        for key in ("frequency_hz", "kp", "kd", "damping"):
-            if getattr(self, key) < 0:
-                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
-        drop = 0.5 * self.length * np.sin(np.radians(abs(self.amplitude_deg)))
-        if self.driven and drop >= self.pivot_height:
-            raise ConfigError(f"{prefix}.amplitude_deg: the board's end would hit the ground (drops {drop:.3f} m)")
+        r = Rules(self, prefix)
+        # A board the robot stands on: longer and wider than its feet, not a
+        # wall; its pivot below the robot's knees.
+        r.range("length", 0.1, 5.0, unit="m")
+        r.range("width", 0.1, 5.0, unit="m")
+        r.range("thickness", 0, 0.2, lo_open=True, unit="m")
+        r.range("mass", 0, 100, lo_open=True, unit="kg")
+        r.range("pivot_height", 0, 0.5, lo_open=True, unit="m")
+        r.range("amplitude_deg", -45, 45, unit="deg")
+        r.range("frequency_hz", 0, 5, unit="Hz")
+        r.gain("kp", "kd")
+        r.nonnegative("damping", unit="N m s/rad")
+        if self.driven and r.ok("length", "amplitude_deg", "pivot_height"):
+            drop = 0.5 * self.length * np.sin(np.radians(abs(self.amplitude_deg)))
+            r.require(drop < self.pivot_height, "amplitude_deg",
+                      f"the board's end would hit the ground (it drops {drop:.3f} m, the pivot is at "
+                      f"{self.pivot_height} m), got {self.amplitude_deg}")
+        r.done()
 
     @property
     def top_height(self) -> float:

@@ -71,6 +71,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from bruce_drake import ports
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_JOINTS, SIDES
 from bruce_drake.models.leg_kinematics import LegKinematics, rot_x, rot_y
@@ -102,15 +103,18 @@ class Seesaw:
     kd_level: float = 0.0
     integral_limit_deg: float = 10.0  # anti-windup: |ki * integral| at most this
 
-    def validate(self) -> list[tuple[str, str]]:
-        bad = []
-        for key in ("rate_hz", "kp", "k_ground", "integral_limit_deg"):
-            if not getattr(self, key) > 0:
-                bad.append((key, "must be > 0"))
-        for key in ("kd", "attitude_k_accel", "attitude_k_bias", "ki_ground", "kp_level", "ki_level", "kd_level"):
-            if getattr(self, key) < 0:
-                bad.append((key, "must be >= 0"))
-        return bad
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.positive("kp", what="a stiffness")
+        r.gain("kd", "attitude_k_bias", "ki_ground", "kp_level", "ki_level", "kd_level")
+        # The observers' proportional gains correct at most the whole error
+        # in one tick (k dt <= 1): beyond, the discrete update overshoots.
+        if r.ok("rate_hz"):
+            r.range("attitude_k_accel", 0, self.rate_hz, unit="1/s", what="up to rate_hz")
+            r.range("k_ground", 0, self.rate_hz, lo_open=True, unit="1/s", what="up to rate_hz")
+        r.range("integral_limit_deg", 0, 45, lo_open=True, unit="deg")
+        r.done()
 
 
 def average_rotation(Rs) -> np.ndarray:

@@ -14,7 +14,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from bruce_drake import ports
-from bruce_drake.config_schema import ConfigError, positive
+from bruce_drake.config_schema import Rules
 from bruce_drake.models.joints import CONTACT_NAMES, JOINT_NAMES, NUM_CONTACTS, NUM_JOINTS
 
 
@@ -32,14 +32,21 @@ class ImuConfig:
     seed: int = 0
 
     def validate(self, prefix: str) -> None:
-        positive(self, prefix, ("rate_hz",))
-        for key in ("accel_noise_std", "gyro_noise_std"):
-            if getattr(self, key) < 0:
-                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
-        for key in ("accel_bias", "gyro_bias"):
-            if len(getattr(self, key)) != 3:
-                raise ConfigError(f"{prefix}.{key}: expected 3 values, got {len(getattr(self, key))}")
-        _seed(self, prefix)
+        r = Rules(self, prefix)
+        r.range("rate_hz", 0, MAX_SENSE_RATE_HZ, lo_open=True, unit="Hz")
+        r.range("accel_noise_std", 0, IMU_FULL_SCALE[0], unit="m/s^2", what="up to the full scale")
+        r.range("gyro_noise_std", 0, IMU_FULL_SCALE[1], unit="rad/s", what="up to the full scale")
+        for key, full_scale, unit in (("accel_bias", IMU_FULL_SCALE[0], "m/s^2"),
+                                      ("gyro_bias", IMU_FULL_SCALE[1], "rad/s")):
+            r.length(key, 3, "x, y, z")
+            r.range(key, -full_scale, full_scale, unit=unit, what="within the full scale")
+        r.nonnegative("seed", what="numpy's seeds")
+        r.done()
+
+
+# The sense board's IMU samples at most this fast (the ISM330DHCX's highest
+# output rate is 6.7 kHz).
+MAX_SENSE_RATE_HZ = 6667.0
 
 
 @dataclass
@@ -51,10 +58,11 @@ class ContactSwitchConfig:
     debounce_samples: int = 2
 
     def validate(self, prefix: str) -> None:
-        if self.threshold_n < 0:
-            raise ConfigError(f"{prefix}.threshold_n: must be >= 0, got {self.threshold_n}")
-        if self.debounce_samples < 1:
-            raise ConfigError(f"{prefix}.debounce_samples: must be >= 1, got {self.debounce_samples}")
+        r = Rules(self, prefix)
+        # Above the robot's weight (about 50 N for either variant) no switch ever closes.
+        r.range("threshold_n", 0, 100, unit="N")
+        r.range("debounce_samples", 1, 1000)
+        r.done()
 
 
 @dataclass
@@ -66,16 +74,11 @@ class EncoderConfig:
     seed: int = 1
 
     def validate(self, prefix: str) -> None:
-        for key in ("resolution_rad", "velocity_noise_std"):
-            if getattr(self, key) < 0:
-                raise ConfigError(f"{prefix}.{key}: must be >= 0, got {getattr(self, key)}")
-        _seed(self, prefix)
-
-
-def _seed(section, prefix: str) -> None:
-    # numpy's seed sequences take non-negative integers only.
-    if section.seed < 0:
-        raise ConfigError(f"{prefix}.seed: must be >= 0, got {section.seed}")
+        r = Rules(self, prefix)
+        r.range("resolution_rad", 0, 0.1, unit="rad", what="0: ideal")
+        r.range("velocity_noise_std", 0, 10, unit="rad/s")
+        r.nonnegative("seed", what="numpy's seeds")
+        r.done()
 
 
 class ContactForceReader(LeafSystem):
@@ -299,19 +302,18 @@ class SensorFault:
     jump_rad: float = 0.1
 
     def validate(self, prefix: str) -> None:
-        if self.kind not in FAULT_KINDS:
-            raise ConfigError(f"{prefix}.kind: expected one of {', '.join(FAULT_KINDS)}, got '{self.kind}'")
-        if self.start_time < 0:
-            raise ConfigError(f"{prefix}.start_time: must be >= 0 s, got {self.start_time}")
+        r = Rules(self, prefix)
+        r.one_of("kind", FAULT_KINDS)
+        r.nonnegative("start_time", unit="s")
+        r.positive("period", unit="s")
+        r.range("jump_rad", -np.pi, np.pi, unit="rad")
         if self.kind in SWITCH_FAULTS:
             unknown = [c for c in self.contacts if c not in CONTACT_NAMES]
-            if unknown or not self.contacts:
-                raise ConfigError(f"{prefix}.contacts: expected some of {', '.join(CONTACT_NAMES)}, "
-                                  f"got {self.contacts}")
-        if self.kind in ENCODER_FAULTS and self.joint not in JOINT_NAMES:
-            raise ConfigError(f"{prefix}.joint: expected one of {', '.join(JOINT_NAMES)}, got '{self.joint}'")
-        if self.kind == "switch_chatter" and not self.period > 0:
-            raise ConfigError(f"{prefix}.period: must be > 0 s, got {self.period}")
+            r.require(not unknown and bool(self.contacts), "contacts",
+                      f"expected some of {', '.join(CONTACT_NAMES)}, got {self.contacts}")
+        if self.kind in ENCODER_FAULTS:
+            r.one_of("joint", JOINT_NAMES)
+        r.done()
 
 
 class SensorFaults(LeafSystem):

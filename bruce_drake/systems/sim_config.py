@@ -8,7 +8,7 @@ loading the simulator.
 from dataclasses import dataclass, field
 from typing import Union
 
-from bruce_drake.config_schema import ConfigError, positive
+from bruce_drake.config_schema import Rules
 from bruce_drake.models.config import ModelConfig
 from bruce_drake.systems.scene import FlatGround, SeesawBoard
 from bruce_drake.systems.sensors import ContactSwitchConfig, EncoderConfig, ImuConfig, SensorFault
@@ -18,6 +18,10 @@ DISCRETE_CONTACT_APPROXIMATIONS = ("lagged", "sap", "similar")
 # concrete is about 1); beyond it the discrete contact solvers misbehave.
 FRICTION_RANGE = (0.0, 2.0)
 MAX_TIME_STEP = 0.01  # s: coarser steps cannot resolve the 500 Hz control
+# Deeper than a centimetre the feet sink into the ground visibly; a stiction
+# speed beyond 0.1 m/s lets a standing foot creep.
+MAX_PENETRATION = 0.01  # m
+MAX_STICTION_TOLERANCE = 0.1  # m/s
 
 
 @dataclass
@@ -44,20 +48,14 @@ class Sim:
     faults: list[SensorFault] = field(default_factory=list)
 
     def validate(self, prefix: str) -> None:
-        positive(self, prefix, ("time_step", "penetration_allowance", "stiction_tolerance"))
-        if not 0 < self.time_step <= MAX_TIME_STEP:
-            raise ConfigError(f"{prefix}.time_step: must be in (0, {MAX_TIME_STEP}] s, got {self.time_step}")
+        r = Rules(self, prefix)
+        r.range("time_step", 0, MAX_TIME_STEP, lo_open=True, unit="s")
+        r.one_of("discrete_contact_approximation", DISCRETE_CONTACT_APPROXIMATIONS)
+        r.range("penetration_allowance", 0, MAX_PENETRATION, lo_open=True, unit="m")
+        r.range("stiction_tolerance", 0, MAX_STICTION_TOLERANCE, lo_open=True, unit="m/s")
         lo, hi = FRICTION_RANGE
-        if not lo < self.friction <= hi:
-            raise ConfigError(f"{prefix}.friction: must be in ({lo}, {hi}] (a Coulomb coefficient), "
-                              f"got {self.friction}")
-        if self.discrete_contact_approximation not in DISCRETE_CONTACT_APPROXIMATIONS:
-            raise ConfigError(f"{prefix}.discrete_contact_approximation: expected 'lagged', 'sap' or "
-                              f"'similar', got '{self.discrete_contact_approximation}'")
-        self.model.validate(f"{prefix}.model")
-        self.imu.validate(f"{prefix}.imu")
-        self.contact_switch.validate(f"{prefix}.contact_switch")
-        self.encoder.validate(f"{prefix}.encoder")
-        self.scene.validate(f"{prefix}.scene")
-        for i, fault in enumerate(self.faults):
-            fault.validate(f"{prefix}.faults[{i}]")
+        r.range("friction", lo, hi, lo_open=True, what="a Coulomb coefficient")
+        for key in ("model", "imu", "contact_switch", "encoder", "scene"):
+            r.section(key)
+        r.each("faults")
+        r.done()

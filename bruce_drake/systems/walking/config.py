@@ -4,6 +4,7 @@ parameters the walking systems are built from."""
 from dataclasses import dataclass, field
 from typing import Optional
 
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
 from bruce_drake.systems.mhpc import Mhpc, MhpcGains, MhpcWeights
 from bruce_drake.systems.mhpc_qp import OsqpSettings
 from bruce_drake.systems.walking.gait import GaitTiming, StepLimits
@@ -93,26 +94,59 @@ class Walk:
     # needed at). See bruce_drake/systems/walking/plan_worker.py.
     plan_worker: bool = False
 
-    def validate(self) -> list[tuple[str, str]]:
-        """(key, message) for every bad value; empty when all is well."""
-        bad = []
-        if self.mode not in ("open_loop", "closed_loop"):
-            bad.append(("mode", f"expected 'open_loop' or 'closed_loop', got '{self.mode}'"))
-        if len(self.velocity) != 3:
-            bad.append(("velocity", f"expected [vx, vy, yaw_rate], got {self.velocity}"))
-        for key in ("swing_duration", "double_support_duration", "mpc_dt", "mpc_horizon", "swing_apex",
-                    "max_step_length", "max_step_width", "kp"):
-            if not getattr(self, key) > 0:
-                bad.append((key, f"must be > 0, got {getattr(self, key)}"))
-        if not 0 < self.min_step_width < self.max_step_width:
-            bad.append(("min_step_width", "must be > 0 and below max_step_width"))
-        if self.whole_body_cop_passes is not None and self.whole_body_cop_passes < 0:
-            bad.append(("whole_body_cop_passes", f"must be >= 0, got {self.whole_body_cop_passes}"))
-        for key in ("walk_duration", "start_time", "touchdown_depth"):
-            if getattr(self, key) < 0:
-                bad.append((key, f"must be >= 0, got {getattr(self, key)}"))
-        bad += [(f"mhpc.{key}", message) for key, message in self.mhpc.validate()]
-        return bad
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.one_of("mode", ("open_loop", "closed_loop"))
+        r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.length("velocity", 3, "vx, vy, yaw rate")
+        if r.ok("velocity"):
+            for i, (limit, unit) in enumerate(((MAX_SPEED, "m/s"), (MAX_SPEED, "m/s"), (MAX_YAW_RATE, "rad/s"))):
+                r.require(abs(self.velocity[i]) <= limit, f"velocity[{i}]",
+                          f"must be in [-{limit}, {limit}] {unit}, got {self.velocity[i]}")
+        r.nonnegative("walk_duration", "start_time", unit="s")
+        r.positive("swing_duration", "double_support_duration", unit="s")
+        r.range("max_step_length", 0, MAX_STEP, lo_open=True, unit="m", what="the legs' reach")
+        r.range("max_step_width", 0, MAX_STEP, lo_open=True, unit="m", what="the legs' reach")
+        if r.ok("max_step_width"):
+            r.range("min_step_width", 0, self.max_step_width, lo_open=True, hi_open=True, unit="m",
+                    what="below max_step_width")
+            if r.ok("min_step_width"):
+                r.require(self.step_width == 0 or self.min_step_width <= self.step_width <= self.max_step_width,
+                          "step_width", f"must be 0 (as the robot stands) or in [min_step_width, max_step_width] = "
+                                        f"[{self.min_step_width}, {self.max_step_width}] m, got {self.step_width}")
+        r.range("max_turn_per_step", 0, MAX_TURN, lo_open=True, unit="rad", what="the hip yaw's range")
+        r.range("swing_apex", 0, MAX_SWING_APEX, lo_open=True, unit="m")
+        r.require(self.com_height == 0 or COM_HEIGHT_RANGE[0] <= self.com_height <= COM_HEIGHT_RANGE[1],
+                  "com_height", f"must be 0 (the standing CoM height) or in [{COM_HEIGHT_RANGE[0]}, "
+                                f"{COM_HEIGHT_RANGE[1]}] m, got {self.com_height}")
+        if r.ok("rate_hz"):
+            # A plan sample spans at least one tick; a horizon at least one sample.
+            r.range("mpc_dt", 1.0 / self.rate_hz, 0.5, unit="s", what="from one tick, 1 / rate_hz")
+        r.range("mpc_horizon", 0, 10, lo_open=True, unit="s")
+        if r.ok("mpc_dt", "mpc_horizon"):
+            r.require(self.mpc_horizon >= self.mpc_dt, "mpc_horizon",
+                      f"must be at least mpc_dt = {self.mpc_dt} s, got {self.mpc_horizon}")
+        r.range("zmp_margin", 0, MAX_ZMP_MARGIN, unit="m", what="less than half the foot")
+        r.positive("kp", what="a stiffness")
+        r.gain("kd")
+        r.range("whole_body_cop_passes", 0, 10, what="or unset")
+        r.range("touchdown_depth", 0, MAX_TOUCHDOWN_DEPTH, unit="m")
+        r.section("mhpc")
+        r.done()
+
+
+# See Walk.validate. A step of the paper's robot is at most 0.20 m long and
+# 0.04-0.20 m wide (bruce_facts.md); its legs reach about 0.3 m; the hip yaw
+# turns +-90 deg. A foot is 0.085 m long (toe to heel). The CoM stands about
+# 0.3-0.4 m high on either variant.
+MAX_SPEED = 1.0  # m/s
+MAX_YAW_RATE = 2.0  # rad/s
+MAX_STEP = 0.3  # m
+MAX_TURN = 1.5708  # rad
+MAX_SWING_APEX = 0.15  # m
+MAX_ZMP_MARGIN = 0.04  # m
+MAX_TOUCHDOWN_DEPTH = 0.02  # m
+COM_HEIGHT_RANGE = (0.1, 0.6)  # m
 
 
 @dataclass
