@@ -2,10 +2,13 @@
 key, the value and what is allowed; and the pre-check agrees with Drake's
 loader on what a number, an integer, a bool and a string are."""
 
+import functools
 from dataclasses import dataclass, field
 
 import pytest
 import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from pydrake.common.yaml import yaml_load_typed
 
 from bruce_drake.config import (
@@ -313,3 +316,51 @@ def test_every_numeric_key_has_a_rule():
             if not (_rejected(scenario, path, -1e9) or _rejected(scenario, path, 1e9)):
                 unruled.append(path)
     assert not unruled, f"numbers without a rule: {sorted(set(unruled))}"
+
+
+@functools.cache
+def _bad_values():
+    """(scenario index, path, a value its rule rejects) of every number."""
+    found = []
+    for n, scenario in enumerate(_every_section_scenarios()):
+        if not isinstance(scenario.controller, (Walk, Impedance)):  # Walk holds the most sections
+            continue
+        for path, _, _ in list(_numeric_leaves(scenario)):
+            found.append((n, path, -1e9 if _rejected(scenario, path, -1e9) else 1e9))
+    return found
+
+
+@settings(max_examples=40, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_every_bad_number_of_a_scenario_is_reported_at_once(data):
+    import copy
+
+    scenarios = list(_every_section_scenarios())
+    n = data.draw(st.sampled_from(sorted({n for n, _, _ in _bad_values()})))
+    bad = data.draw(st.lists(st.sampled_from([(p, v) for m, p, v in _bad_values() if m == n]), min_size=1,
+                             max_size=8, unique_by=lambda item: item[0]))
+    s = copy.deepcopy(scenarios[n])
+    chosen = dict(bad)
+    for path, parent, key in list(_numeric_leaves(s)):
+        if path in chosen:
+            _set(parent, key, chosen[path])
+    with pytest.raises(ConfigError) as err:
+        s.validate()
+    for path in chosen:
+        named = (path + ":", path.removesuffix("[0]") + ":")
+        assert any(p.startswith(named) for p in err.value.problems), (path, err.value.problems)
+
+
+def test_a_parameter_file_is_read_again_when_it_changes(tmp_path):
+    import os
+
+    from bruce_drake.models.params import PARAMS_DIR
+
+    path = tmp_path / "mine.yaml"
+    path.write_text((PARAMS_DIR / "paper.yaml").read_text().replace("thigh_length: 0.175", "thigh_length: -1"))
+    with pytest.raises(ConfigError, match=r"robot.model.params: thigh_length must be > 0"):
+        loads_scenario(f"robot: !Sim {{model: {{params: '{path}'}}}}")
+    path.write_text((PARAMS_DIR / "paper.yaml").read_text())
+    stat = path.stat()
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))  # the same second on a coarse clock
+    loads_scenario(f"robot: !Sim {{model: {{params: '{path}'}}}}")

@@ -2,12 +2,14 @@
 into :class:`~bruce_drake.models.params.RobotParams`."""
 
 import copy
+import functools
 from dataclasses import dataclass
+from pathlib import Path
 
 import yaml
 
 from bruce_drake.config_schema import Rules
-from bruce_drake.models.params import RobotParams, load_params
+from bruce_drake.models.params import PARAMS_DIR, VARIANTS, RobotParams, load_params
 
 
 @dataclass
@@ -25,12 +27,29 @@ class ModelConfig:
         r.range("body_mass_scale", 0, 10, lo_open=True)
         # Loaded now, so that a missing or broken parameter file is reported
         # before the run rather than when the plant is built.
-        try:
-            load_params(self.params)
-        except (OSError, ValueError, RuntimeError, TypeError, yaml.YAMLError) as e:
-            for line in str(e).strip().splitlines() or [type(e).__name__]:
-                r.fail("params", line)
+        for line in params_problems(self.params):
+            r.fail("params", line)
         r.done()
+
+
+def params_problems(variant_or_path: str) -> tuple[str, ...]:
+    """What is wrong with a parameter set (one message a line), empty if it
+    loads. A file is read again only when it changes."""
+    path = PARAMS_DIR / f"{variant_or_path}.yaml" if variant_or_path in VARIANTS else Path(variant_or_path)
+    try:
+        stamp = path.stat().st_mtime_ns
+    except OSError:
+        stamp = None
+    return _problems_of(variant_or_path, str(path.resolve()), stamp)
+
+
+@functools.lru_cache(maxsize=16)
+def _problems_of(variant_or_path: str, resolved: str, stamp) -> tuple[str, ...]:
+    try:
+        load_params(variant_or_path)
+    except (OSError, ValueError, RuntimeError, TypeError, yaml.YAMLError) as e:
+        return tuple(str(e).strip().splitlines() or [type(e).__name__])
+    return ()
 
 
 def resolve_params(model: ModelConfig) -> RobotParams:

@@ -183,7 +183,7 @@ class Jump:
         # it (the knee's limit; both variants).
         r.range("crouch_depth", 0, MAX_CROUCH, unit="m")
         r.range("push_extension", -MAX_CROUCH, MAX_EXTENSION, unit="m", what="below the straight leg")
-        if r.ok("crouch_depth"):
+        if r.ok("crouch_depth", "push_extension"):
             r.require(self.push_extension > -self.crouch_depth, "push_extension",
                       f"must be above -crouch_depth = {-self.crouch_depth} m (the push needs a stroke), "
                       f"got {self.push_extension}")

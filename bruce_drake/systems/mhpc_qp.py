@@ -242,17 +242,20 @@ class Mhpc:
         r.range("horizon_dt", 0, 1, lo_open=True, unit="s")
         r.range("mu", 0, MAX_MU, lo_open=True, what="a Coulomb coefficient")
         r.range("normal_force_max", 0, MAX_NORMAL_FORCE, lo_open=True, unit="N", what="per contact point")
-        if r.ok("normal_force_max"):
-            r.range("normal_force_min", 0, self.normal_force_max, unit="N", what="up to normal_force_max")
+        r.range("normal_force_min", 0, MAX_NORMAL_FORCE, unit="N", what="per contact point")
+        if r.ok("normal_force_min", "normal_force_max"):
+            r.require(self.normal_force_min <= self.normal_force_max, "normal_force_min",
+                      f"must be at most normal_force_max = {self.normal_force_max} N, got {self.normal_force_min}")
         r.range("motor_torque_limit", 0, 50, lo_open=True, unit="N m",
                 what="per motor, or unset: the model's motor_torque_peak")
         r.one_of("backend", ("osqp", "mathprog"))
         r.gain("kp_motor", "kd_motor", "fallback_kp", "fallback_kd")
         for key in ("weights", "gains", "osqp", "reference"):
             r.section(key)
-        if r.ok("rate_hz"):
+        r.range("compute_delay", 0, 1, unit="s")
+        if r.ok("rate_hz", "compute_delay"):
             period = 1.0 / self.rate_hz
-            r.require(0.0 <= self.compute_delay <= period + 1e-12, "compute_delay",
+            r.require(self.compute_delay <= period + 1e-12, "compute_delay",
                       f"must be in [0, 1 / rate_hz] = [0, {period:g}] s, got {self.compute_delay}")
         r.require(not self.worker_process or not self.compute_delay <= 0, "worker_process",
                   "needs compute_delay > 0: the worker solves while the simulation advances by compute_delay")

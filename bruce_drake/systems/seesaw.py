@@ -110,9 +110,12 @@ class Seesaw:
         r.gain("kd", "attitude_k_bias", "ki_ground", "kp_level", "ki_level", "kd_level")
         # The observers' proportional gains correct at most the whole error
         # in one tick (k dt <= 1): beyond, the discrete update overshoots.
-        if r.ok("rate_hz"):
-            r.range("attitude_k_accel", 0, self.rate_hz, unit="1/s", what="up to rate_hz")
-            r.range("k_ground", 0, self.rate_hz, lo_open=True, unit="1/s", what="up to rate_hz")
+        r.range("attitude_k_accel", 0, MAX_CONTROL_RATE_HZ, unit="1/s")
+        r.range("k_ground", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="1/s")
+        for key in ("attitude_k_accel", "k_ground"):
+            if r.ok("rate_hz", key):
+                r.require(getattr(self, key) <= self.rate_hz, key,
+                          f"must be at most rate_hz = {self.rate_hz} 1/s, got {getattr(self, key)}")
         r.range("integral_limit_deg", 0, 45, lo_open=True, unit="deg")
         r.done()
 

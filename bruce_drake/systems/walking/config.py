@@ -107,22 +107,26 @@ class Walk:
         r.positive("swing_duration", "double_support_duration", unit="s")
         r.range("max_step_length", 0, MAX_STEP, lo_open=True, unit="m", what="the legs' reach")
         r.range("max_step_width", 0, MAX_STEP, lo_open=True, unit="m", what="the legs' reach")
-        if r.ok("max_step_width"):
-            r.range("min_step_width", 0, self.max_step_width, lo_open=True, hi_open=True, unit="m",
-                    what="below max_step_width")
-            if r.ok("min_step_width"):
-                r.require(self.step_width == 0 or self.min_step_width <= self.step_width <= self.max_step_width,
-                          "step_width", f"must be 0 (as the robot stands) or in [min_step_width, max_step_width] = "
-                                        f"[{self.min_step_width}, {self.max_step_width}] m, got {self.step_width}")
+        r.range("min_step_width", 0, MAX_STEP, lo_open=True, unit="m", what="the legs' reach")
+        r.range("step_width", 0, MAX_STEP, unit="m", what="0: as the robot stands")
+        if r.ok("min_step_width", "max_step_width"):
+            r.require(self.min_step_width < self.max_step_width, "min_step_width",
+                      f"must be below max_step_width = {self.max_step_width} m, got {self.min_step_width}")
+        if r.ok("step_width", "min_step_width", "max_step_width"):
+            r.require(self.step_width == 0 or self.min_step_width <= self.step_width <= self.max_step_width,
+                      "step_width", f"must be 0 (as the robot stands) or in [min_step_width, max_step_width] = "
+                                    f"[{self.min_step_width}, {self.max_step_width}] m, got {self.step_width}")
         r.range("max_turn_per_step", 0, MAX_TURN, lo_open=True, unit="rad", what="the hip yaw's range")
         r.range("swing_apex", 0, MAX_SWING_APEX, lo_open=True, unit="m")
         r.require(self.com_height == 0 or COM_HEIGHT_RANGE[0] <= self.com_height <= COM_HEIGHT_RANGE[1],
                   "com_height", f"must be 0 (the standing CoM height) or in [{COM_HEIGHT_RANGE[0]}, "
                                 f"{COM_HEIGHT_RANGE[1]}] m, got {self.com_height}")
-        if r.ok("rate_hz"):
-            # A plan sample spans at least one tick; a horizon at least one sample.
-            r.range("mpc_dt", 1.0 / self.rate_hz, 0.5, unit="s", what="from one tick, 1 / rate_hz")
+        r.range("mpc_dt", 0, 0.5, lo_open=True, unit="s")
         r.range("mpc_horizon", 0, 10, lo_open=True, unit="s")
+        # A plan sample spans at least one tick; a horizon at least one sample.
+        if r.ok("rate_hz", "mpc_dt"):
+            r.require(self.mpc_dt >= 1.0 / self.rate_hz, "mpc_dt",
+                      f"must be at least one tick, 1 / rate_hz = {1.0 / self.rate_hz:g} s, got {self.mpc_dt}")
         if r.ok("mpc_dt", "mpc_horizon"):
             r.require(self.mpc_horizon >= self.mpc_dt, "mpc_horizon",
                       f"must be at least mpc_dt = {self.mpc_dt} s, got {self.mpc_horizon}")
