@@ -171,12 +171,11 @@ def _parse(text: str, source: str) -> tuple[Optional[Scenario], list[str]]:
     try:
         read_checked(text, source, Scenario)
     except ConfigError as e:
-        problems = e.problems
-        part = schema_valid_part(read_private_stripped(read_yaml(text, source)), Scenario)
         try:
-            return yaml_load_typed(schema=Scenario, data=part, defaults=Scenario()) if part else None, problems
-        except Exception:  # only a guess at more problems: the ones found stand
-            return None, problems
+            part = schema_valid_part(read_private_stripped(read_yaml(text, source)), Scenario)
+            return yaml_load_typed(schema=Scenario, data=part, defaults=Scenario()) if part else None, e.problems
+        except Exception:  # only a look for more problems: the ones found stand
+            return None, e.problems
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario()), []
     except Exception as e:  # what the pre-check let through is still the user's input: no traceback

@@ -208,37 +208,42 @@ _TagDumper.add_representer(_TaggedMapping, lambda dumper, m: dumper.represent_ma
 
 
 def _valid_part(data, schema):
-    if schema_problems(data, schema):
-        if not dataclasses.is_dataclass(schema) and typing.get_origin(schema) is not Union:
-            return _REFUSED
-        tag = data.get("_tag") if isinstance(data, dict) else None
-        options = [a for a in typing.get_args(schema) if a is not type(None)] or [schema]
-        target = next((o for o in options if _type_name(o) == tag), None) if tag else options[0]
-        if target is None or not dataclasses.is_dataclass(target) or not isinstance(data, dict) or (
-                "_tag" in data and target is schema):
-            return _REFUSED
-        hints = typing.get_type_hints(target)
-        kept = {}
-        for key, value in data.items():
-            if key != "_tag" and isinstance(key, str) and key in hints:
-                part = _valid_part(value, hints[key])
-                if part is not _REFUSED:
-                    kept[key] = part
-        data = {"_tag": tag, **kept} if tag else kept
-    if isinstance(data, dict):
-        items = {k: _plain(v) for k, v in data.items() if k != "_tag"}
-        return _TaggedMapping(data["_tag"], items) if "_tag" in data else items
-    return _plain(data)
+    """``data`` without what check_schema refuses in it (a mapping keeps its
+    good keys), tags restored; or _REFUSED."""
+    if not schema_problems(data, schema):
+        return _with_tags(data)
+    target = _mapping_schema(data, schema)
+    if target is None:
+        return _REFUSED
+    hints = typing.get_type_hints(target)
+    kept = {}
+    for key, value in data.items():
+        if isinstance(key, str) and key in hints:
+            part = _valid_part(value, hints[key])
+            if part is not _REFUSED:
+                kept[key] = part
+    return _TaggedMapping(data["_tag"], kept) if "_tag" in data else kept
 
 
-def _plain(value):
-    if isinstance(value, _TaggedMapping):
-        return value
+def _mapping_schema(data, schema):
+    """The dataclass the mapping ``data`` is read as (by its tag in a
+    union), or None when ``data`` cannot be one."""
+    if not isinstance(data, dict):
+        return None
+    if typing.get_origin(schema) is Union:
+        options = [a for a in typing.get_args(schema) if a is not type(None)]
+        tag = data.get("_tag")
+        match = [o for o in options if _type_name(o) == tag] if tag else options[:1]
+        return match[0] if match and dataclasses.is_dataclass(match[0]) else None
+    return schema if dataclasses.is_dataclass(schema) and "_tag" not in data else None
+
+
+def _with_tags(value):
     if isinstance(value, dict):
-        items = {k: _plain(v) for k, v in value.items() if k != "_tag"}
+        items = {k: _with_tags(v) for k, v in value.items() if k != "_tag"}
         return _TaggedMapping(value["_tag"], items) if "_tag" in value else items
     if isinstance(value, list):
-        return [_plain(v) for v in value]
+        return [_with_tags(v) for v in value]
     return value
 
 

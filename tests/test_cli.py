@@ -115,3 +115,16 @@ def test_a_run_of_any_length_writes_a_valid_summary(tmp_path, duration):
     assert summary["duration_s"] == pytest.approx(duration)
     assert "estimator" in summary["absent_figures"]  # it needs samples after its 0.1 s of initialization
     assert "com_max_deviation_m" in summary
+
+
+def test_a_bus_the_host_lacks_ends_the_run_before_its_first_step(tmp_path):
+    # A name python-can knows but this host cannot open (no SocketCAN here, or
+    # no such device on a robot): found when the bus is opened, as the
+    # diagram is built, and named like any other configuration error.
+    (tmp_path / "s.yaml").write_text("robot: !Hardware {buses: [{interface: socketcan, channel: nosuchdev9}]}\n"
+                                     "duration: 0.01\noutputs: {recording: false, plots: false}\n")
+    result = _cli("run", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert result.returncode == 2, result.stderr
+    assert "robot.buses[0].interface: cannot open socketcan channel 'nosuchdev9'" in result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+    assert not (tmp_path / "out" / "summary.json").exists()
