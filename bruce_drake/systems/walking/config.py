@@ -130,6 +130,7 @@ class Walk:
         if r.ok("mpc_dt", "mpc_horizon"):
             r.require(self.mpc_horizon >= self.mpc_dt, "mpc_horizon",
                       f"must be at least mpc_dt = {self.mpc_dt} s, got {self.mpc_horizon}")
+        self._velocity_within_step_limits(r)
         r.range("zmp_margin", 0, MAX_ZMP_MARGIN, unit="m", what="less than half the foot")
         r.positive("kp", what="a stiffness")
         r.gain("kd")
@@ -137,6 +138,28 @@ class Walk:
         r.range("touchdown_depth", 0, MAX_TOUCHDOWN_DEPTH, unit="m")
         r.section("mhpc")
         r.done()
+
+    def _velocity_within_step_limits(self, r) -> None:
+        """The command must be reachable in steps the limits allow: the
+        planner would clip the steps and walk slower than asked."""
+        keys = ("velocity", "start_time", "swing_duration", "double_support_duration", "mpc_dt", "step_width",
+                "min_step_width", "max_step_width", "max_step_length", "max_turn_per_step")
+        if not r.ok(*keys) or len(self.velocity) != 3:
+            return
+        T = GaitTiming(self.start_time, self.swing_duration, self.double_support_duration, self.mpc_dt).rounded().step_period
+        vx, vy, wz = self.velocity
+        back = StepLimits().max_step_back
+        r.require(-back <= vx * T <= self.max_step_length, "velocity[0]",
+                  f"vx * step period ({T:g} s) must be in [-{back}, max_step_length = {self.max_step_length}] m, "
+                  f"got {vx} m/s ({vx * T:.3f} m a step)")
+        if self.step_width > 0:
+            r.require(self.min_step_width <= self.step_width - abs(vy) * T and
+                      self.step_width + abs(vy) * T <= self.max_step_width, "velocity[1]",
+                      f"step_width +- vy * step period ({T:g} s) must be in [min_step_width, max_step_width] = "
+                      f"[{self.min_step_width}, {self.max_step_width}] m, got {vy} m/s (step_width {self.step_width})")
+        r.require(abs(wz) * T <= self.max_turn_per_step, "velocity[2]",
+                  f"|yaw rate| * step period ({T:g} s) must be at most max_turn_per_step = {self.max_turn_per_step} "
+                  f"rad, got {wz} rad/s")
 
 
 # See Walk.validate. A step of the paper's robot is at most 0.20 m long and
