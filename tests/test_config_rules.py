@@ -147,6 +147,11 @@ def test_every_problem_is_reported_once():
     # skips when one of them is bad (rate_hz here)
     ("controller: !Mhpc {rate_hz: .nan, compute_delay: 0.5}", ["controller.rate_hz"]),
     ("estimator: {rate_hz: 0, imu_rate_hz: 750}", ["estimator.rate_hz"]),
+    # every unknown key and wrong type of the tree, at every depth
+    ("robot: !Sim {frction: 1, imu: {rate: 5, seed: 1.5}, scene: !Board {}}\ncontroller: !Mhpc {osqp: {eps: 1}}\n"
+     "pushes: [{time: x}, {bdy: base}]\noutput: {}",
+     ["<scenario>: controller.osqp.eps", "<scenario>: output", "<scenario>: pushes[0].time", "<scenario>: pushes[1].bdy",
+      "<scenario>: robot.frction", "<scenario>: robot.imu.rate", "<scenario>: robot.imu.seed", "<scenario>: robot.scene"]),
     # keys and types together with the values of what is left
     ("robot: !Sim {frction: 1, friction: 3}\nduration: abc\nrealtime_rate: -1",
      ["<scenario>: duration", "<scenario>: robot.frction", "realtime_rate", "robot.friction"]),

@@ -1,6 +1,7 @@
 """The ``Walk`` config (the scenario's ``controller: !Walk``) and the
 parameters the walking systems are built from."""
 
+import math
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -169,7 +170,7 @@ class Walk:
 MAX_SPEED = 1.0  # m/s
 MAX_YAW_RATE = 2.0  # rad/s
 MAX_STEP = 0.3  # m
-MAX_TURN = 1.5708  # rad
+MAX_TURN = math.pi / 2  # rad
 MAX_SWING_APEX = 0.15  # m
 MAX_ZMP_MARGIN = 0.04  # m
 MAX_TOUCHDOWN_DEPTH = 0.02  # m
