@@ -25,6 +25,8 @@ import yaml
 MAX_CONTROL_RATE_HZ = 2000.0
 # Positions in the world: the scene (ground, board) is a few metres.
 SCENE_EXTENT = 10.0  # m
+# A torque limit per motor: far above either variant's (10.5 N m peak at the output).
+MAX_MOTOR_TORQUE = 50.0  # N m
 
 
 class ConfigError(ValueError):

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, MAX_MOTOR_TORQUE, Rules
 from bruce_drake.hardware.protocol import ACTUATOR_NODES, Q_SCALE, SENSE_NODE
 from bruce_drake.models.config import ModelConfig
 from bruce_drake.systems.sim_config import Sim
@@ -192,7 +192,7 @@ class Hardware:
         r.each("buses")
         seen = {}
         for i, bus in enumerate(self.buses):
-            for node in bus.nodes:
+            for node in dict.fromkeys(bus.nodes):  # a node twice on one bus: that bus's own problem
                 if node in seen and node in NODES:
                     r.fail(f"buses[{i}].nodes", f"node {node} is already on bus {seen[node]}")
                 seen.setdefault(node, i)
@@ -209,6 +209,3 @@ class Hardware:
         r.section("emulator")
         r.done()
 
-
-# Far above either variant's motors (10.5 N m peak at the output).
-MAX_MOTOR_TORQUE = 50.0  # N m

@@ -55,7 +55,7 @@ import scipy.sparse as sp
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
-from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, MAX_MOTOR_TORQUE, Rules
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
@@ -246,7 +246,7 @@ class Mhpc:
         if r.ok("normal_force_min", "normal_force_max"):
             r.require(self.normal_force_min <= self.normal_force_max, "normal_force_min",
                       f"must be at most normal_force_max = {self.normal_force_max} N, got {self.normal_force_min}")
-        r.range("motor_torque_limit", 0, 50, lo_open=True, unit="N m",
+        r.range("motor_torque_limit", 0, MAX_MOTOR_TORQUE, lo_open=True, unit="N m",
                 what="per motor, or unset: the model's motor_torque_peak")
         r.one_of("backend", ("osqp", "mathprog"))
         r.gain("kp_motor", "kd_motor", "fallback_kp", "fallback_kd")
