@@ -24,6 +24,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from bruce_drake import ports
+from bruce_drake.config_schema import Rules
 from bruce_drake.models.postures import lowered_posture
 from bruce_drake.sides import ABSENT, ControllerSide, Report, Reports, SideInputs
 from bruce_drake.systems.baseline import DampingController
@@ -58,6 +59,17 @@ class Command:
     velocity: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     com_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.range("t", 0, unit="s")
+        r.require(not self.mode or self.mode in MODE_NAMES, "mode",
+                  f"expected one of {', '.join(MODE_NAMES)} (or empty: keep the mode), got '{self.mode}'")
+        r.length("velocity", 3, "vx, vy [m/s], yaw rate [rad/s]")
+        r.range("velocity", -2.0, 2.0, what="m/s, rad/s: beyond any gait of BRUCE")
+        r.length("com_offset", 3, "x, y, z [m]")
+        r.range("com_offset", -0.1, 0.1, unit="m")
+        r.done()
+
 
 def _default_crouch() -> PostureMove:
     return PostureMove(duration=1.5, gain_ramp=0.0, base_height=0.27)
@@ -82,31 +94,21 @@ class Operate:
     lcm_url: str = ""
     lcm_channel: str = "BRUCE_BEHAVIOUR"
 
-    def validate(self) -> list[tuple[str, str]]:
-        """(key, message) for every bad value."""
-        bad = []
-        if self.start_mode not in ("damp", "balance"):
-            bad.append(("start_mode", f"expected damp or balance, got '{self.start_mode}'"))
-        if not self.damp_kd >= 0:
-            bad.append(("damp_kd", f"a gain, must be >= 0, got {self.damp_kd}"))
-        for name in ("stand_up", "crouch", "balance", "limits"):
-            bad += [(f"{name}.{k}", m) for k, m in getattr(self, name).validate()]
-        if self.lcm_url and not self.lcm_url.startswith(("udpm://", "memq://", "file://", "tcpq://")):
-            bad.append(("lcm_url", f"expected an LCM URL (udpm://..., memq://), got '{self.lcm_url}'"))
-        if self.lcm_url and not self.lcm_channel:
-            bad.append(("lcm_channel", "must name a channel"))
-        t_prev = 0.0
-        for i, c in enumerate(self.commands):
-            key = f"commands[{i}]"
-            if not c.t >= t_prev:
-                bad.append((f"{key}.t", f"must be >= 0 and >= the previous item's ({t_prev} s), got {c.t}"))
-            t_prev = max(t_prev, c.t)
-            if c.mode and c.mode not in MODE_NAMES:
-                bad.append((f"{key}.mode", f"expected one of {', '.join(MODE_NAMES)} (or empty), got '{c.mode}'"))
-            for vec in ("velocity", "com_offset"):
-                if len(getattr(c, vec)) != 3:
-                    bad.append((f"{key}.{vec}", f"expected 3 values, got {len(getattr(c, vec))}"))
-        return bad
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.one_of("start_mode", ("damp", "balance"))
+        r.gain("damp_kd")
+        for key in ("stand_up", "crouch", "balance", "limits"):
+            r.section(key)
+        r.require(not self.lcm_url or self.lcm_url.startswith(("udpm://", "memq://", "file://", "tcpq://")),
+                  "lcm_url", f"expected an LCM URL (udpm://..., memq://...), got '{self.lcm_url}'")
+        r.require(not self.lcm_url or bool(self.lcm_channel), "lcm_channel", "must name a channel")
+        r.each("commands")
+        times = [c.t for c in self.commands]
+        for i in range(1, len(times)):
+            if r.ok("commands") and not times[i] >= times[i - 1]:
+                r.fail(f"commands[{i}].t", f"must be >= the previous item's ({times[i - 1]} s), got {times[i]}")
+        r.done()
 
 
 class CommandTimeline(LeafSystem):

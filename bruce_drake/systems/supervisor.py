@@ -60,6 +60,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from bruce_drake import ports
+from bruce_drake.config_schema import MAX_CONTROL_RATE_HZ, Rules
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
@@ -188,18 +189,13 @@ class PostureMove:
     kd_start: float = 0.3
     base_height: float = 0.0
 
-    def validate(self) -> list[tuple[str, str]]:
-        bad = []
-        if not self.duration > 0:
-            bad.append(("duration", f"must be > 0 s, got {self.duration}"))
-        if not self.gain_ramp >= 0:
-            bad.append(("gain_ramp", f"must be >= 0 s (0: at once), got {self.gain_ramp}"))
-        for key in ("kp", "kd", "kd_start"):
-            if not getattr(self, key) >= 0:
-                bad.append((key, f"a gain, must be >= 0, got {getattr(self, key)}"))
-        if not 0.0 <= self.base_height <= 1.0:
-            bad.append(("base_height", f"must be in [0, 1] m (0: the standing posture), got {self.base_height}"))
-        return bad
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.range("duration", 0, 10, lo_open=True, unit="s")
+        r.range("gain_ramp", 0, 10, unit="s", what="0: at once")
+        r.gain("kp", "kd", "kd_start")
+        r.range("base_height", 0, 1.0, unit="m", what="0: the standing posture")
+        r.done()
 
 
 class PostureMoveController(LeafSystem):
@@ -269,20 +265,19 @@ class SupervisorLimits:
         "filter_reset", "imu_invalid", "joint_state_invalid", "joint_jump", "joint_frozen"])
     upright_stale_flags: list[str] = field(default_factory=lambda: ["no_contact"])
 
-    def validate(self) -> list[tuple[str, str]]:
-        bad = []
-        for key in ("rate_hz", "torque_rate", "blend_min", "com_offset_rate"):
-            if not getattr(self, key) > 0:
-                bad.append((key, f"must be > 0, got {getattr(self, key)}"))
-        if not 0 < self.fall_tilt_deg <= 90:
-            bad.append(("fall_tilt_deg", f"must be in (0, 90] deg, got {self.fall_tilt_deg}"))
-        if not 0 <= self.fall_height_fraction < 1:
-            bad.append(("fall_height_fraction", f"must be in [0, 1), got {self.fall_height_fraction}"))
+    def validate(self, prefix: str) -> None:
+        r = Rules(self, prefix)
+        r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.range("torque_rate", 0, 1e4, lo_open=True, unit="N m/s")
+        r.range("blend_min", 0, 10, lo_open=True, unit="s")
+        r.range("com_offset_rate", 0, 1, lo_open=True, unit="m/s")
+        r.range("fall_tilt_deg", 0, 90, lo_open=True, unit="deg")
+        r.range("fall_height_fraction", 0, 1, hi_open=True)
         for key in ("stale_flags", "upright_stale_flags"):
             for i, name in enumerate(getattr(self, key)):
                 if name not in FLAG:
-                    bad.append((f"{key}[{i}]", f"unknown health flag '{name}'; known: {', '.join(HEALTH_FLAGS)}"))
-        return bad
+                    r.fail(f"{key}[{i}]", f"unknown health flag '{name}'; known: {', '.join(HEALTH_FLAGS)}")
+        r.done()
 
 
 class BehaviourSupervisor(LeafSystem):
