@@ -1,4 +1,4 @@
-"""Command line: ``bruce-drake run``, ``show-config``, ``driver``, ``emulate``, ``operator``, ``monitor``."""
+"""Command line: ``bruce-drake run``, ``snapshot``, ``show-config``, ``driver``, ``emulate``, ``operator``, ``monitor``."""
 
 import argparse
 import json
@@ -30,6 +30,18 @@ def cmd_run(args) -> int:
         print(f"recording: {(out / 'recording.html').resolve()}  (open it in a browser; works offline)")
     print(f"summary:   {(out / 'summary.json').resolve()}")
     return 1 if summary.get("fell") else 0
+
+
+def cmd_snapshot(args) -> int:
+    # Stills of a run's recording (headless Chromium), added to its index.html.
+    from bruce_drake.run_page import write_run_page
+    from bruce_drake.snapshots import CAMERA_OFFSET, snapshot_run
+
+    offset = args.camera if args.camera is not None else CAMERA_OFFSET
+    for path in snapshot_run(Path(args.run_dir), args.at, controls=args.controls, camera_offset=offset):
+        print(f"snapshot: {path.resolve()}")
+    write_run_page(Path(args.run_dir))
+    return 0
 
 
 def cmd_show_config(args) -> int:
@@ -88,6 +100,15 @@ def main(argv=None) -> int:
     run.add_argument("--out", help="run directory (default runs/<scenario name>)")
     run.add_argument("--quiet", action="store_true", help="no progress indication")
     run.set_defaults(func=cmd_run)
+
+    snap = sub.add_parser("snapshot", parents=[debug], help="pictures of a run's recording at given times")
+    snap.add_argument("run_dir", help="a run directory with recording.html and log.npz")
+    snap.add_argument("--at", type=float, action="append", required=True, metavar="SECONDS",
+                      help="time in the recording (repeatable)")
+    snap.add_argument("--controls", action="store_true", help="with the viewer's controls panel open")
+    snap.add_argument("--camera", type=float, nargs=3, metavar=("DX", "DY", "DZ"),
+                      help="camera position from the robot's CoM [m] (default: its front right)")
+    snap.set_defaults(func=cmd_snapshot)
 
     show = sub.add_parser("show-config", parents=[debug], help="print the resolved scenario")
     scenario_args(show)

@@ -81,6 +81,7 @@ class Outputs:
 
     recording: bool = True  # Meshcat recording as recording.html
     recording_fps: float = 32.0
+    markers: bool = True  # the controller's view in the recording (CoM, support polygon, plan, ...)
     log_period: float = 0.004  # s between logged samples (250 Hz)
     plots: bool = True
 

@@ -33,6 +33,11 @@ Ground truth (simulation only)
   true_com (6)              [CoM position (3), CoM velocity (3)] in world.
   true_contact_forces (12)  force on each contact point from the ground, in
                             world, contact order (toe/heel right, left).
+
+For viewers (simulation only, abstract values; nothing on the control path reads them)
+  query_object     the scene graph's QueryObject (MeshcatVisualizer).
+  contact_results  the plant's ContactResults (the recording's contact forces).
+  body_poses       the plant's body poses by BodyIndex (the recording's push arrows).
 """
 
 from bruce_drake.models.joints import NUM_CONTACTS, NUM_JOINTS
@@ -45,6 +50,11 @@ APPLIED_TORQUE = "applied_torque"
 TRUE_STATE = "true_state"
 TRUE_COM = "true_com"
 TRUE_CONTACT_FORCES = "true_contact_forces"
+
+QUERY_OBJECT = "query_object"
+CONTACT_RESULTS = "contact_results"
+BODY_POSES = "body_poses"
+VIEWER_OUTPUTS = (QUERY_OBJECT, CONTACT_RESULTS, BODY_POSES)
 
 NQ_PLANT = 17
 NV_PLANT = 16

@@ -1,5 +1,6 @@
 """Runs a scenario and leaves a run directory a person can look at.
 
+``DIR/index.html``      the run on one page: figures, recording, plots (bruce_drake.run_page)
 ``DIR/recording.html``  the Meshcat recording, self-contained (opens offline)
 ``DIR/log.npz``         time series: for each logged port ``<name>`` and ``t_<name>``
 ``DIR/summary.json``    the figures that decide whether the run did its job
@@ -20,6 +21,7 @@ from bruce_drake import estimator_report, ports
 from bruce_drake.config import Scenario, Sim, dump_scenario
 from bruce_drake.evaluation import FALL_HEIGHT_FRACTION, FALL_TILT_DEG, behaviour_figures, tilt_deg
 from bruce_drake.plotting import pyplot, save_figure
+from bruce_drake.run_page import write_run_page
 from bruce_drake.sides import ABSENT, merge_figures
 from bruce_drake.station import Station, build_station
 
@@ -247,6 +249,7 @@ def _simulate(station: Station, out: Path | None, meshcat, progress: bool) -> di
         if out is not None:
             save_log(station, context, out / "log.npz")
             (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            write_run_page(out)
         return summary
     summary = summarize(station, context, wall, context.get_time())
     if out is not None:
@@ -258,4 +261,5 @@ def _simulate(station: Station, out: Path | None, meshcat, progress: bool) -> di
         if scenario.outputs.plots and "run" not in summary.get(ABSENT, {}):
             summary["plots"] = save_plots(station, context, out)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_run_page(out)
     return summary

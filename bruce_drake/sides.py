@@ -112,7 +112,9 @@ class ControllerSide:
     logged as ``diagnostics`` when given. ``loggers``: further loggers the
     report reads, by log name. ``close``: releases what outlives the
     diagram's events (worker processes); the runner calls each once the run
-    is over, however it ended.
+    is over, however it ended. ``plan``: the behaviour's walking plan (an
+    abstract WalkingPlan), read by the recording's markers only; None for a
+    behaviour without one.
     """
 
     name: str
@@ -121,3 +123,4 @@ class ControllerSide:
     loggers: Mapping[str, VectorLogSink] = field(default_factory=dict)
     report: Report = field(default_factory=Report)
     close: tuple[Callable[[], None], ...] = ()
+    plan: OutputPort | None = None

@@ -25,6 +25,7 @@ from bruce_drake.systems.baseline import add_damping_side, add_impedance_side
 from bruce_drake.systems.estimator import ContactSwitchEstimator
 from bruce_drake.systems.jump import Jump
 from bruce_drake.systems.jump_landing import add_jump_side
+from bruce_drake.systems.markers import add_markers
 from bruce_drake.systems.mhpc import add_mhpc_side
 from bruce_drake.systems.seesaw import Seesaw, add_seesaw_side
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
@@ -103,6 +104,17 @@ def make_robot_block(scenario: Scenario):
     raise NotImplementedError(f"no robot block for {type(scenario.robot).__name__}")
 
 
+def add_recording_markers(builder, scenario: Scenario, meshcat: Meshcat, robot: SimBruce, model: BruceModel,
+                          state: OutputPort, estimator: ContactSwitchEstimator, side: ControllerSide) -> None:
+    """The recording's markers (:mod:`bruce_drake.systems.markers`): the
+    controller's view (its state, the estimator's contacts, the plan) beside
+    the simulator's contact forces and the scenario's pushes, drawn at the
+    recording's frame rate."""
+    add_markers(builder, meshcat, 1.0 / scenario.outputs.recording_fps, robot, model, state,
+                estimator.GetOutputPort("contact_state"), plan=side.plan, pushes=scenario.pushes,
+                labels=(side.name,))
+
+
 def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool = True) -> Station:
     """The whole diagram of a scenario. With ``meshcat``, a visualizer is
     added (recording is started by the runner)."""
@@ -142,7 +154,9 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     if meshcat is not None and isinstance(robot, SimBruce):
         params = MeshcatVisualizerParams(publish_period=1.0 / scenario.outputs.recording_fps)
         # The scene graph lives inside the robot block, which exports its query port.
-        visualizer = MeshcatVisualizer.AddToBuilder(builder, robot.GetOutputPort("query_object"), meshcat, params)
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, robot.GetOutputPort(ports.QUERY_OBJECT), meshcat, params)
+        if scenario.outputs.markers:
+            add_recording_markers(builder, scenario, meshcat, robot, model, state, estimator, side)
     diagram = builder.Build()
     diagram.set_name(scenario.name)
     return Station(scenario, diagram, robot, side, model, estimator, state, loggers, visualizer, meshcat)

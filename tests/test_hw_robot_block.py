@@ -47,8 +47,8 @@ def sim_robot():
 
 def test_sim_and_hardware_blocks_export_identical_contract_ports(sim_robot):
     sim_in, sim_out = port_list(sim_robot)
-    # Simulation only: ground truth, and the scene graph's query port for viewers.
-    contract_out = [p for p in sim_out if p[0] not in ports.GROUND_TRUTH_OUTPUTS and p[0] != "query_object"]
+    # Simulation only: ground truth, and the ports for viewers.
+    contract_out = [p for p in sim_out if p[0] not in ports.GROUND_TRUTH_OUTPUTS and p[0] not in ports.VIEWER_OUTPUTS]
     for mode in ("in_process", "lcm"):
         hw = hardware_config(mode=mode, emulator=HardwareEmulator(enabled=False))
         block = BruceHardware(hw, lcm=DrakeLcm("memq://"), emulator_physics=HeldPhysics())

@@ -2,8 +2,10 @@
 
 import json
 import math
+import subprocess
 from pathlib import Path
 
+import meshcat_recording
 import numpy as np
 import pytest
 
@@ -47,6 +49,23 @@ def test_recording_is_a_self_contained_meshcat_page(stand_run):
     assert "animation" in html  # and the recorded animation
     assert "<script src=\"http" not in html  # no network needed to open it
     assert len(html) > 1_000_000
+
+
+def test_recording_shows_the_controllers_view(stand_run):
+    out, _ = stand_run
+    rec = meshcat_recording.read((out / "recording.html").read_text())
+    animated = set(rec.tracks)
+    for path in ("/markers/com/position", "/markers/com/projection", "/markers/support/edge_0",
+                 "/markers/mode/impedance"):
+        assert path in animated, path
+    assert any(p.startswith("/markers/contact_forces/") for p in animated)  # Drake's contact arrows
+    # Standing: both feet down, the estimator sees all four contacts: a quadrilateral.
+    t = 1.5
+    assert all(rec.value(f"/markers/support/edge_{k}", "visible", t) for k in range(4))
+    assert rec.value("/markers/mode/impedance", "visible", t) is True
+    com = np.load(out / "log.npz")["true_com"]
+    drawn = np.array(rec.value("/markers/com/position", "position", t))
+    assert np.linalg.norm(drawn[:2] - com[-1, :2]) < 0.01  # the estimate's CoM, close to the true one
 
 
 def test_log_and_plots(stand_run):
@@ -100,15 +119,13 @@ def test_cli_run_writes_the_run_directory(tmp_path, capsys):
 
 
 def _chromium():
-    import shutil
+    from bruce_drake.snapshots import chromium
 
-    return shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    return chromium()
 
 
 @pytest.mark.skipif(_chromium() is None, reason="no Chromium on this machine (.ci/run installs it)")
 def test_recording_renders_in_a_real_browser(stand_run, tmp_path):
-    import subprocess
-
     out, _ = stand_run
     cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
            "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -117,6 +134,49 @@ def test_recording_renders_in_a_real_browser(stand_run, tmp_path):
     dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
     assert 'data-engine="three.js' in dom  # the viewer started and made its WebGL canvas, offline
     assert "Animations" in dom  # the recorded animation has its player controls
+
+
+def _browser(tmp_path, *args, timeout=120):
+    from bruce_drake.snapshots import browser_command, chromium
+
+    cmd = browser_command(chromium(), tmp_path / "profile", "--virtual-time-budget=5000", *args)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout).stdout
+
+
+@pytest.mark.skipif(_chromium() is None, reason="no Chromium on this machine (.ci/run installs it)")
+def test_index_page_shows_the_figures_plots_and_recording(stand_run, tmp_path):
+    """index.html, opened from file:// offline, shows the summary as a
+    table, every plot (loaded: its natural width in the DOM) and the
+    recording in a frame."""
+    import html as html_lib
+    import re
+
+    out, summary = stand_run
+    dom = _browser(tmp_path, "--dump-dom", (out / "index.html").resolve().as_uri())
+    rows = dict(re.findall(r"<tr><th>([^<]+)</th><td[^>]*>([^<]*)</td></tr>", dom))
+    assert rows["scenario"] == "stand" and rows["fell"] == "no"
+    assert float(rows["max_tilt_deg"]) == pytest.approx(summary["max_tilt_deg"], rel=1e-3)
+    assert html_lib.unescape(rows["com_final_m"]).startswith("[")
+    loaded = dict(re.findall(r'<img class="plot" src="([^"]+)"[^>]*data-loaded="(\d+)"', dom))
+    for png in summary["plots"]:
+        assert int(loaded.get(png, 0)) > 100, png
+    assert re.search(r'<iframe src="recording.html"[^>]*data-loaded="1"', dom)
+
+
+@pytest.mark.skipif(_chromium() is None, reason="no Chromium on this machine (.ci/run installs it)")
+def test_snapshot_pauses_the_recording_at_a_time(stand_run, tmp_path):
+    from bruce_drake.snapshots import seek_page, snapshot
+
+    out, _ = stand_run
+    page = tmp_path / "seek.html"
+    page.write_text(seek_page((out / "recording.html").read_text(), 1.25, (0.7, -0.75, 0.65), (0, 0, 0.22)))
+    dom = _browser(tmp_path, "--dump-dom", page.as_uri())
+    assert "<title>seeked 1.25</title>" in dom  # the script found the animation and seeked it
+    png = snapshot(out / "recording.html", 1.25, tmp_path / "still.png", size=(400, 300))
+    from bruce_drake.plotting import pyplot
+
+    image = pyplot().imread(png)
+    assert image.shape[:2] == (300, 400) and image[..., :3].std() > 0.02  # a scene, not a blank page
 
 
 @pytest.mark.parametrize("example, mhpc", [("push_recovery", "controller"), ("walk_closed", "controller"),

@@ -32,7 +32,7 @@ def test_exports_exactly_the_contract():
                for i in range(robot.num_output_ports())}
     for name, size in {**ports.ROBOT_OUTPUTS, **ports.GROUND_TRUTH_OUTPUTS}.items():
         assert outputs[name].size() == size, name
-    assert set(outputs) == set(ports.ROBOT_OUTPUTS) | set(ports.GROUND_TRUTH_OUTPUTS) | {"query_object"}
+    assert set(outputs) == set(ports.ROBOT_OUTPUTS) | set(ports.GROUND_TRUTH_OUTPUTS) | set(ports.VIEWER_OUTPUTS)
 
 
 def test_standing_robot_sensors(standing):

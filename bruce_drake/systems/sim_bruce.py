@@ -9,10 +9,12 @@ robot-block port contract of :mod:`bruce_drake.ports` plus ground truth.
     @input_port{command},
     @output_port{joint_state} @output_port{imu} @output_port{contacts}
     @output_port{applied_torque} @output_port{true_state} @output_port{true_com}
-    @output_port{true_contact_forces} @output_port{query_object}
+    @output_port{true_contact_forces} @output_port{query_object} @output_port{contact_results}
+    @output_port{body_poses}
     @output_port{true_board (seesaw scene only)} }
 
-query_object is for viewers only; it is not part of the robot-block contract.
+query_object, contact_results and body_poses (the plant's) are for viewers
+only; they are not part of the robot-block contract.
 The scene (``Sim.scene``) is flat ground or a seesaw board
 (:mod:`bruce_drake.systems.scene`); with the board, true_board gives its
 angle and rate, and the robot starts on it with the middle of its feet over
@@ -163,7 +165,9 @@ class SimBruce(Diagram):
         builder.ExportOutput(com.get_output_port(), ports.TRUE_COM)
         builder.ExportOutput(forces.get_output_port(), ports.TRUE_CONTACT_FORCES)
         # For viewers only (not part of the robot-block contract).
-        builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+        builder.ExportOutput(scene_graph.get_query_output_port(), ports.QUERY_OBJECT)
+        builder.ExportOutput(plant.get_contact_results_output_port(), ports.CONTACT_RESULTS)
+        builder.ExportOutput(plant.get_body_poses_output_port(), ports.BODY_POSES)
 
         if seesaw:
             drive = builder.AddNamedSystem("board_drive", BoardDrive(plant, self.board_joint, seesaw))

@@ -58,7 +58,8 @@ def add_walk_side(inputs: SideInputs, config: Walk) -> ControllerSide:
     if config.mode == "open_loop":
         tracker = _add_tracker(inputs, planner, "controller")
         return ControllerSide("walk", tracker.GetOutputPort(ports.COMMAND), tracker.GetOutputPort("diagnostics"),
-                              loggers, WalkReport(planner, PLAN_LOG, tracker_log="diagnostics"), close=(planner.close,))
+                              loggers, WalkReport(planner, PLAN_LOG, tracker_log="diagnostics"), close=(planner.close,),
+                              plan=planner.GetOutputPort("plan"))
     if config.mode != "closed_loop":
         raise ValueError(f"add_walk_side: unknown mode '{config.mode}'")
 
@@ -88,4 +89,4 @@ def add_walk_side(inputs: SideInputs, config: Walk) -> ControllerSide:
         tracker_log = TRACKER_LOG
     report = Reports((WalkReport(planner, PLAN_LOG, tracker_log), MhpcReport(mhpc)))
     return ControllerSide("walk", command, mhpc.GetOutputPort("diagnostics"), loggers, report,
-                          close=(mhpc.close, planner.close))
+                          close=(mhpc.close, planner.close), plan=plan)
