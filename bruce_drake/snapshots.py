@@ -33,6 +33,7 @@ _SCRIPT = """
     viewer.handle_command({type: "set_property", path: "/Cameras/default/rotated/<object>",
                            property: "position", value: [eye[0], eye[2], -eye[1]]});
     viewer.handle_command({type: "set_target", value: [target[0], target[2], -target[1]]});
+    viewer.controls.update();  // turn the camera to its new target now, not at the next drag
     if (controls) {
       viewer.gui.open();
       var markers = viewer.scene_tree.find(["markers"]);

@@ -57,7 +57,7 @@ CONTACT_FORCES = f"{PREFIX}/contact_forces"
 COM_COLOR = Rgba(0.95, 0.55, 0.05, 1.0)
 SUPPORT_COLOR = Rgba(0.0, 0.7, 0.95, 1.0)
 SIDE_COLORS = {"r": Rgba(0.85, 0.25, 0.2, 0.4), "l": Rgba(0.2, 0.4, 0.9, 0.4)}
-SWING_COLOR = Rgba(0.25, 0.25, 0.25, 0.9)
+SWING_COLOR = Rgba(0.95, 0.8, 0.1, 1.0)
 PLATE = 0.002  # m, footstep plates' thickness
 PUSH_COLOR = Rgba(0.85, 0.1, 0.75, 1.0)
 LIFT = 0.001  # markers on the ground drawn this far above it (no z-fighting with the floor)
@@ -67,7 +67,7 @@ LIFT = 0.001  # markers on the ground drawn this far above it (no z-fighting wit
 class MarkerConfig:
     """Which markers a recording shows and how they are drawn."""
 
-    newtons_per_meter: float = 100.0  # contact force arrows (BRUCE stands on about 12 N per point)
+    newtons_per_meter: float = 200.0  # contact force arrows (BRUCE weighs 47 N: 12 N per point standing)
     push_meters_per_newton: float = 0.01  # push arrow length, clipped to [0.08, 0.4] m
     push_min_shown_s: float = 0.25  # a push shows at least this long (a 20 ms push is one frame at 32 fps)
     footsteps_per_side: int = 3  # planned footsteps shown ahead, per foot
