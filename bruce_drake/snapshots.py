@@ -23,24 +23,33 @@ _SCRIPT = """
 <script>
 (function () {
   var t = %(time)s, eye = %(eye)s, target = %(target)s, controls = %(controls)s;
-  var tries = 0;
-  var timer = setInterval(function () {
-    var a = (typeof viewer !== "undefined") ? viewer.animator : null;
-    if (!a || a.actions.length === 0) { if (++tries < 400) return; }
-    clearInterval(timer);
-    if (a && a.actions.length > 0) { a.pause(); a.seek(t); a.display_progress(t); }
+  var tries = 0, after = 0;
+  function place() {
     // Meshcat's camera lives in a y-up frame: (x, y, z) -> (x, z, -y).
     viewer.handle_command({type: "set_property", path: "/Cameras/default/rotated/<object>",
                            property: "position", value: [eye[0], eye[2], -eye[1]]});
     viewer.handle_command({type: "set_target", value: [target[0], target[2], -target[1]]});
     viewer.controls.update();  // turn the camera to its new target now, not at the next drag
-    if (controls) {
-      viewer.gui.open();
-      var markers = viewer.scene_tree.find(["markers"]);
-      if (markers.folder) { markers.folder.open(); }
-    }
     viewer.set_dirty();
-    document.title = (a && a.actions.length > 0) ? "seeked " + t : "no animation";
+  }
+  var timer = setInterval(function () {
+    var a = (typeof viewer !== "undefined") ? viewer.animator : null;
+    var found = a && a.actions.length > 0;
+    if (!found && ++tries < 400) return;
+    if (after === 0) {
+      if (found) { a.pause(); a.seek(t); a.display_progress(t); }
+      if (controls) {
+        viewer.gui.open();
+        var markers = viewer.scene_tree.find(["markers"]);
+        if (markers.folder) { markers.folder.open(); }
+      }
+    }
+    // The page's own commands arrive in any order (its camera among them):
+    // the camera is placed again for a while, so that it is placed last.
+    place();
+    if (++after < 40) return;
+    clearInterval(timer);
+    document.title = found ? "seeked " + t : "no animation";
   }, 25);
 })();
 </script>

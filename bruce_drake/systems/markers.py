@@ -65,7 +65,7 @@ LIFT = 0.001  # markers on the ground drawn this far above it (no z-fighting wit
 
 @dataclass(frozen=True)
 class MarkerConfig:
-    """Which markers a recording shows and how they are drawn."""
+    """How the markers are drawn (which ones: `Outputs.markers` turns them all on or off)."""
 
     newtons_per_meter: float = 200.0  # contact force arrows (BRUCE weighs 47 N: 12 N per point standing)
     push_meters_per_newton: float = 0.01  # push arrow length, clipped to [0.08, 0.4] m
