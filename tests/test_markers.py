@@ -2,8 +2,6 @@
 objects it should, where it should, in the recorded animation; the station
 wires them to the controller's view (the estimator), the plan and the pushes."""
 
-import math
-
 import meshcat_recording
 import numpy as np
 import pytest
@@ -48,11 +46,7 @@ def record(meshcat, system, inputs: dict, until: float):
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
     for name, value in inputs.items():
-        port = system.GetInputPort(name)
-        if isinstance(value, AbstractValue):
-            port.FixValue(context, value)
-        else:
-            port.FixValue(context, value)
+        system.GetInputPort(name).FixValue(context, value)
     simulator.Initialize()
     meshcat.StartRecording(FPS, False)
     simulator.AdvanceTo(until)
@@ -256,4 +250,3 @@ def test_marker_objects_are_remade_on_initialization(canvas, paper_model):
     record(canvas, ComMarker(canvas, paper_model, 1.0 / FPS), {"state": standing_state(paper_model)}, 0.05)
     assert not canvas.HasPath(f"{markers.COM}/stale")
     assert canvas.HasPath(f"{markers.COM}/position")
-    assert math.isfinite(FPS)
