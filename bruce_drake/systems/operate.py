@@ -295,7 +295,7 @@ def add_operate_side(inputs: SideInputs, config: Operate) -> ControllerSide:
     report = Reports((OperateReport(), MhpcReport(balance)))
     return ControllerSide("operate", supervisor.GetOutputPort(ports.COMMAND), balance.GetOutputPort("diagnostics"),
                           loggers={"supervisor": inputs.log(supervisor.GetOutputPort("status"))}, report=report,
-                          close=(balance.close,))
+                          close=(balance.close,), mode_names=MODE_NAMES, mode=supervisor.GetOutputPort("mode"))
 
 
 def _target(model, move: PostureMove) -> np.ndarray:

@@ -35,8 +35,8 @@ than ``blend_min`` seconds. A safety damp is not blended.
     @input_port{state} @input_port{joint_state} @input_port{contacts}
     @input_port{request} @input_port{health (optional)}
     @input_port{command_damp} @input_port{command_<mode>} ...,
-    @output_port{command} @output_port{status} @output_port{velocity_command}
-    @output_port{com_offset} }
+    @output_port{command} @output_port{status} @output_port{mode}
+    @output_port{velocity_command} @output_port{com_offset} }
 
 * ``state`` (33): the floating-base state the behaviours read (plant q, v).
 * ``joint_state`` (20), ``contacts`` (4): the robot block's.
@@ -48,6 +48,7 @@ than ``blend_min`` seconds. A safety damp is not blended.
   time, the previous mode, the blend weight, the last request seen and the
   last refusal, the safety reason; a state output, so the behaviours may
   read it without an algebraic loop.
+* ``mode`` (1): the mode's index in MODE_NAMES (the status' first entry).
 * ``velocity_command`` (3: vx, vy [m/s], yaw rate [rad/s]): the newest
   request's, for walk; ``com_offset`` (3, m): for balance, following the
   newest request's at ``com_offset_rate``.
@@ -312,6 +313,8 @@ class BehaviourSupervisor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / limits.rate_hz, 0.0, self._update)
         ticket = {self.xd_ticket()}
         self.DeclareVectorOutputPort("status", STATUS_SIZE, self._calc_status, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("mode", 1, lambda c, o: o.SetAtIndex(
+            0, c.get_discrete_state(self._xd).get_value()[STATUS["mode"]]), prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("velocity_command", 3, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._xd).get_value()[_VEL]), prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("com_offset", 3, lambda c, o: o.SetFromVector(
