@@ -46,17 +46,22 @@ class BruceActuators(LeafSystem):
                                      prerequisites_of_calc={self.command_port.ticket()})
 
     def motor_torque(self, command: np.ndarray, joint_state: np.ndarray) -> np.ndarray:
-        # Runs every plant step: the command's five blocks and the state's two
-        # are taken as rows of reshaped views, and one product maps both
-        # errors to motor space (the map is linear: M q_des - M q = M (q_des - q)).
+        # Runs every plant step, so in as few numpy calls as it can: the
+        # command's five blocks and the state's two are rows of reshaped
+        # views, one product maps both errors to motor space (the map is
+        # linear: M q_des - M q = M (q_des - q)), and the rest works in place.
         c = command.reshape(5, N)  # q_des, v_des, tau_ff, kp, kd (ports.py order)
-        x = joint_state.reshape(2, N)
         if not math.isfinite(command.sum()):  # a NaN or Inf anywhere makes the sum non-finite
-            tau_m = -self._damping * (self._M @ x[1])
+            tau_m = self._M @ joint_state[N:]
+            tau_m *= -self._damping
         else:
-            e = self._M @ (c[:2] - x).T  # (10, 2): motor position and velocity errors
-            tau_m = self._Minv_T @ c[2] + c[3] * e[:, 0] + c[4] * e[:, 1]
-        return np.minimum(np.maximum(tau_m, self._neg_limit), self._limit)
+            e = self._M @ (c[:2] - joint_state.reshape(2, N)).T  # (10, 2): motor position and velocity errors
+            e *= c[3:].T  # kp on the position errors, kd on the velocity errors
+            tau_m = self._Minv_T @ c[2]
+            tau_m += e[:, 0]
+            tau_m += e[:, 1]
+        np.maximum(tau_m, self._neg_limit, out=tau_m)
+        return np.minimum(tau_m, self._limit, out=tau_m)
 
     def _calc_rejected(self, context, output: BasicVector):
         output.SetAtIndex(0, 0.0 if math.isfinite(self.command_port.Eval(context).sum()) else 1.0)

@@ -66,23 +66,20 @@ class PushSchedule(LeafSystem):
 
     def __init__(self, plant, pushes: list[Push]):
         super().__init__()
+        # The plant reads this port every step: the forces are built once
+        # here, and a step picks the list of those active at its time.
         self._items = []
         for push in pushes:
-            body = plant.GetBodyByName(push.body)
-            self._items.append((push.time, push.time + push.duration, body.index(),
-                                np.asarray(push.point, float), push.force_vector()))
+            force = ExternallyAppliedSpatialForce()
+            force.body_index = plant.GetBodyByName(push.body).index()
+            force.p_BoBq_B = np.asarray(push.point, float)
+            force.F_Bq_W = SpatialForce(np.zeros(3), push.force_vector())
+            self._items.append((push.time, push.time + push.duration, force))
         self.DeclareAbstractOutputPort(
-            "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self._calc
+            "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self._calc,
+            prerequisites_of_calc={self.time_ticket()},
         )
 
     def _calc(self, context, output):
         t = context.get_time()
-        forces = []
-        for t0, t1, body_index, p_BoBq_B, f in self._items:
-            if t0 <= t < t1:
-                x = ExternallyAppliedSpatialForce()
-                x.body_index = body_index
-                x.p_BoBq_B = p_BoBq_B
-                x.F_Bq_W = SpatialForce(np.zeros(3), f)
-                forces.append(x)
-        output.set_value(forces)
+        output.set_value([force for t0, t1, force in self._items if t0 <= t < t1])

@@ -118,19 +118,21 @@ def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.nd
     return f
 
 
-def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -> np.ndarray:
+def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -> list:
     """Normal force [N] (4) on each contact point: the contact force's
-    component along the contact normal, whatever the surface's tilt."""
-    # Runs every sense-board sample: one lookup per pair when the foot is A
-    # (as Drake orders a sphere against the ground half space), and the dot
-    # product on Python floats (cheaper than numpy for 3 values).
+    component along the contact normal, whatever the surface's tilt.
+    ``geometry_index`` maps a collision geometry id's integer value
+    (``GeometryId.get_value()``) to its contact index."""
+    # Runs every sense-board sample, so it makes as few binding calls as it
+    # can: hashing a GeometryId costs more than fetching its integer, and
+    # the foot is A in a pair as Drake orders a sphere against the ground.
     f = [0.0] * NUM_CONTACTS
     for k in range(results.num_point_pair_contacts()):
         info = results.point_pair_contact_info(k)
         pair = info.point_pair()
-        i = geometry_index.get(pair.id_A)
+        i = geometry_index.get(pair.id_A.get_value())
         if i is None:
-            i = geometry_index.get(pair.id_B)
+            i = geometry_index.get(pair.id_B.get_value())
             if i is None:
                 continue
         fx, fy, fz = info.contact_force().tolist()
@@ -138,7 +140,7 @@ def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -
         # nhat_BA_W points from B into A and the force is the one on B, so the
         # force pressing on either body along the normal is -(f . nhat).
         f[i] -= fx * nx + fy * ny + fz * nz
-    return np.array(f)
+    return f
 
 
 class WhiteNoise:
@@ -186,8 +188,8 @@ class SenseBoard(LeafSystem):
         super().__init__()
         imu.validate("imu")
         switches.validate("contact_switch")
-        self._switches = switches
-        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
+        self._threshold, self._debounce = float(switches.threshold_n), float(switches.debounce_samples)
+        self._geometry_index = {gid.get_value(): i for i, gid in enumerate(contact_geometry_ids)}
         self._bias = np.concatenate([imu.accel_bias, imu.gyro_bias]).astype(float)
         self._std = np.repeat([imu.accel_noise_std, imu.gyro_noise_std], 3).astype(float)
         self._noisy = bool(self._std.any())
@@ -204,30 +206,35 @@ class SenseBoard(LeafSystem):
         self.DeclareVectorOutputPort(ports.CONTACTS, NUM_CONTACTS, self._output_contacts,
                                      prerequisites_of_calc=held)
 
-    def normal_forces(self, context) -> np.ndarray:
-        """Normal force [N] on each contact point, along the contact normal
+    def normal_forces(self, context):
+        """Normal force [N] on each contact point (4), along the contact normal
         (so a tilted surface, such as a seesaw board, reads right too)."""
         return contact_point_normal_forces(self._results.Eval(context), self._geometry_index)
 
     def _sample(self, context, discrete_state):
-        # Runs every sample (1 kHz): plain Python on four switches is faster
-        # than numpy on arrays this small.
-        x = context.get_discrete_state_vector().get_value()
-        out = x.copy()
-        out[:3] = self._accel.Eval(context)
-        out[3:6] = self._gyro.Eval(context)
-        out[:6] += self._bias
+        # Runs every sample (1 kHz, every plant step): the update starts as a
+        # copy of the current state, so only what changed is written, and the
+        # four switches are plain Python (cheaper than numpy on arrays this small).
+        next_state = discrete_state.get_mutable_vector().get_mutable_value()
+        imu = np.concatenate((self._accel.Eval(context), self._gyro.Eval(context)))
+        imu += self._bias
         if self._noisy:
-            out[:6] += self._noise.sample(round(context.get_time() * self._rate))
+            imu += self._noise.sample(round(context.get_time() * self._rate))
+        next_state[:6] = imu
         normal = self.normal_forces(context)
-        threshold, debounce = self._switches.threshold_n, self._switches.debounce_samples
+        switches = next_state[6:].tolist()  # state (4), then disagreeing samples (4)
+        changed = False
         for i in range(NUM_CONTACTS):
-            raw = 1.0 if normal[i] > threshold else 0.0
-            count = x[10 + i] + 1.0 if raw != x[6 + i] else 0.0
-            if count >= debounce:
-                out[6 + i], count = raw, 0.0
-            out[10 + i] = count
-        discrete_state.set_value(out)
+            raw = 1.0 if normal[i] > self._threshold else 0.0
+            if raw != switches[i]:
+                count = switches[4 + i] + 1.0
+                if count >= self._debounce:
+                    switches[i], count = raw, 0.0
+                switches[4 + i], changed = count, True
+            elif switches[4 + i] != 0.0:
+                switches[4 + i], changed = 0.0, True
+        if changed:
+            next_state[6:] = switches
 
     def _output_imu(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state_vector().get_value()[:6])
