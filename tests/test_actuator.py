@@ -5,6 +5,7 @@ from bruce_drake import ports
 from bruce_drake.models.params import load_params
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators
+from bruce_drake.systems.sensors import EncoderConfig, JointEncoders
 
 PEAK = load_params("paper").motor_torque_peak
 
@@ -69,3 +70,24 @@ def test_non_finite_command_is_refused_and_damps():
 def test_bad_limit_is_an_error():
     with pytest.raises(ValueError):
         BruceActuators(torque_limit=0.0)
+
+
+def test_actuators_with_encoders_report_the_encoder_readings_and_act_on_the_true_state():
+    config = EncoderConfig(resolution_rad=0.01, velocity_noise_std=0.1, seed=2)
+    plain = BruceActuators(PEAK)
+    assert plain.measured_joint_state_port is None
+    act = BruceActuators(PEAK, encoder=config, period=0.001)
+    encoders = JointEncoders(config, 0.001)
+    command = ports.pack_command(np.linspace(-0.2, 0.2, 10), 0.1, 0.5, 30, 0.4)
+    x = np.concatenate([np.linspace(-0.1234, 0.1234, 10), np.full(10, 0.3)])
+    for t in (0.0, 0.004, 0.0371):
+        ctx, enc_ctx = act.CreateDefaultContext(), encoders.CreateDefaultContext()
+        ctx.SetTime(t)
+        enc_ctx.SetTime(t)
+        act.command_port.FixValue(ctx, command)
+        act.joint_state_port.FixValue(ctx, x)
+        encoders.get_input_port().FixValue(enc_ctx, x)
+        reading = act.measured_joint_state_port.Eval(ctx)
+        np.testing.assert_array_equal(reading, encoders.get_output_port().Eval(enc_ctx))
+        assert not np.array_equal(reading, x)
+        np.testing.assert_array_equal(act.joint_torque_port.Eval(ctx), _eval(plain, command, x))

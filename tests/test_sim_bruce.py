@@ -7,7 +7,10 @@ from pydrake.systems.framework import DiagramBuilder
 
 from bruce_drake import ports
 from bruce_drake.config import Sim
+from bruce_drake.models.joints import CONTACT_NAMES
 from bruce_drake.systems.pushes import Push, PushSchedule
+from bruce_drake.systems.scene import SeesawBoard
+from bruce_drake.systems.sensors import EncoderConfig, EncoderModel, JointEncoders, contact_point_forces
 from bruce_drake.systems.sim_bruce import SimBruce
 
 
@@ -94,3 +97,64 @@ def test_a_push_moves_the_robot():
     robot.GetInputPort(ports.COMMAND).FixValue(rctx, ports.pack_command(m.q_nominal_joints, 0, 0, 40, 0.8))
     Simulator(diagram, ctx).AdvanceTo(0.08)
     assert robot.GetOutputPort(ports.TRUE_COM).Eval(rctx)[3] > 0.03  # pushed forward
+
+
+def test_ground_truth_reader_gives_the_plant_com_and_the_contact_forces(standing):
+    robot, ctx = standing
+    plant = robot.plant
+    plant_ctx = plant.GetMyContextFromRoot(ctx)
+    instance = robot.model.instance
+    com = robot.GetOutputPort(ports.TRUE_COM).Eval(ctx)
+    np.testing.assert_array_equal(com[:3], plant.CalcCenterOfMassPositionInWorld(plant_ctx, [instance]))
+    np.testing.assert_array_equal(com[3:], plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_ctx, [instance]))
+    # The forces as contact_point_forces computes them from the plant's contact results.
+    index = {gid: i for i, gid in enumerate(_contact_geometry_ids(robot))}
+    assert len(index) == 4
+    expected = contact_point_forces(plant.get_contact_results_output_port().Eval(plant_ctx), index).ravel()
+    np.testing.assert_array_equal(robot.GetOutputPort(ports.TRUE_CONTACT_FORCES).Eval(ctx), expected)
+
+
+def _contact_geometry_ids(robot):
+    inspector = robot.scene_graph.model_inspector()
+    ids = []
+    for i, name in enumerate(CONTACT_NAMES):
+        body = robot.plant.GetBodyByName(robot.model.contacts[i].body_name, robot.model.instance)
+        ids += [g for g in robot.plant.GetCollisionGeometriesForBody(body) if inspector.GetName(g).endswith(name)]
+    return ids
+
+
+def test_encoder_readings_come_from_the_actuators_as_the_encoder_model_reads_the_true_state():
+    sim = Sim(encoder=EncoderConfig(resolution_rad=2 * np.pi / 2**14, velocity_noise_std=0.05, seed=4))
+    robot = SimBruce(sim)
+    ctx = robot.CreateDefaultContext()
+    robot.set_standing_state(ctx)
+    m = robot.model
+    robot.GetInputPort(ports.COMMAND).FixValue(ctx, ports.pack_command(m.q_nominal_joints, 0, 0, 40, 0.8))
+    simulator = Simulator(robot, ctx)
+    reference = EncoderModel(sim.encoder, sim.time_step)
+    for t in (0.0105, 0.037, 0.2):
+        simulator.AdvanceTo(t)
+        x = robot.GetOutputPort(ports.TRUE_STATE).Eval(ctx)
+        true_joints = np.concatenate([x[m.joint_q_index], x[robot.plant.num_positions() + m.joint_v_index]])
+        reading = robot.GetOutputPort(ports.JOINT_STATE).Eval(ctx)
+        np.testing.assert_array_equal(reading, reference.read(true_joints, ctx.get_time()))
+        assert not np.array_equal(reading, true_joints)
+    # The same readings as the JointEncoders system gives.
+    encoders = JointEncoders(sim.encoder, sim.time_step)
+    enc_ctx = encoders.CreateDefaultContext()
+    enc_ctx.SetTime(ctx.get_time())
+    encoders.get_input_port().FixValue(enc_ctx, true_joints)
+    np.testing.assert_array_equal(encoders.get_output_port().Eval(enc_ctx), reading)
+
+
+def test_true_board_is_the_board_joint_angle_and_rate():
+    robot = SimBruce(Sim(scene=SeesawBoard(amplitude_deg=10.0, frequency_hz=0.25)))
+    ctx = robot.CreateDefaultContext()
+    robot.set_standing_state(ctx)
+    robot.GetInputPort(ports.COMMAND).FixValue(ctx, ports.pack_command(robot.model.q_nominal_joints, 0, 0, 40, 0.8))
+    Simulator(robot, ctx).AdvanceTo(0.3)
+    plant_ctx = robot.plant.GetMyContextFromRoot(ctx)
+    joint = robot.board_joint
+    expected = [joint.get_angle(plant_ctx), joint.get_angular_rate(plant_ctx)]
+    assert abs(expected[1]) > 1e-3  # driven: the board is moving
+    np.testing.assert_array_equal(robot.GetOutputPort("true_board").Eval(ctx), expected)

@@ -8,6 +8,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from bruce_drake import ports
 from bruce_drake.models.joints import NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
+from bruce_drake.systems.sensors import EncoderConfig, EncoderModel
 
 N = NUM_JOINTS
 
@@ -24,12 +25,22 @@ class BruceActuators(LeafSystem):
     damping (tau_m = -damping_gain pd) for that sample, and
     ``command_rejected`` is 1.
 
+    With ``encoder``, the actuators also report their joints' encoder
+    readings (:class:`bruce_drake.systems.sensors.EncoderModel`, read every
+    ``period`` s) on ``measured_joint_state``: on BRUCE the joint positions
+    come from the actuator modules, and one system for both costs the
+    simulation one Python system less per step than two. The torque is
+    computed from the true joint state (``joint_state``), as the motors act on
+    their true angles.
+
     @system{ BruceActuators,
         @input_port{command} @input_port{joint_state},
-        @output_port{joint_torque} @output_port{command_rejected} }
+        @output_port{joint_torque} @output_port{command_rejected}
+        @output_port{measured_joint_state (with encoder only)} }
     """
 
-    def __init__(self, torque_limit, transmission: Transmission | None = None, damping_gain: float = 0.5):
+    def __init__(self, torque_limit, transmission: Transmission | None = None, damping_gain: float = 0.5,
+                 encoder: EncoderConfig | None = None, period: float = 0.001):
         super().__init__()
         self._tx = transmission or Transmission()
         self._M = self._tx.M
@@ -44,24 +55,25 @@ class BruceActuators(LeafSystem):
         self.joint_torque_port = self.DeclareVectorOutputPort("joint_torque", N, self._calc_torque)
         self.command_rejected_port = self.DeclareVectorOutputPort("command_rejected", 1, self._calc_rejected,
                                      prerequisites_of_calc={self.command_port.ticket()})
+        self.measured_joint_state_port = None
+        if encoder is not None:
+            self._encoder = EncoderModel(encoder, period)
+            self.measured_joint_state_port = self.DeclareVectorOutputPort(
+                "measured_joint_state", 2 * N, self._calc_measured,
+                prerequisites_of_calc={self.joint_state_port.ticket(), self.time_ticket()})
 
     def motor_torque(self, command: np.ndarray, joint_state: np.ndarray) -> np.ndarray:
-        # Runs every plant step, so in as few numpy calls as it can: the
-        # command's five blocks and the state's two are rows of reshaped
-        # views, one product maps both errors to motor space (the map is
-        # linear: M q_des - M q = M (q_des - q)), and the rest works in place.
+        # Runs every plant step: the command's five blocks and the state's two
+        # are taken as rows of reshaped views, and one product maps both
+        # errors to motor space (the map is linear: M q_des - M q = M (q_des - q)).
         c = command.reshape(5, N)  # q_des, v_des, tau_ff, kp, kd (ports.py order)
+        x = joint_state.reshape(2, N)
         if not math.isfinite(command.sum()):  # a NaN or Inf anywhere makes the sum non-finite
-            tau_m = self._M @ joint_state[N:]
-            tau_m *= -self._damping
+            tau_m = -self._damping * (self._M @ x[1])
         else:
-            e = self._M @ (c[:2] - joint_state.reshape(2, N)).T  # (10, 2): motor position and velocity errors
-            e *= c[3:].T  # kp on the position errors, kd on the velocity errors
-            tau_m = self._Minv_T @ c[2]
-            tau_m += e[:, 0]
-            tau_m += e[:, 1]
-        np.maximum(tau_m, self._neg_limit, out=tau_m)
-        return np.minimum(tau_m, self._limit, out=tau_m)
+            e = self._M @ (c[:2] - x).T  # (10, 2): motor position and velocity errors
+            tau_m = self._Minv_T @ c[2] + c[3] * e[:, 0] + c[4] * e[:, 1]
+        return np.minimum(np.maximum(tau_m, self._neg_limit), self._limit)
 
     def _calc_rejected(self, context, output: BasicVector):
         output.SetAtIndex(0, 0.0 if math.isfinite(self.command_port.Eval(context).sum()) else 1.0)
@@ -69,3 +81,6 @@ class BruceActuators(LeafSystem):
     def _calc_torque(self, context, output: BasicVector):
         tau_m = self.motor_torque(self.command_port.Eval(context), self.joint_state_port.Eval(context))
         output.SetFromVector(self._M.T @ tau_m)
+
+    def _calc_measured(self, context, output: BasicVector):
+        output.SetFromVector(self._encoder.read(self.joint_state_port.Eval(context), context.get_time()))

@@ -78,27 +78,6 @@ def _seed(section, prefix: str) -> None:
         raise ConfigError(f"{prefix}.seed: must be >= 0, got {section.seed}")
 
 
-class ContactForceReader(LeafSystem):
-    """Ground-truth force on each contact point, from the plant's contact results.
-
-    @system{ ContactForceReader,
-        @input_port{contact_results},
-        @output_port{true_contact_forces} }
-
-    Output (12): for each contact point in contact order, the force the
-    ground applies to the foot, in world (N).
-    """
-
-    def __init__(self, contact_geometry_ids: list):
-        super().__init__()
-        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
-        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
-        self.DeclareVectorOutputPort(ports.TRUE_CONTACT_FORCES, 3 * NUM_CONTACTS, self._calc)
-
-    def _calc(self, context, output: BasicVector):
-        output.SetFromVector(contact_point_forces(self._results.Eval(context), self._geometry_index).ravel())
-
-
 def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.ndarray:
     """Force (4 x 3, world) from the ground on each contact point, from the
     plant's point-pair contact results; ``geometry_index`` maps a collision
@@ -243,38 +222,57 @@ class SenseBoard(LeafSystem):
         output.SetFromVector(context.get_discrete_state_vector().get_value()[6 : 6 + NUM_CONTACTS])
 
 
+class EncoderModel:
+    """What the joint encoders report for a true joint state (q, v of the 10
+    joints) at time t: positions rounded to ``resolution_rad`` (0 = ideal),
+    velocities with white noise of ``velocity_noise_std`` drawn anew every
+    ``period`` s (the plant step: the encoders are read every step) as a
+    function of the seed and the step (:class:`WhiteNoise`). A pure function
+    of (x, t); shared by :class:`JointEncoders` and the actuators, which
+    report their encoders' readings (``BruceActuators(encoder=...)``)."""
+
+    def __init__(self, config: EncoderConfig, period: float = 0.001):
+        config.validate("encoder")
+        if not period > 0:
+            raise ValueError(f"JointEncoders: period must be > 0, got {period}")
+        self._resolution = config.resolution_rad
+        self._noisy = config.velocity_noise_std > 0
+        self._period = period
+        self._noise = WhiteNoise(config.seed, np.full(NUM_JOINTS, config.velocity_noise_std))
+
+    @staticmethod
+    def needed(config: EncoderConfig) -> bool:
+        """Whether ``config`` changes anything (else the true state is the reading)."""
+        return config.resolution_rad > 0 or config.velocity_noise_std > 0
+
+    def read(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The reading of true joint state ``x`` (20) at time ``t`` (a new array)."""
+        x = x.copy()
+        r = self._resolution
+        if r > 0:
+            x[:NUM_JOINTS] = np.round(x[:NUM_JOINTS] / r) * r
+        if self._noisy:
+            x[NUM_JOINTS:] += self._noise.sample(round(t / self._period))
+        return x
+
+
 class JointEncoders(LeafSystem):
-    """Joint positions and velocities as the encoders report them.
+    """Joint positions and velocities as the encoders report them
+    (:class:`EncoderModel`). Direct feedthrough.
 
     @system{ JointEncoders,
         @input_port{true_joint_state},
         @output_port{joint_state} }
-
-    Positions are rounded to ``resolution_rad`` (0 = ideal); velocities get
-    white noise of ``velocity_noise_std``, drawn anew every ``period`` s (the
-    plant step: the encoders are read every step) as a function of the seed
-    and the step (:class:`WhiteNoise`). Direct feedthrough.
     """
 
     def __init__(self, config: EncoderConfig, period: float = 0.001):
         super().__init__()
-        config.validate("encoder")
-        if not period > 0:
-            raise ValueError(f"JointEncoders: period must be > 0, got {period}")
-        self._config = config
-        self._period = period
-        self._noise = WhiteNoise(config.seed, np.full(NUM_JOINTS, config.velocity_noise_std))
+        self._model = EncoderModel(config, period)
         self._in = self.DeclareVectorInputPort("true_joint_state", 2 * NUM_JOINTS)
         self.DeclareVectorOutputPort(ports.JOINT_STATE, 2 * NUM_JOINTS, self._calc)
 
     def _calc(self, context, output: BasicVector):
-        x = self._in.Eval(context).copy()
-        r = self._config.resolution_rad
-        if r > 0:
-            x[:NUM_JOINTS] = np.round(x[:NUM_JOINTS] / r) * r
-        if self._config.velocity_noise_std > 0:
-            x[NUM_JOINTS:] += self._noise.sample(round(context.get_time() / self._period))
-        output.SetFromVector(x)
+        output.SetFromVector(self._model.read(self._in.Eval(context), context.get_time()))
 
 
 # ---------------------------------------------------------------- fault injection

@@ -20,9 +20,10 @@ the pivot. true_state is the robot's own state in either case.
 """
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, HalfSpace
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, ContactResults, CoulombFriction, MultibodyPlantConfig
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import Accelerometer, Gyroscope
@@ -31,34 +32,51 @@ from bruce_drake import ports
 from bruce_drake.models.builder import add_bruce
 from bruce_drake.models.config import resolve_params
 from bruce_drake.models.description import BruceModel, make_bruce_plant
-from bruce_drake.models.joints import CONTACT_NAMES, NUM_JOINTS
+from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
 from bruce_drake.systems.actuator import BruceActuators
 from bruce_drake.systems.pushes import Push, PushSchedule
-from bruce_drake.systems.scene import BoardDrive, BoardReader, SeesawBoard, add_seesaw
-from bruce_drake.systems.sensors import ContactForceReader, JointEncoders, SenseBoard, SensorFaults
+from bruce_drake.systems.scene import BoardDrive, SeesawBoard, add_seesaw
+from bruce_drake.systems.sensors import EncoderModel, SenseBoard, SensorFaults, contact_point_forces
 from bruce_drake.systems.sim_config import Sim
 
 
-class ComReader(LeafSystem):
-    """CoM position and velocity in world from the plant state.
+class GroundTruthReader(LeafSystem):
+    """Ground truth for evaluation: the robot's CoM position and velocity in
+    world from the plant state, and the force on each contact point from the
+    plant's contact results (:func:`contact_point_forces`). One system for
+    both: every Python system in the diagram costs the simulator time on
+    every step, evaluated or not.
 
-    @system{ ComReader, @input_port{state}, @output_port{true_com} }
+    @system{ GroundTruthReader,
+        @input_port{state} @input_port{contact_results},
+        @output_port{true_com} @output_port{true_contact_forces} }
+
+    true_contact_forces (12): for each contact point in contact order, the
+    force the ground applies to the foot, in world (N). ``contact_geometry_ids``
+    lists each contact point's collision geometry, in that order.
     """
 
-    def __init__(self, plant, instance):
+    def __init__(self, plant, instance, contact_geometry_ids: list):
         super().__init__()
         self._plant, self._instance = plant, instance
-        self._ctx = plant.CreateDefaultContext()
+        self._ctx = plant.CreateDefaultContext()  # scratch for the CoM calls, no run state
+        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
         n = plant.num_positions() + plant.num_velocities()
         self._state = self.DeclareVectorInputPort("state", n)
-        self.DeclareVectorOutputPort(ports.TRUE_COM, 6, self._calc)
+        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclareVectorOutputPort(ports.TRUE_COM, 6, self._calc_com, prerequisites_of_calc={self._state.ticket()})
+        self.DeclareVectorOutputPort(ports.TRUE_CONTACT_FORCES, 3 * NUM_CONTACTS, self._calc_forces,
+                                     prerequisites_of_calc={self._results.ticket()})
 
-    def _calc(self, context, output: BasicVector):
+    def _calc_com(self, context, output: BasicVector):
         self._plant.SetPositionsAndVelocities(self._ctx, self._state.Eval(context))
         p = self._plant.CalcCenterOfMassPositionInWorld(self._ctx, [self._instance])
         v = self._plant.CalcCenterOfMassTranslationalVelocityInWorld(self._ctx, [self._instance])
         output.SetFromVector(np.concatenate([p, v]))
+
+    def _calc_forces(self, context, output: BasicVector):
+        output.SetFromVector(contact_point_forces(self._results.Eval(context), self._geometry_index).ravel())
 
 
 class SimBruce(Diagram):
@@ -108,20 +126,17 @@ class SimBruce(Diagram):
         joints = builder.AddNamedSystem("joint_selector", MatrixGain(select))
         builder.Connect(plant.get_state_output_port(), joints.get_input_port())
 
-        self.actuators = builder.AddNamedSystem(
-            "actuators", BruceActuators(self.params.motor_torque_peak, Transmission()))
+        # The actuators report their encoders' readings too (ideal encoders: the true state).
+        encoder = config.encoder if EncoderModel.needed(config.encoder) else None
+        self.actuators = builder.AddNamedSystem("actuators", BruceActuators(
+            self.params.motor_torque_peak, Transmission(), encoder=encoder, period=config.time_step))
         builder.Connect(joints.get_output_port(), self.actuators.joint_state_port)
         to_u = builder.AddNamedSystem("joint_to_actuation", MatrixGain(m.joint_to_actuation))
         builder.Connect(self.actuators.joint_torque_port, to_u.get_input_port())
         builder.Connect(to_u.get_output_port(), plant.get_actuation_input_port())
         builder.ExportInput(self.actuators.command_port, ports.COMMAND)
 
-        if config.encoder.resolution_rad > 0 or config.encoder.velocity_noise_std > 0:
-            encoders = builder.AddNamedSystem("encoders", JointEncoders(config.encoder, config.time_step))
-            builder.Connect(joints.get_output_port(), encoders.get_input_port())
-            joint_state = encoders.get_output_port()
-        else:  # ideal encoders: no system in the loop
-            joint_state = joints.get_output_port()
+        joint_state = self.actuators.measured_joint_state_port if encoder else joints.get_output_port()
 
         # IMU: Drake's ideal sensors on the base; the sense board samples them.
         X_BS = m.imu_frame.GetFixedPoseInBodyFrame()
@@ -153,15 +168,14 @@ class SimBruce(Diagram):
                 sensed[name] = faults.GetOutputPort(name)
         for name, port in sensed.items():
             builder.ExportOutput(port, name)
-        forces = builder.AddNamedSystem("contact_forces", ContactForceReader(ids))
-        builder.Connect(plant.get_contact_results_output_port(), forces.get_input_port())
         builder.ExportOutput(self.actuators.joint_torque_port, ports.APPLIED_TORQUE)
 
-        com = builder.AddNamedSystem("com", ComReader(plant, instance))
-        builder.Connect(plant.get_state_output_port(), com.get_input_port())
+        truth = builder.AddNamedSystem("ground_truth", GroundTruthReader(plant, instance, ids))
+        builder.Connect(plant.get_state_output_port(), truth.GetInputPort("state"))
+        builder.Connect(plant.get_contact_results_output_port(), truth.GetInputPort("contact_results"))
         builder.ExportOutput(plant.get_state_output_port(instance), ports.TRUE_STATE)
-        builder.ExportOutput(com.get_output_port(), ports.TRUE_COM)
-        builder.ExportOutput(forces.get_output_port(), ports.TRUE_CONTACT_FORCES)
+        builder.ExportOutput(truth.GetOutputPort(ports.TRUE_COM), ports.TRUE_COM)
+        builder.ExportOutput(truth.GetOutputPort(ports.TRUE_CONTACT_FORCES), ports.TRUE_CONTACT_FORCES)
         # For viewers only (not part of the robot-block contract).
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
 
@@ -169,7 +183,11 @@ class SimBruce(Diagram):
             drive = builder.AddNamedSystem("board_drive", BoardDrive(plant, self.board_joint, seesaw))
             builder.Connect(plant.get_state_output_port(), drive.get_input_port())
             builder.Connect(drive.get_output_port(), plant.get_applied_generalized_force_input_port())
-            board = builder.AddNamedSystem("board_reader", BoardReader(plant, self.board_joint))
+            # true_board: [angle, rate], picked from the plant state by a (C++) gain.
+            pick = np.zeros((2, nx))
+            pick[0, self.board_joint.position_start()] = 1.0
+            pick[1, plant.num_positions() + self.board_joint.velocity_start()] = 1.0
+            board = builder.AddNamedSystem("board_reader", MatrixGain(pick))
             builder.Connect(plant.get_state_output_port(), board.get_input_port())
             builder.ExportOutput(board.get_output_port(), "true_board")  # ground truth, seesaw only
 
