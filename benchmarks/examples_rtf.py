@@ -16,6 +16,8 @@ measured in this run, one after the other:
 * ``plant``: a bare MultibodyPlant of the same model, time step, contact
   points and scene, its joints held by the plant's own PD actuators (the
   physics floor: what the simulation costs with no Python system in it).
+  ``robot`` and ``plant`` advance in alternating 0.1 s chunks, so their
+  ratio compares the two under the same load.
 
 The ratios run/robot and robot/plant say where the time goes. The machine's
 speed drifts 2-3x: compare ratios, not the figures of different runs.
@@ -37,6 +39,7 @@ from pydrake.systems.framework import DiagramBuilder
 from bruce_drake import ports
 from bruce_drake.config import Hardware, Sim, Walk, load_scenario
 from bruce_drake.models.builder import add_bruce
+from bruce_drake.models.description import BruceModel
 from bruce_drake.run import run_scenario
 from bruce_drake.systems.scene import SeesawBoard, add_seesaw
 from bruce_drake.systems.sim_bruce import SimBruce, resolve_params
@@ -62,7 +65,8 @@ def sim_config(scenario) -> Sim:
     return scenario.robot
 
 
-def robot_block_rtf(sim: Sim, pushes, duration: float) -> float:
+def robot_block_simulator(sim: Sim, pushes) -> Simulator:
+    """SimBruce of ``sim`` with its pushes, standing, under a constant PD command."""
     robot = SimBruce(sim, pushes)
     context = robot.CreateDefaultContext()
     robot.set_standing_state(context)
@@ -70,12 +74,10 @@ def robot_block_rtf(sim: Sim, pushes, duration: float) -> float:
     robot.GetInputPort(ports.COMMAND).FixValue(context, ports.pack_command(m.q_nominal_joints, 0, 0, 40, 0.8))
     simulator = Simulator(robot, context)
     simulator.Initialize()
-    t0 = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    return duration / (time.perf_counter() - t0)
+    return simulator
 
 
-def bare_plant_rtf(sim: Sim, duration: float) -> float:
+def bare_plant_simulator(sim: Sim) -> Simulator:
     """The physics floor: the plant as SimBruce builds it (point contact on
     the toe and heel spheres, the same ground and scene), no Python systems."""
     builder = DiagramBuilder()
@@ -93,8 +95,6 @@ def bare_plant_rtf(sim: Sim, duration: float) -> float:
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    from bruce_drake.models.description import BruceModel
-
     m = BruceModel(params, plant, instance)
     q = m.q_nominal.copy()
     if board is not None:  # standing on the level board, as SimBruce.set_standing_state puts it
@@ -107,19 +107,34 @@ def bare_plant_rtf(sim: Sim, duration: float) -> float:
     plant.get_desired_state_input_port(instance).FixValue(plant_context, list(qd) + [0.0] * len(qd))
     simulator = Simulator(diagram, context)
     simulator.Initialize()
-    t0 = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    return duration / (time.perf_counter() - t0)
+    return simulator
+
+
+def robot_and_plant_rtf(sim: Sim, pushes, duration: float, chunk: float = 0.1) -> tuple[float, float]:
+    """Real-time factors of the robot block alone and of the bare plant, each
+    simulated ``duration`` s in alternating chunks of ``chunk`` s, so that
+    both see the same machine load (its speed drifts within seconds)."""
+    simulators = {"robot": robot_block_simulator(sim, pushes), "plant": bare_plant_simulator(sim)}
+    wall = dict.fromkeys(simulators, 0.0)
+    k = 0
+    while k * chunk < duration - 1e-9:
+        k += 1
+        for name, simulator in simulators.items():
+            t0 = time.perf_counter()
+            simulator.AdvanceTo(min(duration, k * chunk))
+            wall[name] += time.perf_counter() - t0
+    return duration / wall["robot"], duration / wall["plant"]
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=3.0)
     parser.add_argument("--only", nargs="*", help="example names containing one of these words")
+    parser.add_argument("--exact", action="store_true", help="--only gives whole example names")
     args = parser.parse_args()
     paths = sorted(EXAMPLES.glob("*.yaml"))
     if args.only:
-        paths = [p for p in paths if any(w in p.stem for w in args.only)]
+        paths = [p for p in paths if any(w == p.stem if args.exact else w in p.stem for w in args.only)]
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; each example {args.duration:g} s "
           "simulated; real-time factors (simulated s per wall s)")
     print(f"{'example':24s} {'run':>6s} {'sim':>6s} {'robot':>6s} {'plant':>6s}   {'run/robot':>9s} "
@@ -132,8 +147,7 @@ def main():
             summary = run_scenario(scenario, out, progress=False)
             run = scenario.duration / (time.perf_counter() - t0)
         pushes = scenario.pushes if isinstance(scenario.robot, Sim) else []
-        robot = robot_block_rtf(sim, pushes, args.duration)
-        plant = bare_plant_rtf(sim, args.duration)
+        robot, plant = robot_and_plant_rtf(sim, pushes, args.duration)
         print(f"{path.stem:24s} {run:6.2f} {summary['realtime_factor']:6.2f} {robot:6.2f} {plant:6.2f}   "
               f"{run / robot:9.2f} {robot / plant:11.2f}  {summary.get('fell', '-')}", flush=True)
 

@@ -91,3 +91,18 @@ def test_actuators_with_encoders_report_the_encoder_readings_and_act_on_the_true
         np.testing.assert_array_equal(reading, encoders.get_output_port().Eval(enc_ctx))
         assert not np.array_equal(reading, x)
         np.testing.assert_array_equal(act.joint_torque_port.Eval(ctx), _eval(plain, command, x))
+
+
+def test_torque_is_the_motor_space_pd_of_the_transmission_for_any_command():
+    tx = Transmission()
+    act = BruceActuators(PEAK, tx)
+    limit = np.broadcast_to(PEAK, (10,))
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q_des, v_des, tau_ff, kp, kd = rng.normal(size=10), rng.normal(size=10), 5 * rng.normal(size=10), \
+            rng.uniform(0, 60, 10), rng.uniform(0, 2, 10)
+        x = rng.normal(size=20)
+        tau_m = tx.M_inv_T @ tau_ff + kp * (tx.M @ (q_des - x[:10])) + kd * (tx.M @ (v_des - x[10:]))
+        expected = tx.M.T @ np.clip(tau_m, -limit, limit)
+        np.testing.assert_allclose(_eval(act, ports.pack_command(q_des, v_des, tau_ff, kp, kd), x), expected,
+                                   rtol=1e-12, atol=1e-12)

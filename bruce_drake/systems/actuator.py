@@ -45,6 +45,8 @@ class BruceActuators(LeafSystem):
         self._tx = transmission or Transmission()
         self._M = self._tx.M
         self._Minv_T = self._tx.M_inv_T
+        self._M2 = np.zeros((2 * N, 2 * N))  # blockdiag(M, M)
+        self._M2[:N, :N] = self._M2[N:, N:] = self._M
         self._limit = np.broadcast_to(np.asarray(torque_limit, float), (N,)).copy()
         if not np.all(self._limit > 0):
             raise ValueError("torque_limit must be > 0")
@@ -63,16 +65,18 @@ class BruceActuators(LeafSystem):
                 prerequisites_of_calc={self.joint_state_port.ticket(), self.time_ticket()})
 
     def motor_torque(self, command: np.ndarray, joint_state: np.ndarray) -> np.ndarray:
-        # Runs every plant step: the command's five blocks and the state's two
-        # are taken as rows of reshaped views, and one product maps both
-        # errors to motor space (the map is linear: M q_des - M q = M (q_des - q)).
-        c = command.reshape(5, N)  # q_des, v_des, tau_ff, kp, kd (ports.py order)
-        x = joint_state.reshape(2, N)
+        # Runs every plant step, in few numpy calls: the map to motor space is
+        # linear (M q_des - M q = M (q_des - q)), so one product with
+        # blockdiag(M, M) gives the position and velocity errors together,
+        # and the gains [kp, kd] scale them in place.
         if not math.isfinite(command.sum()):  # a NaN or Inf anywhere makes the sum non-finite
-            tau_m = -self._damping * (self._M @ x[1])
+            tau_m = -self._damping * (self._M @ joint_state[N:])
         else:
-            e = self._M @ (c[:2] - x).T  # (10, 2): motor position and velocity errors
-            tau_m = self._Minv_T @ c[2] + c[3] * e[:, 0] + c[4] * e[:, 1]
+            e = self._M2 @ (command[: 2 * N] - joint_state)  # motor position, velocity errors (20)
+            e *= command[3 * N :]  # kp, kd (ports.py order: q_des, v_des, tau_ff, kp, kd)
+            tau_m = self._Minv_T @ command[2 * N : 3 * N]
+            tau_m += e[:N]
+            tau_m += e[N:]
         return np.minimum(np.maximum(tau_m, self._neg_limit), self._limit)
 
     def _calc_rejected(self, context, output: BasicVector):
