@@ -16,8 +16,9 @@ measured in this run, one after the other:
 * ``plant``: a bare MultibodyPlant of the same model, time step, contact
   points and scene, its joints held by the plant's own PD actuators (the
   physics floor: what the simulation costs with no Python system in it).
-  ``robot`` and ``plant`` advance in alternating 0.1 s chunks, so their
-  ratio compares the two under the same load.
+  ``robot`` and ``plant`` advance in alternating 0.1 s chunks, so that
+  they see the same load; ``robot/plant`` is the median over chunks of the
+  ratio of neighbouring chunks' real-time factors.
 
 The ratios run/robot and robot/plant say where the time goes. The machine's
 speed drifts 2-3x: compare ratios, not the figures of different runs.
@@ -29,6 +30,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from pydrake.geometry import HalfSpace
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
@@ -110,20 +112,26 @@ def bare_plant_simulator(sim: Sim) -> Simulator:
     return simulator
 
 
-def robot_and_plant_rtf(sim: Sim, pushes, duration: float, chunk: float = 0.1) -> tuple[float, float]:
+def robot_and_plant_rtf(sim: Sim, pushes, duration: float, chunk: float = 0.1) -> tuple[float, float, float]:
     """Real-time factors of the robot block alone and of the bare plant, each
-    simulated ``duration`` s in alternating chunks of ``chunk`` s, so that
-    both see the same machine load (its speed drifts within seconds)."""
+    simulated ``duration`` s in alternating chunks of ``chunk`` s so that
+    both see the same machine load (its speed drifts within seconds), and
+    their ratio robot/plant as the median over chunks of the ratio of
+    neighbouring chunks (robust to a load burst that hits one of them)."""
     simulators = {"robot": robot_block_simulator(sim, pushes), "plant": bare_plant_simulator(sim)}
     wall = dict.fromkeys(simulators, 0.0)
+    ratios = []
     k = 0
     while k * chunk < duration - 1e-9:
         k += 1
+        chunk_wall = {}
         for name, simulator in simulators.items():
             t0 = time.perf_counter()
             simulator.AdvanceTo(min(duration, k * chunk))
-            wall[name] += time.perf_counter() - t0
-    return duration / wall["robot"], duration / wall["plant"]
+            chunk_wall[name] = time.perf_counter() - t0
+            wall[name] += chunk_wall[name]
+        ratios.append(chunk_wall["plant"] / chunk_wall["robot"])
+    return duration / wall["robot"], duration / wall["plant"], float(np.median(ratios))
 
 
 def main():
@@ -147,9 +155,9 @@ def main():
             summary = run_scenario(scenario, out, progress=False)
             run = scenario.duration / (time.perf_counter() - t0)
         pushes = scenario.pushes if isinstance(scenario.robot, Sim) else []
-        robot, plant = robot_and_plant_rtf(sim, pushes, args.duration)
+        robot, plant, ratio = robot_and_plant_rtf(sim, pushes, args.duration)
         print(f"{path.stem:24s} {run:6.2f} {summary['realtime_factor']:6.2f} {robot:6.2f} {plant:6.2f}   "
-              f"{run / robot:9.2f} {robot / plant:11.2f}  {summary.get('fell', '-')}", flush=True)
+              f"{run / robot:9.2f} {ratio:11.2f}  {summary.get('fell', '-')}", flush=True)
 
 
 if __name__ == "__main__":

@@ -2,35 +2,24 @@
 
   python benchmarks/sim_rate.py [--duration 10] [--variant paper]
 
-Measures (1) the SimBruce block alone, holding a fixed joint PD command, and
+Measures (1) the SimBruce block alone, holding a fixed joint PD command,
+beside a bare MultibodyPlant of the same model and time step (the physics
+floor, measured in alternating chunks with it: see examples_rtf.py), and
 (2) the whole stand scenario (baseline controller, logging, no recording),
-each as simulated seconds per wall-clock second, plus the plant step alone
-for reference.
+each as simulated seconds per wall-clock second.
 """
 
 import argparse
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 
-from bruce_drake import ports
 from bruce_drake.config import ModelConfig, Sim, load_scenario
 from bruce_drake.run import run_scenario
-from bruce_drake.systems.sim_bruce import SimBruce
 
-
-def robot_block_rate(duration: float, variant: str, time_step: float) -> float:
-    robot = SimBruce(Sim(time_step=time_step, model=ModelConfig(params=variant)))
-    ctx = robot.CreateDefaultContext()
-    robot.set_standing_state(ctx)
-    m = robot.model
-    robot.GetInputPort(ports.COMMAND).FixValue(ctx, ports.pack_command(m.q_nominal_joints, 0, 0, 40, 0.8))
-    sim = Simulator(robot, ctx)
-    sim.AdvanceTo(0.1)
-    t0 = time.perf_counter()
-    sim.AdvanceTo(0.1 + duration)
-    return duration / (time.perf_counter() - t0)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from examples_rtf import robot_and_plant_rtf  # noqa: E402
 
 
 def main():
@@ -39,9 +28,10 @@ def main():
     parser.add_argument("--variant", default="paper")
     args = parser.parse_args()
     for dt in (0.001, 0.002):
-        rtf = robot_block_rate(args.duration, args.variant, dt)
-        print(f"SimBruce alone, time_step {dt * 1e3:.0f} ms: real-time factor {rtf:5.2f}x "
-              f"({1e3 * dt / rtf:.3f} ms wall per step)")
+        robot, plant, ratio = robot_and_plant_rtf(Sim(time_step=dt, model=ModelConfig(params=args.variant)), [],
+                                                  args.duration)
+        print(f"SimBruce alone, time_step {dt * 1e3:.0f} ms: real-time factor {robot:5.2f}x "
+              f"({1e3 * dt / robot:.3f} ms wall per step); bare plant {plant:5.2f}x; robot/plant {ratio:.2f}")
     scenario = load_scenario("examples/stand.yaml", [f"duration={args.duration}", "outputs.recording=false",
                                                      "outputs.plots=false", f"robot.model.params={args.variant}"])
     summary = run_scenario(scenario, None, progress=False)
