@@ -136,7 +136,7 @@ class SimBruce(Diagram):
         builder.Connect(to_u.get_output_port(), plant.get_actuation_input_port())
         builder.ExportInput(self.actuators.command_port, ports.COMMAND)
 
-        joint_state = self.actuators.measured_joint_state_port if encoder else joints.get_output_port()
+        joint_state = self.actuators.measured_joint_state_port if encoder is not None else joints.get_output_port()
 
         # IMU: Drake's ideal sensors on the base; the sense board samples them.
         X_BS = m.imu_frame.GetFixedPoseInBodyFrame()
