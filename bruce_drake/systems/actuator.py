@@ -8,6 +8,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from bruce_drake import ports
 from bruce_drake.models.joints import NUM_JOINTS
 from bruce_drake.models.transmission import Transmission
+from bruce_drake.systems.sensors import EncoderConfig, EncoderModel
 
 N = NUM_JOINTS
 
@@ -24,16 +25,28 @@ class BruceActuators(LeafSystem):
     damping (tau_m = -damping_gain pd) for that sample, and
     ``command_rejected`` is 1.
 
+    With ``encoder``, the actuators also report their joints' encoder
+    readings (:class:`bruce_drake.systems.sensors.EncoderModel`, read every
+    ``period`` s) on ``measured_joint_state``: on BRUCE the joint positions
+    come from the actuator modules, and one system for both costs the
+    simulation one Python system less per step than two. The torque is
+    computed from the true joint state (``joint_state``), as the motors act on
+    their true angles.
+
     @system{ BruceActuators,
         @input_port{command} @input_port{joint_state},
-        @output_port{joint_torque} @output_port{command_rejected} }
+        @output_port{joint_torque} @output_port{command_rejected}
+        @output_port{measured_joint_state (with encoder only)} }
     """
 
-    def __init__(self, torque_limit, transmission: Transmission | None = None, damping_gain: float = 0.5):
+    def __init__(self, torque_limit, transmission: Transmission | None = None, damping_gain: float = 0.5,
+                 encoder: EncoderConfig | None = None, period: float = 0.001):
         super().__init__()
         self._tx = transmission or Transmission()
         self._M = self._tx.M
         self._Minv_T = self._tx.M_inv_T
+        self._M2 = np.zeros((2 * N, 2 * N))  # blockdiag(M, M)
+        self._M2[:N, :N] = self._M2[N:, N:] = self._M
         self._limit = np.broadcast_to(np.asarray(torque_limit, float), (N,)).copy()
         if not np.all(self._limit > 0):
             raise ValueError("torque_limit must be > 0")
@@ -44,18 +57,26 @@ class BruceActuators(LeafSystem):
         self.joint_torque_port = self.DeclareVectorOutputPort("joint_torque", N, self._calc_torque)
         self.command_rejected_port = self.DeclareVectorOutputPort("command_rejected", 1, self._calc_rejected,
                                      prerequisites_of_calc={self.command_port.ticket()})
+        self.measured_joint_state_port = None
+        if encoder is not None:
+            self._encoder = EncoderModel(encoder, period)
+            self.measured_joint_state_port = self.DeclareVectorOutputPort(
+                "measured_joint_state", 2 * N, self._calc_measured,
+                prerequisites_of_calc={self.joint_state_port.ticket(), self.time_ticket()})
 
     def motor_torque(self, command: np.ndarray, joint_state: np.ndarray) -> np.ndarray:
-        # Runs every plant step: the command's five blocks and the state's two
-        # are taken as rows of reshaped views, and one product maps both
-        # errors to motor space (the map is linear: M q_des - M q = M (q_des - q)).
-        c = command.reshape(5, N)  # q_des, v_des, tau_ff, kp, kd (ports.py order)
-        x = joint_state.reshape(2, N)
+        # Runs every plant step, in few numpy calls: the map to motor space is
+        # linear (M q_des - M q = M (q_des - q)), so one product with
+        # blockdiag(M, M) gives the position and velocity errors together,
+        # and the gains [kp, kd] scale them in place.
         if not math.isfinite(command.sum()):  # a NaN or Inf anywhere makes the sum non-finite
-            tau_m = -self._damping * (self._M @ x[1])
+            tau_m = -self._damping * (self._M @ joint_state[N:])
         else:
-            e = self._M @ (c[:2] - x).T  # (10, 2): motor position and velocity errors
-            tau_m = self._Minv_T @ c[2] + c[3] * e[:, 0] + c[4] * e[:, 1]
+            e = self._M2 @ (command[: 2 * N] - joint_state)  # motor position, velocity errors (20)
+            e *= command[3 * N :]  # kp, kd (ports.py order: q_des, v_des, tau_ff, kp, kd)
+            tau_m = self._Minv_T @ command[2 * N : 3 * N]
+            tau_m += e[:N]
+            tau_m += e[N:]
         return np.minimum(np.maximum(tau_m, self._neg_limit), self._limit)
 
     def _calc_rejected(self, context, output: BasicVector):
@@ -64,3 +85,6 @@ class BruceActuators(LeafSystem):
     def _calc_torque(self, context, output: BasicVector):
         tau_m = self.motor_torque(self.command_port.Eval(context), self.joint_state_port.Eval(context))
         output.SetFromVector(self._M.T @ tau_m)
+
+    def _calc_measured(self, context, output: BasicVector):
+        output.SetFromVector(self._encoder.read(self.joint_state_port.Eval(context), context.get_time()))

@@ -81,27 +81,6 @@ class EncoderConfig:
         r.done()
 
 
-class ContactForceReader(LeafSystem):
-    """Ground-truth force on each contact point, from the plant's contact results.
-
-    @system{ ContactForceReader,
-        @input_port{contact_results},
-        @output_port{true_contact_forces} }
-
-    Output (12): for each contact point in contact order, the force the
-    ground applies to the foot, in world (N).
-    """
-
-    def __init__(self, contact_geometry_ids: list):
-        super().__init__()
-        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
-        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
-        self.DeclareVectorOutputPort(ports.TRUE_CONTACT_FORCES, 3 * NUM_CONTACTS, self._calc)
-
-    def _calc(self, context, output: BasicVector):
-        output.SetFromVector(contact_point_forces(self._results.Eval(context), self._geometry_index).ravel())
-
-
 def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.ndarray:
     """Force (4 x 3, world) from the ground on each contact point, from the
     plant's point-pair contact results; ``geometry_index`` maps a collision
@@ -121,19 +100,21 @@ def contact_point_forces(results: ContactResults, geometry_index: dict) -> np.nd
     return f
 
 
-def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -> np.ndarray:
+def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -> list:
     """Normal force [N] (4) on each contact point: the contact force's
-    component along the contact normal, whatever the surface's tilt."""
-    # Runs every sense-board sample: one lookup per pair when the foot is A
-    # (as Drake orders a sphere against the ground half space), and the dot
-    # product on Python floats (cheaper than numpy for 3 values).
+    component along the contact normal, whatever the surface's tilt.
+    ``geometry_index`` maps a collision geometry id's integer value
+    (``GeometryId.get_value()``) to its contact index."""
+    # Runs every sense-board sample, so it makes as few binding calls as it
+    # can: hashing a GeometryId costs more than fetching its integer, and
+    # the foot is A in a pair as Drake orders a sphere against the ground.
     f = [0.0] * NUM_CONTACTS
     for k in range(results.num_point_pair_contacts()):
         info = results.point_pair_contact_info(k)
         pair = info.point_pair()
-        i = geometry_index.get(pair.id_A)
+        i = geometry_index.get(pair.id_A.get_value())
         if i is None:
-            i = geometry_index.get(pair.id_B)
+            i = geometry_index.get(pair.id_B.get_value())
             if i is None:
                 continue
         fx, fy, fz = info.contact_force().tolist()
@@ -141,7 +122,7 @@ def contact_point_normal_forces(results: ContactResults, geometry_index: dict) -
         # nhat_BA_W points from B into A and the force is the one on B, so the
         # force pressing on either body along the normal is -(f . nhat).
         f[i] -= fx * nx + fy * ny + fz * nz
-    return np.array(f)
+    return f
 
 
 class WhiteNoise:
@@ -189,8 +170,8 @@ class SenseBoard(LeafSystem):
         super().__init__()
         imu.validate("imu")
         switches.validate("contact_switch")
-        self._switches = switches
-        self._geometry_index = {gid: i for i, gid in enumerate(contact_geometry_ids)}
+        self._threshold, self._debounce = float(switches.threshold_n), float(switches.debounce_samples)
+        self._geometry_index = {gid.get_value(): i for i, gid in enumerate(contact_geometry_ids)}
         self._bias = np.concatenate([imu.accel_bias, imu.gyro_bias]).astype(float)
         self._std = np.repeat([imu.accel_noise_std, imu.gyro_noise_std], 3).astype(float)
         self._noisy = bool(self._std.any())
@@ -207,30 +188,35 @@ class SenseBoard(LeafSystem):
         self.DeclareVectorOutputPort(ports.CONTACTS, NUM_CONTACTS, self._output_contacts,
                                      prerequisites_of_calc=held)
 
-    def normal_forces(self, context) -> np.ndarray:
-        """Normal force [N] on each contact point, along the contact normal
+    def normal_forces(self, context):
+        """Normal force [N] on each contact point (4), along the contact normal
         (so a tilted surface, such as a seesaw board, reads right too)."""
         return contact_point_normal_forces(self._results.Eval(context), self._geometry_index)
 
     def _sample(self, context, discrete_state):
-        # Runs every sample (1 kHz): plain Python on four switches is faster
-        # than numpy on arrays this small.
-        x = context.get_discrete_state_vector().get_value()
-        out = x.copy()
-        out[:3] = self._accel.Eval(context)
-        out[3:6] = self._gyro.Eval(context)
-        out[:6] += self._bias
+        # Runs every sample (1 kHz, every plant step): the update starts as a
+        # copy of the current state, so only what changed is written, and the
+        # four switches are plain Python (cheaper than numpy on arrays this small).
+        next_state = discrete_state.get_mutable_vector().get_mutable_value()
+        imu = np.concatenate((self._accel.Eval(context), self._gyro.Eval(context)))
+        imu += self._bias
         if self._noisy:
-            out[:6] += self._noise.sample(round(context.get_time() * self._rate))
+            imu += self._noise.sample(round(context.get_time() * self._rate))
+        next_state[:6] = imu
         normal = self.normal_forces(context)
-        threshold, debounce = self._switches.threshold_n, self._switches.debounce_samples
+        switches = next_state[6:].tolist()  # state (4), then disagreeing samples (4)
+        changed = False
         for i in range(NUM_CONTACTS):
-            raw = 1.0 if normal[i] > threshold else 0.0
-            count = x[10 + i] + 1.0 if raw != x[6 + i] else 0.0
-            if count >= debounce:
-                out[6 + i], count = raw, 0.0
-            out[10 + i] = count
-        discrete_state.set_value(out)
+            raw = 1.0 if normal[i] > self._threshold else 0.0
+            if raw != switches[i]:
+                count = switches[4 + i] + 1.0
+                if count >= self._debounce:
+                    switches[i], count = raw, 0.0
+                switches[4 + i], changed = count, True
+            elif switches[4 + i] != 0.0:
+                switches[4 + i], changed = 0.0, True
+        if changed:
+            next_state[6:] = switches
 
     def _output_imu(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state_vector().get_value()[:6])
@@ -239,38 +225,57 @@ class SenseBoard(LeafSystem):
         output.SetFromVector(context.get_discrete_state_vector().get_value()[6 : 6 + NUM_CONTACTS])
 
 
+class EncoderModel:
+    """What the joint encoders report for a true joint state (q, v of the 10
+    joints) at time t: positions rounded to ``resolution_rad`` (0 = ideal),
+    velocities with white noise of ``velocity_noise_std`` drawn anew every
+    ``period`` s (the plant step: the encoders are read every step) as a
+    function of the seed and the step (:class:`WhiteNoise`). A pure function
+    of (x, t); shared by :class:`JointEncoders` and the actuators, which
+    report their encoders' readings (``BruceActuators(encoder=...)``)."""
+
+    def __init__(self, config: EncoderConfig, period: float = 0.001):
+        config.validate("encoder")
+        if not period > 0:
+            raise ValueError(f"JointEncoders: period must be > 0, got {period}")
+        self._resolution = config.resolution_rad
+        self._noisy = config.velocity_noise_std > 0
+        self._period = period
+        self._noise = WhiteNoise(config.seed, np.full(NUM_JOINTS, config.velocity_noise_std))
+
+    @staticmethod
+    def needed(config: EncoderConfig) -> bool:
+        """Whether ``config`` changes anything (else the true state is the reading)."""
+        return config.resolution_rad > 0 or config.velocity_noise_std > 0
+
+    def read(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The reading of true joint state ``x`` (20) at time ``t`` (a new array)."""
+        x = x.copy()
+        r = self._resolution
+        if r > 0:
+            x[:NUM_JOINTS] = np.round(x[:NUM_JOINTS] / r) * r
+        if self._noisy:
+            x[NUM_JOINTS:] += self._noise.sample(round(t / self._period))
+        return x
+
+
 class JointEncoders(LeafSystem):
-    """Joint positions and velocities as the encoders report them.
+    """Joint positions and velocities as the encoders report them
+    (:class:`EncoderModel`). Direct feedthrough.
 
     @system{ JointEncoders,
         @input_port{true_joint_state},
         @output_port{joint_state} }
-
-    Positions are rounded to ``resolution_rad`` (0 = ideal); velocities get
-    white noise of ``velocity_noise_std``, drawn anew every ``period`` s (the
-    plant step: the encoders are read every step) as a function of the seed
-    and the step (:class:`WhiteNoise`). Direct feedthrough.
     """
 
     def __init__(self, config: EncoderConfig, period: float = 0.001):
         super().__init__()
-        config.validate("encoder")
-        if not period > 0:
-            raise ValueError(f"JointEncoders: period must be > 0, got {period}")
-        self._config = config
-        self._period = period
-        self._noise = WhiteNoise(config.seed, np.full(NUM_JOINTS, config.velocity_noise_std))
+        self._model = EncoderModel(config, period)
         self._in = self.DeclareVectorInputPort("true_joint_state", 2 * NUM_JOINTS)
         self.DeclareVectorOutputPort(ports.JOINT_STATE, 2 * NUM_JOINTS, self._calc)
 
     def _calc(self, context, output: BasicVector):
-        x = self._in.Eval(context).copy()
-        r = self._config.resolution_rad
-        if r > 0:
-            x[:NUM_JOINTS] = np.round(x[:NUM_JOINTS] / r) * r
-        if self._config.velocity_noise_std > 0:
-            x[NUM_JOINTS:] += self._noise.sample(round(context.get_time() / self._period))
-        output.SetFromVector(x)
+        output.SetFromVector(self._model.read(self._in.Eval(context), context.get_time()))
 
 
 # ---------------------------------------------------------------- fault injection
