@@ -159,6 +159,12 @@ def build_sdf(params: RobotParams, friction: float = 0.8) -> str:
                 f"<drake:gear_ratio>{params.gear_ratio:.9g}</drake:gear_ratio></joint>"
             )
             parent = name
+    # No contact between two of the robot's own geometries (Drake filters only
+    # bodies joined by a joint; a crouch brings thigh and body together).
+    parts.append('<drake:collision_filter_group name="bruce_self">')
+    parts += [f"<drake:member>{name}</drake:member>" for name in body_names()]
+    parts += ["<drake:ignored_collision_filter_group>bruce_self</drake:ignored_collision_filter_group>",
+              "</drake:collision_filter_group>"]
     parts += ["</model>", "</sdf>"]
     return "\n".join(parts)
 
@@ -169,14 +175,6 @@ def add_bruce(plant: MultibodyPlant, params: RobotParams, friction: float = 0.8)
     (instance,) = parser.AddModelsFromString(build_sdf(params, friction), "sdf")
     return instance
 
-
-def exclude_self_collisions(plant: MultibodyPlant, scene_graph, instance) -> None:
-    """No contact between two of the robot's own geometries (Drake filters
-    only bodies joined by a joint; a crouch brings thigh and body together)."""
-    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
-
-    ids = [g for b in plant.GetBodyIndices(instance) for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))]
-    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids)))
 
 
 def foot_body_name(side: str) -> str:

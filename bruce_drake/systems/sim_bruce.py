@@ -31,7 +31,7 @@ from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from bruce_drake import ports
-from bruce_drake.models.builder import add_bruce, exclude_self_collisions
+from bruce_drake.models.builder import add_bruce
 from bruce_drake.models.config import resolve_params
 from bruce_drake.models.description import BruceModel, make_bruce_plant
 from bruce_drake.models.joints import CONTACT_NAMES, NUM_CONTACTS, NUM_JOINTS
@@ -117,7 +117,6 @@ class SimBruce(Diagram):
         seesaw = config.scene if isinstance(config.scene, SeesawBoard) else None
         self.board_joint = add_seesaw(plant, seesaw, config.friction) if seesaw else None
         plant.Finalize()
-        exclude_self_collisions(plant, scene_graph, instance)
         self.model = BruceModel(self.params, plant, instance)
         self.state_model = make_bruce_plant(self.params) if seesaw else self.model
         m = self.model
