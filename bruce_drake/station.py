@@ -100,9 +100,10 @@ def state_port(scenario: Scenario, robot, estimator: ContactSwitchEstimator) -> 
     return estimator.GetOutputPort("estimated_state")
 
 
-def make_robot_block(scenario: Scenario):
+def make_robot_block(scenario: Scenario, live: bool = False):
+    """The robot block; ``live``: with the browser's push input (simulation)."""
     if isinstance(scenario.robot, Sim):
-        return SimBruce(scenario.robot, scenario.pushes)
+        return SimBruce(scenario.robot, scenario.pushes, live_push=live)
     if isinstance(scenario.robot, Hardware):
         # The real robot over BRUCE-CAN (or its emulator): the same contract
         # ports, no ground truth. Pushes act on the emulated robot only.
@@ -129,7 +130,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
     browser's controls (systems/live.py) feed the controller side's
     ``operator`` input."""
     builder = DiagramBuilder()
-    robot = builder.AddNamedSystem("robot", make_robot_block(scenario))
+    robot = builder.AddNamedSystem("robot", make_robot_block(scenario, live))
     model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
     estimator = add_estimator(builder, scenario, robot, model)
     state = state_port(scenario, robot, estimator)
@@ -142,6 +143,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, log: bool 
         if meshcat is None:
             raise ValueError("build_station: live needs a meshcat")
         operator = builder.AddNamedSystem("live_operator", LiveOperator(meshcat))
+        if isinstance(robot, SimBruce):
+            builder.Connect(operator.GetOutputPort("push"), robot.GetInputPort("live_push"))
     inputs = SideInputs(builder, robot, model, state, scenario.state_source, scenario.outputs.log_period, health,
                         operator.GetOutputPort("request") if operator is not None else None)
     side = factory(inputs, scenario.controller)

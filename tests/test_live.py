@@ -81,3 +81,31 @@ outputs: {recording: false, plots: false}
         assert status[STATUS["mode"]] == Mode.STAND_UP
     finally:
         station.close()
+
+
+@pytest.mark.slow
+def test_the_push_button_pushes_the_simulated_robot(meshcat):
+    scenario = loads_scenario("""
+controller: !Damping {}
+duration: 1.0
+outputs: {recording: false, plots: false}
+""")
+    station = build_station(scenario, meshcat=meshcat, live=True)
+    try:
+        ctx = station.diagram.CreateDefaultContext()
+        station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(ctx), drop_height=0.2)
+        sim = Simulator(station.diagram, ctx)
+        sim.Initialize()
+        slide(meshcat, "push direction [deg]", 90.0)
+        slide(meshcat, "push impulse [N s]", 0.5)
+        sim.AdvanceTo(0.06)
+        com = station.robot.GetOutputPort("true_com")
+        v_before = com.Eval(station.robot.GetMyContextFromRoot(ctx))[3:6].copy()
+        click(meshcat, PUSH_BUTTON)
+        sim.AdvanceTo(0.1 + PUSH_DURATION + 0.004)  # in the air: nothing but gravity and the push
+        v_after = com.Eval(station.robot.GetMyContextFromRoot(ctx))[3:6]
+        mass = station.robot.model.plant.CalcTotalMass(station.robot.model.plant.CreateDefaultContext())
+        assert (v_after - v_before)[1] == pytest.approx(0.5 / mass, rel=0.1)
+        assert abs((v_after - v_before)[0]) < 0.01
+    finally:
+        station.close()

@@ -68,10 +68,14 @@ MAX_IMPULSE = 100.0  # N s
 class PushSchedule(LeafSystem):
     """The pushes active at the current time, as externally applied forces.
 
-    @system{ PushSchedule, @output_port{applied_spatial_force} }
+    @system{ PushSchedule, @input_port{live_push (with live_body)}, @output_port{applied_spatial_force} }
+
+    With ``live_body``, also a push from the ``live_push`` input (4: force
+    in world [N] (3), 1 while pushing; systems/live.py), at that body's
+    origin.
     """
 
-    def __init__(self, plant, pushes: list[Push]):
+    def __init__(self, plant, pushes: list[Push], live_body: str | None = None):
         super().__init__()
         # The plant reads this port every step: the forces are built once
         # here, and a step picks the list of those active at its time.
@@ -82,11 +86,25 @@ class PushSchedule(LeafSystem):
             force.p_BoBq_B = np.asarray(push.point, float)
             force.F_Bq_W = SpatialForce(np.zeros(3), push.force_vector())
             self._items.append((push.time, push.time + push.duration, force))
+        self._live = None
+        prerequisites = {self.time_ticket()}
+        if live_body is not None:
+            self._live = self.DeclareVectorInputPort("live_push", 4)
+            self._live_body = plant.GetBodyByName(live_body).index()
+            prerequisites.add(self.all_input_ports_ticket())
         self.DeclareAbstractOutputPort(
             "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self._calc,
-            prerequisites_of_calc={self.time_ticket()},
+            prerequisites_of_calc=prerequisites,
         )
 
     def _calc(self, context, output):
         t = context.get_time()
-        output.set_value([force for t0, t1, force in self._items if t0 <= t < t1])
+        forces = [force for t0, t1, force in self._items if t0 <= t < t1]
+        if self._live is not None and self._live.HasValue(context):
+            live = self._live.Eval(context)
+            if live[3] > 0.5:
+                force = ExternallyAppliedSpatialForce()
+                force.body_index, force.p_BoBq_B = self._live_body, np.zeros(3)
+                force.F_Bq_W = SpatialForce(np.zeros(3), live[:3])
+                forces.append(force)
+        output.set_value(forces)

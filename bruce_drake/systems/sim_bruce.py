@@ -88,10 +88,12 @@ class SimBruce(Diagram):
     Attributes: ``plant``, ``scene_graph``, ``model`` (a BruceModel over this
     plant, for initial conditions and evaluation), ``state_model`` (a
     BruceModel laid out as true_state is: ``model`` on flat ground, a
-    standalone robot plant with a seesaw), ``actuators``.
+    standalone robot plant with a seesaw), ``actuators``. ``live_push``:
+    an extra input ``live_push`` (4: a force on the base in world, 1 while
+    pushing) for the browser's push button (systems/live.py).
     """
 
-    def __init__(self, config: Sim, pushes: list[Push] | None = None):
+    def __init__(self, config: Sim, pushes: list[Push] | None = None, live_push: bool = False):
         super().__init__()
         builder = DiagramBuilder()
         self.config = config
@@ -196,9 +198,11 @@ class SimBruce(Diagram):
             builder.Connect(plant.get_state_output_port(), board.get_input_port())
             builder.ExportOutput(board.get_output_port(), "true_board")  # ground truth, seesaw only
 
-        if pushes:
-            push = builder.AddNamedSystem("pushes", PushSchedule(plant, pushes))
+        if pushes or live_push:
+            push = builder.AddNamedSystem("pushes", PushSchedule(plant, pushes or [], "base" if live_push else None))
             builder.Connect(push.get_output_port(), plant.get_applied_spatial_force_input_port())
+            if live_push:  # for viewers' controls only (not part of the robot-block contract)
+                builder.ExportInput(push.GetInputPort("live_push"), "live_push")
 
         builder.BuildInto(self)
         self.set_name("sim_bruce")
