@@ -16,7 +16,9 @@ Usage: python benchmarks/can_cycle.py [--cycles 5000] [--seconds 10] [--rate 500
 """
 
 import argparse
+import os
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -139,6 +141,139 @@ def bench_realtime(seconds: float, rate: float, physics_kind: str) -> None:
     robot.close()
 
 
+# --- 3. the three processes ----------------------------------------------------------------
+
+def _bench_config(path: Path, rate: float, physics: str, url: str, tag: str, priority: int = 0) -> dict:
+    """A bench scenario as examples/robot/bench.yaml, on private channels and groups."""
+    pid = os.getpid()
+    ch = {k: f"{k}_B{pid}_{tag}" for k in ("CMD", "STATUS", "OPERATOR")}
+    path.write_text(textwrap.dedent(f"""\
+        name: bench_processes
+        robot: !Hardware
+          mode: lcm
+          lcm_url: "{url}"
+          command_channel: {ch["CMD"]}
+          status_channel: {ch["STATUS"]}
+          operator_channel: {ch["OPERATOR"]}
+          buses:
+            - {{interface: udp_multicast, channel: "239.74.{pid % 250}.{201 + len(tag) % 50}:{21000 + pid % 20000}"}}
+          rate_hz: {rate}
+          # as tests/test_hw_bench.py: above a loaded machine's jitter
+          reply_deadline_s: {0.75 / rate:.6f}
+          max_reply_age_s: 0.030
+          command_timeout_s: 0.060
+          kp_register: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
+          kd_register: [0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8]
+          emulator: {{physics: {physics}}}
+          realtime_priority: {priority}
+        controller: !Impedance {{kp: 40.0, kd: 0.8}}
+        duration: 600.0
+        outputs: {{recording: false, plots: false}}
+    """))
+    return ch
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (/proc, Linux)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def bench_processes(seconds: float, rate: float, physics: str, profile: str = "", priority: int = 0) -> None:
+    """Emulator, driver and diagram as three processes (udpm LCM ttl=0, udp_multicast CAN on the
+    loopback), ENABLED, for ``seconds``: status rate, late cycles (a status more than 1.5 periods
+    after the one before), ticks the driver skipped, and each process's CPU per cycle."""
+    import signal
+    import subprocess
+    import tempfile
+
+    import lcm
+
+    from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
+    from bruce_drake.hardware.operator import request
+
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    tmp = Path(tempfile.mkdtemp(prefix="bench_processes_"))
+    cfg = tmp / "bench.yaml"
+    ch = _bench_config(cfg, rate, physics, url, physics, priority)
+    cli = [sys.executable, "-m", "bruce_drake.cli"]
+    procs = {}
+    statuses: list = []
+    lc = lcm.LCM(url)
+    lc.subscribe(ch["STATUS"], lambda c, d: statuses.append(lcmt_bruce_status.decode(d)))
+
+    def pump(duration):
+        end = time.monotonic() + duration
+        while time.monotonic() < end:
+            lc.handle_timeout(5)
+
+    try:
+        procs["emulator"] = subprocess.Popen(cli + ["emulate", "--config", str(cfg)], stdout=subprocess.PIPE,
+                                             stderr=subprocess.STDOUT, text=True)
+        procs["driver"] = subprocess.Popen(cli + ["driver", "--config", str(cfg)], stdout=subprocess.PIPE,
+                                           stderr=subprocess.STDOUT, text=True)
+        procs["diagram"] = subprocess.Popen(cli + ["run", str(cfg), "--quiet", "--out", str(tmp / "run")],
+                                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and not (statuses and statuses[-1].command_seq > 0
+                                                   and max(statuses[-1].node_age) < 0.05):
+            pump(0.1)
+        answered, said = request("enable", url, ch["OPERATOR"], ch["STATUS"], wait_s=2.0, lcm=lc)
+        pump(1.0)  # the start guard, settling
+        if not statuses or statuses[-1].driver_state != lcmt_bruce_status.STATE_ENABLED:
+            print(f"three processes ({physics}): not ENABLED: {said}; "
+                  f"{statuses[-1].reason_text if statuses else 'no status'}")
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    print(f"  {name} exited {p.returncode}: {p.stdout.read().strip()[-800:]}")
+            return
+        profilers = []
+        if profile:
+            for name, p in procs.items():
+                profilers.append(subprocess.Popen(
+                    [str(Path(sys.executable).parent / "py-spy"), "record", "--pid", str(p.pid), "--duration", str(int(seconds)), "--rate", "200",
+                     "--format", "raw", "--nonblocking", "-o", f"{profile}.{physics}.{name}.txt"],
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        cpu0 = {n: _cpu_s(p.pid) for n, p in procs.items()}
+        statuses.clear()
+        t0 = time.monotonic()
+        pump(seconds)
+        wall = time.monotonic() - t0
+        cpu = {n: _cpu_s(p.pid) - cpu0[n] for n, p in procs.items()}
+        for p in profilers:
+            p.wait(30)
+        ok = [s for s in statuses if not s.closed]
+        stamps = np.array([1e-6 * s.utime for s in ok])
+        gaps = np.diff(stamps)
+        period = 1.0 / rate
+        late = int(np.sum(gaps > 1.5 * period))
+        cycles = int(round((stamps[-1] - stamps[0]) / period))
+        first, last = ok[0], ok[-1]
+        skipped = last.ticks_skipped - first.ticks_skipped
+        state = {0: "DISABLED", 1: "ENABLED", 2: "DAMP"}[last.driver_state]
+        print(f"three processes at {rate:g} Hz ({physics} emulator), {wall:.1f} s ENABLED: "
+              f"{len(ok) / (stamps[-1] - stamps[0]):.1f} Hz, {late} late cycles of {cycles} "
+              f"({100.0 * late / max(cycles, 1):.2f} %, a status > 1.5 periods after the one before), "
+              f"longest gap {1e3 * gaps.max():.1f} ms, driver skipped {skipped} ticks; "
+              f"replies missing {last.replies_missing - first.replies_missing}, "
+              f"stale {last.replies_stale - first.replies_stale}; driver {state}"
+              + (f" ({last.reason_text})" if last.driver_state == 2 else ""))
+        n = max(len(ok), 1)
+        print("  CPU per cycle: " + ", ".join(f"{name} {1e3 * c / n:.3f} ms ({100 * c / wall:.0f} % of a core)"
+                                              for name, c in cpu.items())
+              + f"; the period is {1e3 * period:g} ms, the machine has {os.cpu_count()} cores")
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGTERM)
+        for p in procs.values():
+            try:
+                p.wait(5.0)
+            except subprocess.TimeoutExpired:
+                os.kill(p.pid, signal.SIGKILL)
+                p.wait(5.0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=5000)
@@ -146,11 +281,23 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=500.0)
     parser.add_argument("--physics", choices=["held", "plant", "both"], default="both",
                         help="behind the emulator: a held pose (the host's cost alone) and/or SimBruce")
+    parser.add_argument("--parts", default="cycle,diagram,processes",
+                        help="which parts: cycle, diagram (in-process), processes (three processes)")
+    parser.add_argument("--profile", default="",
+                        help="processes: py-spy record each process (collapsed stacks) to PREFIX.<physics>.<process>.txt")
+    parser.add_argument("--priority", type=int, default=0,
+                        help="processes: robot.realtime_priority (SCHED_FIFO 1-99; 0 normal scheduling)")
     args = parser.parse_args()
-    bench_cycle(args.cycles)
-    if args.seconds > 0:
-        for kind in (["held", "plant"] if args.physics == "both" else [args.physics]):
+    parts = args.parts.split(",")
+    kinds = ["held", "plant"] if args.physics == "both" else [args.physics]
+    if "cycle" in parts:
+        bench_cycle(args.cycles)
+    if args.seconds > 0 and "diagram" in parts:
+        for kind in kinds:
             bench_realtime(args.seconds, args.rate, kind)
+    if args.seconds > 0 and "processes" in parts:
+        for kind in kinds:
+            bench_processes(args.seconds, args.rate, "sim" if kind == "plant" else "held", args.profile, args.priority)
 
 
 if __name__ == "__main__":

@@ -234,7 +234,8 @@ def _simulate(station: Station, out: Path | None, meshcat, progress: bool) -> di
             # The robot's clock: fixed rate, overruns skipped and counted (never replayed).
             from bruce_drake.hardware.realtime import run_realtime
 
-            stats = run_realtime(simulator, scenario.robot.rate_hz, duration, initialize=False)
+            stats = run_realtime(simulator, scenario.robot.rate_hz, duration, initialize=False,
+                                 realtime_priority=scenario.robot.realtime_priority)
         else:
             _advance_in_chunks(simulator, context, duration, progress)
     finally:

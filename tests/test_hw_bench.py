@@ -2,12 +2,17 @@
 UDP-multicast LCM (ttl=0) and python-can udp_multicast CAN on the loopback,
 for at most about 10 s, every process stopped by its id.
 
-Checked: commands reach the driver and advance (the newest each tick; no
-spurious stale count); the operator's enable -> damp -> clear -> enable
-without restarting; a replayed command ignored; a frozen controller
-(SIGSTOP) -> DAMP; the emulator killed -> DAMP within 50 ms, the reason in
-the published status. The loop rate and late (skipped) cycles are printed
-(run with -s to see them), not asserted: this machine's two cores are shared.
+Checked: at 500 Hz, ENABLED for a steady window of a few seconds: the driver
+stays ENABLED, every status of the window fresh (each node answered within
+max_reply_age_s) and the commands advancing (no spurious stale count); a
+replayed command ignored; the operator's enable -> damp -> clear -> enable
+without restarting; a frozen controller (SIGSTOP) -> DAMP; the emulator
+killed -> DAMP within 50 ms, the reason in the published status.
+
+The window's loop rate and late cycles (statuses more than 1.5 periods after
+the one before, by their sequence numbers; ticks the driver skipped) are
+printed (run with -s to see them), not asserted: this machine's two cores are
+shared. benchmarks/can_cycle.py measures the same bench for longer.
 """
 
 import os
@@ -29,7 +34,12 @@ from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
 from bruce_drake.hardware.operator import request
 
 pytest.importorskip("msgpack")
-RATE_HZ = 250.0  # three Python processes on two shared cores; the robot runs 500
+RATE_HZ = 500.0  # the robot's rate
+# SCHED_FIFO for the three processes (each says so and runs normally where not permitted): on two
+# cores shared with other work, the normal scheduler wakes a 500 Hz loop late in several percent of
+# its cycles (benchmarks/can_cycle.py measures both).
+PRIORITY = 20
+STEADY_S = 3.0  # ENABLED, measured
 
 
 def config(tmp_path, url):
@@ -45,7 +55,7 @@ def config(tmp_path, url):
           buses:
             - {{interface: udp_multicast, channel: "239.74.{pid % 250}.200:{20000 + pid % 20000}"}}
           rate_hz: {RATE_HZ}
-          reply_deadline_s: 0.002
+          reply_deadline_s: 0.0015
           # above a loaded machine's reply jitter, below the 50 ms the emulator-kill case allows
           max_reply_age_s: 0.030
           command_timeout_s: 0.060
@@ -53,8 +63,9 @@ def config(tmp_path, url):
           kp_register: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
           kd_register: [0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8]
           emulator: {{physics: held}}
+          realtime_priority: {PRIORITY}
         controller: !Impedance {{kp: 40.0, kd: 0.8}}
-        duration: 9.0
+        duration: 16.0
         outputs: {{recording: false, plots: false}}
     """)
     path = tmp_path / "bench.yaml"
@@ -110,26 +121,45 @@ def test_three_processes_operator_faults_and_rates(tmp_path):
     t_start = time.monotonic()
     try:
         # The driver first, then the diagram, then the emulator: any order works.
-        procs["driver"] = subprocess.Popen(cli + ["driver", "--config", str(cfg), "--duration", "9.5"],
+        procs["driver"] = subprocess.Popen(cli + ["driver", "--config", str(cfg), "--duration", "17"],
                                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        procs["diagram"] = subprocess.Popen(cli + ["run", str(cfg), "--duration", "9.0", "--quiet",
+        procs["diagram"] = subprocess.Popen(cli + ["run", str(cfg), "--duration", "16", "--quiet",
                                                    "--out", str(tmp_path / "run")],
                                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        procs["emulator"] = subprocess.Popen(cli + ["emulate", "--config", str(cfg), "--duration", "9.5"],
+        procs["emulator"] = subprocess.Popen(cli + ["emulate", "--config", str(cfg), "--duration", "17"],
                                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         watch = Watch(url, status_ch)
 
         def ask(name):
             return request(name, url, operator_ch, status_ch, wait_s=1.0)
 
-        # Commands flow once the diagram has a fresh status (its start takes seconds).
-        first = watch.until(lambda s: s.command_seq > 0 and max(s.node_age) < 0.05, 7.0)
+        # Commands flow once the diagram has a fresh status (three processes start in seconds).
+        first = watch.until(lambda s: s.command_seq > 0 and max(s.node_age) < 0.05, 10.0)
         assert first is not None, f"no commands or no emulator replies: {watch.statuses[-1:] or 'no status'}"
         answered, said = ask("enable")
         assert answered, said
         st = watch.until(lambda s: s.driver_state == lcmt_bruce_status.STATE_ENABLED, 1.0)
         assert st is not None, watch.latest().operator_reply
-        time.sleep(0.3)
+        # The steady window: every status read as it comes.
+        watch.until(lambda s: False, 0.3)  # the start guard
+        n0 = len(watch.statuses)
+        watch.until(lambda s: s.driver_state != lcmt_bruce_status.STATE_ENABLED, STEADY_S)
+        window = [s for _, s in watch.statuses[n0:]]
+        assert all(s.driver_state == lcmt_bruce_status.STATE_ENABLED for s in window), window[-1].reason_text
+        assert max(max(s.node_age) for s in window) < 0.030  # max_reply_age_s: every node answering
+        assert window[-1].command_seq - window[0].command_seq > 0.5 * STEADY_S * RATE_HZ
+        assert window[-1].commands_stale == window[0].commands_stale
+        seqs = np.array([s.seq for s in window])
+        stamps = np.array([1e-6 * s.utime for s in window])
+        consecutive = np.diff(seqs) == 1
+        gaps = np.diff(stamps)[consecutive]
+        late = int(np.sum(gaps > 1.5 / RATE_HZ))
+        skipped = window[-1].ticks_skipped - window[0].ticks_skipped
+        cycles = int(seqs[-1] - seqs[0])
+        steady = (f"{cycles / (stamps[-1] - stamps[0]):.1f} Hz of {RATE_HZ:g} over {stamps[-1] - stamps[0]:.2f} s "
+                  f"ENABLED; late cycles {late} + {skipped} skipped of {cycles} "
+                  f"({100.0 * (late + skipped) / cycles:.2f} %), longest gap {1e3 * gaps.max():.1f} ms, "
+                  f"{int(np.sum(~consecutive))} statuses not heard by the test")
         st = watch.latest()
         assert st.driver_state == lcmt_bruce_status.STATE_ENABLED, st.reason_text
         seq_then = st.command_seq
@@ -171,18 +201,12 @@ def test_three_processes_operator_faults_and_rates(tmp_path):
         t_damp = 1e-6 * st.utime - t_kill
         assert st.reason in (Reason.REPLY_TIMEOUT, Reason.SENSE_TIMEOUT), st.reason_text
         assert t_damp < 0.050, f"DAMP {1e3 * t_damp:.1f} ms after the emulator was killed ({st.reason_text})"
-        stamps = np.array([1e-6 * s.utime for _, s in watch.statuses])
-        gaps = np.diff(stamps)
-        late = int(np.sum(gaps > 1.5 / RATE_HZ))
-        print(f"\nbench: {len(stamps)} statuses over {stamps[-1] - stamps[0]:.2f} s = "
-              f"{(len(stamps) - 1) / (stamps[-1] - stamps[0]):.0f} Hz of {RATE_HZ:g}; "
-              f"{late} late cycles (> 1.5 periods), longest gap {1e3 * gaps.max():.1f} ms; "
-              f"driver ticks skipped {st.ticks_skipped}; frozen controller -> DAMP "
-              f"{1e3 * t_frozen_damp:.0f} ms; emulator killed -> DAMP {1e3 * t_damp:.1f} ms ({st.reason_text})")
+        print(f"\nbench: {steady}; frozen controller -> DAMP {1e3 * t_frozen_damp:.0f} ms; "
+              f"emulator killed -> DAMP {1e3 * t_damp:.1f} ms ({st.reason_text})")
     finally:
         for name in ("emulator", "diagram", "driver"):
             if name in procs:
                 stop(procs[name])
         out = {name: p.stdout.read() for name, p in procs.items() if p.stdout}
         print("\n".join(f"--- {n}:\n{o.strip()[-600:]}" for n, o in out.items()))
-    assert time.monotonic() - t_start < 20.0
+    assert time.monotonic() - t_start < 30.0

@@ -41,6 +41,20 @@ def test_ticker_sleeps_to_the_tick_and_skips_after_an_overrun():
     assert ticker.wait() == 0 and clock() == pytest.approx(5.0 + 7 * 0.002)
 
 
+def test_ticker_counts_a_tick_begun_more_than_half_a_period_late():
+    clock = ManualClock(0.0)
+    ticker = Ticker(0.002, clock, stalling_sleep(clock, {2: 0.0011, 3: 0.0009}))
+    ticker.wait()  # tick 1 at 0.002, on time
+    ticker.wait()  # tick 2 overslept by 1.1 ms: late
+    ticker.wait()  # tick 3 overslept by 0.9 ms: within half a period
+    assert (ticker.late, ticker.skipped) == (1, 0)
+    clock.advance(0.0022)  # an overrun: tick 4 (due at 0.008) begins at 0.0091, 1.1 ms late
+    assert ticker.wait() == 0 and (ticker.late, ticker.skipped) == (2, 0)
+    clock.advance(0.0030)  # a longer one: tick 5 is skipped, tick 6 (0.012) begins 0.1 ms late
+    assert ticker.wait() == 1 and ticker.tick == 6
+    assert (ticker.late, ticker.skipped) == (2, 1)
+
+
 def test_run_realtime_runs_each_tick_once_and_jumps_over_missed_ones():
     period = 0.002
     recorder = TickRecorder(period)

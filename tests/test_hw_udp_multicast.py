@@ -43,7 +43,7 @@ def test_driver_and_emulator_over_udp_multicast_no_rejects_no_damp_from_own_nmt(
                              clock)
     driver = BruceCanDriver(CanTransport([open_bus("udp_multicast", ch)], node_bus),
                             DriverSettings(reply_deadline_s=0.02), clock, service=lambda: emulator.service(
-                                emulator.transport.recv(0.02)))
+                                emulator.transport.recv_batch(0.02)))
     try:
         for _ in range(5):
             driver.cycle()

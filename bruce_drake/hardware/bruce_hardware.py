@@ -11,8 +11,8 @@ Two modes (``robot: !Hardware {mode: ...}``):
 * ``in_process`` -- a :class:`CanDriverSystem` owns the CAN driver and runs
   one I/O cycle per period in a discrete update; outputs are held in discrete
   state (a zero-order hold, no algebraic loop with the controller).
-* ``lcm`` -- the block reads ``lcmt_bruce_status`` (``LcmInterfaceSystem``,
-  ``LcmSubscriberSystem``) from a ``bruce-drake driver`` process and
+* ``lcm`` -- the block reads ``lcmt_bruce_status`` (:class:`StatusReceiver`,
+  once per period) from a ``bruce-drake driver`` process and
   publishes ``lcmt_bruce_command`` (:class:`CommandPublisher`): nothing
   before the first status (a controller started before the driver sends
   nothing computed from an empty status), the controller's command while the
@@ -44,7 +44,6 @@ import time
 from typing import Callable, Optional
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem
 
 from bruce_drake import ports
@@ -183,41 +182,78 @@ class CanDriverSystem(LeafSystem):
             self.emulator.close()
 
 
-class StatusDecoder(LeafSystem):
-    """lcmt_bruce_status -> the robot block's four vector outputs.
+class StatusReceiver(LeafSystem):
+    """The driver's newest ``lcmt_bruce_status`` from LCM, held as numbers.
 
-    @system{ StatusDecoder, @input_port{status},
+    @system{ StatusReceiver,
         @output_port{joint_state} @output_port{imu} @output_port{contacts}
-        @output_port{applied_torque} }
+        @output_port{applied_torque} @output_port{driver_state} @output_port{status_age}
+        @output_port{imu_samples} }
+
+    Once per period (and at initialization) a periodic unrestricted update
+    handles what LCM has queued and decodes only the newest status into the
+    discrete state; unrestricted updates run before the discrete ones of the
+    same tick, so the estimator and the controller of that tick see it.
+    (Drake's LcmSubscriberSystem holds a Python message as an abstract value,
+    deep-copied at every update: most of a 500 Hz tick's budget.)
+
+    ``driver_state`` is -1 and ``status_age`` inf before any status;
+    ``status_age`` is the wall-clock age of the held status [s] (the driver
+    stamps utime from this machine's clock).
+
+    Statuses arriving between two updates wait in ``_mailbox``, a buffer of
+    the LCM input emptied by every update (what was received is in the
+    Context), as DrakeLcm's own queue is.
     """
 
-    def __init__(self):
+    def __init__(self, lcm, channel: str, rate_hz: float):
         super().__init__()
-        from bruce_drake.hardware.lcm_bridge import status_vectors
         from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
 
-        self._vectors = status_vectors
-        self._status = self.DeclareAbstractInputPort("status", AbstractValue.Make(lcmt_bruce_status()))
-        for name, n in _LAYOUT:
-            self.DeclareVectorOutputPort(name, n, self._output(name))
-        self.DeclareVectorOutputPort(DRIVER_STATE, 1, self._driver_state)
-        self.DeclareVectorOutputPort(STATUS_AGE, 1, self._status_age)
-        self.DeclareVectorOutputPort(IMU_SAMPLES, 1, self._imu_samples)
+        self._decode = lcmt_bruce_status.decode
+        self._lcm = lcm
+        self._mailbox: list[bytes] = []
+        lcm.Subscribe(channel, self._mailbox.append)
+        n = sum(k for _, k in _LAYOUT)
+        self._n = n
+        # [the layout's vectors, driver_state, utime [s] (0: none yet), imu_samples]
+        self._x = self.DeclareDiscreteState(np.concatenate([np.zeros(n), [-1.0, 0.0, 0.0]]))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._receive)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._receive)
+        held = {self.xd_ticket()}
+        start = 0
+        for name, k in _LAYOUT:
+            self.DeclareVectorOutputPort(name, k, self._output(start, k), prerequisites_of_calc=held)
+            start += k
+        self.DeclareVectorOutputPort(DRIVER_STATE, 1, self._output(n, 1), prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort(STATUS_AGE, 1, self._status_age,
+                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort(IMU_SAMPLES, 1, self._output(n + 2, 1), prerequisites_of_calc=held)
 
-    def _driver_state(self, context, output: BasicVector):
-        msg = self._status.Eval(context)
-        output.SetAtIndex(0, float(msg.driver_state) if msg.utime > 0 else -1.0)
+    def _receive(self, context, state):
+        for _ in range(_MAX_LCM_PER_TICK):
+            if self._lcm.HandleSubscriptions(0) <= 0:
+                break
+        if not self._mailbox:
+            return EventStatus.DidNothing()
+        msg = self._decode(self._mailbox[-1])
+        self._mailbox.clear()
+        x = np.concatenate([msg.q, msg.v, msg.imu_accel, msg.imu_gyro, msg.contacts, msg.tau,
+                            (msg.driver_state, 1e-6 * msg.utime, msg.imu_samples)]).astype(float)
+        state.get_mutable_discrete_state(self._x).SetFromVector(x)
+        return EventStatus.Succeeded()
+
+    def _output(self, start, k):
+        def calc(context, output: BasicVector):
+            output.SetFromVector(context.get_discrete_state(self._x).value()[start:start + k])
+        return calc
 
     def _status_age(self, context, output: BasicVector):
-        output.SetAtIndex(0, status_age(self._status.Eval(context)))
+        utime_s = context.get_discrete_state(self._x).GetAtIndex(self._n + 1)
+        output.SetAtIndex(0, time.time() - utime_s if utime_s > 0 else float("inf"))
 
-    def _imu_samples(self, context, output: BasicVector):
-        output.SetAtIndex(0, float(self._status.Eval(context).imu_samples))  # 0 in the empty message
 
-    def _output(self, name):
-        def calc(context, output: BasicVector):
-            output.SetFromVector(self._vectors(self._status.Eval(context))[name])
-        return calc
+_MAX_LCM_PER_TICK = 256  # messages handled per update at most: a flood cannot hold the tick
 
 
 DRIVER_STATE = "driver_state"
@@ -245,24 +281,26 @@ class CommandPublisher(LeafSystem):
     command from a live controller still advances, and a diagram whose time
     stops repeats its seq, which the driver treats as a frozen controller.
 
-    @system{ CommandPublisher, @input_port{command} @input_port{status} }
+    @system{ CommandPublisher, @input_port{command} @input_port{status_age} }
+
+    ``status_age``: the driver status's age [s], inf before the first
+    (:class:`StatusReceiver`).
     """
 
     def __init__(self, lcm, channel: str, status_channel: str, rate_hz: float, max_status_age_s: float):
         super().__init__()
         from bruce_drake.hardware.lcm_bridge import command_to_lcm
-        from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
 
         self._lcm, self._channel, self._status_channel = lcm, channel, status_channel
         self._to_lcm = command_to_lcm
         self._rate_hz, self._max_age = rate_hz, max_status_age_s
         self._said_at = -float("inf")  # only throttles the waiting message; no control depends on it
         self.command_port = self.DeclareVectorInputPort(ports.COMMAND, 5 * N)
-        self.status_port = self.DeclareAbstractInputPort("status", AbstractValue.Make(lcmt_bruce_status()))
+        self.status_age_port = self.DeclareVectorInputPort(STATUS_AGE, 1)
         self.DeclarePeriodicPublishEvent(1.0 / rate_hz, 0.0, self._publish)
 
     def _publish(self, context):
-        age = status_age(self.status_port.Eval(context))
+        age = self.status_age_port.Eval(context)[0]
         fresh = age <= self._max_age
         if not fresh:
             now = time.monotonic()
@@ -315,25 +353,17 @@ class BruceHardware(Diagram):
                 builder.ExportOutput(sys.GetOutputPort(name), name)
         else:
             from pydrake.lcm import DrakeLcm
-            from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
-
-            from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
 
             self.lcm = lcm if lcm is not None else DrakeLcm(config.lcm_url)
-            iface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm=self.lcm))
-            sub = builder.AddNamedSystem("status_subscriber", LcmSubscriberSystem.Make(
-                channel=config.status_channel, lcm_type=lcmt_bruce_status, lcm=iface, use_cpp_serializer=False))
-            decoder = builder.AddNamedSystem("status_decoder", StatusDecoder())
-            builder.Connect(sub.get_output_port(), decoder.get_input_port())
+            rx = builder.AddNamedSystem("status_receiver", StatusReceiver(self.lcm, config.status_channel,
+                                                                         config.rate_hz))
             pub = builder.AddNamedSystem("command_publisher", CommandPublisher(
                 self.lcm, config.command_channel, config.status_channel, config.rate_hz,
                 max_status_age_s=config.command_timeout_s))
-            builder.Connect(sub.get_output_port(), pub.status_port)
+            builder.Connect(rx.GetOutputPort(STATUS_AGE), pub.status_age_port)
             builder.ExportInput(pub.command_port, ports.COMMAND)
-            for name, _ in _LAYOUT:
-                builder.ExportOutput(decoder.GetOutputPort(name), name)
-            for name in (DRIVER_STATE, STATUS_AGE, IMU_SAMPLES):
-                builder.ExportOutput(decoder.GetOutputPort(name), name)
+            for name in (*(n for n, _ in _LAYOUT), DRIVER_STATE, STATUS_AGE, IMU_SAMPLES):
+                builder.ExportOutput(rx.GetOutputPort(name), name)
         builder.BuildInto(self)
         self.set_name("bruce_hardware")
 

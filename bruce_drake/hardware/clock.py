@@ -42,6 +42,10 @@ class Ticker:
     skipped because the caller overran (counted in ``skipped``). After a 50 ms
     stall at 500 Hz the loop runs the tick that is due now, not 25 ticks back
     to back: on hardware a late command is worse than a missing one.
+
+    ``late`` counts the ticks that ran but began more than half a period
+    after their time (a sleep that overslept, an overrun shorter than a
+    period): with ``skipped``, every tick that was not on time.
     """
 
     def __init__(self, period: float, clock: Callable[[], float] = time.monotonic,
@@ -53,6 +57,7 @@ class Ticker:
         self.t0 = clock()
         self.tick = 0  # index of the tick last returned
         self.skipped = 0
+        self.late = 0
 
     def wait(self) -> int:
         target = self.t0 + (self.tick + 1) * self.period
@@ -60,8 +65,12 @@ class Ticker:
         missed = 0
         if now < target:
             self._sleep(target - now)
+            now = self._clock()
         else:
             missed = int(math.floor((now - target) / self.period))
+            target += missed * self.period
+        if now - target > 0.5 * self.period:
+            self.late += 1
         self.tick += 1 + missed
         self.skipped += missed
         return missed

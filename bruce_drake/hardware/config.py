@@ -130,6 +130,10 @@ class Hardware:
     status_channel: str = "BRUCE_STATUS"
     operator_channel: str = "BRUCE_OPERATOR"  # enable / disable / damp / clear / e-stop requests
     emulator: HardwareEmulator = field(default_factory=HardwareEmulator)
+    # SCHED_FIFO priority (1-99) of the driver, emulator and diagram processes, all their threads;
+    # 0: the normal scheduler. Needs root, CAP_SYS_NICE or an rtprio limit; without, each process
+    # says so and runs normally (hardware/realtime.py, set_realtime_priority).
+    realtime_priority: int = 0
 
     def validate(self, prefix: str) -> None:
         if self.mode not in ("in_process", "lcm"):

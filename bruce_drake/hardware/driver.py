@@ -587,19 +587,18 @@ class BruceCanDriver:
     def _collect(self, deadline: float, done: Callable[[], bool]) -> None:
         """Waits for replies until ``done()`` or ``deadline``; frames already queued by then
         are still read (the deadline bounds the waiting, not the reading), at
-        most ``_MAX_LATE_FRAMES`` of them, so a babbling node cannot hold the cycle."""
-        recv, clock = self.transport.recv, self.clock
-        late = 0
+        most ``_MAX_LATE_FRAMES`` of them, so a babbling node cannot hold the cycle.
+        Each wait takes every frame queued by its end (one call, not one per frame)."""
+        recv, clock, handle = self.transport.recv_batch, self.clock, self._handle
         while not done():
             remaining = deadline - clock()
-            if remaining <= 0:
-                late += 1
-                if late > _MAX_LATE_FRAMES:
-                    return
-            msg = recv(max(remaining, 0.0))
-            if msg is None:
+            frames = recv(max(remaining, 0.0), _MAX_LATE_FRAMES if remaining <= 0 else 256)
+            if not frames:
                 return
-            self._handle(msg)
+            for msg in frames:
+                handle(msg)
+            if remaining <= 0:
+                return
 
     def _handle(self, msg: can.Message) -> None:
         c = self.counters

@@ -83,6 +83,7 @@ class DriverProcess:
         self.commands_received = 0
         self.ticks = 0
         self.skipped = 0
+        self.late = 0  # ticks that ran more than half a period late (clock.Ticker)
         self._auto_enable = hw.auto_enable
         self._config_retry_at = -float("inf")
         self.enable_refusal = ""  # why the last armed enable waited ('' : it did not)
@@ -215,7 +216,7 @@ class DriverProcess:
             while ticker.time < duration:
                 self.step()
                 ticker.wait()
-                self.skipped = ticker.skipped
+                self.skipped, self.late = ticker.skipped, ticker.late
         finally:
             self.close()
 
@@ -307,10 +308,12 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
     import lcm as lcm_module
 
     from bruce_drake.hardware.bruce_hardware import open_driver
+    from bruce_drake.hardware.realtime import set_realtime_priority
 
     hw = load_hardware(config)
     if enable:
         hw.auto_enable = True
+    priority = set_realtime_priority(hw.realtime_priority)  # before LCM starts its receive thread
     driver, emulator = open_driver(hw)
     if clear:
         driver.damp("clear requested at start")
@@ -326,7 +329,7 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
     print(f"bruce-drake driver: {len(hw.buses)} bus(es), {hw.rate_hz:g} Hz, status on {hw.status_channel}, "
           f"commands from {hw.command_channel} ({hw.lcm_url}); "
           + ("enabling when every node answers and commands arrive" if hw.auto_enable
-             else "DISABLED (pass --enable to enable)"), flush=True)
+             else "DISABLED (pass --enable to enable)") + (f"; {priority}" if priority else ""), flush=True)
     try:
         process.run(duration)
     except KeyboardInterrupt:
@@ -338,7 +341,7 @@ def main(config: str, duration: float = float("inf"), enable: bool = False, clea
     if process.live is not None:
         print()
     print(f"stopped in {driver.state.name}{' (' + driver.damp_reason + ')' if driver.damp_reason else ''}: "
-          f"{process.ticks} ticks, {process.skipped} skipped, sent {c.sent}, received {c.received}, "
+          f"{process.ticks} ticks, {process.skipped} skipped, {process.late} late, sent {c.sent}, received {c.received}, "
           f"stale {c.stale}, rejected {c.rejected}, bus errors {c.bus_errors}, missing {c.missing}, "
           f"commands stale {c.commands_stale}", flush=True)
     return 0

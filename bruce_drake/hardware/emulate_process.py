@@ -17,9 +17,11 @@ import time
 def main(config: str, duration: float = float("inf")) -> int:
     from bruce_drake.hardware.driver_process import load_hardware
     from bruce_drake.hardware.emulator import ActuatorState, BruceEmulator
+    from bruce_drake.hardware.realtime import set_realtime_priority
     from bruce_drake.hardware.transport import CanTransport
 
     hw = load_hardware(config)
+    priority = set_realtime_priority(hw.realtime_priority)
     transport = CanTransport.from_config(hw.buses)
     emulator = BruceEmulator.from_config(hw, transport, time.monotonic)
 
@@ -28,8 +30,8 @@ def main(config: str, duration: float = float("inf")) -> int:
 
     signal.signal(signal.SIGTERM, on_sigterm)
     buses = ", ".join(f"{b.interface} {b.channel}" for b in hw.buses)
-    print(f"bruce-drake emulate: actuators 1-10 and the sense board ({hw.emulator.physics} physics) on {buses}",
-          flush=True)
+    print(f"bruce-drake emulate: actuators 1-10 and the sense board ({hw.emulator.physics} physics) on {buses}"
+          + (f"; {priority}" if priority else ""), flush=True)
     end = time.monotonic() + duration
     try:
         emulator.serve(lambda: time.monotonic() >= end)

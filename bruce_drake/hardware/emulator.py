@@ -29,6 +29,7 @@ Faults are injected through :attr:`BruceEmulator.faults`
 from __future__ import annotations
 
 import enum
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
@@ -49,6 +50,7 @@ STANDING_Q = np.array([0.0, 0.0, 0.45, -0.9, 0.45] * 2)  # the held robot's pose
 
 
 _SENSE_IDS = (P.IMU_ACCEL_ID, P.IMU_GYRO_ID, P.IMU_META_ID)
+_CMD_FIRST, _CMD_LAST = P.JOINT_CMD_BASE + 1, P.JOINT_CMD_BASE + N
 # The sensor's range is what IMU_ACCEL / IMU_GYRO can carry.
 _ACCEL_RANGE = 32767 * P.ACCEL_SCALE
 _GYRO_RANGE = 32767 * P.GYRO_SCALE
@@ -285,9 +287,9 @@ class BruceEmulator:
             self._t0 = t
         return t - self._t0
 
-    def service(self, first=None) -> int:
-        """Answers every frame waiting on the bus (after ``first``, a frame
-        already received, as :meth:`serve` has); returns how many it read."""
+    def service(self, received=()) -> int:
+        """Answers every frame waiting on the bus (after ``received``, frames
+        already taken from it, as :meth:`serve` has); returns how many it read."""
         now = self.clock()
         t = self._now()
         self._check_watchdogs(now)
@@ -299,45 +301,45 @@ class BruceEmulator:
         count = 0
         reading = None
         sync_seq = None
-        while True:
-            msg, first = (first, None) if first is not None else (self.transport.recv(0.0), None)
-            if msg is None:
-                break
-            count += 1
-            if msg.is_error_frame:
-                continue
-            try:
-                kind, node, value = P.decode_frame(msg.arbitration_id, msg.data)
-            except P.FrameError:
-                self.rx_errors += 1
-                continue
-            if self.record:
-                self.log.append((now, kind, node, value))
-            if kind is P.FrameKind.NMT:
-                self._nmt(value, now)
-            elif kind is P.FrameKind.SYNC:
-                if P.SENSE_NODE in self.faults.deaf:
+        batch = [*received, *self.transport.recv_batch(0.0)]
+        while batch:
+            for msg in batch:
+                count += 1
+                if msg.is_error_frame:
                     continue
-                # Answered after the batch, for the newest SYNC only: an emulator
-                # that fell behind (two SYNCs queued) would otherwise give the
-                # means to the older cycle, whose deadline has passed, and an
-                # empty mean to the cycle the host is waiting on.
-                sync_seq = value.seq
-            elif kind is P.FrameKind.JOINT_CMD:
-                i = node - 1
-                if node in self.faults.deaf:
+                try:
+                    kind, node, value = P.decode_frame(msg.arbitration_id, msg.data)
+                except P.FrameError:
+                    self.rx_errors += 1
                     continue
-                if self.state[i] == ActuatorState.ENABLED:
-                    if now - self.last_cmd_time[i] > self.watchdog_register[i]:
-                        self._damp(i)
-                    else:
-                        self.last_cmd[i] = value
-                        self.last_cmd_time[i] = now
-                reading = reading or self.physics.read()
-                out.append(self._joint_state(node, value, reading))
-            elif kind is P.FrameKind.CONFIG_WRITE:
-                if node not in self.faults.deaf:
-                    out.append(self._config(node, value))
+                if self.record:
+                    self.log.append((now, kind, node, value))
+                if kind is P.FrameKind.NMT:
+                    self._nmt(value, now)
+                elif kind is P.FrameKind.SYNC:
+                    if P.SENSE_NODE in self.faults.deaf:
+                        continue
+                    # Answered after the batch, for the newest SYNC only: an emulator
+                    # that fell behind (two SYNCs queued) would otherwise give the
+                    # means to the older cycle, whose deadline has passed, and an
+                    # empty mean to the cycle the host is waiting on.
+                    sync_seq = value.seq
+                elif kind is P.FrameKind.JOINT_CMD:
+                    i = node - 1
+                    if node in self.faults.deaf:
+                        continue
+                    if self.state[i] == ActuatorState.ENABLED:
+                        if now - self.last_cmd_time[i] > self.watchdog_register[i]:
+                            self._damp(i)
+                        else:
+                            self.last_cmd[i] = value
+                            self.last_cmd_time[i] = now
+                    reading = reading or self.physics.read()
+                    out.append(self._joint_state(node, value, reading))
+                elif kind is P.FrameKind.CONFIG_WRITE:
+                    if node not in self.faults.deaf:
+                        out.append(self._config(node, value))
+            batch = self.transport.recv_batch(0.0)
         if sync_seq is not None:
             out += self._sense_frames(sync_seq, reading or self.physics.read())
         if count and now - self._last_health >= self.health_period:
@@ -399,13 +401,44 @@ class BruceEmulator:
                 P.Register.TORQUE_LIMIT: self.torque_limit_register,
                 P.Register.WATCHDOG: self.watchdog_register}[register]
 
-    def serve(self, until: Callable[[], bool], idle_s: float = 0.002) -> None:
+    def serve(self, until: Callable[[], bool], idle_s: float = 0.002, gather_s: float = 0.0005) -> None:
         """Answers frames as they arrive until ``until()`` is true (the
         emulator as its own process): blocks for the first frame of a burst,
-        then services everything queued; without frames for ``idle_s`` it
-        services anyway, so the physics and the watchdogs move on."""
+        and once a SYNC has come, gathers the host's JOINT_CMDs that follow it
+        (all ten, or for at most ``gather_s``) to answer the cycle in one
+        service; without frames for ``idle_s`` it services anyway, so the
+        physics and the watchdogs move on.
+
+        Ten actuators on a bus answer in parallel; one process answering
+        frame by frame as they trickle in would run its physics and its
+        bookkeeping several times a cycle and answer late."""
+        recv = self.transport.recv_batch
         while not until():
-            self.service(self.transport.recv(idle_s))
+            frames = recv(idle_s)
+            if frames:
+                frames = self._gather(frames, gather_s)
+            self.service(frames)
+
+    def _gather(self, frames: list, gather_s: float) -> list:
+        """``frames`` and what follows them until every actuator's JOINT_CMD after the
+        newest SYNC has come (at most ``gather_s``); ``frames`` alone without a SYNC."""
+        sync = [k for k, f in enumerate(frames) if f.arbitration_id == P.SYNC_ID]
+        if not sync:
+            return frames
+        commands = sum(1 for f in frames[sync[-1]:] if _CMD_FIRST <= f.arbitration_id <= _CMD_LAST)
+        deadline = time.monotonic() + gather_s
+        while commands < N:
+            remaining = deadline - time.monotonic()
+            more = self.transport.recv_batch(remaining) if remaining > 0 else []
+            if not more:
+                break
+            for f in more:
+                if f.arbitration_id == P.SYNC_ID:
+                    commands = 0
+                elif _CMD_FIRST <= f.arbitration_id <= _CMD_LAST:
+                    commands += 1
+            frames += more
+        return frames
 
     def _nmt(self, nmt: P.Nmt, now: float) -> None:
         targets = range(N) if nmt.target_node == P.ALL_NODES else (

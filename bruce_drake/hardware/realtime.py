@@ -10,6 +10,7 @@ schedule without initialization events) so the missed ticks never run.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -32,14 +33,51 @@ class RealtimeStats:
                 f"{self.skipped} skipped, longest gap {1e3 * self.max_gap_s:.1f} ms")
 
 
+def set_realtime_priority(priority: int, key: str = "robot.realtime_priority") -> str:
+    """Puts every thread of this process in SCHED_FIFO at ``priority`` (1..99);
+    0 leaves the scheduling alone. Returns what happened, to print ('' for 0).
+
+    On a machine shared with other work, a 500 Hz loop under the normal
+    scheduler wakes more than a millisecond late in several percent of its
+    cycles; SCHED_FIFO takes that to a fraction of a percent (see
+    docs/bringup.md). Every thread: the LCM library receives in a thread of
+    its own. Not permitted (no root, CAP_SYS_NICE or rtprio limit): the
+    process runs normally and the returned line says so.
+    """
+    if priority == 0:
+        return ""
+    if not 1 <= priority <= 99:
+        from bruce_drake.config_schema import ConfigError
+
+        raise ConfigError(f"{key}: expected 0 (normal scheduling) or 1..99 (SCHED_FIFO), got {priority}")
+    try:
+        threads = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        threads = [0]
+    try:
+        for tid in threads:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as e:
+        return (f"{key} {priority} not permitted here ({e}): normal scheduling "
+                "(needs root, CAP_SYS_NICE or an rtprio limit)")
+    return f"SCHED_FIFO priority {priority} ({len(threads)} thread(s))"
+
+
 def run_realtime(simulator, rate_hz: float, duration: float, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep, initialize: bool = True) -> RealtimeStats:
+                 sleep: Callable[[float], None] = time.sleep, initialize: bool = True,
+                 realtime_priority: int = 0) -> RealtimeStats:
     """Advances ``simulator`` one period per wall tick until ``duration`` [s] of ticks.
 
     The diagram's periodic events at ``rate_hz`` (the CAN driver, the
     controller) run once per tick that is not skipped. Returns the counts.
     ``initialize=False`` when the caller has already initialized the simulator.
+    ``realtime_priority``: see :func:`set_realtime_priority` (said on stderr).
     """
+    said = set_realtime_priority(realtime_priority)
+    if said:
+        import sys
+
+        sys.stderr.write(f"bruce-drake run: {said}\n")
     period = 1.0 / rate_hz
     context = simulator.get_mutable_context()
     start_time = context.get_time()
