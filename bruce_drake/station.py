@@ -76,9 +76,13 @@ def add_estimator(builder, scenario: Scenario, robot, model: BruceModel) -> Cont
         offset = scenario.initial_state.base_offset
         xy = [config.initial_base_xy[0] + offset[0], config.initial_base_xy[1] + offset[1]]
         config = dataclasses.replace(config, initial_base_xy=xy)
-    estimator = builder.AddNamedSystem("estimator", ContactSwitchEstimator(config, model))
+    # On hardware the IMU input is the sense board's mean with its sample count (BRUCE-CAN v1.1).
+    hardware = isinstance(scenario.robot, Hardware)
+    estimator = builder.AddNamedSystem("estimator", ContactSwitchEstimator(config, model, imu_means=hardware))
     for name in (ports.JOINT_STATE, ports.IMU, ports.CONTACTS):
         builder.Connect(robot.GetOutputPort(name), estimator.GetInputPort(name))
+    if hardware:
+        builder.Connect(robot.GetOutputPort("imu_samples"), estimator.GetInputPort("imu_samples"))
     return estimator
 
 

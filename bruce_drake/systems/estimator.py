@@ -100,8 +100,20 @@ Robustness (each flagged in ``health``; the output stays finite):
 * A covariance or state that became non-finite resets the filter (flagged).
 
 @system{ ContactSwitchEstimator,
-    @input_port{joint_state} @input_port{imu} @input_port{contacts},
+    @input_port{joint_state} @input_port{imu} @input_port{contacts}
+    @input_port{imu_samples} (with imu_means only),
     @output_port{estimated_state} @output_port{contact_state} @output_port{health} }
+
+IMU means (``imu_means=True``, the robot over BRUCE-CAN v1.1): the sense
+board averages its samples between two SYNCs and says how many
+(``imu_samples``, IMU_META); the ``imu`` input is that mean, read once a
+tick, not at ``imu_rate_hz``. A mean of n samples counts as n samples: it
+enters the tick's average with weight n, and its noise in the prediction is
+the per-sample figure over n (relative to the nominal imu_rate_hz / rate_hz
+samples a tick, with which the filter is exactly the simulation's); a mean
+of 0 samples (the board repeats its last one) is no IMU reading: the tick
+predicts as without an IMU, and the repeated value is not counted as a
+frozen IMU. In simulation the port is absent and each read is one sample.
 
 Outputs (held in discrete state, updated at ``rate_hz``):
 
@@ -353,7 +365,8 @@ class ContactSwitchEstimator(LeafSystem):
     products; written out in Python they round differently).
     """
 
-    def __init__(self, config: EstimatorConfig | None = None, model: BruceModel | None = None):
+    def __init__(self, config: EstimatorConfig | None = None, model: BruceModel | None = None,
+                 imu_means: bool = False):
         super().__init__()
         self.config = config = config or EstimatorConfig()
         config.validate()
@@ -469,7 +482,11 @@ class ContactSwitchEstimator(LeafSystem):
         self._saturated_dv = (config.accel_range / config.imu_rate_hz) ** 2  # variance, one sample's range
         self._saturated_dtheta = (config.gyro_range / config.imu_rate_hz) ** 2
         self._samples_per_tick = round(config.imu_rate_hz / config.rate_hz)
-        if self._samples_per_tick == 1:
+        self._imu_means = imu_means
+        self._imu_samples = self.DeclareVectorInputPort("imu_samples", 1) if imu_means else None
+        # The IMU's part of the process noise per tick, at the nominal samples a tick.
+        self._q_imu_v, self._q_imu_th = q_nom[EV].copy(), q_nom[ETH].copy()
+        if self._samples_per_tick == 1 or imu_means:
             self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
         else:  # every IMU sample; a tick on every samples_per_tick-th, at the times k / rate_hz
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.imu_rate_hz, 0.0, self._on_imu_sample)
@@ -551,22 +568,27 @@ class ContactSwitchEstimator(LeafSystem):
             self._read_imu(self._imu.Eval(context).tolist(), acc)
             x[_FILTER.imu_acc] = acc
 
-    def _read_imu(self, sample, acc) -> None:
+    def _read_imu(self, sample, acc, weight: float = 1.0) -> None:
         """Adds one IMU sample to ``acc`` (the ``imu_acc`` block, a list): to
-        the sum if usable, else to the count of its fault."""
+        the sum if usable, else to the count of its fault. ``weight``: a mean
+        of that many samples (imu_means)."""
         if not math.isfinite(sum(sample)):  # NaN and Inf propagate through the sum
-            acc[_ACC_NAN] += 1.0
+            acc[_ACC_NAN] += weight
             return
         f0, f1, f2, g0, g1, g2 = sample  # finite here: |x| >= r is x >= r or x <= -r
         bad_a = max(abs(f0), abs(f1), abs(f2)) >= self.config.accel_range
         bad_g = max(abs(g0), abs(g1), abs(g2)) >= self.config.gyro_range
         if bad_a or bad_g:
-            acc[_ACC_RANGE_A] += bad_a
-            acc[_ACC_RANGE_G] += bad_g
+            acc[_ACC_RANGE_A] += bad_a * weight
+            acc[_ACC_RANGE_G] += bad_g * weight
             return
-        for k in range(6):
-            acc[k] += sample[k]
-        acc[_ACC_N] += 1.0
+        if weight == 1.0:
+            for k in range(6):
+                acc[k] += sample[k]
+        else:
+            for k in range(6):
+                acc[k] += weight * sample[k]
+        acc[_ACC_N] += weight
 
     def _update(self, context, discrete_state):
         if self.record_tick_times:
@@ -613,7 +635,13 @@ class ContactSwitchEstimator(LeafSystem):
         # (this tick's included); not used if frozen.
         raw = imu.tolist()
         acc = x[L.imu_acc].tolist()
-        self._read_imu(raw, acc)
+        if self._imu_means:
+            n_mean = max(float(self._imu_samples.Eval(context)[0]), 0.0)
+            if n_mean > 0.0:
+                self._read_imu(raw, acc, n_mean)
+        else:
+            n_mean = 1.0
+            self._read_imu(raw, acc)
         x[L.imu_acc] = 0.0
         n_imu = acc[_ACC_N]
         imu_ok = n_imu > 0.0
@@ -628,7 +656,7 @@ class ContactSwitchEstimator(LeafSystem):
             imu = np.array(imu_l)
         else:
             imu_l = raw
-        if math.isfinite(sum(raw)):  # frozen: this tick's sample repeats the last tick's
+        if n_mean > 0.0 and math.isfinite(sum(raw)):  # frozen: this tick's sample repeats the last tick's
             if raw != ms[_IMU_PREV : _IMU_PREV + 6]:
                 ms[_FROZEN] = 0.0
             elif joints_moved:  # a resting robot's IMU may repeat itself (quantized, noise-free)
@@ -697,6 +725,12 @@ class ContactSwitchEstimator(LeafSystem):
         R = R @ so3_exp(w_dt)
         P = F @ P @ F.T
         P.ravel()[:: NX + 1] += self._Q[imu_ok, used_prev]  # the diagonal (P from matmul: C order, ravel is a view)
+        if self._imu_means and imu_ok and n_imu != self._samples_per_tick:
+            # The mean of n samples: the per-sample noise over n, not over the nominal count.
+            w = self._samples_per_tick / n_imu - 1.0
+            Pd = P.ravel()[:: NX + 1]
+            Pd[EV] += w * self._q_imu_v
+            Pd[ETH] += w * self._q_imu_th
         if acc[_ACC_RANGE_A] or acc[_ACC_RANGE_G]:
             # A sample beyond the range is left out; what it measured (at least
             # the range, e.g. a landing impact) is lost: velocity and attitude
