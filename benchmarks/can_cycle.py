@@ -165,7 +165,7 @@ def _bench_config(path: Path, rate: float, physics: str, url: str, tag: str, pri
           kp_register: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
           kd_register: [0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8]
           emulator: {{physics: {physics}}}
-          realtime_priority: {priority}
+        {"  realtime_priority: " + str(priority) if priority else ""}
         controller: !Impedance {{kp: 40.0, kd: 0.8}}
         duration: 600.0
         outputs: {{recording: false, plots: false}}
@@ -177,6 +177,26 @@ def _cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process so far (/proc, Linux)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def wake_reference(seconds: float, rate: float, priority: int) -> str:
+    """The machine's own floor, measured now: a lone loop at ``rate`` (this process, at
+    ``priority``) that only sleeps to each tick; the share of ticks woken more than half a
+    period late."""
+    import subprocess
+
+    code = (
+        "import os, sys, time\n"
+        + (f"os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({priority}))\n" if priority else "")
+        +
+        f"P = 1.0 / {rate}; n = int({seconds} * {rate}); t0 = time.monotonic(); late = 0\n"
+        "for k in range(1, n):\n"
+        "    d = t0 + k * P - time.monotonic()\n"
+        "    if d > 0: time.sleep(d)\n"
+        "    late += time.monotonic() - (t0 + k * P) > 0.5 * P\n"
+        "print(100.0 * late / n)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=seconds + 30)
+    return f"{float(out.stdout.split()[-1]):.2f} %"
 
 
 def bench_processes(seconds: float, rate: float, physics: str, profile: str = "", priority: int = 0) -> None:
@@ -220,13 +240,14 @@ def bench_processes(seconds: float, rate: float, physics: str, profile: str = ""
             pump(0.1)
         answered, said = request("enable", url, ch["OPERATOR"], ch["STATUS"], wait_s=2.0, lcm=lc)
         pump(1.0)  # the start guard, settling
-        if not statuses or statuses[-1].driver_state != lcmt_bruce_status.STATE_ENABLED:
-            print(f"three processes ({physics}): not ENABLED: {said}; "
-                  f"{statuses[-1].reason_text if statuses else 'no status'}")
+        if not statuses:
+            print(f"three processes ({physics}): no status")
             for name, p in procs.items():
                 if p.poll() is not None:
                     print(f"  {name} exited {p.returncode}: {p.stdout.read().strip()[-800:]}")
             return
+        if statuses[-1].driver_state != lcmt_bruce_status.STATE_ENABLED:
+            print(f"three processes ({physics}): not ENABLED a second after enable ({said}); measured anyway")
         profilers = []
         if profile:
             for name, p in procs.items():
@@ -243,22 +264,28 @@ def bench_processes(seconds: float, rate: float, physics: str, profile: str = ""
         for p in profilers:
             p.wait(30)
         ok = [s for s in statuses if not s.closed]
+        seqs = np.array([s.seq for s in ok])
         stamps = np.array([1e-6 * s.utime for s in ok])
-        gaps = np.diff(stamps)
+        consecutive = np.diff(seqs) == 1  # a status this process did not hear is not a late one
+        gaps = np.diff(stamps)[consecutive]
         period = 1.0 / rate
         late = int(np.sum(gaps > 1.5 * period))
-        cycles = int(round((stamps[-1] - stamps[0]) / period))
+        cycles = int(seqs[-1] - seqs[0])
         first, last = ok[0], ok[-1]
         skipped = last.ticks_skipped - first.ticks_skipped
-        state = {0: "DISABLED", 1: "ENABLED", 2: "DAMP"}[last.driver_state]
-        print(f"three processes at {rate:g} Hz ({physics} emulator), {wall:.1f} s ENABLED: "
-              f"{len(ok) / (stamps[-1] - stamps[0]):.1f} Hz, {late} late cycles of {cycles} "
-              f"({100.0 * late / max(cycles, 1):.2f} %, a status > 1.5 periods after the one before), "
-              f"longest gap {1e3 * gaps.max():.1f} ms, driver skipped {skipped} ticks; "
+        names = {0: "DISABLED", 1: "ENABLED", 2: "DAMP"}
+        state = names[last.driver_state]
+        print(f"three processes at {rate:g} Hz ({physics} emulator, "
+              + (f"SCHED_FIFO {priority}" if priority else "normal scheduling")
+              + f"), {wall:.1f} s {'ENABLED' if first.driver_state == 1 else 'from ' + names[first.driver_state]}: "
+              f"{cycles / (stamps[-1] - stamps[0]):.1f} Hz; late cycles "
+              f"{late} + {skipped} skipped of {cycles + skipped} ({100.0 * (late + skipped) / (cycles + skipped):.2f} %; "
+              "late: a "
+              f"status > 1.5 periods after the one before), longest gap {1e3 * gaps.max():.1f} ms; "
               f"replies missing {last.replies_missing - first.replies_missing}, "
               f"stale {last.replies_stale - first.replies_stale}; driver {state}"
               + (f" ({last.reason_text})" if last.driver_state == 2 else ""))
-        n = max(len(ok), 1)
+        n = max(cycles, 1)
         print("  CPU per cycle: " + ", ".join(f"{name} {1e3 * c / n:.3f} ms ({100 * c / wall:.0f} % of a core)"
                                               for name, c in cpu.items())
               + f"; the period is {1e3 * period:g} ms, the machine has {os.cpu_count()} cores")
@@ -296,6 +323,10 @@ def main() -> None:
         for kind in kinds:
             bench_realtime(args.seconds, args.rate, kind)
     if args.seconds > 0 and "processes" in parts:
+        print(f"reference, a lone {args.rate:g} Hz loop that only sleeps, "
+              + (f"SCHED_FIFO {args.priority}" if args.priority else "normal scheduling")
+              + f": {wake_reference(min(args.seconds, 5.0), args.rate, args.priority)} of its ticks woken "
+              "more than half a period late")
         for kind in kinds:
             bench_processes(args.seconds, args.rate, "sim" if kind == "plant" else "held", args.profile, args.priority)
 

@@ -20,6 +20,10 @@ robot: !Hardware
   kd_register: [0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8]
   emulator:
     physics: held
+  # SCHED_FIFO for the three processes (root or CAP_SYS_NICE; each says so and
+  # runs normally where not permitted): on a shared machine it decides whether
+  # 500 Hz holds (docs/bringup.md, Real-time priority).
+  realtime_priority: 20
 controller: !Impedance
   kp: 40.0
   kd: 0.8
