@@ -249,10 +249,14 @@ def bench_processes(seconds: float, rate: float, physics: str, profile: str = ""
         if statuses[-1].driver_state != lcmt_bruce_status.STATE_ENABLED:
             print(f"three processes ({physics}): not ENABLED a second after enable ({said}); measured anyway")
         profilers = []
+        spy = Path(sys.executable).parent / "py-spy"
+        if profile and not spy.exists():
+            print(f"--profile needs py-spy beside {sys.executable} (pip install py-spy); not profiling")
+            profile = ""
         if profile:
             for name, p in procs.items():
                 profilers.append(subprocess.Popen(
-                    [str(Path(sys.executable).parent / "py-spy"), "record", "--pid", str(p.pid), "--duration", str(int(seconds)), "--rate", "200",
+                    [str(spy), "record", "--pid", str(p.pid), "--duration", str(int(seconds)), "--rate", "200",
                      "--format", "raw", "--nonblocking", "-o", f"{profile}.{physics}.{name}.txt"],
                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         cpu0 = {n: _cpu_s(p.pid) for n, p in procs.items()}

@@ -2,7 +2,7 @@
 UDP-multicast LCM (ttl=0) and python-can udp_multicast CAN on the loopback,
 for at most about 10 s, every process stopped by its id.
 
-Checked: at 500 Hz, ENABLED for a steady window of a few seconds: the driver
+Checked: at 500 Hz (250 Hz where SCHED_FIFO is not permitted), ENABLED for a steady window of a few seconds: the driver
 stays ENABLED, every status of the window fresh (each node answered within
 max_reply_age_s) and the commands advancing (no spurious stale count); a
 replayed command ignored; the operator's enable -> damp -> clear -> enable
@@ -34,15 +34,20 @@ from bruce_drake.hardware.lcmtypes import lcmt_bruce_status
 from bruce_drake.hardware.operator import request
 
 pytest.importorskip("msgpack")
-RATE_HZ = 500.0  # the robot's rate
-# SCHED_FIFO for the three processes (each says so and runs normally where not permitted): on two
-# cores shared with other work, the normal scheduler wakes a 500 Hz loop late in several percent of
-# its cycles (benchmarks/can_cycle.py measures both).
+# SCHED_FIFO for the three processes: on two cores shared with other work, the normal scheduler
+# wakes a 500 Hz loop late in several percent of its cycles (benchmarks/can_cycle.py measures both).
+# Where it is not permitted, the bench runs at 250 Hz under the normal scheduler.
 PRIORITY = 20
+
+
+def _fifo_permitted() -> bool:
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
 STEADY_S = 3.0  # ENABLED, measured
 
 
-def config(tmp_path, url):
+def config(tmp_path, url, rate_hz, priority):
     pid = os.getpid()
     text = textwrap.dedent(f"""\
         name: bench_test
@@ -54,7 +59,7 @@ def config(tmp_path, url):
           operator_channel: {channel("OPERATOR")}
           buses:
             - {{interface: udp_multicast, channel: "239.74.{pid % 250}.200:{20000 + pid % 20000}"}}
-          rate_hz: {RATE_HZ}
+          rate_hz: {rate_hz}
           reply_deadline_s: 0.0015
           # above a loaded machine's reply jitter, below the 50 ms the emulator-kill case allows
           max_reply_age_s: 0.030
@@ -63,7 +68,7 @@ def config(tmp_path, url):
           kp_register: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
           kd_register: [0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8, 0.8]
           emulator: {{physics: held}}
-          realtime_priority: {PRIORITY}
+          realtime_priority: {priority}
         controller: !Impedance {{kp: 40.0, kd: 0.8}}
         duration: 16.0
         outputs: {{recording: false, plots: false}}
@@ -111,7 +116,9 @@ def stop(proc):
 @pytest.mark.slow
 def test_three_processes_operator_faults_and_rates(tmp_path):
     url = udpm_url()
-    cfg = config(tmp_path, url)
+    fifo = _fifo_permitted()
+    rate_hz = 500.0 if fifo else 250.0  # the robot's rate; 250 on a shared machine without SCHED_FIFO
+    cfg = config(tmp_path, url, rate_hz, PRIORITY if fifo else 0)
     text = cfg.read_text()
     status_ch = text.split("status_channel: ")[1].split()[0]
     operator_ch = text.split("operator_channel: ")[1].split()[0]
@@ -144,19 +151,22 @@ def test_three_processes_operator_faults_and_rates(tmp_path):
         watch.until(lambda s: False, 0.3)  # the start guard
         n0 = len(watch.statuses)
         watch.until(lambda s: s.driver_state != lcmt_bruce_status.STATE_ENABLED, STEADY_S)
+        watch.latest()  # what is still queued for the test belongs to the window too
         window = [s for _, s in watch.statuses[n0:]]
-        assert all(s.driver_state == lcmt_bruce_status.STATE_ENABLED for s in window), window[-1].reason_text
+        assert len(window) > 1 and all(s.driver_state == lcmt_bruce_status.STATE_ENABLED for s in window), \
+            watch.statuses[-1][1].reason_text
         assert max(max(s.node_age) for s in window) < 0.030  # max_reply_age_s: every node answering
-        assert window[-1].command_seq - window[0].command_seq > 0.5 * STEADY_S * RATE_HZ
+        assert window[-1].command_seq - window[0].command_seq > 0.5 * STEADY_S * rate_hz
         assert window[-1].commands_stale == window[0].commands_stale
         seqs = np.array([s.seq for s in window])
         stamps = np.array([1e-6 * s.utime for s in window])
         consecutive = np.diff(seqs) == 1
         gaps = np.diff(stamps)[consecutive]
-        late = int(np.sum(gaps > 1.5 / RATE_HZ))
+        late = int(np.sum(gaps > 1.5 / rate_hz))
         skipped = window[-1].ticks_skipped - window[0].ticks_skipped
         cycles = int(seqs[-1] - seqs[0])
-        steady = (f"{cycles / (stamps[-1] - stamps[0]):.1f} Hz of {RATE_HZ:g} over {stamps[-1] - stamps[0]:.2f} s "
+        steady = (f"{'SCHED_FIFO' if fifo else 'normal scheduling (SCHED_FIFO not permitted)'}: "
+                  f"{cycles / (stamps[-1] - stamps[0]):.1f} Hz of {rate_hz:g} over {stamps[-1] - stamps[0]:.2f} s "
                   f"ENABLED; late cycles {late} + {skipped} skipped of {cycles} "
                   f"({100.0 * (late + skipped) / cycles:.2f} %), longest gap {1e3 * gaps.max():.1f} ms, "
                   f"{int(np.sum(~consecutive))} statuses not heard by the test")
