@@ -72,6 +72,14 @@ def test_interoperates_with_python_cans_own_bus_and_drains_a_batch():
         assert [(f.arbitration_id, bytes(f.data)) for f in batch] == [(0x181, b"\x11" * 8), (0x300, b"\x22" * 8)]
         assert ours.echoes_dropped == 12
         assert ours.recv_batch(0.01) == []
+        # A datagram on the group that is no python-can frame: an error frame (the driver counts bus errors).
+        import socket
+
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+            raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
+            raw.sendto(b"not a frame", (address, int(port)))
+        (junk,) = ours.recv_batch(0.5)
+        assert junk.is_error_frame and ours.undecodable == 1
     finally:
         ours.shutdown()
         theirs.shutdown()

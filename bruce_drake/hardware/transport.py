@@ -107,7 +107,7 @@ def parse_frame(raw: bytes) -> RxFrame | can.Message | None:
     """A udp_multicast datagram as a frame: an :class:`RxFrame` for a classic
     standard-id frame without channel, a ``can.Message`` for anything else
     python-can packs (an error frame, an extended id, ...); None for CAN FD."""
-    if raw[:12] == _KEY_TS and raw[20:35] == _KEY_ID:
+    if len(raw) > 38 and raw[:12] == _KEY_TS and raw[20:35] == _KEY_ID:
         b = raw[35]
         if b < 0x80:
             fid, k = b, 36
@@ -179,6 +179,7 @@ class UdpMulticastBus(can.BusABC):
         self._recvfrom = rx.recvfrom
         self._sendto = tx.sendto
         self.echoes_dropped = 0
+        self.undecodable = 0  # datagrams that are no python-can frame, handed on as error frames
         self.channel_info = f"udp_multicast {group}:{port}"
         super().__init__(channel=f"{group}:{port}")
 
@@ -215,8 +216,9 @@ class UdpMulticastBus(can.BusABC):
                 continue
             try:
                 frame = parse_frame(raw)
-            except Exception as e:  # not python-can's format: someone else's datagram on our group
-                raise can.CanOperationError(f"could not unpack a udp_multicast datagram: {e}") from e
+            except Exception:  # not python-can's format: someone else's datagram on our group
+                self.undecodable += 1
+                return can.Message(is_error_frame=True, check=False)  # counted where frames are (bus errors)
             if frame is not None:
                 return frame
 
