@@ -164,6 +164,7 @@ class Hardware:
         r.one_of("mode", ("in_process", "lcm"))
         r.one_of("clock", ("monotonic", "sim"))
         r.range("rate_hz", 0, MAX_CONTROL_RATE_HZ, lo_open=True, unit="Hz")
+        r.range("realtime_priority", 0, 99, what="SCHED_FIFO priority, 0: the normal scheduler")
         r.range("reply_deadline_s", 0, 0.1, lo_open=True, unit="s")
         if r.ok("rate_hz", "reply_deadline_s"):
             r.require(self.reply_deadline_s < 1.0 / self.rate_hz, "reply_deadline_s",
