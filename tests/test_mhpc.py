@@ -60,11 +60,14 @@ def check_constraints(qp, sol):
     U = sol["z"][qp.L.U].reshape(-1, 4, 3)
     assert np.all(np.abs(U[..., 0]) <= cfg.mu * U[..., 2] + TOL_FORCE)
     assert np.all(np.abs(U[..., 1]) <= cfg.mu * U[..., 2] + TOL_FORCE)
-    # floating-base rows of the dynamics hold with the returned torques
+    # floating-base rows of the dynamics hold with the returned torques, to
+    # OSQP's tolerance: eps_abs + eps_rel times the size of the rows' terms
+    # (the weight on the vertical row)
     d = sol["dyn"]
     M, bias, Jc = d["M"], d["Cv"] - d["tau_g"], d["Jc"]
     residual = M @ sol["qdd"] + bias - Jc.T @ sol["F"]
-    assert np.allclose(residual[qp.bv], 0.0, atol=1e-3)
+    o = qp.config.osqp
+    assert np.allclose(residual[qp.bv], 0.0, atol=o.eps_abs + o.eps_rel * max(1.0, np.abs(bias[qp.bv]).max()))
     assert np.allclose(residual[qp.jv], sol["tau"], atol=1e-9)
 
 

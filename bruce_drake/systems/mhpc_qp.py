@@ -22,7 +22,10 @@ Constraints:
   the schedule says are closed, free (infinite bounds) for the others;
 * friction pyramids and normal-force bounds on F and on every u_k (3e, 3g);
   an open contact has its normal force bounded to zero, which the pyramid
-  turns into a zero force;
+  turns into a zero force (in the ``osqp`` backend its pyramid rows are then
+  equalities: the same set, which OSQP reaches in about half the iterations
+  of the walking QP; Drake's OsqpSolver, with its own settings, stops
+  further from the optimum on them and keeps the inequalities);
 * the transition (3h): l_1 = l + dt (sum F + m g), k_1 = k + dt sum (r_i - p) x F_i,
   p_1 = p + dt l_1 / m -- Newton-Euler of the whole-body step's forces, which is
   exact because the floating-base rows above are those same equations;
@@ -565,8 +568,9 @@ class MhpcQp:
         p = self.p_FSole[side]
         J = plant.CalcJacobianSpatialVelocity(ctx, kV, frame, p, self.world, self.world)
         bias = plant.CalcBiasSpatialAcceleration(ctx, kV, frame, p, self.world, self.world)
-        X = plant.CalcRelativeTransform(ctx, self.world, frame)
-        return J, np.concatenate([bias.rotational(), bias.translational()]), X.rotation().matrix(), X @ p
+        X = plant.CalcRelativeTransform(ctx, self.world, frame).GetAsMatrix34()  # (X @ p goes through a slow wrapper)
+        R = X[:, :3]
+        return J, bias.get_coeffs(), R, R @ p + X[:, 3]
 
     def swing_task(self, side: int, v, p_ref, v_ref, a_ref, yaw_ref: float, yaw_rate_ref: float):
         """The swing-foot task of one foot: rows J (6 x nv) and desired values
@@ -584,19 +588,31 @@ class MhpcQp:
         a flat-roll target would fight the step's lateral motion.
         """
         gk = self.config.gains
+        kp, kd = gk.swing_foot_kp, gk.swing_foot_kd
         J, Jdv, R_WF, p_WF = self.swing_terms(side)
-        Jv = J @ v
-        x_F = R_WF[:, 0]
+        # Plain floats on the 3-vectors (numpy's per-call cost on them was
+        # most of this task's); x_F the heel-toe axis, Pr = I - x_F x_F^T.
+        wx, wy, wz, vx, vy, vz = (J @ v).tolist()
+        bx, by, bz, cx, cy, cz = Jdv.tolist()
+        fx, fy, fz = R_WF[:, 0].tolist()
         c, s = math.cos(yaw_ref), math.sin(yaw_ref)
-        fx, fy, fz = float(x_F[0]), float(x_F[1]), float(x_F[2])
-        e_rot = np.array([-fz * s, fz * c, fx * s - fy * c])  # x_F x (c, s, 0), as np.cross (which costs 20 us)
-        Pr = np.eye(3) - np.outer(x_F, x_F)
-        w_ref = np.array([0.0, 0.0, yaw_rate_ref])
-        a_rot = Pr @ (gk.swing_foot_kp * e_rot + gk.swing_foot_kd * (w_ref - Jv[:3]) - Jdv[:3])
-        a_pos = (np.asarray(a_ref, float) + gk.swing_foot_kp * (np.asarray(p_ref, float) - p_WF)
-                 + gk.swing_foot_kd * (np.asarray(v_ref, float) - Jv[3:]) - Jdv[3:])
-        J_t = np.vstack([Pr @ J[:3], J[3:]])
-        return J_t, np.concatenate([a_rot, a_pos])
+        ex, ey, ez = -fz * s, fz * c, fx * s - fy * c  # x_F x (c, s, 0)
+        ux = kp * ex - kd * wx - bx
+        uy = kp * ey - kd * wy - by
+        uz = kp * ez + kd * (float(yaw_rate_ref) - wz) - bz
+        d = fx * ux + fy * uy + fz * uz
+        (px, py, pz), (rx, ry, rz) = p_WF.tolist(), np.asarray(p_ref, float).tolist()
+        (gx, gy, gz), (ax, ay, az) = np.asarray(v_ref, float).tolist(), np.asarray(a_ref, float).tolist()
+        a_t = np.array([ux - fx * d, uy - fy * d, uz - fz * d,
+                        ax + kp * (rx - px) + kd * (gx - vx) - cx,
+                        ay + kp * (ry - py) + kd * (gy - vy) - cy,
+                        az + kp * (rz - pz) + kd * (gz - vz) - cz])
+        Pr = np.array([[1.0 - fx * fx, -fx * fy, -fx * fz], [-fy * fx, 1.0 - fy * fy, -fy * fz],
+                       [-fz * fx, -fz * fy, 1.0 - fz * fz]])
+        J_t = np.empty_like(J)
+        np.matmul(Pr, J[:3], out=J_t[:3])
+        J_t[3:] = J[3:]
+        return J_t, a_t
 
     def _schedule_terms(self, schedule: np.ndarray):
         """Bounds and force targets that depend only on the contact schedule
@@ -621,8 +637,12 @@ class MhpcQp:
         swing = [not np.any(closed0[2 * s : 2 * s + 2]) for s in (0, 1)]
         # Only the normal components are bounded: the pyramid bounds the
         # tangential ones (and zeroes them with the normal force).
+        # An open contact's pyramid rows as equalities (f_t -/+ mu f_z = 0 with f_z = 0): the same set as
+        # the inequalities, but OSQP gives equality rows a stiffer step (on a logged walk the iterations'
+        # median 30 -> 15, p99 95 -> 55, the torques as close to the exact optimum).
+        fric_lb = np.where(np.repeat(closed, 4, axis=1), -OSQP_INFTY, 0.0)
         terms = dict(Fz_lb=lb[0, 2::3].copy(), Fz_ub=ub[0, 2::3].copy(), Uz_lb=lb[1:, 2::3].ravel(),
-                     Uz_ub=ub[1:, 2::3].ravel(),
+                     Uz_ub=ub[1:, 2::3].ravel(), fricF_lb=fric_lb[0].copy(), fricU_lb=fric_lb[1:].ravel(),
                      bounded=bounded, g_force=-2 * self.config.weights.force * F_ref, swing=swing)
         if len(self._schedule_cache) < 64:
             self._schedule_cache[key] = terms
@@ -674,7 +694,7 @@ class MhpcQp:
         a["stance_lb"] = np.where(bounded, sb, -np.inf)
         a["stance_ub"] = np.where(bounded, sb, np.inf)
         # (3e, 3g) force boxes following the schedule
-        for key in ("Fz_lb", "Fz_ub", "Uz_lb", "Uz_ub"):
+        for key in ("Fz_lb", "Fz_ub", "Uz_lb", "Uz_ub", "fricF_lb", "fricU_lb"):
             a[key] = sched[key]
         # (3h) transition and (3f) horizon: moment arms about the current CoM
         # (transition) and the reference CoM of step k (horizon).
@@ -697,7 +717,7 @@ class MhpcQp:
         g[:] = 0.0
         quat = q[self.bq : self.bq + 4]
         R = quat_to_R(*(quat / np.sqrt(quat @ quat)))
-        rpy = tuple(ref[lay.base_rpy])
+        rpy = tuple(ref[lay.base_rpy].tolist())  # floats: numpy scalars are slow in rpy_to_R
         if rpy != self._rpy_cached:
             self._rpy_cached, self._Rd = rpy, rpy_to_R(rpy)
         E = self._Rd @ R.T
@@ -1002,6 +1022,7 @@ class _OsqpBackend:
         l[rows["boxF"]], u[rows["boxF"]] = a["Fz_lb"], a["Fz_ub"]
         l[rows["trans"]] = u[rows["trans"]] = a["trans_b"]
         l[rows["boxU"]], u[rows["boxU"]] = a["Uz_lb"], a["Uz_ub"]
+        l[rows["fricF"]], l[rows["fricU"]] = a["fricF_lb"], a["fricU_lb"]
         Ax = v[self.A_perm]
         if not self._setup_done:
             P = self.P_csc.copy()
