@@ -59,11 +59,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from bruce_drake import ports
 from bruce_drake.models.description import BruceModel
 from bruce_drake.models.joints import NUM_CONTACTS
-from bruce_drake.rotations import yaw as yaw_of
 from bruce_drake.systems.mhpc import Mhpc, ReferenceLayout
 from bruce_drake.systems.walking.gait import SIDES
 from bruce_drake.systems.walking.planner import WalkingPlan
-from bruce_drake.systems.walking.swing import swing_pose
+from bruce_drake.systems.walking.swing import swing_floats
 
 ANCHOR_SIZE = 11  # [odometry point (3), state point (3), yaw offset, point velocity (3), yaw rate]
 _CONTACT_COLUMNS = {"r": slice(0, 2), "l": slice(2, 4)}  # toe and heel of a foot in the contact order
@@ -106,6 +105,7 @@ class StanceFootAnchor(LeafSystem):
         p = m.params
         self._centre = np.array([0.5 * (p.toe[0] + p.heel[0]), 0.0, 0.5 * (p.toe[2] + p.heel[2])])
         self._centre_x = self._centre[0]
+        self._centre_floats = tuple(self._centre.tolist())
         gait = initial_plan.gait
         odo0 = np.zeros(7)  # [r: x, y, yaw, l: x, y, yaw, stance side (0 r, 1 l)]
         for i, side in enumerate(SIDES):
@@ -126,13 +126,14 @@ class StanceFootAnchor(LeafSystem):
         plant, ctx = self._plant, self._ctx
         plant.SetPositionsAndVelocities(ctx, x)
         frame = self._model.foot_frames[side]
-        X = frame.CalcPoseInWorld(ctx)
-        V = frame.CalcSpatialVelocityInWorld(ctx)
-        R = X.rotation().matrix()
-        r = R @ self._centre
-        w = V.rotational()
-        w_cross_r = np.array([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]])
-        return X.translation() + r, V.translational() + w_cross_r, yaw_of(R), w[2]
+        X = frame.CalcPoseInWorld(ctx).GetAsMatrix34()
+        wx, wy, wz, vx, vy, vz = frame.CalcSpatialVelocityInWorld(ctx).get_coeffs().tolist()
+        (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz) = X.tolist()
+        cx, cy, cz = self._centre_floats
+        rx, ry, rz = r00 * cx + r01 * cy + r02 * cz, r10 * cx + r11 * cy + r12 * cz, r20 * cx + r21 * cy + r22 * cz
+        return (np.array([px + rx, py + ry, pz + rz]),
+                np.array([vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx]),
+                math.atan2(r10, r00), wz)
 
     def odometry(self, plan, x, t: float, odo) -> np.ndarray:
         """The odometry state after an update at t (see the class docstring)."""
@@ -170,17 +171,23 @@ class StanceFootAnchor(LeafSystem):
         return out
 
     def _update(self, context, discrete_state):
+        # The update starts from the odometry as it is: a tick on which the
+        # stance foot stays (all but one a step) writes nothing.
         old = context.get_discrete_state(self._odo).get_value()
+        plan, t = self._plan.Eval(context), context.get_time()
+        step = plan.gait.step_at(t)
+        if step is None or ("l" if step.side == "r" else "r") == SIDES[int(round(old[6]))]:
+            return
         x = self._state.Eval(context)
-        # A non-finite state places no foot: the odometry keeps what it had.
-        odo = self.odometry(self._plan.Eval(context), x, context.get_time(), old) if np.all(np.isfinite(x)) else old
-        discrete_state.get_mutable_vector(self._odo).SetFromVector(odo)
+        if not math.isfinite(x.sum()):  # a non-finite state places no foot: the odometry keeps what it had
+            return
+        discrete_state.get_mutable_vector(self._odo).SetFromVector(self.odometry(plan, x, t, old))
 
     def _calc(self, context, output: BasicVector):
         odo = context.get_discrete_state(self._odo).get_value()
         x = self._state.Eval(context)
-        out = self.anchor(x, odo) if np.all(np.isfinite(x)) else np.full(ANCHOR_SIZE, np.nan)
-        if not np.all(np.isfinite(out)):  # a non-finite state: the plan's world as it is
+        out = self.anchor(x, odo) if math.isfinite(x.sum()) else np.full(ANCHOR_SIZE, np.nan)
+        if not math.isfinite(out.sum()):  # a non-finite state: the plan's world as it is
             out = np.zeros(ANCHOR_SIZE)
             i = 3 * int(round(odo[6]))
             out[0:2] = out[3:5] = odo[i:i + 2]
@@ -201,16 +208,6 @@ def anchor_point(anchor, p, v=None, lookahead: float = 0.0):
     return p_out, R @ np.asarray(v, float) + anchor[7:10] + w_cross_r
 
 
-def anchor_points(anchor, p, v, lookahead):
-    """:func:`anchor_point` of n points at once: p, v (n x 3), lookahead (n)."""
-    c, s = math.cos(anchor[6]), math.sin(anchor[6])
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    r = (p - anchor[0:3]) @ R.T
-    p_out = anchor[3:6] + r + np.outer(lookahead, anchor[7:10])
-    w_cross_r = anchor[10] * np.column_stack([-r[:, 1], r[:, 0], np.zeros(len(r))])
-    return p_out, v @ R.T + anchor[7:10] + w_cross_r
-
-
 class MhpcWalkingReference(LeafSystem):
     """See the module docstring."""
 
@@ -220,6 +217,11 @@ class MhpcWalkingReference(LeafSystem):
         self.layout = ReferenceLayout(config.horizon_steps)
         self.ns, self.dt = config.horizon_steps, config.horizon_dt
         self._k_dt = self.dt * np.arange(self.ns + 1)
+        self._tail_rows = ("foot", "foot_vel", "foot_acc", "foot_yaw", "foot_yaw_rate")
+        lay = self.layout
+        order = [lay.contact, lay.base_rpy] + [getattr(lay, name) for name in self._tail_rows]
+        if any(a.stop != b.start for a, b in zip(order, order[1:])) or order[-1].stop != lay.size:
+            raise AssertionError("MhpcWalkingReference: the reference's rows after x_d are not consecutive")
         m = model
         self.mass = m.plant.CalcTotalMass(m.plant.CreateDefaultContext())
         p = m.params
@@ -277,65 +279,99 @@ class MhpcWalkingReference(LeafSystem):
         the anchor's, yaws and yaw rates offset by its.
 
         The numbers of :meth:`swing` and ``plan.base_yaw``, computed once per
-        tick: the gait's step at t and t -/+ the difference step is looked
-        up once for both feet, and a foot on the ground at all three (the
-        stance foot; both in double support) has zero velocity and
-        acceleration without sampling it there (a swing lasts far longer
+        tick in plain floats (numpy's per-call overhead on 3-vectors was most
+        of this tick's cost): the gait's step at t and t -/+ the difference
+        step is looked up once for both feet, and a foot on the ground at all
+        three (the stance foot; both in double support) has zero velocity
+        and acceleration without sampling it there (a swing lasts far longer
         than two difference steps, so that foot cannot have swung in
         between)."""
-        ns, lay, h = self.ns, self.layout, self._h
+        ns, lay, h, dt = self.ns, self.layout, self._h, self.dt
         out = np.zeros(lay.size)
-        lookahead = self._k_dt
-        c, cd = plan.com_many(t + lookahead)
-        if anchor is not None:
-            c, cd = anchor_points(anchor, c, cd, lookahead)
+        c, cd = plan.solution.states_every(t, dt, ns + 1)  # (ns + 1) x 2; the plan's CoM height, no vertical rate
         x_d = out[lay.x_d].reshape(ns + 1, 9)
-        x_d[:, 0:3], x_d[:, 3:6] = c, self.mass * cd
+        z = plan.com_height
+        if anchor is None:
+            x_d[:, 0:2] = c
+            x_d[:, 2] = z
+            x_d[:, 3:5] = self.mass * cd
+            ca, sa, yaw_offset, yaw_rate_offset = 1.0, 0.0, 0.0, 0.0
+        else:
+            a = anchor = anchor.tolist()  # floats: numpy scalars are slow in the arithmetic below
+            yaw_offset, yaw_rate_offset = a[6], a[10]
+            ca, sa = math.cos(yaw_offset), math.sin(yaw_offset)
+            look = self._k_dt
+            R_T = np.array([[ca, sa], [-sa, ca]])
+            r = (c - a[0:2]) @ R_T  # R(yaw offset) (c - p_odo) per row
+            x_d[:, 0:2] = r + np.outer(look, a[7:9]) + a[3:5]
+            x_d[:, 2] = look * a[9] + (a[5] + (z - a[2]))
+            v = cd @ R_T + a[7:9]
+            v[:, 0] -= yaw_rate_offset * r[:, 1]  # (0, 0, yaw rate) x r
+            v[:, 1] += yaw_rate_offset * r[:, 0]
+            x_d[:, 3:5] = self.mass * v
+            x_d[:, 5] = self.mass * a[9]
         gait = plan.gait
-        contact = out[lay.contact].reshape(ns, NUM_CONTACTS)
-        contact[:] = 1.0
+        tail = [1.0] * (NUM_CONTACTS * ns)  # contact, base_rpy, then the feet's rows (consecutive in the layout)
         for k in range(ns):
-            step = gait.step_at(t + k * self.dt)
+            step = gait.step_at(t + k * dt)
             if step is not None:  # the swinging foot's toe and heel open
-                contact[k, _CONTACT_COLUMNS[step.side]] = 0.0
+                i = NUM_CONTACTS * k + _CONTACT_COLUMNS[step.side].start
+                tail[i] = tail[i + 1] = 0.0
         steps = (gait.step_at(t - h), gait.step_at(t), gait.step_at(t + h))
-        swing, yaws = [], 0.0
+        feet = gait.feet_at(t)
+        rows = {"foot": [], "foot_vel": [], "foot_acc": [], "foot_yaw": [], "foot_yaw_rate": []}
+        yaws = 0.0
         for side in SIDES:
-            p, v, yaw, yaw_rate = self._sole_centre(plan, side, t, steps[1])
+            (px, py, pz, yaw), (vx, vy, vz, yaw_rate) = self._sole_floats(plan, side, t, steps[1], feet)
             yaws += yaw
             if any(st is not None and st.side == side for st in steps):
-                a = (self._sole_centre(plan, side, t + h, steps[2])[1]
-                     - self._sole_centre(plan, side, t - h, steps[0])[1]) / (2.0 * h)
+                _, (vx1, vy1, vz1, _) = self._sole_floats(plan, side, t + h, steps[2], None)
+                _, (vx0, vy0, vz0, _) = self._sole_floats(plan, side, t - h, steps[0], None)
+                ax, ay, az = (vx1 - vx0) / (2.0 * h), (vy1 - vy0) / (2.0 * h), (vz1 - vz0) / (2.0 * h)
             else:  # on the ground at t and t -/+ h: v is zero at both
-                a = np.zeros(3)
-            self._sink(steps[1], side, t, p, v, a)
-            swing.append((p, v, a, yaw, yaw_rate))
-        yaw = 0.5 * yaws  # plan.base_yaw(t): the feet's mean yaw
-        if anchor is not None:
-            yaw += anchor[6]
-            c, s = math.cos(anchor[6]), math.sin(anchor[6])
-            R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            swing = [(*anchor_point(anchor, p, v), R @ a, fy + anchor[6], fyd + anchor[10])
-                     for p, v, a, fy, fyd in swing]
-        out[lay.base_rpy.stop - 1] = yaw
-        for i, (p, v, a, fy, fyd) in enumerate(swing):
-            out[lay.foot.start + 3 * i : lay.foot.start + 3 * i + 3] = p
-            out[lay.foot_vel.start + 3 * i : lay.foot_vel.start + 3 * i + 3] = v
-            out[lay.foot_acc.start + 3 * i : lay.foot_acc.start + 3 * i + 3] = a
-            out[lay.foot_yaw.start + i] = fy
-            out[lay.foot_yaw_rate.start + i] = fyd
+                ax = ay = az = 0.0
+            pz, vz, az = self._sink_z(steps[1], side, t, pz, vz, az)
+            if anchor is not None:
+                dx, dy = px - a[0], py - a[1]
+                rx, ry = ca * dx - sa * dy, sa * dx + ca * dy
+                px, py, pz = a[3] + rx, a[4] + ry, a[5] + (pz - a[2])
+                vx, vy, vz = (ca * vx - sa * vy + a[7] - yaw_rate_offset * ry,
+                              sa * vx + ca * vy + a[8] + yaw_rate_offset * rx, vz + a[9])
+                ax, ay = ca * ax - sa * ay, sa * ax + ca * ay
+            rows["foot"] += (px, py, pz)
+            rows["foot_vel"] += (vx, vy, vz)
+            rows["foot_acc"] += (ax, ay, az)
+            rows["foot_yaw"].append(yaw + yaw_offset)
+            rows["foot_yaw_rate"].append(yaw_rate + yaw_rate_offset)
+        tail += [0.0, 0.0, 0.5 * yaws + yaw_offset]  # plan.base_yaw(t): the feet's mean yaw
+        for name in self._tail_rows:
+            tail += rows[name]
+        out[lay.contact.start :] = tail
         return out
 
-    def _sole_centre(self, plan, side: str, t: float, step):
-        """:meth:`sole_centre` with the gait's step at t given (``plan.foot``'s numbers)."""
+    def _sink_z(self, step, side: str, t: float, pz: float, vz: float, az: float):
+        """:meth:`_sink` on the vertical components alone (the only ones it moves)."""
+        if self.touchdown_depth > 0 and step is not None and step.side == side:
+            T = step.t_touchdown - step.t_liftoff
+            s = min(max((t - step.t_liftoff) / T, 0.0), 1.0)
+            d = self.touchdown_depth
+            return pz - d * s * s, vz - 2.0 * d * s / T, az - 2.0 * d / (T * T)
+        return pz, vz, az
+
+    def _sole_floats(self, plan, side: str, t: float, step, feet):
+        """:meth:`sole_centre` with the gait's step at t given, as floats:
+        ((x, y, z, yaw), (xd, yd, zd, yaw rate)) of the sole centre
+        (:func:`swing_pose` of a swinging foot; ``feet``: ``gait.feet_at(t)``
+        when known)."""
+        cx = self._centre_x
         if step is not None and step.side == side:
-            pose, vel = swing_pose(step.start, step.target, plan.apex, t, step.t_liftoff, step.t_touchdown)
+            (x, y, z, yaw), (xd, yd, zd, yawd) = swing_floats(step.start, step.target, plan.apex, t, step.t_liftoff,
+                                                              step.t_touchdown)
         else:
-            f = plan.gait.feet_at(t)[side]
-            pose, vel = np.array([f[0], f[1], 0.0, f[2]]), np.zeros(4)
-        u = np.array([np.cos(pose[3]), np.sin(pose[3]), 0.0])
-        du = np.array([-u[1], u[0], 0.0]) * vel[3]
-        return pose[:3] + self._centre_x * u, vel[:3] + self._centre_x * du, pose[3], vel[3]
+            f = (feet if feet is not None else plan.gait.feet_at(t))[side]
+            x, y, z, yaw, xd, yd, zd, yawd = float(f[0]), float(f[1]), 0.0, float(f[2]), 0.0, 0.0, 0.0, 0.0
+        c, s = math.cos(yaw), math.sin(yaw)
+        return (x + cx * c, y + cx * s, z, yaw), (xd - cx * s * yawd, yd + cx * c * yawd, zd, yawd)
 
     def _calc(self, context, output: BasicVector):
         anchor = self._anchor.Eval(context) if self._anchor.HasValue(context) else None

@@ -52,6 +52,7 @@ iterates and its adapted step size), so that one planner gives the same
 plans in every Context.
 """
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -182,6 +183,25 @@ class MpcSolution:
         c = p + (c0 - p) * ch + cd0 / self.omega * sh
         cd = (c0 - p) * self.omega * sh + cd0 * ch
         return c, cd
+
+    def states_every(self, t: float, step: float, n: int):
+        """:meth:`states_at` at t + k ``step``, k = 0 .. n - 1: CoM (n x 2)
+        and its velocity (n x 2). With ``step`` the solution's dt the
+        times share their place within a sample, so the n states are the
+        boundary states k0 .. k0 + n - 1 propagated by one common time (two
+        hyperbolic functions instead of 2 n)."""
+        N, dt = len(self.zmp), self.dt
+        tau = t - self.t0
+        k0 = int(tau // dt) if tau >= 0.0 else -1
+        if step != dt or k0 < 0 or k0 + n > N:  # off the grid or clamped at an end: time by time
+            return self.states_at(t + step * np.arange(n))
+        x = self.boundary_states()[k0 : k0 + n]
+        p = self.zmp[k0 : k0 + n]
+        h = self.omega * (tau - k0 * dt)
+        ch, sh = math.cosh(h), math.sinh(h)
+        c0, cd0 = x[:, :, 0], x[:, :, 1]
+        e = c0 - p
+        return p + e * ch + cd0 * (sh / self.omega), e * (self.omega * sh) + cd0 * ch
 
     def _state_at_boundary(self, k: int) -> np.ndarray:
         """The state (rows x, y; columns c, c') at the start of sample k."""

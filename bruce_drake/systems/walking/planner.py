@@ -23,16 +23,20 @@ stance foot's heel-toe line.
 plan held in state, or at an MPC sample the new one made from it, so that
 a tracker ticking at that instant tracks the new plan); it samples the CoM
 plan, the contact schedule and the feet at any time of the MPC horizon.
-The periodic update (``rate_hz``) keeps it as the state, with
-``reference`` (``REFERENCE_FIELDS``, the instantaneous targets) and
-``diagnostics`` (``DIAGNOSTIC_FIELDS``, the planner's figures) at that
-tick, held until the next.
+The periodic update keeps it as the state at every MPC sample (the plan
+changes only there; with ``plan_worker``, also one tick of ``rate_hz``
+later, when the next solve is handed to the worker). ``reference``
+(``REFERENCE_FIELDS``, the instantaneous targets) and ``diagnostics``
+(``DIAGNOSTIC_FIELDS``, the planner's figures) are the held plan's at the
+last tick of ``rate_hz`` (k / rate_hz), held until the next.
 ``com_state`` (6, optional: CoM position and velocity in world, from an
 estimator): when connected, the MPC replans from it (its horizontal part)
 instead of its own prediction. Replanning the plan from the measured CoM
 lets the plan follow the robot's errors instead of correcting them: the
 closed-loop walk leaves it unconnected.
 """
+
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -43,7 +47,7 @@ from bruce_drake.rotations import yaw as yaw_of
 from bruce_drake.systems.walking.config import WalkingParams
 from bruce_drake.systems.walking.gait import SIDES, GaitPlan, plan_footsteps
 from bruce_drake.systems.walking.lipm_mpc import LipmMpc, MpcSolution, SoleGeometry
-from bruce_drake.systems.walking.swing import swing_pose
+from bruce_drake.systems.walking.swing import swing_floats, swing_pose
 from bruce_drake.systems.walking.whole_body import PlannedContactFeedforward, PlannedMotion
 
 
@@ -94,7 +98,8 @@ class WalkingPlan:
     def com(self, t: float):
         """CoM position, velocity, acceleration (3 each) and the CoP (2) at t."""
         c, cd, a, p = self.solution.state_at(t)
-        return np.r_[c, self.com_height], np.r_[cd, 0.0], np.r_[a, 0.0], p
+        return (np.array([c[0], c[1], self.com_height]), np.array([cd[0], cd[1], 0.0]), np.array([a[0], a[1], 0.0]),
+                p)
 
     def com_many(self, times: np.ndarray):
         """CoM positions and velocities (n x 3 each) at several times (:meth:`com`)."""
@@ -112,6 +117,13 @@ class WalkingPlan:
             return swing_pose(step.start, step.target, self.apex, t, step.t_liftoff, step.t_touchdown)
         f = self.gait.feet_at(t)[side]
         return np.array([f[0], f[1], 0.0, f[2]]), np.zeros(4)
+
+    def foot_floats(self, side: str, t: float, step):
+        """:meth:`foot` as two 4-tuples of floats, with the gait's step at t given."""
+        if step is not None and step.side == side:
+            return swing_floats(step.start, step.target, self.apex, t, step.t_liftoff, step.t_touchdown)
+        f = self.gait.feet_at(t)[side]
+        return (float(f[0]), float(f[1]), 0.0, float(f[2])), (0.0, 0.0, 0.0, 0.0)
 
     def base_yaw(self, t: float):
         (pr, vr), (pl, vl) = self.foot("r", t), self.foot("l", t)
@@ -170,15 +182,21 @@ class WalkingPlanner(LeafSystem):
         # connected, the MPC replans from it instead of its own prediction.
         self._com_state = self.DeclareVectorInputPort("com_state", 6)
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self.initial_plan))
-        # The time of the last tick: ``reference`` and ``diagnostics`` are the
-        # held plan's at that time, computed when asked for (closed loop
-        # reads neither on its ticks: the logger samples the diagnostics).
-        self._tick_index = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / p.rate_hz, 0.0, self._update)
-        self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # one tick on demand (tests, tools)
+        # The plan changes only at an MPC sample: the update runs there (and,
+        # handing the next solve to the worker, one tick later) instead of on
+        # every tick, where it would store the plan it holds.
+        dt = self.mpc.dt
+        self._tick_period = 1.0 / p.rate_hz
+        self.DeclarePeriodicUnrestrictedUpdateEvent(dt, 0.0, self._update)
+        if p.plan_worker:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(dt, min(self._tick_period, 0.5 * dt), self._update)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # an update on demand (tests, tools)
         self._plan = self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(self.initial_plan),
                                                     self._calc_plan)
-        held = {self.all_state_ticket()}
+        # ``reference`` and ``diagnostics``: the held plan's at the last tick,
+        # computed when asked for (closed loop reads neither on its ticks:
+        # the logger samples the diagnostics).
+        held = {self.time_ticket(), self.all_state_ticket()}
         self.DeclareVectorOutputPort("reference", REFERENCE_SIZE, lambda c, o: o.SetFromVector(self._held(c)[0]),
                                      prerequisites_of_calc=held)
         self.DeclareVectorOutputPort("diagnostics", DIAGNOSTIC_SIZE,
@@ -245,9 +263,10 @@ class WalkingPlanner(LeafSystem):
     def outputs(self, plan: WalkingPlan, t: float):
         """The reference (``REFERENCE_FIELDS``) and the diagnostics
         (``DIAGNOSTIC_FIELDS``) at t."""
-        contact = plan.contacts(t)
+        step = self.gait.step_at(t)
+        contact = {side: float(not (step is not None and step.side == side)) for side in SIDES}  # plan.contacts
         c, cd, a, zmp = plan.com(t)
-        feet = {s: plan.foot(s, t) for s in SIDES}
+        feet = {s: plan.foot_floats(s, t, step) for s in SIDES}
         yaw = 0.5 * (feet["r"][0][3] + feet["l"][0][3])  # as plan.base_yaw
         yaw_rate = 0.5 * (feet["r"][1][3] + feet["l"][1][3])
         ref = np.zeros(REFERENCE_SIZE)
@@ -255,10 +274,8 @@ class WalkingPlanner(LeafSystem):
         ref[F["com"]], ref[F["com_velocity"]], ref[F["com_acceleration"]], ref[F["zmp"]] = c, cd, a, zmp
         ref[F["base_yaw"]], ref[F["base_yaw_rate"]] = yaw, yaw_rate
         ref[F["contacts"]] = [contact["r"], contact["r"], contact["l"], contact["l"]]
-        for s in SIDES:
-            ref[F[f"{s}_foot"]], ref[F[f"{s}_foot_velocity"]] = feet[s]
+        ref[F["r_foot"].start : F["l_foot_velocity"].stop] = feet["r"][0] + feet["r"][1] + feet["l"][0] + feet["l"][1]
 
-        step = self.gait.step_at(t)
         nxt = self.gait.next_step_after(t)
         d = np.zeros(DIAGNOSTIC_SIZE)
         D = DIAGNOSTIC_FIELDS
@@ -266,7 +283,7 @@ class WalkingPlanner(LeafSystem):
         d[D["contact_plan"]] = [contact["r"], contact["l"]]
         d[D["step_index"]] = nxt.index if nxt is not None else len(self.gait.steps)
         d[D["swing_side"]] = 0.0 if step is None else (1.0 if step.side == "l" else -1.0)
-        d[D["r_foot_plan"]], d[D["l_foot_plan"]] = feet["r"][0], feet["l"][0]
+        d[D["r_foot_plan"].start : D["l_foot_plan"].stop] = feet["r"][0] + feet["l"][0]
         d[D["base_yaw_plan"]] = yaw
         d[D["mpc_solve_time_ms"]] = 1e3 * plan.solution.solve_time_s
         d[D["mpc_ok"]] = float(plan.solution.status == "solved")
@@ -277,10 +294,18 @@ class WalkingPlanner(LeafSystem):
         com_state = self._com_state.Eval(context) if self._com_state.HasValue(context) else None
         output.set_value(self.replan(held, context.get_time(), com_state))
 
+    def last_tick(self, t: float) -> float:
+        """The time of the last tick of ``rate_hz`` at or before t: k period,
+        as the simulator's periodic events place them."""
+        period = self._tick_period
+        k = math.floor(t / period + 1e-9)
+        tk = k * period
+        return tk if tk <= t else (k - 1) * period
+
     def _held(self, context):
         """(reference, diagnostics) of the held plan at the last tick."""
         plan = context.get_abstract_state(self._plan_index).get_value()
-        return self.outputs(plan, context.get_discrete_state(self._tick_index).GetAtIndex(0))
+        return self.outputs(plan, self.last_tick(context.get_time()))
 
     def _update(self, context, state):
         plan = self._plan.Eval(context)
@@ -294,4 +319,3 @@ class WalkingPlanner(LeafSystem):
             # (0.1-0.3 ms each) on two ticks, the worker one tick less.
             self._ahead.submit(*self._solve_arguments(sol, sol.t0 + sol.dt, None))
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
-        state.get_mutable_discrete_state(self._tick_index).SetAtIndex(0, context.get_time())
