@@ -17,7 +17,14 @@ timed as it runs, the wait for the worker included.
 
 Every figure is printed as median / p99 / max in ms, as a fraction of the
 behaviour's period, and as a ratio to the standing MHPC's median measured
-in the same run (the machine's speed drifts 2-3x; compare ratios).
+in the same run (the machine's speed drifts 2-3x; compare ratios). The
+standing reference is replayed again after every behaviour, and each ratio
+is to the mean of the two standing medians measured on either side of it:
+a machine whose load changes during the run moves both alike. Beside the
+wall time, the tick's CPU time (the main thread's, ``time.thread_time``:
+what the side computes, without the time the scheduler gave to other
+processes; a worker process's solve is not in it) and its ratio to the
+standing CPU median.
 """
 
 import argparse
@@ -108,8 +115,9 @@ class ReplayRobot(Diagram):
         builder.BuildInto(self)
 
 
-def replay(scenario, logs: dict, period: float) -> np.ndarray:
-    """The wall time [s] of each controller period of the side alone on the logged robot outputs."""
+def replay(scenario, logs: dict, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """The wall time and the main thread's CPU time [s] of each controller
+    period of the side alone on the logged robot outputs."""
     builder = DiagramBuilder()
     robot = builder.AddNamedSystem("robot", ReplayRobot(logs))
     model = make_bruce_plant(resolve_params(controller_model_config(scenario)))
@@ -123,12 +131,12 @@ def replay(scenario, logs: dict, period: float) -> np.ndarray:
         simulator.Initialize()
         end = logs[ports.JOINT_STATE][0][-1]
         n = int(end / period)
-        ticks = np.zeros(n)
+        wall, cpu = np.zeros(n), np.zeros(n)
         for k in range(1, n + 1):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             simulator.AdvanceTo(k * period)
-            ticks[k - 1] = time.perf_counter() - t0
-        return ticks[5:]  # the first ticks warm caches (and the worker's first reply)
+            wall[k - 1], cpu[k - 1] = time.perf_counter() - t0, time.thread_time() - c0
+        return wall[5:], cpu[5:]  # the first ticks warm caches (and the worker's first reply)
     finally:
         for close in side.close:
             close()
@@ -144,26 +152,46 @@ def main():
               if i == 0 or not args.only or any(w in b.name for w in args.only)]
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; ticks are wall time per controller "
           "period of the side alone on a logged closed-loop run")
+
+    def replays(scenario, rec, period):
+        runs = [replay(scenario, rec["logs"], period) for _ in range(args.repeats)]
+        return np.concatenate([w for w, _ in runs]), np.concatenate([c for _, c in runs])
+
+    reference = chosen[0]
+    ref_scenario = load_scenario(reference.example, reference.overrides)
+    ref_period = controller_period(ref_scenario)
+    ref_rec = record(ref_scenario)
+    refs = [replays(ref_scenario, ref_rec, ref_period)]  # before the first behaviour, then after each
     rows = []
-    for b in chosen:
+    for b in chosen[1:]:
         scenario = load_scenario(b.example, b.overrides)
         assert isinstance(scenario.robot, Sim)
         period = controller_period(scenario)
         rec = record(scenario)
-        ticks = np.concatenate([replay(scenario, rec["logs"], period) for _ in range(args.repeats)])
-        rows.append((b, period, ticks, scenario.duration / rec["wall"]))
-    ref = np.median(rows[0][2])
+        wall, cpu = replays(scenario, rec, period)
+        refs.append(replays(ref_scenario, ref_rec, ref_period))
+        rows.append((b, period, wall, cpu, scenario.duration / rec["wall"], refs[-2:]))
+    ref_wall, ref_cpu = np.concatenate([w for w, _ in refs]), np.concatenate([c for _, c in refs])
+    rows.insert(0, (reference, ref_period, ref_wall, ref_cpu, ref_scenario.duration / ref_rec["wall"],
+                    [(ref_wall, ref_cpu)]))
     print(f"\n{'behaviour':28s} {'period':>7s} {'median':>7s} {'p99':>7s} {'max':>7s}   "
-          f"{'median':>6s} {'p99':>6s} {'max':>6s}   {'median /':>9s}  {'closed loop':>11s}")
+          f"{'median':>6s} {'p99':>6s} {'max':>6s}   {'median /':>9s}   {'CPU':>6s} {'CPU':>6s} {'median /':>9s}"
+          f"  {'closed loop':>11s}")
     print(f"{'':28s} {'[ms]':>7s} {'[ms]':>7s} {'[ms]':>7s} {'[ms]':>7s}   {'(fraction of period)':>20s}   "
-          f"{'standing':>9s}  {'RTF':>11s}")
-    for b, period, ticks, rtf in rows:
-        med, p99, mx = np.median(ticks), np.percentile(ticks, 99), ticks.max()
+          f"{'standing':>9s}   {'median':>6s} {'p99':>6s} {'standing':>9s}  {'RTF':>11s}")
+    for b, period, wall, cpu, rtf, around in rows:
+        med, p99, mx = np.median(wall), np.percentile(wall, 99), wall.max()
+        ref_med = np.mean([np.median(w) for w, _ in around])
+        ref_cpu_med = np.mean([np.median(c) for _, c in around])
         print(f"{b.name:28s} {1e3 * period:7.2f} {1e3 * med:7.3f} {1e3 * p99:7.3f} {1e3 * mx:7.2f}   "
-              f"{med / period:6.2f} {p99 / period:6.2f} {mx / period:6.2f}   {med / ref:9.2f}  {rtf:11.2f}")
-    print(f"\n(reference: the standing MHPC tick, median {1e3 * ref:.3f} ms in this run; 'closed loop RTF': the "
-          "recording run's real-time factor, robot block included)")
-
+              f"{med / period:6.2f} {p99 / period:6.2f} {mx / period:6.2f}   {med / ref_med:9.2f}   "
+              f"{1e3 * np.median(cpu):6.3f} {1e3 * np.percentile(cpu, 99):6.3f} {np.median(cpu) / ref_cpu_med:9.2f}"
+              f"  {rtf:11.2f}")
+    meds = ", ".join(f"{1e3 * np.median(w):.3f}" for w, _ in refs)
+    print(f"\n(reference: the standing MHPC tick, replayed before the first behaviour and after each, medians "
+          f"{meds} ms in this run; a ratio is to the mean of the two on either side of the behaviour (the standing "
+          "row: its pooled ticks); CPU: the main thread's CPU time per tick [ms]; 'closed loop RTF': the recording run's "
+          "real-time factor, robot block included)")
 
 if __name__ == "__main__":
     main()
