@@ -197,10 +197,12 @@ class WalkingPlanner(LeafSystem):
         # computed when asked for (closed loop reads neither on its ticks:
         # the logger samples the diagnostics).
         held = {self.time_ticket(), self.all_state_ticket()}
-        self.DeclareVectorOutputPort("reference", REFERENCE_SIZE, lambda c, o: o.SetFromVector(self._held(c)[0]),
+        self.DeclareVectorOutputPort("reference", REFERENCE_SIZE,
+                                     lambda c, o: o.SetFromVector(self._held(c, self.reference_at)),
                                      prerequisites_of_calc=held)
         self.DeclareVectorOutputPort("diagnostics", DIAGNOSTIC_SIZE,
-                                     lambda c, o: o.SetFromVector(self._held(c)[1]), prerequisites_of_calc=held)
+                                     lambda c, o: o.SetFromVector(self._held(c, self.diagnostics_at)),
+                                     prerequisites_of_calc=held)
 
     def _set_whole_body_cop_offset(self, plan: WalkingPlan) -> None:
         """Runs the plan as the planner will (the MPC replanning from its own
@@ -263,19 +265,30 @@ class WalkingPlanner(LeafSystem):
     def outputs(self, plan: WalkingPlan, t: float):
         """The reference (``REFERENCE_FIELDS``) and the diagnostics
         (``DIAGNOSTIC_FIELDS``) at t."""
+        return self.reference_at(plan, t), self.diagnostics_at(plan, t)
+
+    def _sample(self, plan: WalkingPlan, t: float):
+        """What both outputs read at t: the step, the contacts, the CoM and the feet."""
         step = self.gait.step_at(t)
         contact = {side: float(not (step is not None and step.side == side)) for side in SIDES}  # plan.contacts
-        c, cd, a, zmp = plan.com(t)
         feet = {s: plan.foot_floats(s, t, step) for s in SIDES}
-        yaw = 0.5 * (feet["r"][0][3] + feet["l"][0][3])  # as plan.base_yaw
-        yaw_rate = 0.5 * (feet["r"][1][3] + feet["l"][1][3])
+        return step, contact, plan.com(t), feet
+
+    def reference_at(self, plan: WalkingPlan, t: float) -> np.ndarray:
+        """The reference (``REFERENCE_FIELDS``) at t."""
+        _, contact, (c, cd, a, zmp), feet = self._sample(plan, t)
         ref = np.zeros(REFERENCE_SIZE)
         F = REFERENCE_FIELDS
         ref[F["com"]], ref[F["com_velocity"]], ref[F["com_acceleration"]], ref[F["zmp"]] = c, cd, a, zmp
-        ref[F["base_yaw"]], ref[F["base_yaw_rate"]] = yaw, yaw_rate
+        ref[F["base_yaw"]] = 0.5 * (feet["r"][0][3] + feet["l"][0][3])  # as plan.base_yaw
+        ref[F["base_yaw_rate"]] = 0.5 * (feet["r"][1][3] + feet["l"][1][3])
         ref[F["contacts"]] = [contact["r"], contact["r"], contact["l"], contact["l"]]
         ref[F["r_foot"].start : F["l_foot_velocity"].stop] = feet["r"][0] + feet["r"][1] + feet["l"][0] + feet["l"][1]
+        return ref
 
+    def diagnostics_at(self, plan: WalkingPlan, t: float) -> np.ndarray:
+        """The diagnostics (``DIAGNOSTIC_FIELDS``) at t."""
+        step, contact, (c, cd, _, zmp), feet = self._sample(plan, t)
         nxt = self.gait.next_step_after(t)
         d = np.zeros(DIAGNOSTIC_SIZE)
         D = DIAGNOSTIC_FIELDS
@@ -284,10 +297,10 @@ class WalkingPlanner(LeafSystem):
         d[D["step_index"]] = nxt.index if nxt is not None else len(self.gait.steps)
         d[D["swing_side"]] = 0.0 if step is None else (1.0 if step.side == "l" else -1.0)
         d[D["r_foot_plan"].start : D["l_foot_plan"].stop] = feet["r"][0] + feet["l"][0]
-        d[D["base_yaw_plan"]] = yaw
+        d[D["base_yaw_plan"]] = 0.5 * (feet["r"][0][3] + feet["l"][0][3])
         d[D["mpc_solve_time_ms"]] = 1e3 * plan.solution.solve_time_s
         d[D["mpc_ok"]] = float(plan.solution.status == "solved")
-        return ref, d
+        return d
 
     def _calc_plan(self, context, output):
         held: WalkingPlan = context.get_abstract_state(self._plan_index).get_value()
@@ -302,10 +315,10 @@ class WalkingPlanner(LeafSystem):
         tk = k * period
         return tk if tk <= t else (k - 1) * period
 
-    def _held(self, context):
-        """(reference, diagnostics) of the held plan at the last tick."""
+    def _held(self, context, output):
+        """``output`` (reference_at or diagnostics_at) of the held plan at the last tick."""
         plan = context.get_abstract_state(self._plan_index).get_value()
-        return self.outputs(plan, self.last_tick(context.get_time()))
+        return output(plan, self.last_tick(context.get_time()))
 
     def _update(self, context, state):
         plan = self._plan.Eval(context)
