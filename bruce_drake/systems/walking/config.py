@@ -65,12 +65,15 @@ class Walk:
     # the iterations' p99 175 -> 90 (median 35 -> 30), the QP's p99 about
     # 0.35 ms less, its solutions as close to the exact optimum (torque RMS
     # 0.023 against 0.019 N m). The 22 s walk's figures move as with any
-    # change of the solves (footsteps 0.30 -> 0.35 mm mean); adapting rho
-    # every 50 iterations and 5 equilibration passes as well saved 0.05 ms
-    # more but moved them further (0.41 mm).
+    # change of the solves (footsteps 0.30 -> 0.35 mm mean). Five Ruiz
+    # equilibration passes instead of ten: the scaling is redone on every
+    # tick's matrix update, and with an open contact's pyramid rows as
+    # equalities (mhpc_qp) five pass for ten (on the logged walk: the
+    # update about 20 us shorter, the iterations the same, the torques as
+    # close to the exact optimum).
     mhpc: Mhpc = field(default_factory=lambda: Mhpc(
         horizon_steps=6, horizon_dt=0.04, weights=MhpcWeights(swing_foot=100.0, com=10.0),
-        gains=MhpcGains(com_kp=900.0, com_kd=60.0), osqp=OsqpSettings(check_dualgap=False)))
+        gains=MhpcGains(com_kp=900.0, com_kd=60.0), osqp=OsqpSettings(check_dualgap=False, scaling=5)))
     # closed_loop: a swinging leg follows the open-loop tracker's joint
     # targets with the joint PD (kp, kd above) instead of the MHPC's torques.
     # Off: the MHPC's swing task follows the swing trajectory itself, and
