@@ -131,6 +131,33 @@ def test_transition_matches_plant_momentum(model, qp, reference):
     np.testing.assert_allclose(x1[0:3], p0 + qp.dt * x1[3:6] / model.mass, atol=1e-4)
 
 
+def test_an_open_contacts_pyramid_rows_are_equalities(model, config, reference):
+    """In the osqp backend an open contact's pyramid rows are equalities
+    (the same set as the inequalities with its normal force at zero, which
+    OSQP reaches in fewer iterations); a closed contact's stay one-sided.
+    The lifted foot carries no force either way."""
+    from bruce_drake.systems.mhpc_qp import NC, OSQP_INFTY
+
+    qp = MhpcQp(model, config)
+    lay = qp.ref_layout
+    x_d, _, rpy, feet = lay.unpack(reference.copy())
+    schedule = np.tile([1.0, 1.0, 0.0, 0.0], (config.horizon_steps, 1))  # the left foot lifted
+    sol = qp.solve(standing_state(model), lay.pack(x_d, schedule, rpy, feet))
+    assert sol["ok"]
+    b = qp.backend
+    fricF = slice(b.rows["fricF"].start, b.rows["fricF"].stop)
+    l, u = b.l[fricF].reshape(NC, 4), b.u[fricF].reshape(NC, 4)
+    np.testing.assert_array_equal(l[:2], -OSQP_INFTY)  # right toe, heel: |f_t| <= mu f_z
+    np.testing.assert_array_equal(l[2:], 0.0)  # left toe, heel: equalities
+    np.testing.assert_array_equal(u, 0.0)
+    lU = b.l[b.rows["fricU"]].reshape(config.horizon_steps - 1, NC, 4)
+    np.testing.assert_array_equal(lU[:, 2:], 0.0)
+    np.testing.assert_array_equal(lU[:, :2], -OSQP_INFTY)
+    np.testing.assert_allclose(sol["F"].reshape(NC, 3)[2:], 0.0, atol=1e-3)
+    U = sol["z"][qp.L.U].reshape(-1, NC, 3)
+    np.testing.assert_allclose(U[:, 2:], 0.0, atol=1e-3)
+
+
 def test_backends_agree(model, config, qp, reference):
     mp = MhpcQp(model, Mhpc(backend="mathprog"))
     x = standing_state(model, base_velocity=(0.05, 0.0, 0.0))

@@ -175,6 +175,78 @@ def test_closed_loop_reference_follows_the_plan(paper_model, planner):
     assert foot.shape == (2, 3)
 
 
+def test_closed_loop_reference_is_the_plan_sampled_point_by_point(paper_model, planner):
+    """The reference's per-tick arithmetic gives the numbers of the plan's own
+    samplers (plan.com_many, the swing reference of :meth:`swing`, the
+    contact schedule), carried by the anchor point by point
+    (:func:`anchor_point`), at instants in double support, in swing, at
+    liftoff and at touchdown."""
+    from bruce_drake.systems.mhpc import Mhpc
+    from bruce_drake.systems.walking.closed_loop import MhpcWalkingReference, anchor_point
+
+    plan = planner.initial_plan
+    config = Mhpc(horizon_steps=6, horizon_dt=0.04)
+    adapter = MhpcWalkingReference(paper_model, plan, config, touchdown_depth=0.002)
+    lay, ns, dt = adapter.layout, adapter.ns, adapter.dt
+    anchor = np.array([0.01, -0.02, 0.0, 0.013, -0.018, 0.001, 0.02, 0.003, -0.002, 0.001, 0.04])
+    step = plan.gait.steps[0]
+    for t in (0.3, step.t_liftoff, step.t_liftoff + 0.1, step.t_touchdown - 0.002, step.t_touchdown):
+        for a in (None, anchor):
+            got = adapter.reference(plan, t, a)
+            x_d, contact, rpy, _ = lay.unpack(got)
+            c, cd = plan.com_many(t + dt * np.arange(ns + 1))
+            for k in range(ns + 1):
+                p, v = (c[k], cd[k]) if a is None else anchor_point(a, c[k], cd[k], k * dt)
+                np.testing.assert_allclose(x_d[k, 0:3], p, atol=1e-12)
+                np.testing.assert_allclose(x_d[k, 3:6], adapter.mass * v, atol=1e-12)
+            for k in range(ns):
+                want = plan.contacts(t + k * dt)
+                np.testing.assert_array_equal(contact[k], [want["r"], want["r"], want["l"], want["l"]])
+            offset, rate = (0.0, 0.0) if a is None else (a[6], a[10])
+            assert rpy[2] == pytest.approx(plan.base_yaw(t)[0] + offset, abs=1e-12)
+            pos, vel, acc, yaws, yaw_rates = lay.swing(got)
+            c6, s6 = np.cos(offset), np.sin(offset)
+            R = np.array([[c6, -s6, 0.0], [s6, c6, 0.0], [0.0, 0.0, 1.0]])
+            for i, side in enumerate(("r", "l")):
+                p, v, acc_want, yaw, yaw_rate = adapter.swing(plan, side, t)
+                if a is not None:
+                    p, v = anchor_point(a, p, v)
+                    acc_want = R @ acc_want
+                np.testing.assert_allclose(pos[i], p, atol=1e-12)
+                np.testing.assert_allclose(vel[i], v, atol=1e-12)
+                np.testing.assert_allclose(acc[i], acc_want, atol=1e-9)
+                assert yaws[i] == pytest.approx(yaw + offset, abs=1e-12)
+                assert yaw_rates[i] == pytest.approx(yaw_rate + rate, abs=1e-12)
+
+
+def test_planner_updates_at_mpc_samples_and_holds_its_outputs_between_ticks(paper_model, planner):
+    """The planner's periodic updates run at the MPC samples only (the plan
+    changes nowhere else); its logged outputs are those of the last tick of
+    ``rate_hz`` at any instant between ticks."""
+    from pydrake.systems.analysis import Simulator
+
+    class Counted(WalkingPlanner):
+        def _update(self, context, state):
+            self.update_times.append(context.get_time())
+            super()._update(context, state)
+
+    counted = Counted(paper_model, WalkingParams(walk_duration=0.6, whole_body_cop_passes=0))
+    counted.update_times = []
+    Simulator(counted).AdvanceTo(0.19)
+    np.testing.assert_allclose(counted.update_times, counted.mpc.dt * np.arange(5), atol=1e-12)
+    ctx = planner.CreateDefaultContext()
+    period = 1.0 / planner.params.rate_hz
+    t_tick = 7 * period
+    ctx.SetTime(t_tick)
+    at_tick = planner.GetOutputPort("diagnostics").Eval(ctx).copy()
+    plan = ctx.get_abstract_state(0).get_value()
+    np.testing.assert_array_equal(at_tick, planner.diagnostics_at(plan, t_tick))
+    ctx.SetTime(t_tick + 0.6 * period)  # between ticks: held
+    np.testing.assert_array_equal(planner.GetOutputPort("diagnostics").Eval(ctx), at_tick)
+    assert planner.last_tick(t_tick - 1e-12) == pytest.approx(6 * period)
+    assert planner.last_tick(t_tick) == t_tick
+
+
 def test_com_state_input_replans_from_the_estimate(paper_model, planner):
     ctx = planner.CreateDefaultContext()
     com0 = paper_model.com_position(paper_model.q_nominal)

@@ -7,7 +7,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from bruce_drake.models.leg_kinematics import LegKinematics
 from bruce_drake.systems.walking.gait import GaitTiming, StepLimits, plan_footsteps, rot2
 from bruce_drake.systems.walking.lipm_mpc import LipmMpc, SoleGeometry
-from bruce_drake.systems.walking.swing import swing_pose
+from bruce_drake.systems.walking.swing import swing_floats, swing_pose
 
 FEET = {"r": np.array([0.041, -0.075, 0.0]), "l": np.array([0.041, 0.075, 0.0])}
 
@@ -79,6 +79,29 @@ def test_swing_endpoints_and_apex():
     np.testing.assert_allclose((pb - pa) / h, va, rtol=1e-4, atol=1e-6)
     zs = [swing_pose(start, target, apex, t, 1.0, 1.24)[0][2] for t in np.linspace(1.0, 1.24, 49)]
     assert max(zs) == pytest.approx(apex) and min(zs) >= 0.0
+
+
+def test_swing_in_floats_is_the_swing_pose():
+    start, target, apex = np.array([0.0, -0.05, 0.0]), np.array([0.06, -0.04, 0.2]), 0.035
+    for t in (0.9, 1.0, 1.001, 1.07, 1.12, 1.239, 1.24, 1.3):  # before, at and after the swing's ends too
+        pose, vel = swing_floats(start, target, apex, t, 1.0, 1.24)
+        want_pose, want_vel = swing_pose(start, target, apex, t, 1.0, 1.24)
+        np.testing.assert_allclose(pose, want_pose, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(vel, want_vel, rtol=1e-14, atol=1e-15)
+
+
+def test_lipm_states_on_the_sample_grid_are_the_states_at_those_times():
+    plan = plan_footsteps(FEET, (0.1, 0.0, 0.0), 1.0, GaitTiming())
+    mpc = LipmMpc(plan, SoleGeometry(0.05, -0.03), 0.3, 9.81)
+    sol = mpc.solve(0.04, np.array([[0.041, 0.05], [0.0, 0.0]]), np.array([0.041, 0.0]))
+    n = 7
+    for t in (0.04, 0.0413, 0.0799999, 0.08, 0.5, sol.horizon_end - 0.1):  # the last: clamped at the end
+        c, cd = sol.states_every(t, sol.dt, n)
+        want_c, want_cd = sol.states_at(t + sol.dt * np.arange(n))
+        np.testing.assert_allclose(c, want_c, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(cd, want_cd, rtol=1e-12, atol=1e-12)
+    c, _ = sol.states_every(0.05, 0.03, 3)  # another spacing: time by time
+    np.testing.assert_allclose(c, sol.states_at(0.05 + 0.03 * np.arange(3))[0])
 
 
 @pytest.mark.parametrize("variant", ["paper", "bruce_op"])
