@@ -638,8 +638,8 @@ class MhpcQp:
         # Only the normal components are bounded: the pyramid bounds the
         # tangential ones (and zeroes them with the normal force).
         # An open contact's pyramid rows as equalities (f_t -/+ mu f_z = 0 with f_z = 0): the same set as
-        # the inequalities, but OSQP gives equality rows a stiffer step (on a logged walk the iterations'
-        # median 30 -> 15, p99 95 -> 55, the torques as close to the exact optimum).
+        # the inequalities, but OSQP gives equality rows a stiffer step (on a logged walk half the
+        # iterations, median 15 against 30 and p99 55 against 95, the torques as close to the exact optimum).
         fric_lb = np.where(np.repeat(closed, 4, axis=1), -OSQP_INFTY, 0.0)
         terms = dict(Fz_lb=lb[0, 2::3].copy(), Fz_ub=ub[0, 2::3].copy(), Uz_lb=lb[1:, 2::3].ravel(),
                      Uz_ub=ub[1:, 2::3].ravel(), fricF_lb=fric_lb[0].copy(), fricU_lb=fric_lb[1:].ravel(),

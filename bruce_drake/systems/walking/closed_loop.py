@@ -221,7 +221,7 @@ class MhpcWalkingReference(LeafSystem):
         lay = self.layout
         order = [lay.contact, lay.base_rpy] + [getattr(lay, name) for name in self._tail_rows]
         if any(a.stop != b.start for a, b in zip(order, order[1:])) or order[-1].stop != lay.size:
-            raise AssertionError("MhpcWalkingReference: the reference's rows after x_d are not consecutive")
+            raise RuntimeError("MhpcWalkingReference: the reference's rows after x_d are not consecutive")
         m = model
         self.mass = m.plant.CalcTotalMass(m.plant.CreateDefaultContext())
         p = m.params
