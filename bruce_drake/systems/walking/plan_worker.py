@@ -81,15 +81,6 @@ def _serve(sock) -> None:
         # at it: niced, the start (imports, unpickling) took seconds of a
         # loaded machine, and the loop solved in-process all that time.
         os.nice(WORKER_NICE)
-        # Nor preempt it on waking: a request's send woke the worker onto the
-        # sender's core ahead of it (the send took milliseconds of wall time
-        # on a loaded machine). SCHED_BATCH keeps the worker's share but
-        # gives up wakeup preemption.
-        if hasattr(os, "sched_setscheduler"):
-            try:
-                os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-            except OSError:
-                pass
         while True:
             seq, t0, x0, zmp_prev, qp_x, qp_y = _recv(sock)
             # Only the newest request is ever taken: requests that queued
