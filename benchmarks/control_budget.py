@@ -18,9 +18,11 @@ timed as it runs, the wait for the worker included.
 Every figure is printed as median / p99 / max in ms, as a fraction of the
 behaviour's period, and as a ratio to the standing MHPC's median measured
 in the same run (the machine's speed drifts 2-3x; compare ratios). The
-standing reference is replayed again after every behaviour, and each ratio
-is to the mean of the two standing medians measured on either side of it:
-a machine whose load changes during the run moves both alike. Beside the
+standing reference is replayed again after every replay of a behaviour,
+each replay's ratio is to the mean of the two standing medians measured on
+either side of it (a machine whose speed changes during the run moves both
+alike), and with ``--repeats`` a behaviour's ratio is the median of its
+replays'. Beside the
 wall time, the tick's CPU time (the main thread's, ``time.thread_time``:
 what the side computes, without the time the scheduler gave to other
 processes; a worker process's solve is not in it) and its ratio to the
@@ -146,52 +148,63 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="*", help="behaviours whose name contains one of these words "
                                                   "(the standing reference always runs)")
-    parser.add_argument("--repeats", type=int, default=1, help="replays per behaviour (ticks pooled)")
+    parser.add_argument("--repeats", type=int, default=1, help="replays per behaviour, each between two of the "
+                                                                   "standing reference (ticks pooled, ratios: median)")
     args = parser.parse_args()
     chosen = [b for i, b in enumerate(BEHAVIOURS)
               if i == 0 or not args.only or any(w in b.name for w in args.only)]
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; ticks are wall time per controller "
           "period of the side alone on a logged closed-loop run")
 
-    def replays(scenario, rec, period):
-        runs = [replay(scenario, rec["logs"], period) for _ in range(args.repeats)]
-        return np.concatenate([w for w, _ in runs]), np.concatenate([c for _, c in runs])
-
     reference = chosen[0]
     ref_scenario = load_scenario(reference.example, reference.overrides)
     ref_period = controller_period(ref_scenario)
     ref_rec = record(ref_scenario)
-    refs = [replays(ref_scenario, ref_rec, ref_period)]  # before the first behaviour, then after each
+
+    def standing():
+        return replay(ref_scenario, ref_rec["logs"], ref_period)
+
+    # The standing reference before the first behaviour, then after every
+    # replay of a behaviour: each replay's ratio is to the mean of the
+    # standing medians on either side of it, and a behaviour's ratio is the
+    # median over its replays (the machine's speed drifts within minutes).
+    refs = [standing()]
     rows = []
     for b in chosen[1:]:
         scenario = load_scenario(b.example, b.overrides)
         assert isinstance(scenario.robot, Sim)
         period = controller_period(scenario)
         rec = record(scenario)
-        wall, cpu = replays(scenario, rec, period)
-        refs.append(replays(ref_scenario, ref_rec, ref_period))
-        rows.append((b, period, wall, cpu, scenario.duration / rec["wall"], refs[-2:]))
+        walls, cpus, ratios = [], [], []
+        for _ in range(args.repeats):
+            wall, cpu = replay(scenario, rec["logs"], period)
+            refs.append(standing())
+            (w0, c0), (w1, c1) = refs[-2:]
+            ratios.append((np.median(wall) / np.mean([np.median(w0), np.median(w1)]),
+                           np.median(cpu) / np.mean([np.median(c0), np.median(c1)])))
+            walls.append(wall)
+            cpus.append(cpu)
+        ratio_wall, ratio_cpu = np.median(ratios, axis=0)
+        rows.append((b, period, np.concatenate(walls), np.concatenate(cpus), scenario.duration / rec["wall"],
+                     ratio_wall, ratio_cpu))
     ref_wall, ref_cpu = np.concatenate([w for w, _ in refs]), np.concatenate([c for _, c in refs])
-    rows.insert(0, (reference, ref_period, ref_wall, ref_cpu, ref_scenario.duration / ref_rec["wall"],
-                    [(ref_wall, ref_cpu)]))
+    rows.insert(0, (reference, ref_period, ref_wall, ref_cpu, ref_scenario.duration / ref_rec["wall"], 1.0, 1.0))
     print(f"\n{'behaviour':28s} {'period':>7s} {'median':>7s} {'p99':>7s} {'max':>7s}   "
           f"{'median':>6s} {'p99':>6s} {'max':>6s}   {'median /':>9s}   {'CPU':>6s} {'CPU':>6s} {'median /':>9s}"
           f"  {'closed loop':>11s}")
     print(f"{'':28s} {'[ms]':>7s} {'[ms]':>7s} {'[ms]':>7s} {'[ms]':>7s}   {'(fraction of period)':>20s}   "
           f"{'standing':>9s}   {'median':>6s} {'p99':>6s} {'standing':>9s}  {'RTF':>11s}")
-    for b, period, wall, cpu, rtf, around in rows:
+    for b, period, wall, cpu, rtf, ratio_wall, ratio_cpu in rows:
         med, p99, mx = np.median(wall), np.percentile(wall, 99), wall.max()
-        ref_med = np.mean([np.median(w) for w, _ in around])
-        ref_cpu_med = np.mean([np.median(c) for _, c in around])
         print(f"{b.name:28s} {1e3 * period:7.2f} {1e3 * med:7.3f} {1e3 * p99:7.3f} {1e3 * mx:7.2f}   "
-              f"{med / period:6.2f} {p99 / period:6.2f} {mx / period:6.2f}   {med / ref_med:9.2f}   "
-              f"{1e3 * np.median(cpu):6.3f} {1e3 * np.percentile(cpu, 99):6.3f} {np.median(cpu) / ref_cpu_med:9.2f}"
-              f"  {rtf:11.2f}")
+              f"{med / period:6.2f} {p99 / period:6.2f} {mx / period:6.2f}   {ratio_wall:9.2f}   "
+              f"{1e3 * np.median(cpu):6.3f} {1e3 * np.percentile(cpu, 99):6.3f} {ratio_cpu:9.2f}  {rtf:11.2f}")
     meds = ", ".join(f"{1e3 * np.median(w):.3f}" for w, _ in refs)
-    print(f"\n(reference: the standing MHPC tick, replayed before the first behaviour and after each, medians "
-          f"{meds} ms in this run; a ratio is to the mean of the two on either side of the behaviour (the standing "
-          "row: its pooled ticks); CPU: the main thread's CPU time per tick [ms]; 'closed loop RTF': the recording run's "
-          "real-time factor, robot block included)")
+    print(f"\n(reference: the standing MHPC tick, replayed before the first replay of a behaviour and after each, "
+          f"medians {meds} ms in this run; a ratio is the median over a behaviour's replays of its median over the "
+          "mean of the standing medians on either side; CPU: the main thread's CPU time per tick [ms]; "
+          "'closed loop RTF': the recording run's real-time factor, robot block included)")
+
 
 if __name__ == "__main__":
     main()
