@@ -1,5 +1,5 @@
 """Command line: ``bruce-drake run``, ``snapshot``, ``show-config``, ``driver``, ``emulate``, ``operator``,
-``monitor``, ``behave``, ``teleop``."""
+``monitor``, ``behave``, ``teleop``, ``sweep``."""
 
 import argparse
 import json
@@ -31,6 +31,27 @@ def cmd_run(args) -> int:
         print(f"recording: {(out / 'recording.html').resolve()}  (open it in a browser; works offline)")
     print(f"summary:   {(out / 'summary.json').resolve()}")
     return 1 if summary.get("fell") else 0
+
+
+def cmd_sweep(args) -> int:
+    # Many samples of a scenario on Dask (bruce_drake/sweep); the engine is imported only here.
+    from bruce_drake.sweep.spec import load_sweep
+    from bruce_drake.sweep.study import run_sweep
+
+    loaded = load_sweep(args.sweep)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers: must be >= 1, got {args.workers}")
+    if args.workers is not None and args.scheduler:
+        raise ConfigError("--workers and --scheduler: give one (an existing cluster has its own workers)")
+    out = Path(args.out)
+    print(f"bruce-drake: sweep '{loaded.sweep.name}' of {loaded.scenario_path.name} -> {out}/", flush=True)
+    result = run_sweep(loaded, out, workers=args.workers, scheduler=args.scheduler, record=args.record,
+                       progress=None if args.quiet else sys.stderr)
+    bad = [r for r in result.records if r.get("status") != "ok"]
+    print(f"samples: {len(result.records)} ({sum(not r['cached'] for r in result.records)} computed, "
+          f"{len(bad)} failed or timed out), {result.wall_time_s:.1f} s on {result.workers} worker slots")
+    print(f"report:  {result.page.resolve()}")
+    return 1 if bad else 0
 
 
 def cmd_snapshot(args) -> int:
@@ -178,6 +199,16 @@ def main(argv=None) -> int:
     teleop.add_argument("--channel", default=DEFAULT_CHANNEL, help=f"the channel (default {DEFAULT_CHANNEL})")
     teleop.add_argument("--step", type=float, default=0.05, help="velocity step per key [m/s]")
     teleop.set_defaults(func=cmd_teleop)
+
+    sweep = sub.add_parser("sweep", parents=[debug], help="run a sweep of samples of a scenario on Dask")
+    sweep.add_argument("sweep", help="sweep YAML file")
+    sweep.add_argument("--out", required=True, help="the sweep's directory (its cache: a rerun computes only what is new)")
+    sweep.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    sweep.add_argument("--scheduler", metavar="ADDR", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    sweep.add_argument("--record", choices=("failed", "all"), default="none",
+                       help="also write a run directory (recording, plots) for the samples that did not pass, or all")
+    sweep.add_argument("--quiet", action="store_true", help="no progress line")
+    sweep.set_defaults(func=cmd_sweep)
 
     args = parser.parse_args(argv)
     try:

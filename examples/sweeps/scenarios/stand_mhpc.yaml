@@ -1,0 +1,18 @@
+# The base of push_map.yaml: BRUCE (paper prototype) standing on the MHPC,
+# which reads the state estimator (IMU noise and biases it does not know,
+# 14-bit encoders, as push_recovery.yaml) and computes in its worker
+# process with the one-sample delay. The sweep adds one push; the run
+# covers its 2 s recovery window.
+name: stand_mhpc
+robot: !Sim
+  model: {params: paper}
+  imu:
+    accel_noise_std: 0.1
+    gyro_noise_std: 0.01
+    accel_bias: [0.08, -0.06, 0.10]
+    gyro_bias: [0.005, -0.004, 0.003]
+  encoder:
+    resolution_rad: 0.000383495  # 2 pi / 2^14
+controller: !Mhpc {compute_delay: 0.002, worker_process: true}
+duration: 2.6
+outputs: {recording: false, plots: false}

@@ -1,0 +1,187 @@
+"""The sweep engine on stub samples (bruce_drake.sweep.stubs: no simulation):
+the sweep file's validation, the bisection, the cache, failures and timeouts."""
+
+import math
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from bruce_drake.cli import main
+from bruce_drake.config import ConfigError
+from bruce_drake.sweep import stubs
+from bruce_drake.sweep.report import read_table
+from bruce_drake.sweep.spec import load_sweep
+from bruce_drake.sweep.study import run_sweep
+
+BASE = """\
+name: stub_base
+robot: !Sim
+  model: {params: paper}
+controller: !Impedance {}
+duration: 2.6
+"""
+
+
+@pytest.fixture(scope="module")
+def client():
+    from bruce_drake.sweep.engine import open_client
+
+    client, close = open_client(workers=2)
+    yield client
+    close()
+
+
+def write(tmp: Path, sweep: str, base: str = BASE) -> Path:
+    (tmp / "base.yaml").write_text(base)
+    path = tmp / "sweep.yaml"
+    path.write_text(textwrap.dedent(sweep))
+    return path
+
+
+def problems(path: Path) -> str:
+    with pytest.raises(ConfigError) as e:
+        from bruce_drake.sweep.study import _requests
+
+        _requests(load_sweep(path))
+    return str(e.value)
+
+
+def test_unknown_key_is_named_with_its_path(tmp_path):
+    text = problems(write(tmp_path, """\
+        scenario: base.yaml
+        max_push: {directionz: 4}
+        """))
+    assert "max_push.directionz: unknown key" in text
+
+
+def test_bad_values_are_named(tmp_path):
+    text = problems(write(tmp_path, """\
+        scenario: base.yaml
+        time_limit: -1
+        max_push: {directions: 0, resolution: 5.0, max_impulse: 2.0}
+        monte_carlo:
+          samples: 3
+          random: [{keys: [robot.friction], distribution: gauss}]
+        """))
+    for key in ("time_limit", "max_push.directions", "max_push.resolution", "monte_carlo.random[0].distribution"):
+        assert f"{key}:" in text, text
+
+
+def test_a_scenario_key_that_does_not_exist_names_the_axis(tmp_path):
+    text = problems(write(tmp_path, """\
+        scenario: base.yaml
+        grid:
+          - {key: robot.latency, values: [0.001]}
+        """))
+    assert "grid[0].values[0]" in text and "unknown key 'latency'" in text
+
+
+def test_a_value_out_of_the_scenarios_range_is_refused(tmp_path):
+    text = problems(write(tmp_path, """\
+        scenario: base.yaml
+        grid:
+          - {key: robot.friction, values: [0.5, -1]}
+        """))
+    assert "robot.friction" in text and "grid[0]" in text
+
+
+def test_the_push_window_must_fit_in_the_scenario(tmp_path):
+    text = problems(write(tmp_path, """\
+        scenario: base.yaml
+        max_push: {times: [1.0]}
+        """))
+    assert "max_push.times" in text and "3.02" in text
+
+
+def test_cli_bad_sweep_file_exits_2_without_traceback(tmp_path, capsys):
+    path = write(tmp_path, """\
+        scenario: base.yaml
+        grids: []
+        """)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "grids: unknown key" in err and "Traceback" not in err
+
+
+def test_bisection_finds_the_stub_threshold(tmp_path, client):
+    path = write(tmp_path, """\
+        scenario: base.yaml
+        max_push: {directions: 4, times: [0.5], max_impulse: 2.0, resolution: 0.1}
+        """)
+    result = run_sweep(load_sweep(path), tmp_path / "out", function="bruce_drake.sweep.stubs:threshold",
+                       client=client, progress=None)
+    assert len(result.push_map) == 4
+    for r in result.push_map:
+        threshold = stubs.threshold_of(math.radians(r["direction_deg"]))
+        assert r["max_recovered_impulse_ns"] <= threshold + 1e-9 <= r["first_failed_impulse_ns"] + 1e-9
+        assert r["first_failed_impulse_ns"] - r["max_recovered_impulse_ns"] <= 0.1
+        assert r["lipm_bound_impulse_ns"] > 0
+    rows = read_table(tmp_path / "out" / "results.parquet")
+    assert len(rows) == sum(r["searches_samples"] for r in result.push_map)
+    first = result.records[0]
+    scenario = (tmp_path / "out" / "scenarios" / f"{first['key'][:16]}.yaml").read_text()
+    assert "impulse" in scenario  # the sample's resolved scenario, to run it alone with bruce-drake run
+    assert (tmp_path / "out" / "push_map.png").is_file() and (tmp_path / "out" / "index.html").is_file()
+    assert (tmp_path / "out" / "results.csv").read_text().startswith('"key",')
+
+
+MC = """\
+    scenario: base.yaml
+    grid:
+      - {{key: robot.friction, values: [0.6, 0.9]}}
+    monte_carlo:
+      samples: {n}
+      seed: 3
+      random:
+        - {{name: mass, keys: [robot.model.body_mass_scale], low: 0.8, high: 1.2}}
+    """
+
+
+def test_cache_computes_only_what_is_new(tmp_path, client):
+    out = tmp_path / "out"
+    first = run_sweep(load_sweep(write(tmp_path, MC.format(n=2))), out, function="bruce_drake.sweep.stubs:threshold",
+                      client=client, progress=None)
+    assert len(first.records) == 4 and not any(r["cached"] for r in first.records)
+    again = run_sweep(load_sweep(write(tmp_path, MC.format(n=2))), out, function="bruce_drake.sweep.stubs:threshold",
+                      client=client, progress=None)
+    assert all(r["cached"] for r in again.records)
+    # Extended (and, the same, resumed after an interruption): the first samples are the same draws.
+    more = run_sweep(load_sweep(write(tmp_path, MC.format(n=3))), out, function="bruce_drake.sweep.stubs:threshold",
+                     client=client, progress=None)
+    assert sum(r["cached"] for r in more.records) == 4 and len(more.records) == 6
+    masses = {r["key"]: r["mass"] for r in first.records}
+    assert all(math.isclose(r["mass"], masses[r["key"]]) for r in more.records if r["key"] in masses)
+    seeds = {r["seed"] for r in more.records}
+    assert len(seeds) == 3  # one per Monte Carlo sample, the same on both grid points
+    assert all(r["figures"]["seed_seen"] == r["seed"] for r in more.records)
+    bins = more.success_by_axis
+    assert {b["axis"] for b in bins} == {"mass"} and sum(b["samples"] for b in bins) == 6
+
+
+def test_a_failing_and_a_timing_out_sample_do_not_stop_the_sweep(tmp_path, client):
+    path = write(tmp_path, """\
+        scenario: base.yaml
+        grid:
+          - {key: robot.friction, values: [0.3, 0.8]}
+        """)
+    result = run_sweep(load_sweep(path), tmp_path / "a", function="bruce_drake.sweep.stubs:failing", client=client,
+                       progress=None)
+    by_friction = {r["robot.friction"]: r for r in result.records}
+    assert by_friction[0.3]["status"] == "failed" and "refuses friction" in by_friction[0.3]["error"]
+    assert by_friction[0.8]["status"] == "ok" and by_friction[0.8]["passed"]
+
+    path = write(tmp_path, """\
+        scenario: base.yaml
+        time_limit: 1.5
+        grid:
+          - {key: duration, values: [0.1, 30.0]}
+        """)
+    result = run_sweep(load_sweep(path), tmp_path / "b", function="bruce_drake.sweep.stubs:slow", client=client,
+                       progress=None)
+    by_duration = {r["duration"]: r for r in result.records}
+    assert by_duration[30.0]["status"] == "timeout" and "time limit" in by_duration[30.0]["error"]
+    assert by_duration[30.0]["process_time_s"] < 10
+    assert by_duration[0.1]["status"] == "ok"
+    page = (tmp_path / "b" / "index.html").read_text()
+    assert "timeout" in page
