@@ -3,6 +3,7 @@ the sweep file's validation, the bisection, the cache, failures and timeouts."""
 
 import math
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -185,3 +186,27 @@ def test_a_failing_and_a_timing_out_sample_do_not_stop_the_sweep(tmp_path, clien
     assert by_duration[0.1]["status"] == "ok"
     page = (tmp_path / "b" / "index.html").read_text()
     assert "timeout" in page
+
+
+def test_a_stopped_sample_leaves_no_process_behind(tmp_path, client):
+    pid_file = tmp_path / "grandchild.pid"
+    path = write(tmp_path, """\
+        scenario: base.yaml
+        time_limit: 1.5
+        """, BASE.replace("name: stub_base", f"name: {pid_file}").replace("duration: 2.6", "duration: 30.0"))
+    result = run_sweep(load_sweep(path), tmp_path / "out", function="bruce_drake.sweep.stubs:spawning",
+                       client=client, progress=None)
+    assert result.records[0]["status"] == "timeout"
+    pid = int(pid_file.read_text())
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and _alive(pid):
+        time.sleep(0.1)
+    assert not _alive(pid)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False

@@ -117,12 +117,15 @@ class Progress:
                 f"{self.in_flight - running} queued, {self.failed} failed, elapsed {_duration(elapsed)}, ETA {eta}")
 
     def show(self, force: bool = False) -> None:
+        """On a terminal the line is redrawn (at most twice a second); in a
+        log, a line of its own every 10 s."""
         if self.stream is None:
             return
+        tty = self.stream.isatty()
         now = time.perf_counter()
-        if force or now - self._last > 0.5:
+        if force or now - self._last > (0.5 if tty else 10.0):
             self._last = now
-            self.stream.write("\r" + self.line().ljust(100))
+            self.stream.write("\r" + self.line().ljust(100) if tty else self.line() + "\n")
             self.stream.flush()
 
 
@@ -238,7 +241,7 @@ class Runner:
             finish(req, record, False)
             progress.show()
         progress.show(True)
-        if self.stream is not None:
+        if self.stream is not None and self.stream.isatty():
             self.stream.write("\n")
         return records
 

@@ -3,7 +3,10 @@ each takes (scenario_yaml, seed) as :func:`bruce_drake.sweep.sample.run_sample`
 does and reads the scenario with PyYAML alone (no Drake), so it is quick."""
 
 import math
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import yaml
 
@@ -45,3 +48,11 @@ def slow(scenario_yaml: str, seed: int) -> dict:
     """Sleeps for ``duration`` seconds of the scenario (a stand-in for a long sample)."""
     time.sleep(float(_scenario(scenario_yaml).get("duration", 2.0)))
     return threshold(scenario_yaml, seed)
+
+
+def spawning(scenario_yaml: str, seed: int) -> dict:
+    """Starts a child process of its own (as an MHPC worker is), writes its
+    pid to the file the scenario's ``name`` names, then sleeps as :func:`slow`."""
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    Path(_scenario(scenario_yaml)["name"]).write_text(str(child.pid))
+    return slow(scenario_yaml, seed)
