@@ -1,5 +1,6 @@
 """The process of one sample (see :func:`bruce_drake.sweep.sample.evaluate`):
-reads its request (JSON) on stdin, writes its record (JSON) to the named file."""
+reads its request (JSON) on stdin, writes its record (JSON) to the named file.
+:func:`serve` is the same for a process forked from the forkserver."""
 
 import json
 import sys
@@ -8,7 +9,12 @@ import traceback
 
 
 def main() -> int:
-    request = json.loads(sys.stdin.read())
+    serve(json.loads(sys.stdin.read()))
+    return 0
+
+
+def serve(request: dict) -> None:
+    """Runs the request's function and writes its record to ``request['result']``."""
     from bruce_drake.sweep.sample import load_function
 
     t0 = time.perf_counter()
@@ -23,7 +29,6 @@ def main() -> int:
     record["sample_time_s"] = time.perf_counter() - t0
     with open(request["result"], "w") as f:
         json.dump(record, f)
-    return 0
 
 
 if __name__ == "__main__":

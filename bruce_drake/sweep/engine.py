@@ -5,6 +5,11 @@ unless told, one thread each) or an existing scheduler by address. Each
 sample is one task, :func:`bruce_drake.sweep.sample.evaluate`, which runs
 the sample in a child process with the sweep's time limit (a hard limit:
 the child's process group is killed, the worker goes on with the next).
+The child is forked from a forkserver that has Drake and the simulation
+imported (started on each worker before the first sample), or, on a
+daemonic worker (which may not fork children of its own: ``dask worker``
+with its nanny and the default ``distributed.worker.daemon``), a new
+interpreter per sample.
 Results come back as they finish (``as_completed``); a bisection submits
 its next step when its last one is in.
 
@@ -25,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import bruce_drake
-from bruce_drake.sweep.sample import DEFAULT_FUNCTION, evaluate, passed
+from bruce_drake.sweep.sample import DEFAULT_FUNCTION, evaluate, passed, prepare_worker
 
 CACHE = "cache"
 SCENARIOS = "scenarios"
@@ -138,15 +143,22 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
     """A Dask client: on ``scheduler`` (an address) or on a new LocalCluster
     of ``workers`` processes (default: one per core), one thread each.
     Returns (client, closer)."""
+    import logging
+
+    import dask
     from distributed import Client, LocalCluster
 
+    # The scheduler of a LocalCluster lives in this process: its news is not the sweep's.
+    logging.getLogger("distributed").setLevel(logging.WARNING)
     if scheduler:
         client = Client(scheduler, timeout="30s")
         return client, client.close
     n = workers or os.cpu_count() or 1
-    # A sample's processes are started with subprocess (not multiprocessing), so daemonic workers may.
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=40)
+    # Not daemons, so that a worker may fork its samples' processes from a
+    # forkserver with Drake loaded (a daemonic one starts an interpreter per sample).
+    with dask.config.set({"distributed.worker.daemon": False}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.WARNING)
     client = Client(cluster)
 
     def close():
@@ -185,6 +197,7 @@ class Runner:
         from distributed import as_completed
 
         slots = max(1, sum(self.client.nthreads().values()))
+        self.client.run(prepare_worker)
         progress = Progress(total=total, slots=slots, stream=self.stream)
         records: list[dict] = []
         futures = {}

@@ -75,34 +75,118 @@ def passed(figures: dict, pass_figures: list[str]) -> bool:
     return True
 
 
-def _end_group(pgid: int) -> None:
-    try:
-        os.killpg(pgid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
+def _end_group(pgid: int, leader_too: bool) -> None:
+    """Ends the process group ``pgid`` and, with ``leader_too`` (the leader
+    still running: it may not have made its group yet), the process itself."""
+    for kill in (os.killpg, os.kill) if leader_too else (os.killpg,):
+        try:
+            kill(pgid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
 
 
-def evaluate(function: str, scenario_yaml: str, seed: int, time_limit: float, out_dir: str | None = None) -> dict:
+# Imported once by each worker's forkserver, so that a sample's process
+# starts with Drake and the simulation loaded (a fork, not an interpreter);
+# '__main__' there spares each child re-running the main module.
+PRELOAD = ["__main__", "bruce_drake.sweep.child", "bruce_drake.run"]
+_SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}  # small dense algebra: one core
+
+
+def _forked(request: dict, err_path: str) -> None:
+    os.setsid()  # a group of its own: ended as a whole
+    fd = os.open(err_path, os.O_WRONLY | os.O_APPEND)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    from bruce_drake.sweep.child import serve
+
+    serve(request)
+
+
+class _Child:
+    """A sample's process: forked from the forkserver where this process
+    may have children (a Dask worker that is not a daemon), else a new
+    interpreter (``python -m bruce_drake.sweep.child``)."""
+
+    def __init__(self, request: dict, err_path: Path, fork: bool):
+        self._process = self._popen = None
+        if fork:
+            self._process = _forkserver().Process(target=_forked, args=(request, str(err_path)))
+            self._process.start()
+            self.pid = self._process.pid
+        else:
+            with open(err_path, "w") as err:
+                self._popen = subprocess.Popen([sys.executable, "-m", "bruce_drake.sweep.child"],
+                                               stdin=subprocess.PIPE, stdout=err, stderr=err,
+                                               env=dict(os.environ, **_SINGLE_THREADED), start_new_session=True)
+            self.pid = self._popen.pid
+            self._popen.stdin.write(json.dumps(request).encode())
+            self._popen.stdin.close()
+
+    def wait(self, timeout: float | None) -> bool:
+        """Whether it ended within ``timeout`` seconds."""
+        if self._process is not None:
+            self._process.join(timeout)
+            return self._process.exitcode is not None
+        try:
+            self._popen.wait(timeout)
+            return True
+        except subprocess.TimeoutExpired:
+            return False
+
+    @property
+    def returncode(self):
+        return self._process.exitcode if self._process is not None else self._popen.returncode
+
+
+def _forkserver():
+    import multiprocessing
+
+    os.environ.update(_SINGLE_THREADED)  # before the forkserver starts: its children inherit it
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(PRELOAD)
+    return context
+
+
+def prepare_worker() -> bool:
+    """Starts this process's forkserver (run on each worker before the
+    samples, so that the first sample does not wait for its imports).
+    Returns whether samples are forked here."""
+    if not can_fork():
+        return False
+    from multiprocessing import forkserver
+
+    _forkserver()
+    forkserver.ensure_running()
+    return True
+
+
+def can_fork() -> bool:
+    import multiprocessing
+
+    return not multiprocessing.current_process().daemon
+
+
+def evaluate(function: str, scenario_yaml: str, seed: int, time_limit: float, out_dir: str | None = None,
+             fork: bool | None = None) -> dict:
     """The record of one sample: ``function`` (``module:function``) run on
-    (scenario_yaml, seed) in a child process (its own session), stopped
-    after ``time_limit`` seconds. Never raises for the sample's sake."""
+    (scenario_yaml, seed) in a child process (its own session, see
+    :class:`_Child`; ``fork`` None: forked where possible), stopped after
+    ``time_limit`` seconds. Never raises for the sample's sake."""
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bruce-sweep-") as tmp:
         result_path, err_path = Path(tmp) / "result.json", Path(tmp) / "stderr.txt"
-        request = json.dumps({"function": function, "scenario_yaml": scenario_yaml, "seed": seed,
-                              "out_dir": out_dir, "result": str(result_path)})
-        env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-        with open(err_path, "w") as err:
-            child = subprocess.Popen([sys.executable, "-m", "bruce_drake.sweep.child"], stdin=subprocess.PIPE,
-                                     stdout=err, stderr=err, env=env, start_new_session=True)
-            status, error = "ok", ""
-            try:
-                child.communicate(request.encode(), timeout=time_limit)
-            except subprocess.TimeoutExpired:
+        err_path.touch()
+        request = {"function": function, "scenario_yaml": scenario_yaml, "seed": seed, "out_dir": out_dir,
+                   "result": str(result_path)}
+        child = _Child(request, err_path, can_fork() if fork is None else fork)
+        status, error, ended = "ok", "", False
+        try:
+            ended = child.wait(time_limit)
+            if not ended:
                 status, error = "timeout", f"stopped after the time limit of {time_limit:g} s"
-            finally:
-                _end_group(child.pid)  # the sample's own children too (an MHPC worker)
-                child.wait()
+        finally:
+            _end_group(child.pid, not ended)  # the sample's own children too (an MHPC worker)
+            child.wait(None)
         record = {"status": status, "error": error, "sample_time_s": None, "figures": {}}
         if status == "ok":
             if result_path.is_file():

@@ -20,7 +20,8 @@ class SweepResult:
     push_map: list[dict]
     success_by_axis: list[dict]
     page: Path
-    wall_time_s: float
+    wall_time_s: float  # the whole sweep: resolving, running, the report
+    run_time_s: float  # running the samples: from the first submitted to the last record in
     workers: int
 
 
@@ -74,6 +75,7 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a directory")
+    t0 = time.perf_counter()
     plain, searches, make_step, total, context = _requests(loaded)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(loaded.path, out / "sweep.yaml")
@@ -81,18 +83,18 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
     close = None
     if client is None:
         client, close = open_client(workers, scheduler)
-    t0 = time.perf_counter()
     try:
         slots = max(1, sum(client.nthreads().values()))
         runner = Runner(client, out, sweep.time_limit, sweep.pass_figures, function, progress, out / "runs")
+        t_run = time.perf_counter()
         records = runner.run(plain, searches, make_step, total)
+        run_time = time.perf_counter() - t_run
         recorded = []
         if record != "none":
             recorded = runner.record_runs(records, record)
     finally:
         if close is not None:
             close()
-    wall = time.perf_counter() - t0
     records.sort(key=lambda r: tuple(_sort_key(r)))
     columns, rows = R.rows_of(records)
     files = R.write_table(out, columns, rows)
@@ -151,9 +153,11 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
              "timeout": sum(r.get("status") == "timeout" for r in rows),
              "passed": sum(bool(r.get("passed")) for r in rows),
              "pass rate": (sum(bool(r.get("passed")) for r in rows) / len(rows)) if rows else None,
-             "pass figures": ", ".join(sweep.pass_figures), "wall time [s]": wall, "worker slots": slots}
+             "pass figures": ", ".join(sweep.pass_figures), "time running the samples [s]": run_time,
+             "worker slots": slots}
     page = R.write_page(out, sweep.name, facts, sections, plots, ["sweep.yaml", *files])
-    return SweepResult(records, push_map, bins, page, wall, slots)
+    wall = time.perf_counter() - t0
+    return SweepResult(records, push_map, bins, page, wall, run_time, slots)
 
 
 def _sort_key(record: dict):
