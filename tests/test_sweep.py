@@ -210,3 +210,13 @@ def _alive(pid: int) -> bool:
             return f.read().split(")")[-1].split()[0] != "Z"  # a zombie has ended
     except FileNotFoundError:
         return False
+
+
+def test_a_sample_in_a_new_interpreter_is_recorded_as_in_a_fork(tmp_path):
+    from bruce_drake.sweep.sample import evaluate
+
+    fails = evaluate("bruce_drake.sweep.stubs:failing", BASE.replace("model: {params: paper}",
+                     "model: {params: paper}\n  friction: 0.3"), 7, 30.0, fork=False)
+    assert fails["status"] == "failed" and "refuses friction" in fails["error"]
+    ok = evaluate("bruce_drake.sweep.stubs:threshold", BASE, 7, 30.0, fork=False)
+    assert ok["status"] == "ok" and ok["figures"]["seed_seen"] == 7 and ok["process_time_s"] >= ok["sample_time_s"]
