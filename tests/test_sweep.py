@@ -220,3 +220,21 @@ def test_a_sample_in_a_new_interpreter_is_recorded_as_in_a_fork(tmp_path):
     assert fails["status"] == "failed" and "refuses friction" in fails["error"]
     ok = evaluate("bruce_drake.sweep.stubs:threshold", BASE, 7, 30.0, fork=False)
     assert ok["status"] == "ok" and ok["figures"]["seed_seen"] == 7 and ok["process_time_s"] >= ok["sample_time_s"]
+
+
+def test_an_interrupted_sweep_resumes_from_its_cache(tmp_path, client):
+    out = tmp_path / "out"
+    path = write(tmp_path, MC.format(n=3))
+    first = run_sweep(load_sweep(path), out, function="bruce_drake.sweep.stubs:threshold", client=client,
+                      progress=None)
+    files = sorted((out / "cache").rglob("*.json"))
+    assert len(files) == 6
+    # As an interruption leaves it: some records never written, one torn.
+    for f in files[:2]:
+        f.unlink()
+    files[2].write_text('{"status": "o')
+    resumed = run_sweep(load_sweep(path), out, function="bruce_drake.sweep.stubs:threshold", client=client,
+                        progress=None)
+    assert sum(not r["cached"] for r in resumed.records) == 3
+    strip = lambda rs: sorted((r["key"], r["passed"], r["figures"]["friction"]) for r in rs)  # noqa: E731
+    assert strip(resumed.records) == strip(first.records)

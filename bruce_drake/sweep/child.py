@@ -2,10 +2,17 @@
 reads its request (JSON) on stdin, writes its record (JSON) to the named file.
 :func:`serve` is the same for a process forked from the forkserver."""
 
+import importlib
 import json
 import sys
 import time
 import traceback
+
+
+def load_function(name: str):
+    """``module:function`` imported."""
+    module, _, attr = name.partition(":")
+    return getattr(importlib.import_module(module), attr)
 
 
 def main() -> int:
@@ -15,8 +22,6 @@ def main() -> int:
 
 def serve(request: dict) -> None:
     """Runs the request's function and writes its record to ``request['result']``."""
-    from bruce_drake.sweep.sample import load_function
-
     t0 = time.perf_counter()
     try:
         function = load_function(request["function"])

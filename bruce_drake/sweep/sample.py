@@ -10,7 +10,6 @@ process group is ended afterwards, whatever happened, so that no worker
 process a scenario starts (the MHPC's) outlives its sample.
 """
 
-import importlib
 import json
 import os
 import signal
@@ -56,12 +55,6 @@ def run_sample(scenario_yaml: str, seed: int, out_dir: str | None = None) -> dic
     summary = run_scenario(scenario, out_dir, progress=False)
     summary.pop("plots", None)
     return flatten(summary)
-
-
-def load_function(name: str):
-    """``module:function`` imported."""
-    module, _, attr = name.partition(":")
-    return getattr(importlib.import_module(module), attr)
 
 
 def passed(figures: dict, pass_figures: list[str]) -> bool:
