@@ -85,28 +85,34 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
-def push_map_plot(out: Path, results: list[dict], title: str) -> str:
+def push_map_plot(out: Path, results: list[dict], title: str, point_labels: dict | None = None) -> str:
     """Polar plots of the recoverable impulse and its CoM speed per
-    direction, with the LIPM capture bound; one line per point and push time."""
+    direction, with the LIPM capture bound; one line per point (labelled
+    by ``point_labels``: index -> text) and push time."""
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, subplot_kw={"projection": "polar"}, figsize=(12, 6))
+    fig, axes = plt.subplots(1, 2, subplot_kw={"projection": "polar"}, figsize=(12, 6.5))
     groups = {}
     for r in results:
         groups.setdefault((r["point"], r["push_time_s"]), []).append(r)
+    bounds_drawn = set()
     for (point, t), items in sorted(groups.items()):
         items = sorted(items, key=lambda r: r["direction_deg"])
         theta = np.radians([r["direction_deg"] for r in items] + [items[0]["direction_deg"]])
         close = items + items[:1]
-        label = f"push at {t:g} s" + (f", point {point}" if len({p for p, _ in groups}) > 1 else "")
+        where = (point_labels or {}).get(point, "")
+        label = f"push at {t:g} s" + (f", {where}" if where else "")
         axes[0].plot(theta, [r["max_recovered_impulse_ns"] for r in close], "o-", label=label)
-        axes[1].plot(theta, [r["com_speed_m_s"] for r in close], "o-", label=label)
-        if (point, t) == min(groups):
-            axes[0].plot(theta, [r["lipm_bound_impulse_ns"] for r in close], "k--", label="LIPM capture bound")
-            axes[1].plot(theta, [r["lipm_bound_speed_m_s"] for r in close], "k--", label="LIPM capture bound")
+        axes[1].plot(theta, [r["com_speed_m_s"] for r in close], "o-", label="_" + label)
+        bound = tuple(round(r["lipm_bound_impulse_ns"], 6) for r in items)
+        if bound not in bounds_drawn:
+            bounds_drawn.add(bound)
+            tag = "LIPM capture bound" + (f" ({where})" if where and len(bounds_drawn) > 1 else "")
+            axes[0].plot(theta, [r["lipm_bound_impulse_ns"] for r in close], "k--", label=tag)
+            axes[1].plot(theta, [r["lipm_bound_speed_m_s"] for r in close], "k--", label="_" + tag)
     axes[0].set_title("largest impulse recovered [N s]")
     axes[1].set_title("its CoM speed, impulse / mass [m/s]")
-    for ax in axes:
-        ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.15), fontsize=8)
+    fig.legend(loc="lower center", ncol=3, fontsize=8)
+    fig.subplots_adjust(bottom=0.2)
     save_figure(fig, out / "push_map.png", title)
     return "push_map.png"
 

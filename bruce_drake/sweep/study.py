@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bruce_drake.config import ConfigError
+from bruce_drake.run_page import format_value
 from bruce_drake.sweep.sample import DEFAULT_FUNCTION
 from bruce_drake.sweep.spec import LoadedSweep
 
@@ -121,7 +122,9 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
         (out / "capture_bound.json").write_text(json.dumps(
             {f"{p}, body_mass_scale {s}": b.describe() for (p, s), b in bounds.items()}, indent=2) + "\n")
         files.append("capture_bound.json")
-        plots.append(R.push_map_plot(out, push_map, f"{sweep.name}: recoverable push per direction"))
+        labels = {p.index: ", ".join(f"{k}={format_value(v)}" for k, v in p.inputs)
+                  for p in {s.point.index: s.point for s in searches}.values()}
+        plots.append(R.push_map_plot(out, push_map, f"{sweep.name}: recoverable push per direction", labels))
         worst = min(push_map, key=lambda r: r["ratio_to_bound"])
         sections.append(("Largest push recovered, per direction", R._table(push_map, table_id="max-push")
                          + f"<p>lowest ratio to the LIPM bound: {worst['ratio_to_bound']:.3f} at "
