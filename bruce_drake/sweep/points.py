@@ -84,9 +84,11 @@ def points(loaded: LoadedSweep) -> list[Point]:
                 for a, (axis, value) in enumerate(zip(mc.random, values)):
                     inputs.append((axis.column, _number_or_text(value) if isinstance(value, str) else value))
                     for b, key in enumerate(axis.keys):
-                        v = value if isinstance(value, str) else value * (axis.scale[b] if axis.scale else 1.0)
-                        overrides.append((f"monte_carlo.random[{a}].keys[{b}]", f"{key}={v!r}"
-                                          if not isinstance(v, str) else f"{key}={v}"))
+                        if isinstance(value, str):  # a choice, as written
+                            overrides.append((f"monte_carlo.random[{a}].choices", f"{key}={value}"))
+                        else:
+                            scaled = value * (axis.scale[b] if axis.scale else 1.0)
+                            overrides.append((f"monte_carlo.random[{a}].keys[{b}]", f"{key}={scaled!r}"))
                 if mc.noise_seeds:
                     for s, key in enumerate(NOISE_SEED_KEYS):
                         overrides.append(("monte_carlo.noise_seeds", f"{key}={2 * seed + s}"))

@@ -90,8 +90,11 @@ class RandomAxis:
                   f"one factor per key ({len(self.keys)}) or none, got {self.scale}")
         r.one_of("distribution", DISTRIBUTIONS)
         r.require(self.low <= self.high, "high", f"must be >= low ({self.low}), got {self.high}")
-        r.nonnegative("std")
-        r.require(True, "mean", "any number (Rules checks it finite)")
+        r.require(self.distribution == "uniform" or (self.low, self.high) == (0.0, 1.0), "low",
+                  f"low and high are for distribution 'uniform', got {self.low}, {self.high}")
+        r.require(self.distribution == "normal" or (self.mean, self.std) == (0.0, 1.0), "mean",
+                  f"mean and std are for distribution 'normal', got {self.mean}, {self.std}")
+        r.positive("std")
         r.require(self.distribution != "choice" or len(self.choices) > 0, "choices",
                   "at least one value for distribution 'choice'")
         r.require(self.distribution != "choice" or not self.scale, "scale",
