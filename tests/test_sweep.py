@@ -87,6 +87,12 @@ def test_a_value_out_of_the_scenarios_range_is_refused(tmp_path):
     assert "robot.friction" in text and "grid[0]" in text
 
 
+def test_a_sweep_simulates(tmp_path):
+    hardware = BASE.replace("robot: !Sim\n  model: {params: paper}", "robot: !Hardware {}")
+    text = problems(write(tmp_path, "scenario: base.yaml\n", hardware))
+    assert "a sweep simulates" in text
+
+
 def test_the_push_window_must_fit_in_the_scenario(tmp_path):
     text = problems(write(tmp_path, """\
         scenario: base.yaml

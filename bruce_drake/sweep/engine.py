@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import bruce_drake
+from bruce_drake.config_schema import ConfigError
 from bruce_drake.sweep.sample import DEFAULT_FUNCTION, evaluate, passed, prepare_worker
 
 CACHE = "cache"
@@ -198,6 +199,11 @@ class Runner:
 
         slots = max(1, sum(self.client.nthreads().values()))
         self.client.run(prepare_worker)
+        # The cache's key holds this package's version: the workers must run the same code.
+        other = {w: v for w, v in self.client.run(package_version).items() if v != self.version}
+        if other:
+            raise ConfigError(f"the Dask workers run other code than this client ({self.version}): "
+                              + ", ".join(f"{w}: {v}" for w, v in sorted(other.items())))
         progress = Progress(total=total, slots=slots, stream=self.stream)
         records: list[dict] = []
         futures = {}

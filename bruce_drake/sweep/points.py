@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bruce_drake.config import ConfigError, Push, Scenario, apply_override, dump_scenario, load_scenario
+from bruce_drake.config import ConfigError, Push, Scenario, Sim, apply_override, dump_scenario, load_scenario
 from bruce_drake.sweep.spec import LoadedSweep, MaxPush, RandomAxis
 
 # The scenario's own sensor-noise seeds, each a stream of its own.
@@ -99,10 +99,14 @@ def points(loaded: LoadedSweep) -> list[Point]:
 def base_scenario(loaded: LoadedSweep) -> Scenario:
     """The base scenario with the sweep's ``set``; a problem names the sweep file's key."""
     try:
-        return load_scenario(loaded.scenario_path, loaded.sweep.set)
+        scenario = load_scenario(loaded.scenario_path, loaded.sweep.set)
     except ConfigError as e:
         raise ConfigError(*(f"{loaded.path}: scenario {loaded.scenario_path.name} (with set): {p}"
                             for p in e.problems)) from None
+    if not isinstance(scenario.robot, Sim):
+        raise ConfigError(f"{loaded.path}: scenario: a sweep simulates (robot: !Sim), "
+                          f"{loaded.scenario_path.name} has robot: !{type(scenario.robot).__name__}")
+    return scenario
 
 
 def resolve(loaded: LoadedSweep, base: Scenario, point: Point, push: Push | None = None) -> Scenario:
