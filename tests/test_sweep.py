@@ -203,7 +203,7 @@ def test_a_stopped_sample_leaves_no_process_behind(tmp_path, client):
     result = run_sweep(load_sweep(path), tmp_path / "out", function="bruce_drake.sweep.stubs:spawning",
                        client=client, progress=None)
     assert result.records[0]["status"] == "timeout"
-    pid = int(pid_file.read_text())
+    pid = int(pid_file.read_text().split()[0])
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and _alive(pid):
         time.sleep(0.1)

@@ -85,7 +85,19 @@ PRELOAD = ["__main__", "bruce_drake.sweep.child", "bruce_drake.run"]
 _SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}  # small dense algebra: one core
 
 
+def _die_with_parent() -> None:
+    """Asks Linux to kill this process when its parent ends: the parent of a
+    forked sample is its worker's forkserver, which ends with the worker (a
+    sweep interrupted, a worker lost), so no sample outlives its worker."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
 def _forked(request: dict, err_path: str) -> None:
+    _die_with_parent()
     os.setsid()  # a group of its own: ended as a whole
     fd = os.open(err_path, os.O_WRONLY | os.O_APPEND)
     os.dup2(fd, 1)

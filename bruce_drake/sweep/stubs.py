@@ -3,6 +3,7 @@ each takes (scenario_yaml, seed) as :func:`bruce_drake.sweep.sample.run_sample`
 does and reads the scenario with PyYAML alone (no Drake), so it is quick."""
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -52,7 +53,8 @@ def slow(scenario_yaml: str, seed: int) -> dict:
 
 def spawning(scenario_yaml: str, seed: int) -> dict:
     """Starts a child process of its own (as an MHPC worker is), writes its
-    pid to the file the scenario's ``name`` names, then sleeps as :func:`slow`."""
+    pid and its own to the file the scenario's ``name`` names, then sleeps
+    as :func:`slow`."""
     child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
-    Path(_scenario(scenario_yaml)["name"]).write_text(str(child.pid))
+    Path(_scenario(scenario_yaml)["name"]).write_text(f"{child.pid} {os.getpid()}")
     return slow(scenario_yaml, seed)
