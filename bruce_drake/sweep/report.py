@@ -63,9 +63,9 @@ def write_table(out: Path, columns: list[str], rows: list[dict], name: str = RES
             arrays[c] = pa.array(values)
         except (pa.ArrowInvalid, pa.ArrowTypeError):
             arrays[c] = pa.array([None if v is None else str(v) for v in values], type=pa.string())
-    table = pa.table(arrays) if arrays else pa.table({"key": pa.array([], pa.string())})
-    pq.write_table(table, out / f"{name}.parquet")
-    pacsv.write_csv(table, out / f"{name}.csv")
+    arrow = pa.table(arrays) if arrays else pa.table({"key": pa.array([], pa.string())})
+    pq.write_table(arrow, out / f"{name}.parquet")
+    pacsv.write_csv(arrow, out / f"{name}.csv")
     return [f"{name}.parquet", f"{name}.csv"]
 
 
@@ -192,7 +192,7 @@ def _cell(value) -> str:
     return f'<td class="num">{text}</td>' if number else f"<td>{text}</td>"
 
 
-def _table(rows: list[dict], columns: list[str] | None = None, table_id: str = "") -> str:
+def table(rows: list[dict], columns: list[str] | None = None, table_id: str = "") -> str:
     if not rows:
         return "<p>none</p>"
     columns = columns or list(dict.fromkeys(k for r in rows for k in r))
@@ -207,7 +207,7 @@ def write_page(out: Path, name: str, facts: dict, sections: list[tuple[str, str]
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
              f"<title>sweep {html.escape(name)}</title><style>{_STYLE}</style></head><body>",
              f"<h1>sweep {html.escape(name)}</h1>",
-             _table([{"figure": k, "value": v} for k, v in facts.items()], ["figure", "value"], "facts")]
+             table([{"figure": k, "value": v} for k, v in facts.items()], ["figure", "value"], "facts")]
     for title, body in sections:
         parts += [f"<h2>{html.escape(title)}</h2>", body]
     parts.append("<h2>Plots</h2>")

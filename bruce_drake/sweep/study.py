@@ -110,7 +110,7 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
             if tag not in bounds:
                 bounds[tag] = standing_capture_bound(model)
             bound = bounds[tag]
-            r = search.result()
+            r = {**search.result(), **dict(search.point.inputs)}
             mass = context["masses"][search.point.index]
             r["com_speed_m_s"] = r["max_recovered_impulse_ns"] / mass
             r["lipm_bound_speed_m_s"] = bound.speed(search.unit)
@@ -126,9 +126,14 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
                   for p in {s.point.index: s.point for s in searches}.values()}
         plots.append(R.push_map_plot(out, push_map, f"{sweep.name}: recoverable push per direction", labels))
         worst = min(push_map, key=lambda r: r["ratio_to_bound"])
-        sections.append(("Largest push recovered, per direction", R._table(push_map, table_id="max-push")
+        bound_rows = [{"model": tag, **b.describe()} for tag, b in bounds.items()]
+        sections.append(("Largest push recovered, per direction", R.table(push_map, table_id="max-push")
                          + f"<p>lowest ratio to the LIPM bound: {worst['ratio_to_bound']:.3f} at "
-                           f"{worst['direction_deg']:g} deg</p>"))
+                           f"{worst['direction_deg']:g} deg, push at {worst['push_time_s']:g} s</p>"
+                         + "<p>The LIPM capture bound of the standing posture: the CoM speed whose capture point "
+                           "c + v / omega, omega = sqrt(g / z_c), reaches the support polygon's edge (toe and "
+                           "heel points) in that direction; times the mass, the impulse.</p>"
+                         + R.table(bound_rows, table_id="capture-bound")))
     if sweep.monte_carlo is not None:
         mc_columns = [a.column for a in sweep.monte_carlo.random]
         bins = R.success_by_axis(rows, mc_columns)
@@ -136,15 +141,15 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
         files.append("monte_carlo.csv")
         chart = R.success_plot(out, bins, f"{sweep.name}: success rate per axis")
         plots += [chart] if chart else []
-        sections.append(("Success rate per axis", R._table(bins, table_id="monte-carlo")))
+        sections.append(("Success rate per axis", R.table(bins, table_id="monte-carlo")))
     if len(rows) > 1:
         plots += R.histogram_plots(out, rows, sweep.histograms, sweep.name)
     failed = [r for r in rows if r.get("status") != "ok"]
     sections.append(("Samples that failed or timed out",
-                     R._table(failed, ["key", "status", "error"], "failed") if failed else "<p>none</p>"))
+                     R.table(failed, ["key", "status", "error"], "failed") if failed else "<p>none</p>"))
     shown = [c for c in columns if c not in ("error",)][:40]
     sections.append((f"All samples ({len(rows)}; the first {len(shown)} columns: the whole table is in "
-                     "results.csv)", R._table(rows[:500], shown, "samples")))
+                     "results.csv)", R.table(rows[:500], shown, "samples")))
     if recorded:
         sections.append(("Recorded runs", "<ul>" + "".join(
             f'<li><a href="{Path(d).relative_to(out)}/index.html">{Path(d).name}</a></li>' for d in recorded)
