@@ -244,3 +244,13 @@ def test_an_interrupted_sweep_resumes_from_its_cache(tmp_path, client):
     assert sum(not r["cached"] for r in resumed.records) == 3
     strip = lambda rs: sorted((r["key"], r["passed"], r["figures"]["friction"]) for r in rs)  # noqa: E731
     assert strip(resumed.records) == strip(first.records)
+
+
+@pytest.mark.parametrize("name", ["push_map", "model_error", "walk_push"])
+def test_the_example_sweeps_resolve(name):
+    from bruce_drake.sweep.study import _requests
+
+    loaded = load_sweep(Path(__file__).parents[1] / "examples" / "sweeps" / f"{name}.yaml")
+    plain, searches, _, total, _ = _requests(loaded)
+    expected = {"push_map": 16 * 7, "model_error": 200, "walk_push": 8 * 4 * 6}[name]
+    assert total == expected and len(plain) + len(searches) > 0
