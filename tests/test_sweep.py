@@ -42,9 +42,9 @@ def write(tmp: Path, sweep: str, base: str = BASE) -> Path:
 
 def problems(path: Path) -> str:
     with pytest.raises(ConfigError) as e:
-        from bruce_drake.sweep.study import _requests
+        from bruce_drake.sweep.study import plan
 
-        _requests(load_sweep(path))
+        plan(load_sweep(path))
     return str(e.value)
 
 
@@ -248,9 +248,8 @@ def test_an_interrupted_sweep_resumes_from_its_cache(tmp_path, client):
 
 @pytest.mark.parametrize("name", ["push_map", "model_error", "walk_push"])
 def test_the_example_sweeps_resolve(name):
-    from bruce_drake.sweep.study import _requests
+    from bruce_drake.sweep.study import plan
 
-    loaded = load_sweep(Path(__file__).parents[1] / "examples" / "sweeps" / f"{name}.yaml")
-    plain, searches, _, total, _ = _requests(loaded)
+    the_plan = plan(load_sweep(Path(__file__).parents[1] / "examples" / "sweeps" / f"{name}.yaml"))
     expected = {"push_map": 16 * 7, "model_error": 200, "walk_push": 8 * 4 * 6}[name]
-    assert total == expected and len(plain) + len(searches) > 0
+    assert the_plan.total == expected and len(the_plan.plain) + len(the_plan.searches) > 0

@@ -26,8 +26,24 @@ class SweepResult:
     workers: int
 
 
-def _requests(loaded: LoadedSweep):
-    """(plain requests, searches, step maker, total samples expected)."""
+@dataclass
+class Plan:
+    """What a sweep will run: ``plain`` requests (one sample each) or
+    ``searches`` (bisections, ``make_step(search, impulse)`` giving the
+    request of a step), ``total`` samples expected, and per point its
+    robot's mass and resolved scenario."""
+
+    plain: list
+    searches: list
+    make_step: object
+    total: int
+    masses: dict
+    scenarios: dict
+
+
+def plan(loaded: LoadedSweep) -> Plan:
+    """The sweep's samples, every one of them resolved and validated (a
+    ConfigError naming the sweep file's key otherwise)."""
     from bruce_drake.models.config import resolve_params
     from bruce_drake.sweep import points as P
     from bruce_drake.sweep.engine import Request
@@ -38,7 +54,7 @@ def _requests(loaded: LoadedSweep):
     sweep = loaded.sweep
     if sweep.max_push is None:
         plain = [Request(P.scenario_text(s), p.seed, {"point": p.index, **dict(p.inputs)}) for p, s in zip(pts, scenarios)]
-        return plain, [], None, len(plain), {}
+        return Plan(plain, [], None, len(plain), {}, {})
     for s in scenarios:
         P.check_push_window(loaded, s)
     study = sweep.max_push
@@ -56,8 +72,8 @@ def _requests(loaded: LoadedSweep):
         return Request(P.scenario_text(scenario), search.point.seed, inputs, search=search, impulse=impulse)
 
     searches = P.push_searches(loaded, pts)
-    context = {"masses": masses, "scenarios": dict(zip([p.index for p in pts], scenarios))}
-    return [], searches, make_step, len(searches) * study.bisection_steps(), context
+    return Plan([], searches, make_step, len(searches) * study.bisection_steps(), masses,
+                {p.index: s for p, s in zip(pts, scenarios)})
 
 
 def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, scheduler: str | None = None,
@@ -77,7 +93,8 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a directory")
     t0 = time.perf_counter()
-    plain, searches, make_step, total, context = _requests(loaded)
+    the_plan = plan(loaded)
+    searches = the_plan.searches
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(loaded.path, out / "sweep.yaml")
     sweep = loaded.sweep
@@ -88,7 +105,7 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
         slots = max(1, sum(client.nthreads().values()))
         runner = Runner(client, out, sweep.time_limit, sweep.pass_figures, function, progress, out / "runs")
         t_run = time.perf_counter()
-        records = runner.run(plain, searches, make_step, total)
+        records = runner.run(the_plan.plain, searches, the_plan.make_step, the_plan.total)
         run_time = time.perf_counter() - t_run
         recorded = []
         if record != "none":
@@ -104,14 +121,14 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
     if sweep.max_push is not None:
         bounds = {}
         for search in searches:
-            scenario = context["scenarios"][search.point.index]
+            scenario = the_plan.scenarios[search.point.index]
             model = scenario.robot.model
             tag = (model.params, model.body_mass_scale)
             if tag not in bounds:
                 bounds[tag] = standing_capture_bound(model)
             bound = bounds[tag]
             r = {**search.result(), **dict(search.point.inputs)}
-            mass = context["masses"][search.point.index]
+            mass = the_plan.masses[search.point.index]
             r["com_speed_m_s"] = r["max_recovered_impulse_ns"] / mass
             r["lipm_bound_speed_m_s"] = bound.speed(search.unit)
             r["lipm_bound_impulse_ns"] = bound.impulse(search.unit)
