@@ -248,6 +248,8 @@ class Runner:
             advance(search)
         progress.show(True)
         for future in pending:
+            if searches:  # a search that ends early takes fewer steps than the most it may
+                progress.total = len(plain) + sum(s.expected_steps() for s in searches)
             req = futures.pop(future)
             progress.in_flight -= 1
             try:
@@ -259,6 +261,7 @@ class Runner:
                 self.cache.put(req.key, record)
             finish(req, record, False)
             progress.show()
+        progress.total = progress.done
         progress.show(True)
         if self.stream is not None and self.stream.isatty():
             self.stream.write("\n")

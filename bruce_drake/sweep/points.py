@@ -159,6 +159,11 @@ class PushSearch:
         self.passed, self.failed = 0.0, None  # the bracket; failed None: the upper end not tried yet
         self.steps = 0
         self.done = False
+        self._max_steps = study.bisection_steps()
+
+    def expected_steps(self) -> int:
+        """Its samples: those fed, and at most those still to come."""
+        return self.steps if self.done else max(self._max_steps, self.steps + 1)
 
     def next_impulse(self) -> float | None:
         if self.done:
