@@ -253,3 +253,34 @@ def test_the_example_sweeps_resolve(name):
     the_plan = plan(load_sweep(Path(__file__).parents[1] / "examples" / "sweeps" / f"{name}.yaml"))
     expected = {"push_map": 16 * 7, "model_error": 200, "walk_push": 8 * 4 * 6}[name]
     assert the_plan.total == expected and len(the_plan.plain) + len(the_plan.searches) > 0
+
+
+def test_capture_bound_of_a_known_polygon():
+    import numpy as np
+
+    from bruce_drake.sweep.capture import CaptureBound, ray_to_edge
+
+    square = np.array([[0.0, -0.1], [0.2, -0.1], [0.2, 0.1], [0.0, 0.1]])
+    centre = np.array([0.05, 0.0])
+    assert math.isclose(ray_to_edge(square, centre, np.array([1.0, 0.0])), 0.15)
+    assert math.isclose(ray_to_edge(square, centre, np.array([-1.0, 0.0])), 0.05)
+    assert math.isclose(ray_to_edge(square, centre, np.array([0.0, 1.0])), 0.1)
+    diagonal = np.array([1.0, 1.0]) / math.sqrt(2)
+    assert math.isclose(ray_to_edge(square, centre, diagonal), 0.1 * math.sqrt(2))
+    z_c, g = 0.3, 9.81
+    bound = CaptureBound(mass_kg=4.0, com_height_m=z_c, omega=math.sqrt(g / z_c), com_xy=centre, polygon_xy=square)
+    # The capture point c + v / omega of that speed lies on the edge.
+    v = bound.speed([1.0, 0.0])
+    assert math.isclose(centre[0] + v / bound.omega, 0.2)
+    assert math.isclose(bound.impulse([1.0, 0.0]), 4.0 * v)
+
+
+def test_standing_capture_bound_is_from_the_model():
+    from bruce_drake.models.config import ModelConfig
+    from bruce_drake.sweep.capture import standing_capture_bound
+
+    nominal, heavy = standing_capture_bound(ModelConfig()), standing_capture_bound(ModelConfig(body_mass_scale=1.2))
+    assert len(nominal.polygon_xy) == 4 and 0.2 < nominal.com_height_m < 0.4
+    forward, side = nominal.speed([1, 0]), nominal.speed([0, 1])
+    assert 0 < forward < side  # the feet are longer apart sideways than toe to heel
+    assert heavy.mass_kg > nominal.mass_kg
