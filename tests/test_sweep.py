@@ -284,3 +284,14 @@ def test_standing_capture_bound_is_from_the_model():
     forward, side = nominal.speed([1, 0]), nominal.speed([0, 1])
     assert 0 < forward < side  # the feet are longer apart sideways than toe to heel
     assert heavy.mass_kg > nominal.mass_kg
+
+
+def test_the_default_pass_figures_are_the_runs_own():
+    from bruce_drake.sweep.sample import passed
+
+    assert passed({"fell": False}, [])
+    assert not passed({"fell": True}, [])
+    assert not passed({"fell": False, "all_pushes_recovered": False}, [])
+    assert passed({"fell": False, "all_pushes_recovered": True}, [])
+    assert not passed({"fell": False}, ["all_pushes_recovered"])  # asked for and missing: not passed
+    assert passed({"fell": True}, ["fell"])

@@ -57,8 +57,16 @@ def run_sample(scenario_yaml: str, seed: int, out_dir: str | None = None) -> dic
     return flatten(summary)
 
 
+# A run's own pass figures: it did not fall and, when it was pushed, recovered from every push.
+OWN_PASS_FIGURES = ["not fell", "all_pushes_recovered"]
+
+
 def passed(figures: dict, pass_figures: list[str]) -> bool:
-    """Whether every pass figure holds ('not x': x is false); a missing one does not."""
+    """Whether every pass figure holds ('not x': x is false); a missing one
+    does not. No pass figures: the run's own (:data:`OWN_PASS_FIGURES`, the
+    pushes' only where there were pushes)."""
+    if not pass_figures:
+        pass_figures = [f for f in OWN_PASS_FIGURES if f != "all_pushes_recovered" or f in figures]
     for item in pass_figures:
         negate = item.startswith("not ")
         key = item[4:] if negate else item

@@ -176,7 +176,8 @@ class MaxPush:
 class Sweep:
     """A sweep file (see the module's docstring). ``pass_figures``: the
     summary figures that make a sample pass, all of them true ('not fell':
-    false); a missing one fails it."""
+    false); a missing one fails it. Empty: the run's own, no fall and,
+    where the sample was pushed, every push recovered."""
 
     name: str = "sweep"
     scenario: str = ""
@@ -185,7 +186,7 @@ class Sweep:
     monte_carlo: Optional[MonteCarlo] = None
     max_push: Optional[MaxPush] = None
     time_limit: float = 600.0  # s per sample: beyond it the sample is stopped and recorded as a timeout
-    pass_figures: list[str] = field(default_factory=lambda: ["all_pushes_recovered", "not fell"])
+    pass_figures: list[str] = field(default_factory=list)
     histograms: list[str] = field(default_factory=lambda: [
         "com_max_horizontal_deviation_m", "max_tilt_deg", "estimator_orientation_error_max_deg"])
 

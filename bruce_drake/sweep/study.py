@@ -178,7 +178,7 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
              "timeout": sum(r.get("status") == "timeout" for r in rows),
              "passed": sum(bool(r.get("passed")) for r in rows),
              "pass rate": (sum(bool(r.get("passed")) for r in rows) / len(rows)) if rows else None,
-             "pass figures": ", ".join(sweep.pass_figures), "time running the samples [s]": run_time,
+             "pass figures": ", ".join(sweep.pass_figures) or "the run's own: not fell, all_pushes_recovered (if pushed)", "time running the samples [s]": run_time,
              "worker slots": slots}
     page = R.write_page(out, sweep.name, facts, sections, plots, ["sweep.yaml", *files])
     wall = time.perf_counter() - t0
