@@ -159,7 +159,7 @@ def run_sweep(loaded: LoadedSweep, out: str | Path, workers: int | None = None, 
         chart = R.success_plot(out, bins, f"{sweep.name}: success rate per axis")
         plots += [chart] if chart else []
         sections.append(("Success rate per axis", R.table(bins, table_id="monte-carlo")))
-    if len(rows) > 1:
+    if len(rows) > 1 and sweep.max_push is None:  # a bisection's steps are no population
         plots += R.histogram_plots(out, rows, sweep.histograms, sweep.name)
     failed = [r for r in rows if r.get("status") != "ok"]
     sections.append(("Samples that failed or timed out",
