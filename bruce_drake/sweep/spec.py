@@ -11,8 +11,8 @@ base scenario when the samples are resolved (:mod:`bruce_drake.sweep.points`).
 ::
 
     name: push_map
-    scenario: ../push_map_stand.yaml      # relative to the sweep file
-    set: [duration=2.6]                   # overrides of every sample
+    scenario: scenarios/stand_mhpc.yaml   # relative to the sweep file
+    set: [duration=2.6]                   # overrides of every sample (as --set)
     grid:                                 # the cartesian product of these
       - {key: robot.friction, values: [0.4, 0.8]}
     monte_carlo:                          # random samples, each with its own seed
@@ -24,6 +24,8 @@ base scenario when the samples are resolved (:mod:`bruce_drake.sweep.points`).
       directions: 16
       times: [0.5]
       resolution: 0.05
+    time_limit: 300                       # s per sample
+    pass_figures: [not fell]              # empty (the default): the run's own
 """
 
 import json
