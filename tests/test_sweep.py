@@ -111,6 +111,7 @@ def test_cli_bad_sweep_file_exits_2_without_traceback(tmp_path, capsys):
     assert "grids: unknown key" in err and "Traceback" not in err
 
 
+@pytest.mark.slow  # a local Dask cluster
 def test_bisection_finds_the_stub_threshold(tmp_path, client):
     path = write(tmp_path, """\
         scenario: base.yaml
@@ -145,6 +146,7 @@ MC = """\
     """
 
 
+@pytest.mark.slow  # a local Dask cluster
 def test_cache_computes_only_what_is_new(tmp_path, client):
     out = tmp_path / "out"
     first = run_sweep(load_sweep(write(tmp_path, MC.format(n=2))), out, function="bruce_drake.sweep.stubs:threshold",
@@ -166,6 +168,7 @@ def test_cache_computes_only_what_is_new(tmp_path, client):
     assert {b["axis"] for b in bins} == {"mass"} and sum(b["samples"] for b in bins) == 6
 
 
+@pytest.mark.slow  # a local Dask cluster
 def test_a_failing_and_a_timing_out_sample_do_not_stop_the_sweep(tmp_path, client):
     path = write(tmp_path, """\
         scenario: base.yaml
@@ -194,6 +197,7 @@ def test_a_failing_and_a_timing_out_sample_do_not_stop_the_sweep(tmp_path, clien
     assert "timeout" in page
 
 
+@pytest.mark.slow  # a local Dask cluster
 def test_a_stopped_sample_leaves_no_process_behind(tmp_path, client):
     pid_file = tmp_path / "grandchild.pid"
     path = write(tmp_path, """\
@@ -218,6 +222,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow  # processes of its own
 def test_a_sample_in_a_new_interpreter_is_recorded_as_in_a_fork(tmp_path):
     from bruce_drake.sweep.sample import evaluate
 
@@ -228,6 +233,7 @@ def test_a_sample_in_a_new_interpreter_is_recorded_as_in_a_fork(tmp_path):
     assert ok["status"] == "ok" and ok["figures"]["seed_seen"] == 7 and ok["process_time_s"] >= ok["sample_time_s"]
 
 
+@pytest.mark.slow  # a local Dask cluster
 def test_an_interrupted_sweep_resumes_from_its_cache(tmp_path, client):
     out = tmp_path / "out"
     path = write(tmp_path, MC.format(n=3))
