@@ -92,9 +92,7 @@ def record(scenario) -> dict:
     try:
         simulator = Simulator(station.diagram)
         context = simulator.get_mutable_context()
-        init = scenario.initial_state
-        station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(context), init.drop_height,
-                                         init.base_offset, init.base_velocity)
+        station.set_initial_state(context)
         simulator.Initialize()
         t0 = time.perf_counter()
         simulator.AdvanceTo(scenario.duration)

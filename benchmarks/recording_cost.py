@@ -54,8 +54,7 @@ def marker_publish_ms(name: str, meshcat: Meshcat, calls: int = 200) -> tuple[di
     try:
         simulator = Simulator(station.diagram)
         context = simulator.get_mutable_context()
-        robot_context = station.robot.GetMyMutableContextFromRoot(context)
-        station.robot.set_standing_state(robot_context, sc.initial_state.drop_height, sc.initial_state.base_offset)
+        station.set_initial_state(context)
         simulator.Initialize()
         simulator.AdvanceTo(1.0)
         fps = sc.outputs.recording_fps

@@ -148,13 +148,6 @@ def save_plots(station: Station, context, out: Path) -> list[str]:
     return written
 
 
-def _set_initial_state(station: Station, context) -> None:
-    init = station.scenario.initial_state
-    robot_context = station.robot.GetMyMutableContextFromRoot(context)
-    station.robot.set_standing_state(robot_context, init.drop_height, init.base_offset, init.base_velocity,
-                                    init.base_height)
-
-
 def _advance_in_chunks(simulator, context, duration: float, progress: bool) -> None:
     chunks = max(1, int(math.ceil(duration / 0.5)))
     show = progress and duration > 3.0
@@ -230,7 +223,7 @@ def _simulate(station: Station, out: Path | None, meshcat, progress: bool) -> di
     scenario = station.scenario
     simulator = Simulator(station.diagram)
     context = simulator.get_mutable_context()
-    _set_initial_state(station, context)
+    station.set_initial_state(context)
     simulator.set_target_realtime_rate(scenario.realtime_rate)
     simulator.Initialize()
     if station.visualizer is not None:

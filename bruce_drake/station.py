@@ -57,6 +57,13 @@ class Station:
     def simulated(self) -> bool:
         return isinstance(self.robot, SimBruce)
 
+    def set_initial_state(self, context) -> None:
+        """Puts the robot of ``context`` (the diagram's) in the scenario's
+        ``initial_state``."""
+        init = self.scenario.initial_state
+        self.robot.set_standing_state(self.robot.GetMyMutableContextFromRoot(context), init.drop_height,
+                                      init.base_offset, init.base_velocity, init.base_height)
+
     def close(self) -> None:
         """Releases what the controller side holds outside the diagram (worker processes)."""
         for close in self.side.close:

@@ -21,9 +21,7 @@ TIMING_COLUMNS = {
 def simulate(station, context, duration: float) -> dict:
     """Simulates ``station`` in ``context`` from the scenario's initial state
     for ``duration`` s; returns {log name: (times, data)}."""
-    init = station.scenario.initial_state
-    station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(context), init.drop_height,
-                                     init.base_offset, init.base_velocity, init.base_height)
+    station.set_initial_state(context)
     simulator = Simulator(station.diagram, context)
     simulator.Initialize()
     simulator.AdvanceTo(duration)

@@ -70,7 +70,7 @@ outputs: {recording: false, plots: false}
     station = build_station(scenario, meshcat=meshcat, live=True)
     try:
         ctx = station.diagram.CreateDefaultContext()
-        station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(ctx), base_height=0.27)
+        station.set_initial_state(ctx)
         sim = Simulator(station.diagram, ctx)
         sim.Initialize()
         supervisor = station.diagram.GetSubsystemByName("supervisor")
@@ -86,6 +86,7 @@ outputs: {recording: false, plots: false}
 @pytest.mark.slow
 def test_the_push_button_pushes_the_simulated_robot(meshcat):
     scenario = loads_scenario("""
+initial_state: {drop_height: 0.2}
 controller: !Damping {}
 duration: 1.0
 outputs: {recording: false, plots: false}
@@ -93,7 +94,7 @@ outputs: {recording: false, plots: false}
     station = build_station(scenario, meshcat=meshcat, live=True)
     try:
         ctx = station.diagram.CreateDefaultContext()
-        station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(ctx), drop_height=0.2)
+        station.set_initial_state(ctx)
         sim = Simulator(station.diagram, ctx)
         sim.Initialize()
         slide(meshcat, "push direction [deg]", 90.0)

@@ -347,7 +347,7 @@ outputs: {{recording: false, plots: false}}
     station = build_station(scenario)
     try:
         ctx = station.diagram.CreateDefaultContext()
-        station.robot.set_standing_state(station.robot.GetMyMutableContextFromRoot(ctx), base_height=0.27)
+        station.set_initial_state(ctx)
         simulator = Simulator(station.diagram, ctx)
         simulator.Initialize()
         supervisor = station.diagram.GetSubsystemByName("supervisor")
