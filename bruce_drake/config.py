@@ -37,6 +37,7 @@ from bruce_drake.config_schema import (
     check_schema,
     nonfinite,
     read_checked,
+    read_config_file,
     read_private_stripped,
     read_yaml,
     schema_valid_part,
@@ -208,13 +209,7 @@ def _loaded(scenario: Optional[Scenario], problems: list[str], overrides) -> Sce
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Loads and validates a scenario; raises one ConfigError naming file and
     key of every problem (the file's, the overrides', the values')."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"scenario file not found: {path}")
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: cannot be read ({e})") from None
+    text = read_config_file(path, "scenario")
     return _loaded(*_parse(text, str(path)), overrides or [])
 
 

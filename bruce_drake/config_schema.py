@@ -262,6 +262,20 @@ def nonfinite(obj, path: str = "") -> list[str]:
     return []
 
 
+def read_config_file(path, what: str) -> str:
+    """The text of the ``what`` file at ``path`` ('scenario', 'sweep', ...);
+    raises ConfigError when it is missing or cannot be read as text."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{what} file not found: {path}")
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: cannot be read ({e})") from None
+
+
 def read_yaml(text: str, source: str):
     """The raw YAML of ``text``, tags as ``_tag`` keys; raises ConfigError naming ``source``."""
     try:

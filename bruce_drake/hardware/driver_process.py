@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-from bruce_drake.config_schema import ConfigError, read_checked, read_yaml
+from bruce_drake.config_schema import ConfigError, read_checked, read_config_file, read_yaml
 from bruce_drake.hardware.clock import Ticker
 from bruce_drake.hardware.config import Hardware
 from bruce_drake.hardware.driver import BruceCanDriver, DriverError, DriverState, Reason
@@ -265,12 +265,7 @@ def load_hardware(path: str | Path) -> Hardware:
     from bruce_drake.config import _drake_message
 
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config file not found: {path}")
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: cannot be read ({e})") from None
+    text = read_config_file(path, "config")
     raw = read_yaml(text, str(path))
     if isinstance(raw, dict) and "robot" in raw:
         from bruce_drake.config import load_scenario  # a whole scenario: its robot section

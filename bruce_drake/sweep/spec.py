@@ -36,7 +36,14 @@ from typing import Optional
 
 from pydrake.common.yaml import yaml_load_typed
 
-from bruce_drake.config_schema import ConfigError, Rules, read_checked, read_private_stripped, read_yaml
+from bruce_drake.config_schema import (
+    ConfigError,
+    Rules,
+    read_checked,
+    read_config_file,
+    read_private_stripped,
+    read_yaml,
+)
 
 DISTRIBUTIONS = ("uniform", "normal", "choice")
 # A sample is one simulation: a day is far beyond any of ours.
@@ -242,12 +249,7 @@ def load_sweep(path: str | Path) -> LoadedSweep:
     import yaml
 
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"sweep file not found: {path}")
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: cannot be read ({e})") from None
+    text = read_config_file(path, "sweep")
     raw = read_private_stripped(read_yaml(text, str(path)))
     if isinstance(raw, dict):
         _texts_of(raw, ("grid", "values"))
