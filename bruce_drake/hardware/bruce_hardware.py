@@ -263,12 +263,6 @@ _DAMPING = np.zeros(5 * N)
 _ALL_DAMP = [0] * N  # lcmt_bruce_command.MODE_DAMP per motor
 
 
-def status_age(msg) -> float:
-    """Wall-clock age of a status [s] (the driver stamps utime from the same
-    machine's clock); inf for the empty message before any has arrived."""
-    return time.time() - 1e-6 * msg.utime if msg.utime > 0 else float("inf")
-
-
 class CommandPublisher(LeafSystem):
     """Publishes lcmt_bruce_command every period: the command while the
     driver's status is fresh (younger than ``max_status_age_s``); damping

@@ -135,21 +135,3 @@ class BoardDrive(LeafSystem):
             tau[self._iv] = (self._inertia * accel + cfg.kp * (angle - x[self._iq])
                              + cfg.kd * (rate - x[self._nq + self._iv]))
         output.SetFromVector(tau)
-
-
-class BoardReader(LeafSystem):
-    """Ground truth of the board: [angle rad, rate rad/s].
-
-    @system{ BoardReader, @input_port{state}, @output_port{true_board} }
-    """
-
-    def __init__(self, plant, joint):
-        super().__init__()
-        nq = plant.num_positions()
-        self._i = (joint.position_start(), nq + joint.velocity_start())
-        self._state = self.DeclareVectorInputPort("state", nq + plant.num_velocities())
-        self.DeclareVectorOutputPort("true_board", 2, self._calc)
-
-    def _calc(self, context, output: BasicVector):
-        x = self._state.Eval(context)
-        output.SetFromVector([x[self._i[0]], x[self._i[1]]])
