@@ -420,9 +420,8 @@ class BehaviourSupervisor(LeafSystem):
 
 def transitions(status_log_times: np.ndarray, status: np.ndarray) -> list[dict]:
     """The transitions of a logged ``status`` (rows: samples): each with its
-    time, the modes, and whether it completed (the blend reached 1 before
-    the next transition, and for a move, the supervisor left it on its own
-    into the mode that follows)."""
+    time, the modes, and whether it completed (the hand-over's blend
+    reached 1 before the next transition)."""
     out = []
     mode = status[:, STATUS["mode"]]
     changes = np.flatnonzero(np.diff(mode) != 0) + 1
