@@ -60,9 +60,7 @@ class Station:
     def set_initial_state(self, context) -> None:
         """Puts the robot of ``context`` (the diagram's) in the scenario's
         ``initial_state``."""
-        init = self.scenario.initial_state
-        self.robot.set_standing_state(self.robot.GetMyMutableContextFromRoot(context), init.drop_height,
-                                      init.base_offset, init.base_velocity, init.base_height)
+        set_initial_state(self.scenario, self.robot, context)
 
     def close(self) -> None:
         """Releases what the controller side holds outside the diagram (worker processes)."""
@@ -70,6 +68,14 @@ class Station:
             close()
         if self.live is not None:
             self.live.close()
+
+
+def set_initial_state(scenario: Scenario, robot, context) -> None:
+    """Puts ``robot`` (the robot block in the diagram of ``context``) in the
+    scenario's ``initial_state``."""
+    init = scenario.initial_state
+    robot.set_standing_state(robot.GetMyMutableContextFromRoot(context), init.drop_height, init.base_offset,
+                             init.base_velocity, init.base_height)
 
 
 CONTROLLER_FACTORIES: dict[type, Callable[[SideInputs, object], ControllerSide]] = {

@@ -8,6 +8,7 @@ first, must log the same (wall-clock timing fields excepted).
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from bruce_drake.station import set_initial_state
 from bruce_drake.systems.mhpc import DIAG
 
 # Log columns that hold wall-clock times, not behaviour.
@@ -21,7 +22,7 @@ TIMING_COLUMNS = {
 def simulate(station, context, duration: float) -> dict:
     """Simulates ``station`` in ``context`` from the scenario's initial state
     for ``duration`` s; returns {log name: (times, data)}."""
-    station.set_initial_state(context)
+    set_initial_state(station.scenario, station.robot, context)
     simulator = Simulator(station.diagram, context)
     simulator.Initialize()
     simulator.AdvanceTo(duration)
